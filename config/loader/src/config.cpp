@@ -4,6 +4,7 @@
 #include <toml++/toml.h>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <limits>
@@ -334,12 +335,20 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     cfg.legs.zero_length_m = t.vector<6>("zero_length_m", "leg length at encoder count 0, m");
     cfg.legs.min_length_m = t.vector<6>("min_length_m", "shortest allowed leg length, m");
     cfg.legs.max_length_m = t.vector<6>("max_length_m", "longest allowed leg length, m");
+    cfg.legs.stroke_m = t.vector<6>("stroke_m", "mechanical stroke from the zero length, m");
     const toml::node* node = root["legs"]["max_length_m"].node();
     for (int i = 0; i < model::kLegs; ++i) {
       const double lo = cfg.legs.min_length_m(i), hi = cfg.legs.max_length_m(i);
       if (!(lo > 0.0 && lo < hi)) {
         t.fail("max_length_m", node,
                "leg " + std::to_string(i + 1) + ": need 0 < min_length_m < max_length_m");
+      }
+      const double z = cfg.legs.zero_length_m(i), stroke = cfg.legs.stroke_m(i);
+      if (!(stroke > 0.0) || lo < z || hi > z + stroke) {
+        t.fail("stroke_m", root["legs"]["stroke_m"].node(),
+               "leg " + std::to_string(i + 1) +
+                   ": the limits [min_length_m, max_length_m] must lie inside the mechanical "
+                   "stroke [zero_length_m, zero_length_m + stroke_m]");
       }
       // 0x6064 is an i32 count: the stroke must fit at the configured resolution.
       const double span = std::max(std::abs(lo - cfg.legs.zero_length_m(i)),
@@ -440,8 +449,119 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     }
     t.finish();
   }
+  {
+    TableReader t = top.sub("plant");
+    PlantConfig& p = cfg.plant;
+    p.mode = t.string("mode", {"realtime", "lockstep"}, "physics clock") == "lockstep"
+                 ? PlantMode::kLockstep
+                 : PlantMode::kRealtime;
+    const toml::node& bt =
+        t.require("bus_timing", "true or false: delay drive frames by their bit times");
+    if (!bt.is_boolean()) t.fail("bus_timing", &bt, "expected true or false");
+    p.bus_timing = *bt.value<bool>();
+    p.substep_s = t.number("substep_s", "RK4 substep, s");
+    p.actuator_time_constant_s = t.number("actuator_time_constant_s", "force lag, s");
+    p.sync_timeout_periods = static_cast<int>(
+        t.integer("sync_timeout_periods", 0, 1000, "SYNC loss after this many periods; 0 off"));
+    p.rpdo_timeout_periods = static_cast<int>(
+        t.integer("rpdo_timeout_periods", 0, 1000, "RPDO loss after this many SYNCs; 0 off"));
+    p.quick_stop_time_s = t.number("quick_stop_time_s", "quick stop duration, s");
+    p.quick_stop_damping_N_s_per_m =
+        t.number("quick_stop_damping_N_s_per_m", "leg damping in a quick stop, N s/m");
+    p.end_stop_stiffness_N_per_m =
+        t.number("end_stop_stiffness_N_per_m", "mechanical end stop spring, N/m");
+    p.end_stop_damping_N_s_per_m =
+        t.number("end_stop_damping_N_s_per_m", "mechanical end stop damper, N s/m");
+    const double T = 1.0 / cfg.control.rate_hz;
+    if (!(p.substep_s > 0.0) || p.substep_s > T) {
+      t.fail("substep_s", root["plant"]["substep_s"].node(),
+             "must be in (0, 1/control.rate_hz] s (one cycle holds at least one substep)");
+    }
+    for (const char* key :
+         {"actuator_time_constant_s", "quick_stop_time_s", "quick_stop_damping_N_s_per_m",
+          "end_stop_stiffness_N_per_m", "end_stop_damping_N_s_per_m"}) {
+      const double v = *root["plant"][key].value<double>();
+      if (!(v >= 0.0)) t.fail(key, root["plant"][key].node(), "must be >= 0");
+    }
+    t.finish();
+  }
   top.finish();
   return cfg;
+}
+
+namespace {
+constexpr std::pair<ScenarioEvent::Kind, const char*> kEventKinds[] = {
+    {ScenarioEvent::Kind::kWrench, "wrench"},
+    {ScenarioEvent::Kind::kPayload, "payload"},
+    {ScenarioEvent::Kind::kMuteHeartbeat, "mute_heartbeat"},
+    {ScenarioEvent::Kind::kFreezeEncoder, "freeze_encoder"},
+    {ScenarioEvent::Kind::kDropTpdo, "drop_tpdo"},
+    {ScenarioEvent::Kind::kDriveFault, "drive_fault"},
+};
+}  // namespace
+
+const char* toString(ScenarioEvent::Kind kind) {
+  for (const auto& [k, name] : kEventKinds)
+    if (k == kind) return name;
+  return "?";
+}
+
+Scenario loadScenario(const std::filesystem::path& file) {
+  const toml::table root = parseFile(file);
+  TableReader top(root, "", file.string());
+  Scenario sc;
+  sc.file = file;
+  if (top.has("event")) {
+    const toml::node& n = top.require("event", "[[event]] tables");
+    const toml::array* arr = n.as_array();
+    if (!arr || !arr->is_array_of_tables()) top.fail("event", &n, "expected [[event]] tables");
+    for (std::size_t k = 0; k < arr->size(); ++k) {
+      const toml::table& tt = *arr->get(k)->as_table();
+      TableReader t(tt, "event[" + std::to_string(k) + "]", file.string());
+      ScenarioEvent e;
+      e.line = lineOf(tt);
+      e.at_s = t.number("at_s", "plant time of the event since release, s");
+      if (e.at_s < 0.0) t.fail("at_s", tt.get("at_s"), "must be >= 0 s");
+      const std::string kind = t.string(
+          "kind",
+          {"wrench", "payload", "mute_heartbeat", "freeze_encoder", "drop_tpdo", "drive_fault"},
+          "what happens");
+      for (const auto& [kk, name] : kEventKinds)
+        if (kind == name) e.kind = kk;
+      e.duration_s = t.number("duration_s", -1.0, "how long it lasts, s; absent: to the end");
+      if (t.has("duration_s") && !(e.duration_s > 0.0))
+        t.fail("duration_s", tt.get("duration_s"), "must be > 0 s (omit it for 'until the end')");
+      using K = ScenarioEvent::Kind;
+      if (e.kind == K::kWrench) {
+        e.wrench.head<3>() = t.vector<3>("force_N", "force on the platform, base frame, N");
+        if (t.has("moment_N_m"))
+          e.wrench.tail<3>() =
+              t.vector<3>("moment_N_m", "moment about the platform origin, base frame, N m");
+      } else if (e.kind == K::kPayload) {
+        e.mass_kg = t.number("mass_kg", "added point mass, kg");
+        if (!(e.mass_kg > 0.0)) t.fail("mass_kg", tt.get("mass_kg"), "must be > 0 kg");
+        if (t.has("offset_m"))
+          e.offset_m = t.vector<3>("offset_m", "position of the mass, platform frame, m");
+        if (t.has("duration_s"))
+          t.fail("duration_s", tt.get("duration_s"), "a payload stays on: no duration_s");
+      } else {
+        e.node = static_cast<int>(t.integer("node", 1, 6, "drive node id"));
+        if (e.kind == K::kDriveFault) {
+          if (t.has("code"))
+            e.code = static_cast<std::uint16_t>(t.integer("code", 1, 0xFFFF, "EMCY error code"));
+          if (t.has("duration_s"))
+            t.fail("duration_s", tt.get("duration_s"),
+                   "a fault stays until the master resets it: no duration_s");
+        }
+      }
+      t.finish();
+      sc.events.push_back(e);
+    }
+  }
+  top.finish();
+  std::stable_sort(sc.events.begin(), sc.events.end(),
+                   [](const ScenarioEvent& a, const ScenarioEvent& b) { return a.at_s < b.at_s; });
+  return sc;
 }
 
 const char* toString(BusKind kind) {
@@ -449,6 +569,9 @@ const char* toString(BusKind kind) {
 }
 const char* toString(OuterLoop loop) {
   return loop == OuterLoop::kPd ? "pd" : "lqr";
+}
+const char* toString(PlantMode mode) {
+  return mode == PlantMode::kLockstep ? "lockstep" : "realtime";
 }
 
 }  // namespace stewart::config

@@ -111,6 +111,8 @@ namespace sdo_abort {
 inline constexpr std::uint32_t kBadCommand = 0x05040001;
 inline constexpr std::uint32_t kReadOnly = 0x06010002;
 inline constexpr std::uint32_t kNoObject = 0x06020000;
+inline constexpr std::uint32_t kCannotMap = 0x06040041;       ///< object cannot be mapped to a PDO
+inline constexpr std::uint32_t kMappingTooLong = 0x06040042;  ///< mapping exceeds the PDO length
 inline constexpr std::uint32_t kLengthMismatch = 0x06070010;
 inline constexpr std::uint32_t kNoSubindex = 0x06090011;
 inline constexpr std::uint32_t kValueRange = 0x06090030;

@@ -40,6 +40,7 @@ struct LegConfig {
   model::Vec6 zero_length_m;  ///< leg length at encoder count 0 [m]
   model::Vec6 min_length_m;   ///< stroke limit, shortest allowed leg length [m]
   model::Vec6 max_length_m;   ///< stroke limit, longest allowed leg length [m]
+  model::Vec6 stroke_m;       ///< mechanical stroke: end stops at zero and zero + stroke [m]
 };
 
 struct DriveConfig {
@@ -82,6 +83,23 @@ struct ControlConfig {
   LqrDesign lqr;
 };
 
+enum class PlantMode { kRealtime, kLockstep };
+
+/// The plant simulator (plant_sim): physics substeps, actuator and end-stop models, and the
+/// emulated drives' timeouts and quick stop.
+struct PlantConfig {
+  PlantMode mode = PlantMode::kRealtime;
+  bool bus_timing = false;                       ///< delay drive frames by their bit times
+  double substep_s = 1e-4;                       ///< RK4 substep [s]
+  double actuator_time_constant_s = 5e-4;        ///< first-order force lag [s]; 0 = none
+  int sync_timeout_periods = 3;                  ///< SYNC loss after this many 0x1006 periods
+  int rpdo_timeout_periods = 3;                  ///< RPDO loss after this many SYNCs without one
+  double quick_stop_time_s = 0.1;                ///< quick stop active this long, then disabled [s]
+  double quick_stop_damping_N_s_per_m = 2000.0;  ///< leg damping during a quick stop [N s/m]
+  double end_stop_stiffness_N_per_m = 1e6;       ///< mechanical end stop spring [N/m]
+  double end_stop_damping_N_s_per_m = 5000.0;    ///< mechanical end stop damper [N s/m]
+};
+
 /// The whole rig: the controller's nominal model and the plant's true one, legs, drives, bus,
 /// rate and outer-loop design values.
 struct RigConfig {
@@ -94,6 +112,7 @@ struct RigConfig {
   DriveConfig drive;
   BusConfig bus;
   ControlConfig control;
+  PlantConfig plant;
   std::vector<std::string> warnings;
 };
 
@@ -101,7 +120,39 @@ struct RigConfig {
 /// Throws ConfigError.
 RigConfig loadRigConfig(const std::filesystem::path& file);
 
+/// One timed event of a plant scenario (docs/plant.md). Times are plant (physics) time [s]
+/// since the platform was released (all six drives enabled).
+struct ScenarioEvent {
+  enum class Kind {
+    kWrench,         ///< external wrench on the platform (force [N], moment about the origin [N m])
+    kPayload,        ///< a point mass added to the platform
+    kMuteHeartbeat,  ///< a drive stops producing heartbeats
+    kFreezeEncoder,  ///< a drive's position actual value stops changing
+    kDropTpdo,       ///< a drive stops sending its TPDOs
+    kDriveFault,     ///< a drive raises a fault (EMCY with `code`, fault reaction)
+  };
+  Kind kind = Kind::kWrench;
+  double at_s = 0;                             ///< [s]
+  double duration_s = -1;                      ///< [s]; < 0: until the end of the run
+  int node = 0;                                ///< 1..6 for the node events
+  model::Vec6 wrench = model::Vec6::Zero();    ///< kWrench: [N, N m], base frame
+  double mass_kg = 0;                          ///< kPayload
+  model::Vec3 offset_m = model::Vec3::Zero();  ///< kPayload: position, platform frame [m]
+  std::uint16_t code = 0x5000;                 ///< kDriveFault: EMCY error code
+  int line = 0;                                ///< line in the scenario file
+};
+
+struct Scenario {
+  std::filesystem::path file;
+  std::vector<ScenarioEvent> events;  ///< sorted by at_s
+};
+
+/// Loads a scenario file (TOML, [[event]] tables). Throws ConfigError.
+Scenario loadScenario(const std::filesystem::path& file);
+const char* toString(ScenarioEvent::Kind kind);
+
 const char* toString(BusKind kind);
 const char* toString(OuterLoop loop);
+const char* toString(PlantMode mode);
 
 }  // namespace stewart::config

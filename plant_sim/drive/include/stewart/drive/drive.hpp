@@ -1,0 +1,144 @@
+// One emulated CANopen CiA 402 drive (a leg's linear actuator): NMT state machine with boot-up
+// and heartbeat producer, heartbeat consumer of the master (0x1016) with the 0x6007 reaction,
+// an expedited SDO server over its object dictionary, PDOs built from the mapping records,
+// synchronous semantics (sample at SYNC, RPDO applied at the next SYNC), SYNC and RPDO timeouts,
+// software stroke limits and EMCY on every fault. Written against can::Transport; time is passed
+// in (CLOCK_MONOTONIC ns), never read; no allocation after construction.
+#pragma once
+
+#include <cstdint>
+
+#include "stewart/can/messages.hpp"
+#include "stewart/can/transport.hpp"
+#include "stewart/drive/object_dictionary.hpp"
+#include "stewart/drive/power_state_machine.hpp"
+
+namespace stewart::drive {
+
+/// EMCY error codes the drive sends (can_protocol/spec.md, "EMCY").
+namespace emcy {
+inline constexpr std::uint16_t kReset = 0x0000;              ///< error reset / no error
+inline constexpr std::uint16_t kCommunication = 0x8100;      ///< SYNC loss, NMT left operational
+inline constexpr std::uint16_t kHeartbeat = 0x8130;          ///< heartbeat consumer timeout
+inline constexpr std::uint16_t kPdoLength = 0x8210;          ///< RPDO too short: not processed
+inline constexpr std::uint16_t kPdoLengthExceeded = 0x8220;  ///< RPDO too long: prefix used
+inline constexpr std::uint16_t kRpdoTimeout = 0x8250;        ///< no RPDO for too many SYNCs
+inline constexpr std::uint16_t kPositionLimit = 0x8612;      ///< outside 0x607D while enabled
+inline constexpr std::uint16_t kDeviceHardware = 0x5000;     ///< a raised drive fault (default)
+}  // namespace emcy
+
+/// Vendor byte 0 of the EMCY frames with code kCommunication.
+namespace emcy_reason {
+inline constexpr std::uint8_t kSyncTimeout = 1;
+inline constexpr std::uint8_t kNmtLeftOperational = 2;
+}  // namespace emcy_reason
+
+struct DriveSettings {
+  int sync_timeout_periods = 3;  ///< SYNC loss after this many 0x1006 periods (0: off)
+  int rpdo_timeout_periods = 3;  ///< RPDO loss after this many SYNCs while enabled (0: off)
+  std::int64_t quick_stop_ns = 100'000'000;  ///< quick stop active this long, then disabled
+  bool fd = false;                           ///< send TPDO2 as a CAN FD frame with BRS
+};
+
+/// What the plant measures at SYNC for this drive (already quantized).
+struct Sample {
+  std::int32_t position = 0;      ///< 0x6064 [increments]
+  std::int32_t velocity = 0;      ///< 0x606C [increments/s]
+  std::int16_t force_actual = 0;  ///< 0x6077 [per-mille of 0x6076]
+};
+
+/// What the drive asks the actuator to do until the next SYNC.
+struct ForceCommand {
+  enum class Mode : std::uint8_t {
+    kOff,     ///< no force (not enabled, fault): the leg is free
+    kTarget,  ///< follow the target force
+    kDamp,    ///< quick stop: decelerate the leg (force -c Ldot), limited to max_force_N
+  };
+  Mode mode = Mode::kOff;
+  double target_N = 0;     ///< 0x6071 x 0x6076 / 10^6, clamped to +-max_force_N [N]
+  double max_force_N = 0;  ///< 0x6072 x 0x6076 / 10^6 [N]
+};
+
+struct DriveCounters {
+  std::uint64_t syncs = 0, tpdos_sent = 0, rpdos_received = 0, sdo_requests = 0;
+  std::uint64_t sdo_aborts = 0, emcys_sent = 0, heartbeats_sent = 0;
+  std::uint64_t sync_timeouts = 0, rpdo_timeouts = 0, heartbeat_timeouts = 0;
+  std::uint64_t send_failures = 0;
+};
+
+class Drive {
+ public:
+  Drive(std::uint8_t node, const DriveSettings& settings, can::Transport& tx);
+
+  /// Power-on: initialisation, boot-up message, pre-operational.
+  void powerOn(std::int64_t now_ns);
+  /// A frame from the bus other than SYNC (NMT, RPDO, SDO, heartbeats); others are ignored.
+  void onFrame(const can::Frame& frame, std::int64_t now_ns);
+  /// SYNC: applies the RPDO received since the last SYNC, samples `s` and sends the TPDOs due.
+  void onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s);
+  /// Timers: heartbeat producer, heartbeat consumer, SYNC timeout, end of a quick stop.
+  void poll(std::int64_t now_ns);
+  /// The earliest time poll() has something to do [ns].
+  std::int64_t nextDeadline() const;
+
+  /// A drive fault (the scenario's "drive_fault", or the drive's own): EMCY, fault reaction.
+  void raiseFault(std::uint16_t code, std::int64_t now_ns);
+  /// Fault hooks of the scenario: stop producing heartbeats; stop sending TPDOs.
+  void setHeartbeatMuted(bool muted) { heartbeat_muted_ = muted; }
+  void setTpdoDropped(bool dropped) { tpdo_dropped_ = dropped; }
+
+  std::uint8_t node() const { return node_; }
+  can::NmtState nmtState() const { return nmt_; }
+  State powerState() const { return psm_.state(); }
+  ForceCommand force() const;
+  const ObjectDictionary& od() const { return od_; }
+  const DriveCounters& counters() const { return counters_; }
+  /// Communication cycle period 0x1006 [ns].
+  std::int64_t cyclePeriodNs() const;
+
+ private:
+  void bootUp(std::int64_t now_ns);
+  void onNmt(const can::Nmt& m, std::int64_t now_ns);
+  void onSdo(const can::Frame& f, std::int64_t now_ns);
+  void onRpdo(const can::Frame& f, std::int64_t now_ns);
+  void onHeartbeat(const can::Heartbeat& hb, std::int64_t now_ns);
+  /// 0 if the SDO download may be done, else the abort code.
+  std::uint32_t checkDownload(const OdEntry& e, std::uint32_t value) const;
+  void afterDownload(const OdEntry& e, std::int64_t now_ns);
+  void applyControlword(std::uint16_t cw, std::int64_t now_ns);
+  void connectionAbort(std::uint16_t code, std::uint8_t reason, std::int64_t now_ns);
+  void sendEmcy(std::uint16_t code, std::uint8_t reason);
+  void sendTpdo(std::uint16_t comm, std::uint16_t map);
+  void send(const can::Frame& f);
+  void updateStatusword();
+  bool mappingValid(std::uint16_t map, bool receive, std::uint32_t count) const;
+
+  std::uint8_t node_;
+  DriveSettings settings_;
+  can::Transport& tx_;
+  ObjectDictionary od_;
+  PowerStateMachine psm_;
+  can::NmtState nmt_ = can::NmtState::kBootUp;
+  bool powered_ = false;
+
+  std::int64_t next_heartbeat_ns_ = 0;
+  bool master_seen_ = false;  ///< heartbeat consumer armed by the first master heartbeat
+  std::int64_t master_last_ns_ = 0;
+  bool sync_seen_ = false;  ///< SYNC timeout armed by the first SYNC in operational
+  bool sync_lost_ = false;
+  std::int64_t last_sync_ns_ = 0;
+  std::int64_t quick_stop_end_ns_ = 0;
+  bool reaction_pending_ = false;  ///< fault reaction active: done at the next poll
+
+  // RPDO received in this cycle, applied at the next SYNC.
+  bool rpdo_pending_ = false;
+  std::uint16_t pending_controlword_ = 0;
+  std::uint32_t pending_target_ = 0;
+  int syncs_without_rpdo_ = 0;
+  int tpdo_sync_count_[2] = {0, 0};
+
+  bool heartbeat_muted_ = false, tpdo_dropped_ = false;
+  DriveCounters counters_;
+};
+
+}  // namespace stewart::drive

@@ -1,0 +1,449 @@
+// The emulated drive's CANopen device logic (CiA 301 NMT, heartbeat, SDO server, PDOs, EMCY)
+// around its CiA 402 power state machine. Semantics and codes: can_protocol/spec.md.
+#include "stewart/drive/drive.hpp"
+
+#include <algorithm>
+#include <limits>
+
+#include "stewart/can/codec.hpp"
+
+namespace stewart::drive {
+namespace {
+
+using can::NmtState;
+namespace abort = can::sdo_abort;
+
+constexpr std::int64_t kMs = 1'000'000;
+constexpr std::uint8_t kRegGeneric = 0x01, kRegCommunication = 0x10, kRegProfile = 0x20;
+constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
+
+bool isPdoComm(std::uint16_t i) {
+  return i == obj::kRpdo1Comm || i == obj::kTpdo1Comm || i == obj::kTpdo2Comm;
+}
+bool isPdoMap(std::uint16_t i) {
+  return i == obj::kRpdo1Map || i == obj::kTpdo1Map || i == obj::kTpdo2Map;
+}
+
+}  // namespace
+
+Drive::Drive(std::uint8_t node, const DriveSettings& settings, can::Transport& tx)
+    : node_(node), settings_(settings), tx_(tx), od_(node) {}
+
+std::int64_t Drive::cyclePeriodNs() const {
+  return static_cast<std::int64_t>(od_.get(obj::kCyclePeriod)) * 1000;
+}
+
+void Drive::send(const can::Frame& f) {
+  if (tx_.send(f) != can::SendStatus::kOk) ++counters_.send_failures;
+}
+
+void Drive::powerOn(std::int64_t now_ns) {
+  powered_ = true;
+  od_.resetAll();
+  psm_ = PowerStateMachine();
+  reaction_pending_ = false;
+  bootUp(now_ns);
+}
+
+void Drive::bootUp(std::int64_t now_ns) {
+  nmt_ = NmtState::kBootUp;
+  send(*can::encode(can::Heartbeat{node_, NmtState::kBootUp}));
+  nmt_ = NmtState::kPreOperational;
+  next_heartbeat_ns_ = now_ns + od_.get(obj::kProducerHeartbeat) * kMs;
+  master_seen_ = false;
+  sync_seen_ = false;
+  sync_lost_ = false;
+  rpdo_pending_ = false;
+  syncs_without_rpdo_ = 0;
+  tpdo_sync_count_[0] = tpdo_sync_count_[1] = 0;
+  updateStatusword();
+}
+
+void Drive::updateStatusword() {
+  od_.set(obj::kStatusword, 0, psm_.statusword());
+}
+
+ForceCommand Drive::force() const {
+  ForceCommand c;
+  const double rated_N = od_.get(obj::kRatedForce) / 1000.0;  // 0x6076 is in mN
+  c.max_force_N = od_.get(obj::kMaxForce) * rated_N / 1000.0;
+  c.target_N = std::clamp(od_.getSigned(obj::kTargetForce) * rated_N / 1000.0, -c.max_force_N,
+                          c.max_force_N);
+  if (psm_.state() == State::kOperationEnabled)
+    c.mode = ForceCommand::Mode::kTarget;
+  else if (psm_.state() == State::kQuickStopActive)
+    c.mode = ForceCommand::Mode::kDamp;
+  return c;
+}
+
+void Drive::onFrame(const can::Frame& f, std::int64_t now_ns) {
+  if (f.error || f.extended || f.rtr) return;
+  if (f.id == can::cob::kNmt) {
+    if (const auto m = can::decodeNmt(f); m && (m->node == 0 || m->node == node_))
+      onNmt(*m, now_ns);
+    return;
+  }
+  if (!powered_) return;
+  if (f.id == can::cob::kSdoRequest + node_) {
+    if (nmt_ == NmtState::kPreOperational || nmt_ == NmtState::kOperational) onSdo(f, now_ns);
+    return;
+  }
+  if (f.id == can::cob::kHeartbeat + can::kMasterNode) {
+    if (const auto hb = can::decodeHeartbeat(f)) onHeartbeat(*hb, now_ns);
+    return;
+  }
+  const std::uint32_t rpdo_cob = od_.get(obj::kRpdo1Comm, 1);
+  if ((rpdo_cob & 0x80000000u) == 0 && f.id == (rpdo_cob & 0x7FF) &&
+      nmt_ == NmtState::kOperational) {
+    onRpdo(f, now_ns);
+  }
+}
+
+void Drive::onNmt(const can::Nmt& m, std::int64_t now_ns) {
+  if (!powered_) return;
+  const bool was_operational = nmt_ == NmtState::kOperational;
+  auto leaveOperational = [&] {
+    if (was_operational && psm_.appliesForce())
+      connectionAbort(emcy::kCommunication, emcy_reason::kNmtLeftOperational, now_ns);
+  };
+  switch (m.command) {
+    case can::NmtCommand::kStart: nmt_ = NmtState::kOperational; break;
+    case can::NmtCommand::kStop:
+      leaveOperational();
+      nmt_ = NmtState::kStopped;
+      break;
+    case can::NmtCommand::kEnterPreOperational:
+      leaveOperational();
+      nmt_ = NmtState::kPreOperational;
+      break;
+    case can::NmtCommand::kResetNode: powerOn(now_ns); break;
+    case can::NmtCommand::kResetCommunication:
+      leaveOperational();
+      od_.resetCommunication();
+      bootUp(now_ns);
+      break;
+  }
+}
+
+void Drive::onHeartbeat(const can::Heartbeat& hb, std::int64_t now_ns) {
+  const std::uint32_t cfg = od_.get(obj::kConsumerHeartbeat, 1);
+  if (((cfg >> 16) & 0x7F) != hb.node) return;
+  master_seen_ = true;  // monitoring starts with the first heartbeat (CiA 301)
+  master_last_ns_ = now_ns;
+}
+
+void Drive::sendEmcy(std::uint16_t code, std::uint8_t reason) {
+  can::Emcy e;
+  e.node = node_;
+  e.error_code = code;
+  e.error_register = static_cast<std::uint8_t>(od_.get(obj::kErrorRegister));
+  e.vendor[0] = reason;
+  send(*can::encode(e));
+  ++counters_.emcys_sent;
+}
+
+void Drive::raiseFault(std::uint16_t code, std::int64_t now_ns) {
+  (void)now_ns;
+  if (psm_.state() == State::kFault || psm_.state() == State::kFaultReactionActive) return;
+  psm_.onFault();
+  reaction_pending_ = true;
+  od_.set(obj::kErrorCode, 0, code);
+  const std::uint8_t reg = (code & 0xFF00) == 0x8100   ? kRegCommunication
+                           : (code & 0xF000) == 0x8000 ? kRegProfile
+                                                       : 0;
+  od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | reg);
+  updateStatusword();
+  sendEmcy(code, 0);
+}
+
+void Drive::connectionAbort(std::uint16_t code, std::uint8_t reason, std::int64_t now_ns) {
+  const std::int16_t option = static_cast<std::int16_t>(od_.getSigned(obj::kAbortConnection));
+  if (option == 1) {  // fault
+    raiseFault(code, now_ns);
+    return;
+  }
+  od_.set(obj::kErrorCode, 0, code);
+  od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | kRegCommunication);
+  sendEmcy(code, reason);
+  if (option == 2) applyControlword(can::cia402::controlword::kDisableVoltage, now_ns);
+  if (option == 3 && psm_.state() == State::kOperationEnabled)
+    applyControlword(can::cia402::controlword::kQuickStop, now_ns);
+}
+
+void Drive::applyControlword(std::uint16_t cw, std::int64_t now_ns) {
+  const State before = psm_.state();
+  const bool reset_edge = (cw & can::cia402::controlword::kFaultReset) != 0 &&
+                          (od_.get(obj::kControlword) & can::cia402::controlword::kFaultReset) == 0;
+  od_.set(obj::kControlword, 0, cw);
+  const State after = psm_.onControlword(cw);
+  if (after == State::kQuickStopActive && before != State::kQuickStopActive)
+    quick_stop_end_ns_ = now_ns + settings_.quick_stop_ns;
+  if (reset_edge && od_.get(obj::kErrorRegister) != 0 && after != State::kFault &&
+      after != State::kFaultReactionActive) {
+    od_.set(obj::kErrorRegister, 0, 0);
+    od_.set(obj::kErrorCode, 0, 0);
+    sendEmcy(emcy::kReset, 0);
+  }
+  updateStatusword();
+}
+
+void Drive::onRpdo(const can::Frame& f, std::int64_t now_ns) {
+  (void)now_ns;
+  const std::uint32_t n = od_.get(obj::kRpdo1Map, 0);
+  std::size_t bytes = 0;
+  for (std::uint8_t i = 1; i <= n; ++i) bytes += (od_.get(obj::kRpdo1Map, i) & 0xFF) / 8;
+  if (f.len < bytes) {
+    sendEmcy(emcy::kPdoLength, 0);
+    return;
+  }
+  if (f.len > bytes) sendEmcy(emcy::kPdoLengthExceeded, 0);
+  std::size_t at = 0;
+  for (std::uint8_t i = 1; i <= n; ++i) {
+    const std::uint32_t m = od_.get(obj::kRpdo1Map, i);
+    const std::size_t len = (m & 0xFF) / 8;
+    std::uint32_t v = 0;
+    for (std::size_t b = 0; b < len; ++b)
+      v |= static_cast<std::uint32_t>(f.data[at + b]) << (8 * b);
+    at += len;
+    const auto index = static_cast<std::uint16_t>(m >> 16);
+    if (index == obj::kControlword) pending_controlword_ = static_cast<std::uint16_t>(v);
+    if (index == obj::kTargetForce) pending_target_ = v;
+  }
+  rpdo_pending_ = true;
+  ++counters_.rpdos_received;
+}
+
+void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
+  (void)counter;
+  if (!powered_ || nmt_ != NmtState::kOperational) return;
+  ++counters_.syncs;
+  last_sync_ns_ = now_ns;
+  sync_seen_ = true;
+  sync_lost_ = false;
+  // 1. The RPDO of the last cycle takes effect now.
+  if (rpdo_pending_) {
+    rpdo_pending_ = false;
+    syncs_without_rpdo_ = 0;
+    od_.set(obj::kTargetForce, 0, pending_target_);
+    applyControlword(pending_controlword_, now_ns);
+  } else if (psm_.state() == State::kOperationEnabled && settings_.rpdo_timeout_periods > 0 &&
+             ++syncs_without_rpdo_ >= settings_.rpdo_timeout_periods) {
+    syncs_without_rpdo_ = 0;
+    ++counters_.rpdo_timeouts;
+    od_.set(obj::kErrorCode, 0, emcy::kRpdoTimeout);
+    od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | kRegCommunication);
+    sendEmcy(emcy::kRpdoTimeout, 0);
+    applyControlword(can::cia402::controlword::kQuickStop, now_ns);
+  }
+  // 2. Sample.
+  od_.set(obj::kPosition, 0, static_cast<std::uint32_t>(s.position));
+  od_.set(obj::kVelocity, 0, static_cast<std::uint32_t>(s.velocity));
+  od_.set(obj::kForceActual, 0, static_cast<std::uint16_t>(s.force_actual));
+  if (psm_.state() == State::kOperationEnabled &&
+      (s.position < od_.getSigned(obj::kPositionLimit, 1) ||
+       s.position > od_.getSigned(obj::kPositionLimit, 2))) {
+    raiseFault(emcy::kPositionLimit, now_ns);
+  }
+  updateStatusword();
+  // 3. The TPDOs due at this SYNC.
+  const std::uint16_t comms[2] = {obj::kTpdo1Comm, obj::kTpdo2Comm};
+  const std::uint16_t maps[2] = {obj::kTpdo1Map, obj::kTpdo2Map};
+  for (int k = 0; k < 2; ++k) {
+    if (od_.get(comms[k], 1) & 0x80000000u) continue;  // PDO not valid
+    const std::uint32_t type = od_.get(comms[k], 2);
+    if (type > 1 && ++tpdo_sync_count_[k] < static_cast<int>(type)) continue;
+    tpdo_sync_count_[k] = 0;
+    if (!tpdo_dropped_) sendTpdo(comms[k], maps[k]);
+  }
+}
+
+void Drive::sendTpdo(std::uint16_t comm, std::uint16_t map) {
+  can::Frame f;
+  f.id = od_.get(comm, 1) & 0x7FF;
+  const std::uint32_t n = od_.get(map, 0);
+  std::size_t at = 0;
+  for (std::uint8_t i = 1; i <= n; ++i) {
+    const std::uint32_t m = od_.get(map, i);
+    const std::uint32_t v =
+        od_.get(static_cast<std::uint16_t>(m >> 16), static_cast<std::uint8_t>((m >> 8) & 0xFF));
+    for (std::size_t b = 0; b < (m & 0xFF) / 8; ++b)
+      f.data[at++] = static_cast<std::uint8_t>(v >> (8 * b));
+  }
+  f.len = static_cast<std::uint8_t>(at);
+  if (settings_.fd && comm == obj::kTpdo2Comm) f.fd = f.brs = true;
+  send(f);
+  ++counters_.tpdos_sent;
+}
+
+bool Drive::mappingValid(std::uint16_t map, bool receive, std::uint32_t count) const {
+  if (count > kMaxMapped) return false;
+  std::uint32_t bits = 0;
+  for (std::uint8_t i = 1; i <= count; ++i) {
+    const std::uint32_t m = od_.get(map, i);
+    const OdEntry* e =
+        od_.find(static_cast<std::uint16_t>(m >> 16), static_cast<std::uint8_t>((m >> 8) & 0xFF));
+    if (!e || !e->pdo_mappable || (m & 0xFF) != 8u * e->size) return false;
+    if (receive && e->access != Access::kRww) return false;
+    bits += m & 0xFF;
+  }
+  return bits <= 64;
+}
+
+std::uint32_t Drive::checkDownload(const OdEntry& e, std::uint32_t v) const {
+  const std::uint16_t i = e.index;
+  if ((isPdoComm(i) || isPdoMap(i)) && nmt_ == NmtState::kOperational) return abort::kWrongState;
+  if (isPdoComm(i) && e.sub == 1 && (v & 0x3FFFF800u) != 0) return abort::kValueRange;
+  if (isPdoComm(i) && e.sub == 2) {
+    if (v > 240) return abort::kValueRange;  // only synchronous PDOs (0..240)
+  }
+  if (isPdoMap(i)) {
+    const bool receive = i == obj::kRpdo1Map;
+    if (e.sub == 0) {
+      if (v > kMaxMapped) return abort::kMappingTooLong;
+      if (!mappingValid(i, receive, v)) {
+        // Entries that cannot be mapped at all, or a total length over 8 bytes.
+        for (std::uint8_t k = 1; k <= v; ++k) {
+          const std::uint32_t m = od_.get(i, k);
+          const OdEntry* t = od_.find(static_cast<std::uint16_t>(m >> 16),
+                                      static_cast<std::uint8_t>((m >> 8) & 0xFF));
+          if (!t || !t->pdo_mappable || (m & 0xFF) != 8u * t->size ||
+              (receive && t->access != Access::kRww))
+            return abort::kCannotMap;
+        }
+        return abort::kMappingTooLong;
+      }
+      return 0;
+    }
+    if (od_.get(i, 0) != 0) return abort::kWrongState;  // set sub 0 to 0 first (CiA 301)
+    if (v == 0) return 0;
+    const OdEntry* t =
+        od_.find(static_cast<std::uint16_t>(v >> 16), static_cast<std::uint8_t>((v >> 8) & 0xFF));
+    if (!t || !t->pdo_mappable || (v & 0xFF) != 8u * t->size ||
+        (receive && t->access != Access::kRww))
+      return abort::kCannotMap;
+    return 0;
+  }
+  switch (i) {
+    case obj::kSyncOverflow: return v == 0 || (v >= 2 && v <= 240) ? 0 : abort::kValueRange;
+    case obj::kAbortConnection: {
+      const auto o = static_cast<std::int16_t>(v);
+      return o >= 0 && o <= 3 ? 0 : abort::kValueRange;
+    }
+    case obj::kMode: return v == obj::kModeCst ? 0 : abort::kValueRange;
+    case obj::kRatedForce: return v > 0 ? 0 : abort::kValueRange;
+    case obj::kMaxForce: return v <= 32767 ? 0 : abort::kValueRange;
+    default: return 0;
+  }
+}
+
+void Drive::afterDownload(const OdEntry& e, std::int64_t now_ns) {
+  switch (e.index) {
+    case obj::kMode: od_.set(obj::kModeDisplay, 0, e.value); break;
+    case obj::kProducerHeartbeat: next_heartbeat_ns_ = now_ns + e.value * kMs; break;
+    case obj::kConsumerHeartbeat: master_seen_ = false; break;
+    case obj::kControlword: applyControlword(static_cast<std::uint16_t>(e.value), now_ns); break;
+    default: break;
+  }
+}
+
+void Drive::onSdo(const can::Frame& f, std::int64_t now_ns) {
+  ++counters_.sdo_requests;
+  auto reply = [&](can::SdoKind kind, std::uint16_t index, std::uint8_t sub, std::uint32_t value,
+                   std::uint8_t size) {
+    can::Sdo r;
+    r.node = node_;
+    r.to_server = false;
+    r.kind = kind;
+    r.index = index;
+    r.subindex = sub;
+    r.value = value;
+    r.size = size;
+    if (kind == can::SdoKind::kAbort) ++counters_.sdo_aborts;
+    send(*can::encode(r));
+  };
+  const auto req = can::decodeSdo(f);
+  if (!req) {
+    // Segmented, block or unknown transfers: abort, naming the object the request named.
+    const auto index = static_cast<std::uint16_t>(f.len >= 3 ? f.data[1] | (f.data[2] << 8) : 0);
+    const std::uint8_t sub = f.len >= 4 ? f.data[3] : 0;
+    reply(can::SdoKind::kAbort, index, sub, abort::kBadCommand, 0);
+    return;
+  }
+  const can::Sdo& q = *req;
+  if (q.kind == can::SdoKind::kAbort) return;  // the client gave up; nothing to answer
+  OdEntry* e = od_.find(q.index, q.subindex);
+  auto missing = [&] { return od_.hasIndex(q.index) ? abort::kNoSubindex : abort::kNoObject; };
+  if (q.kind == can::SdoKind::kUpload) {
+    if (!e) return reply(can::SdoKind::kAbort, q.index, q.subindex, missing(), 0);
+    return reply(can::SdoKind::kUploadReply, q.index, q.subindex, e->value, e->size);
+  }
+  if (q.kind != can::SdoKind::kDownload)
+    return reply(can::SdoKind::kAbort, q.index, q.subindex, abort::kBadCommand, 0);
+  if (!e) return reply(can::SdoKind::kAbort, q.index, q.subindex, missing(), 0);
+  if (e->access == Access::kRo)
+    return reply(can::SdoKind::kAbort, q.index, q.subindex, abort::kReadOnly, 0);
+  if (q.size != e->size)
+    return reply(can::SdoKind::kAbort, q.index, q.subindex, abort::kLengthMismatch, 0);
+  if (const std::uint32_t code = checkDownload(*e, q.value); code != 0)
+    return reply(can::SdoKind::kAbort, q.index, q.subindex, code, 0);
+  e->value = q.value;
+  reply(can::SdoKind::kDownloadAck, q.index, q.subindex, 0, 0);
+  afterDownload(*e, now_ns);
+}
+
+void Drive::poll(std::int64_t now_ns) {
+  if (!powered_) return;
+  const std::int64_t hb_ms = od_.get(obj::kProducerHeartbeat);
+  if (hb_ms > 0 && now_ns >= next_heartbeat_ns_) {
+    if (!heartbeat_muted_) {
+      send(*can::encode(can::Heartbeat{node_, nmt_}));
+      ++counters_.heartbeats_sent;
+    }
+    next_heartbeat_ns_ += hb_ms * kMs;
+    if (next_heartbeat_ns_ <= now_ns) next_heartbeat_ns_ = now_ns + hb_ms * kMs;  // no bursts
+  }
+  const std::uint32_t cfg = od_.get(obj::kConsumerHeartbeat, 1);
+  const std::int64_t consumer_ms = cfg & 0xFFFF;
+  if (consumer_ms > 0 && master_seen_ && now_ns - master_last_ns_ > consumer_ms * kMs) {
+    master_seen_ = false;  // re-armed by the next heartbeat
+    ++counters_.heartbeat_timeouts;
+    connectionAbort(emcy::kHeartbeat, 0, now_ns);
+  }
+  if (settings_.sync_timeout_periods > 0 && sync_seen_ && !sync_lost_ &&
+      nmt_ == NmtState::kOperational &&
+      now_ns - last_sync_ns_ > settings_.sync_timeout_periods * cyclePeriodNs()) {
+    sync_lost_ = true;
+    ++counters_.sync_timeouts;
+    od_.set(obj::kErrorCode, 0, emcy::kCommunication);
+    od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | kRegCommunication);
+    sendEmcy(emcy::kCommunication, emcy_reason::kSyncTimeout);
+    if (psm_.state() == State::kOperationEnabled)
+      applyControlword(can::cia402::controlword::kQuickStop, now_ns);
+  }
+  if (psm_.state() == State::kQuickStopActive && now_ns >= quick_stop_end_ns_) {
+    psm_.onReactionDone();
+    updateStatusword();
+  }
+  if (reaction_pending_) {
+    reaction_pending_ = false;
+    psm_.onReactionDone();
+    updateStatusword();
+  }
+}
+
+std::int64_t Drive::nextDeadline() const {
+  if (!powered_) return kNever;
+  if (reaction_pending_) return 0;
+  std::int64_t t = kNever;
+  if (od_.get(obj::kProducerHeartbeat) > 0) t = std::min(t, next_heartbeat_ns_);
+  const std::uint32_t cfg = od_.get(obj::kConsumerHeartbeat, 1);
+  if ((cfg & 0xFFFF) > 0 && master_seen_)
+    t = std::min(t, master_last_ns_ + static_cast<std::int64_t>(cfg & 0xFFFF) * kMs + 1);
+  if (settings_.sync_timeout_periods > 0 && sync_seen_ && !sync_lost_ &&
+      nmt_ == NmtState::kOperational)
+    t = std::min(t, last_sync_ns_ + settings_.sync_timeout_periods * cyclePeriodNs() + 1);
+  if (psm_.state() == State::kQuickStopActive) t = std::min(t, quick_stop_end_ns_);
+  return t;
+}
+
+}  // namespace stewart::drive

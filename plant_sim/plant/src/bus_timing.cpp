@@ -1,0 +1,50 @@
+#include "stewart/plant/bus_timing.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "stewart/can/busload.hpp"
+
+namespace stewart::plant {
+
+std::int64_t frameTimeNs(const can::Frame& f, const config::BusConfig& bus) {
+  const double nominal = bus.nominal_bitrate_bps;
+  double s = 0;
+  if (f.fd)
+    s = can::fdFrameSeconds(f.len, nominal, f.brs ? bus.data_bitrate_bps : nominal);
+  else
+    s = can::classicFrameBits(f.len) / nominal;
+  return static_cast<std::int64_t>(std::llround(s * 1e9));
+}
+
+can::SendStatus BusTimedTransport::send(const can::Frame& frame) {
+  if (size_ == queue_.size()) {
+    ++stats_.overflow;
+    return can::SendStatus::kBufferFull;
+  }
+  const std::int64_t start = std::max(now_ns_, bus_free_ns_);
+  bus_free_ns_ = start + frameTimeNs(frame, bus_);
+  queue_[(head_ + size_) % queue_.size()] = Item{bus_free_ns_, frame};
+  ++size_;
+  return can::SendStatus::kOk;
+}
+
+void BusTimedTransport::pump(std::int64_t now_ns) {
+  while (size_ > 0 && queue_[head_].release_ns <= now_ns) {
+    const Item& it = queue_[head_];
+    inner_.send(it.frame);
+    const std::int64_t late = now_ns - it.release_ns;
+    ++stats_.frames;
+    stats_.late_max_ns = std::max(stats_.late_max_ns, late);
+    stats_.late_sum_ns += static_cast<double>(late);
+    head_ = (head_ + 1) % queue_.size();
+    --size_;
+  }
+}
+
+std::int64_t BusTimedTransport::nextRelease() const {
+  return size_ > 0 ? queue_[head_].release_ns : std::numeric_limits<std::int64_t>::max();
+}
+
+}  // namespace stewart::plant

@@ -1,0 +1,246 @@
+// The plant's cycle and physics. At SYNC k: the physics reaches SYNC k (lockstep: exactly one
+// 0x1006 period; realtime: the wall time), the scenario's events due are applied, each drive
+// applies the RPDO of cycle k-1, samples its encoder and sends its TPDOs.
+#include "stewart/plant/plant.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "stewart/can/codec.hpp"
+
+namespace stewart::plant {
+namespace {
+
+constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
+
+drive::DriveSettings settingsOf(const config::PlantConfig& p, bool lockstep, bool fd) {
+  drive::DriveSettings s;
+  // In lockstep the master's SYNCs are the plant's clock: no wall-time SYNC loss.
+  s.sync_timeout_periods = lockstep ? 0 : p.sync_timeout_periods;
+  s.rpdo_timeout_periods = p.rpdo_timeout_periods;
+  s.quick_stop_ns = static_cast<std::int64_t>(std::llround(p.quick_stop_time_s * 1e9));
+  s.fd = fd;
+  return s;
+}
+
+/// The platform with a point mass `m` at `o` (platform frame): mass, COG and inertia combined.
+model::Parameters withPayload(model::Parameters p, double m, const model::Vec3& o) {
+  const double M = p.m_p + m;
+  const model::Vec3 c = (p.m_p * p.r_p + m * o) / M;
+  auto shift = [](double mass, const model::Vec3& r) {
+    return (mass * (r.squaredNorm() * model::Mat3::Identity() - r * r.transpose())).eval();
+  };
+  p.I_p = p.I_p + shift(p.m_p, p.r_p - c) + shift(m, o - c);
+  p.m_p = M;
+  p.r_p = c;
+  return p;
+}
+
+}  // namespace
+
+std::int32_t Plant::encoderCount(double L_m, double zero_m, double resolution_m) {
+  const double c = std::round((L_m - zero_m) / resolution_m);
+  return static_cast<std::int32_t>(std::clamp(c, -2147483648.0, 2147483647.0));
+}
+
+Plant::Plant(const config::RigConfig& rig, const config::Scenario& scenario, bool lockstep,
+             can::Transport& tx)
+    : rig_(rig), scenario_(scenario), lockstep_(lockstep) {
+  models_.emplace_back(rig.truth);
+  model::Parameters p = rig.truth;
+  for (const auto& e : scenario.events) {
+    if (e.kind == config::ScenarioEvent::Kind::kPayload) {
+      p = withPayload(p, e.mass_kg, e.offset_m);
+      models_.emplace_back(p);
+    }
+  }
+  const auto settings = settingsOf(rig.plant, lockstep, rig.bus.kind == config::BusKind::kFd);
+  drives_.reserve(6);
+  for (std::uint8_t n = 1; n <= 6; ++n) drives_.emplace_back(n, settings, tx);
+  event_started_.assign(scenario.events.size(), false);
+  event_ended_.assign(scenario.events.size(), false);
+  x_.pose = rig.truth.home;
+  x_.twist.setZero();
+  model::computeDynamics(models_[0], x_.pose, x_.twist, d_);
+}
+
+void Plant::powerOn(std::int64_t now_ns) {
+  now_ns_ = now_ns;
+  for (auto& d : drives_) d.powerOn(now_ns);
+}
+
+void Plant::onFrame(const can::Frame& f, std::int64_t now_ns) {
+  now_ns_ = now_ns;
+  if (!f.error && !f.extended && !f.rtr && f.id == can::cob::kSync) {
+    if (const auto s = can::decodeSync(f)) onSync(s->counter, now_ns);
+    return;
+  }
+  for (auto& d : drives_) d.onFrame(f, now_ns);
+}
+
+void Plant::applyEvents(double t_s, std::int64_t now_ns) {
+  using K = config::ScenarioEvent::Kind;
+  std::size_t payloads = 0;
+  for (std::size_t k = 0; k < scenario_.events.size(); ++k) {
+    const auto& e = scenario_.events[k];
+    if (e.kind == K::kPayload) ++payloads;
+    const bool due = t_s + 1e-12 >= e.at_s;
+    const bool over = e.duration_s > 0 && t_s + 1e-12 >= e.at_s + e.duration_s;
+    if (!due || event_ended_[k]) continue;
+    const bool start = !event_started_[k];
+    event_started_[k] = true;
+    if (start) ++stats_.events_applied;
+    drive::Drive* dr = e.node >= 1 ? &drives_[static_cast<std::size_t>(e.node - 1)] : nullptr;
+    const bool on = !over;
+    if (over) event_ended_[k] = true;
+    if (!start && !over) continue;
+    switch (e.kind) {
+      case K::kWrench: wrench_ += on ? e.wrench : Vec6(-e.wrench); break;
+      case K::kPayload: model_ = payloads; break;
+      case K::kMuteHeartbeat: dr->setHeartbeatMuted(on); break;
+      case K::kDropTpdo: dr->setTpdoDropped(on); break;
+      case K::kFreezeEncoder: {
+        const auto i = static_cast<std::size_t>(e.node - 1);
+        frozen_[i] = on;
+        frozen_count_[i] = encoderCount(d_.kin.L(static_cast<int>(i)),
+                                        rig_.legs.zero_length_m(static_cast<int>(i)),
+                                        rig_.drive.encoder_resolution_m);
+        break;
+      }
+      case K::kDriveFault:
+        if (on) dr->raiseFault(e.code, now_ns);
+        break;
+    }
+  }
+}
+
+Vec6 Plant::legForces(const model::DynamicsData& d) const {
+  const config::PlantConfig& pc = rig_.plant;
+  Vec6 f;
+  for (int i = 0; i < 6; ++i) {
+    const auto& c = cmd_[static_cast<std::size_t>(i)];
+    double fi = f_act_(i);
+    if (c.mode == drive::ForceCommand::Mode::kDamp)
+      fi = std::clamp(-pc.quick_stop_damping_N_s_per_m * d.Ldot(i), -c.max_force_N, c.max_force_N);
+    // Mechanical end stops: spring and damper while beyond either end, pushing only.
+    const double lo = rig_.legs.zero_length_m(i), hi = lo + rig_.legs.stroke_m(i);
+    const double k = pc.end_stop_stiffness_N_per_m, c_es = pc.end_stop_damping_N_s_per_m;
+    if (d.kin.L(i) < lo) fi += std::max(0.0, k * (lo - d.kin.L(i)) - c_es * d.Ldot(i));
+    if (d.kin.L(i) > hi) fi -= std::max(0.0, k * (d.kin.L(i) - hi) + c_es * d.Ldot(i));
+    f(i) = fi;
+  }
+  return f;
+}
+
+void Plant::substep(double h) {
+  applyEvents(t_s_, now_ns_);
+  const double tau = rig_.plant.actuator_time_constant_s;
+  for (std::size_t i = 0; i < 6; ++i) {
+    if (cmd_[i].mode == drive::ForceCommand::Mode::kOff)
+      f_act_(static_cast<int>(i)) = 0.0;
+    else if (cmd_[i].mode == drive::ForceCommand::Mode::kTarget && tau == 0.0)
+      f_act_(static_cast<int>(i)) = cmd_[i].target_N;
+  }
+  const model::Model& m = models_[model_];
+  x_ = model::rk4Step(
+      m, x_, t_s_, h, [&](double, const model::DynamicsData& dd) { return legForces(dd); },
+      [&](double) { return wrench_; }, d_);
+  t_s_ += h;
+  ++stats_.substeps;
+  model::computeDynamics(m, x_.pose, x_.twist, d_);
+  for (std::size_t i = 0; i < 6; ++i) {
+    const int ii = static_cast<int>(i);
+    if (cmd_[i].mode == drive::ForceCommand::Mode::kTarget && tau > 0.0)
+      f_act_(ii) = cmd_[i].target_N + (f_act_(ii) - cmd_[i].target_N) * std::exp(-h / tau);
+    if (cmd_[i].mode == drive::ForceCommand::Mode::kDamp)
+      f_act_(ii) = std::clamp(-rig_.plant.quick_stop_damping_N_s_per_m * d_.Ldot(ii),
+                              -cmd_[i].max_force_N, cmd_[i].max_force_N);
+  }
+  if (!x_.pose.allFinite() || !x_.twist.allFinite())
+    throw std::runtime_error(
+        "the plant's state is no longer finite at t = " + std::to_string(t_s_) + " s (diverged)");
+}
+
+void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
+  ++stats_.syncs;
+  if (released_) {
+    if (lockstep_) {
+      const std::int64_t T_ns = drives_[0].cyclePeriodNs();
+      for (const auto& d : drives_)
+        if (d.cyclePeriodNs() != T_ns) {
+          ++stats_.cycle_mismatch;
+          break;
+        }
+      const double T = static_cast<double>(T_ns) * 1e-9;
+      const int n = std::max(1, static_cast<int>(std::lround(T / rig_.plant.substep_s)));
+      for (int s = 0; s < n; ++s) substep(T / n);
+    } else {
+      poll(now_ns);
+    }
+  }
+  applyEvents(t_s_, now_ns);
+  const double res = rig_.drive.encoder_resolution_m;
+  for (std::size_t i = 0; i < 6; ++i) {
+    const int ii = static_cast<int>(i);
+    drive::Sample s;
+    s.position = frozen_[i] ? frozen_count_[i]
+                            : encoderCount(d_.kin.L(ii), rig_.legs.zero_length_m(ii), res);
+    s.velocity = static_cast<std::int32_t>(
+        std::clamp(std::round(d_.Ldot(ii) / res), -2147483648.0, 2147483647.0));
+    const double rated_N = drives_[i].od().get(drive::obj::kRatedForce) / 1000.0;
+    s.force_actual = static_cast<std::int16_t>(
+        std::clamp(std::round(f_act_(ii) / rated_N * 1000.0), -32768.0, 32767.0));
+    drives_[i].onSync(counter, now_ns, s);
+    cmd_[i] = drives_[i].force();
+  }
+  if (!released_) {
+    bool all = true;
+    for (const auto& d : drives_) all = all && d.powerState() == drive::State::kOperationEnabled;
+    if (all) {
+      released_ = true;  // brakes off: from here on the platform moves (docs/plant.md)
+      release_ns_ = now_ns;
+      t_s_ = 0.0;
+      applyEvents(0.0, now_ns);
+    }
+  }
+  cycle_ = true;
+}
+
+void Plant::poll(std::int64_t now_ns) {
+  now_ns_ = now_ns;
+  for (auto& d : drives_) d.poll(now_ns);
+  for (std::size_t i = 0; i < 6; ++i) cmd_[i] = drives_[i].force();
+  if (released_ && !lockstep_) {
+    const double target = static_cast<double>(now_ns - release_ns_) * 1e-9;
+    const double h = rig_.plant.substep_s;
+    stats_.realtime_lag_max_s = std::max(stats_.realtime_lag_max_s, target - t_s_ - h);
+    while (t_s_ + h <= target + 1e-12) substep(h);
+  }
+}
+
+std::int64_t Plant::nextDeadline() const {
+  std::int64_t t = kNever;
+  for (const auto& d : drives_) t = std::min(t, d.nextDeadline());
+  if (released_ && !lockstep_)
+    t = std::min(t, release_ns_ + static_cast<std::int64_t>(
+                                      std::llround((t_s_ + rig_.plant.substep_s) * 1e9)));
+  return t;
+}
+
+Truth Plant::truth() {
+  Truth o;
+  o.t_s = t_s_;
+  o.pose = x_.pose;
+  o.twist = x_.twist;
+  o.L = d_.kin.L;
+  o.Ldot = d_.Ldot;
+  o.force_N = f_act_;
+  o.kinetic_J = model::kineticEnergy(d_);
+  o.potential_J = model::gravitationalEnergy(models_[model_], d_.kin, x_.pose);
+  for (std::size_t i = 0; i < 6; ++i) o.drive_state[i] = drives_[i].powerState();
+  return o;
+}
+
+}  // namespace stewart::plant

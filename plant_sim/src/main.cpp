@@ -1,0 +1,293 @@
+// stewart-plant: the platform as six CiA 402 drives on SocketCAN. One thread: receive a frame
+// (or wait for the next timer), hand it to the plant, run the drives' timers and the realtime
+// physics, release bus-timed frames, publish the truth on LCM after each SYNC.
+#include <sys/prctl.h>
+
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <ctime>
+#include <lcm/lcm-cpp.hpp>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "stewart/can/socketcan.hpp"
+#include "stewart/config/config.hpp"
+#include "stewart/plant/bus_timing.hpp"
+#include "stewart/plant/plant.hpp"
+#include "stewart_lcm/plant_truth_t.hpp"
+
+namespace {
+
+using namespace stewart;
+
+constexpr const char* kUsage =
+    R"(usage: stewart-plant [--can IFACE] [--config RIG.toml] [--mode realtime|lockstep]
+                     [--bus-timing] [--scenario SCENARIO.toml] [--lcm URL] [--duration S]
+       stewart-plant --dump-od
+Emulates the six drives (nodes 1..6) of the rig on IFACE (default: bus.interface of the config)
+and integrates the platform's dynamics; runs until SIGINT/SIGTERM or --duration S of wall time,
+then prints a JSON summary on stdout. Flags override the config ([plant], docs/config.md).
+  --mode lockstep  exactly one period 0x1006 of physics per SYNC (deterministic)
+  --bus-timing     every frame the drives send waits for its worst-case bit time, serialized
+  --scenario F     timed disturbances and faults (docs/plant.md)
+  --lcm URL        plant truth on channel PLANT_TRUTH after each SYNC (use ?ttl=0)
+  --dump-od        the object dictionary of node 1 as JSON (for the EDS cross-check), no CAN
+example: stewart-plant --can vcan0 --mode lockstep --scenario config/scenarios/z_step.toml
+)";
+
+volatile std::sig_atomic_t g_stop = 0;
+void onSignal(int) {
+  g_stop = 1;
+}
+
+[[noreturn]] void usage(const std::string& m) {
+  std::fprintf(stderr, "stewart-plant: error: %s (see stewart-plant --help)\n", m.c_str());
+  std::exit(2);
+}
+
+std::int64_t nowNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+struct Options {
+  std::string can, config = STEWART_DEFAULT_RIG, mode, scenario, lcm;
+  bool bus_timing = false, dump_od = false;
+  double duration_s = 0;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "-h" || a == "--help") {
+      std::fputs(kUsage, stdout);
+      std::exit(0);
+    }
+    if (a == "--bus-timing") {
+      o.bus_timing = true;
+      continue;
+    }
+    if (a == "--dump-od") {
+      o.dump_od = true;
+      continue;
+    }
+    if (i + 1 >= argc) usage(a + " expects a value");
+    const std::string v = argv[++i];
+    if (a == "--can")
+      o.can = v;
+    else if (a == "--config")
+      o.config = v;
+    else if (a == "--mode")
+      o.mode = v;
+    else if (a == "--scenario")
+      o.scenario = v;
+    else if (a == "--lcm")
+      o.lcm = v;
+    else if (a == "--duration") {
+      char* end = nullptr;
+      o.duration_s = std::strtod(v.c_str(), &end);
+      if (end == v.c_str() || *end || !(o.duration_s > 0)) usage("--duration expects S > 0");
+    } else
+      usage("unknown argument '" + a + "'");
+  }
+  if (!o.mode.empty() && o.mode != "realtime" && o.mode != "lockstep")
+    usage("--mode must be realtime or lockstep, got '" + o.mode + "'");
+  return o;
+}
+
+const char* accessName(drive::Access a) {
+  return a == drive::Access::kRo ? "ro" : a == drive::Access::kRw ? "rw" : "rww";
+}
+
+int dumpOd() {
+  const drive::ObjectDictionary od(1);
+  std::printf("[\n");
+  const auto e = od.entries();
+  for (std::size_t i = 0; i < e.size(); ++i) {
+    std::printf(
+        "  {\"index\": %u, \"sub\": %u, \"size\": %u, \"signed\": %s, \"access\": \"%s\", "
+        "\"pdo_mappable\": %s, \"default\": %u, \"name\": \"%s\"}%s\n",
+        e[i].index, e[i].sub, e[i].size, e[i].is_signed ? "true" : "false", accessName(e[i].access),
+        e[i].pdo_mappable ? "true" : "false", e[i].default_value, e[i].name,
+        i + 1 < e.size() ? "," : "");
+  }
+  std::printf("]\n");
+  return 0;
+}
+
+void publish(lcm::LCM& lc, plant::Plant& p, std::int64_t seq) {
+  const plant::Truth t = p.truth();
+  stewart_lcm::plant_truth_t m{};
+  m.utime = nowNs() / 1000;
+  m.seq = seq;
+  m.t_s = t.t_s;
+  for (int i = 0; i < 6; ++i) {
+    m.pose_m_rad[i] = t.pose(i);
+    m.twist[i] = t.twist(i);
+    m.leg_length_m[i] = t.L(i);
+    m.leg_velocity_m_s[i] = t.Ldot(i);
+    m.force_applied_n[i] = t.force_N(i);
+    m.drive_state[i] = static_cast<std::int8_t>(t.drive_state[static_cast<std::size_t>(i)]);
+  }
+  m.kinetic_j = t.kinetic_J;
+  m.potential_j = t.potential_J;
+  lc.publish("PLANT_TRUTH", &m);
+}
+
+void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
+             const can::TransportStats& ts, const plant::BusTimedTransport* timed,
+             std::int64_t published) {
+  const auto& s = p.stats();
+  std::printf("{\"mode\": \"%s\", \"bus_timing\": %s, \"released\": %s, \"t_s\": %.9g, ",
+              config::toString(rig.plant.mode), o.bus_timing ? "true" : "false",
+              p.released() ? "true" : "false", p.time());
+  std::printf("\"syncs\": %llu, \"substeps\": %llu, \"events_applied\": %llu, ",
+              static_cast<unsigned long long>(s.syncs), static_cast<unsigned long long>(s.substeps),
+              static_cast<unsigned long long>(s.events_applied));
+  std::printf("\"cycle_mismatch\": %llu, \"realtime_lag_max_s\": %.6g, \"lcm_published\": %lld, ",
+              static_cast<unsigned long long>(s.cycle_mismatch), s.realtime_lag_max_s,
+              static_cast<long long>(published));
+  std::printf(
+      "\"sent\": %llu, \"received\": %llu, \"kernel_drops\": %llu, \"error_frames\": %llu, ",
+      static_cast<unsigned long long>(ts.sent), static_cast<unsigned long long>(ts.received),
+      static_cast<unsigned long long>(ts.kernel_drops),
+      static_cast<unsigned long long>(ts.error_frames));
+  if (timed) {
+    const auto& b = timed->timingStats();
+    std::printf(
+        "\"bus_timing_frames\": %llu, \"bus_timing_late_max_us\": %.3f, "
+        "\"bus_timing_late_mean_us\": %.3f, \"bus_timing_overflow\": %llu, ",
+        static_cast<unsigned long long>(b.frames), static_cast<double>(b.late_max_ns) / 1e3,
+        b.frames ? b.late_sum_ns / 1e3 / static_cast<double>(b.frames) : 0.0,
+        static_cast<unsigned long long>(b.overflow));
+  }
+  std::printf("\"drives\": [");
+  for (int n = 1; n <= 6; ++n) {
+    const auto& d = p.drive(n);
+    const auto& c = d.counters();
+    std::printf(
+        "%s{\"node\": %d, \"nmt\": %u, \"state\": \"%s\", \"syncs\": %llu, \"tpdos\": %llu, "
+        "\"rpdos\": %llu, \"sdo_requests\": %llu, \"sdo_aborts\": %llu, \"emcys\": %llu, "
+        "\"heartbeats\": %llu, \"sync_timeouts\": %llu, \"rpdo_timeouts\": %llu, "
+        "\"heartbeat_timeouts\": %llu, \"send_failures\": %llu}",
+        n > 1 ? ", " : "", n, static_cast<unsigned>(d.nmtState()),
+        can::cia402::toString(d.powerState()), static_cast<unsigned long long>(c.syncs),
+        static_cast<unsigned long long>(c.tpdos_sent),
+        static_cast<unsigned long long>(c.rpdos_received),
+        static_cast<unsigned long long>(c.sdo_requests),
+        static_cast<unsigned long long>(c.sdo_aborts),
+        static_cast<unsigned long long>(c.emcys_sent),
+        static_cast<unsigned long long>(c.heartbeats_sent),
+        static_cast<unsigned long long>(c.sync_timeouts),
+        static_cast<unsigned long long>(c.rpdo_timeouts),
+        static_cast<unsigned long long>(c.heartbeat_timeouts),
+        static_cast<unsigned long long>(c.send_failures));
+  }
+  std::printf("]}\n");
+  std::fflush(stdout);
+}
+
+int run(const Options& o) {
+  if (o.dump_od) return dumpOd();
+  config::RigConfig rig = config::loadRigConfig(o.config);
+  for (const auto& w : rig.warnings)
+    std::fprintf(stderr, "stewart-plant: warning: %s\n", w.c_str());
+  if (!o.mode.empty())
+    rig.plant.mode =
+        o.mode == "lockstep" ? config::PlantMode::kLockstep : config::PlantMode::kRealtime;
+  if (o.bus_timing) rig.plant.bus_timing = true;
+  const std::string iface = o.can.empty() ? rig.bus.interface : o.can;
+  const config::Scenario scenario =
+      o.scenario.empty() ? config::Scenario{} : config::loadScenario(o.scenario);
+
+  std::unique_ptr<lcm::LCM> lc;
+  if (!o.lcm.empty()) {
+    lc = std::make_unique<lcm::LCM>(o.lcm);
+    if (!lc->good()) {
+      std::fprintf(stderr,
+                   "stewart-plant: error: cannot open LCM at '%s' (is there a multicast "
+                   "route? tools/vm/hil-env.sh adds one on lo)\n",
+                   o.lcm.c_str());
+      return 2;
+    }
+  }
+
+  can::SocketCanOptions so;
+  so.fd = rig.bus.kind == config::BusKind::kFd;
+  so.rcvbuf_bytes = 1 << 20;
+  can::SocketCanTransport bus(iface, so);
+  std::optional<plant::BusTimedTransport> timed;
+  if (rig.plant.bus_timing) timed.emplace(bus, rig.bus);
+  can::Transport& tx = timed ? static_cast<can::Transport&>(*timed) : bus;
+
+  prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);  // ns-accurate sleeps for the bus timing
+  struct sigaction sa {};
+  sa.sa_handler = onSignal;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+
+  const bool lockstep = rig.plant.mode == config::PlantMode::kLockstep;
+  plant::Plant p(rig, scenario, lockstep, tx);
+  const std::int64_t t0 = nowNs();
+  if (timed) timed->setNow(t0);
+  p.powerOn(t0);
+  if (timed) timed->pump(nowNs());
+  std::fprintf(stderr, "stewart-plant: 6 drives on %s (%s%s), config %s%s%s\n", iface.c_str(),
+               config::toString(rig.plant.mode), rig.plant.bus_timing ? ", bus timing" : "",
+               o.config.c_str(), o.scenario.empty() ? "" : ", scenario ", o.scenario.c_str());
+  const std::int64_t end_ns =
+      o.duration_s > 0 ? t0 + static_cast<std::int64_t>(o.duration_s * 1e9) : INT64_MAX;
+  constexpr std::int64_t kMaxWaitNs = 1'000'000;  // wake at least every 1 ms (signals)
+  constexpr std::int64_t kSpinNs = 300'000;       // busy-wait the last 300 us of a release
+  std::int64_t published = 0;
+  can::Frame f;
+  while (!g_stop) {
+    std::int64_t now = nowNs();
+    if (now >= end_ns) break;
+    if (timed) {
+      // Busy-wait for a release that is close: a sleep would wake up too late in a guest.
+      while (timed->nextRelease() - now < kSpinNs && timed->nextRelease() > now) now = nowNs();
+      timed->pump(now);
+    }
+    std::int64_t deadline = std::min(p.nextDeadline(), end_ns);
+    if (timed) deadline = std::min(deadline, timed->nextRelease() - kSpinNs);
+    const std::int64_t wait = std::clamp<std::int64_t>(deadline - now, 0, kMaxWaitNs);
+    const can::ReceiveStatus st = bus.receive(f, std::chrono::nanoseconds(wait));
+    now = nowNs();
+    if (st == can::ReceiveStatus::kNetworkDown) {
+      std::fprintf(stderr, "stewart-plant: error: %s went down\n", iface.c_str());
+      summary(o, rig, p, bus.stats(), timed ? &*timed : nullptr, published);
+      return 1;
+    }
+    if (timed) timed->setNow(now);
+    if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now);
+    p.poll(now);
+    if (timed) timed->pump(nowNs());
+    if (p.takeCycle() && lc) publish(*lc, p, published++);
+  }
+  summary(o, rig, p, bus.stats(), timed ? &*timed : nullptr, published);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(parse(argc, argv));
+  } catch (const config::ConfigError& e) {
+    std::fprintf(stderr, "stewart-plant: error: %s\n", e.what());
+    return 2;
+  } catch (const can::TransportError& e) {
+    std::fprintf(stderr, "stewart-plant: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "stewart-plant: error: %s\n", e.what());
+    return 1;
+  }
+}
