@@ -32,3 +32,8 @@ gtest_discover_tests(control_test DISCOVERY_TIMEOUT 60)
 add_executable(drive_test drive_test.cpp)
 target_link_libraries(drive_test PRIVATE stewart::drive GTest::gtest_main stewart::warnings)
 gtest_discover_tests(drive_test DISCOVERY_TIMEOUT 60)
+
+add_executable(drive_device_test drive_device_test.cpp)
+target_link_libraries(drive_device_test PRIVATE stewart::drive stewart::can_transport
+                                                GTest::gtest_main stewart::warnings)
+gtest_discover_tests(drive_device_test DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,489 @@
+// One emulated drive as a CANopen device on the in-memory bus, with the test as the master:
+// boot-up and heartbeat, NMT states, SDO reads, writes and every abort of the spec, PDO
+// remapping honoured, the synchronous rule (RPDO of cycle k applied at SYNC k+1), the heartbeat
+// consumer with each 0x6007 option, SYNC and RPDO timeouts (at their bound and not before),
+// stroke limits, EMCY on every fault and the fault reset.
+#include <gtest/gtest.h>
+
+#include <optional>
+#include <vector>
+
+#include "stewart/can/codec.hpp"
+#include "stewart/can/memory_bus.hpp"
+#include "stewart/drive/drive.hpp"
+
+namespace stewart::drive {
+namespace {
+
+namespace cw = can::cia402::controlword;
+using can::Frame;
+using can::NmtCommand;
+using can::NmtState;
+using can::SdoKind;
+
+constexpr std::int64_t kMs = 1'000'000;
+constexpr std::uint8_t kNode = 3;
+
+class DriveOnBus : public ::testing::Test {
+ protected:
+  DriveOnBus()
+      : master_(bus_.attach(256)), dev_(bus_.attach(256)), drive_(kNode, settings(), dev_) {}
+
+  static DriveSettings settings() {
+    DriveSettings s;
+    s.sync_timeout_periods = 3;
+    s.rpdo_timeout_periods = 3;
+    s.quick_stop_ns = 100 * kMs;
+    return s;
+  }
+
+  /// Frames the master sent reach the drive.
+  void deliver() {
+    Frame f;
+    while (dev_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      drive_.onFrame(f, now_);
+  }
+  /// Everything the drive sent since the last call.
+  std::vector<Frame> received() {
+    std::vector<Frame> out;
+    Frame f;
+    while (master_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      out.push_back(f);
+    return out;
+  }
+  void send(const can::Message& m) {
+    master_.send(*can::encode(m));
+    deliver();
+  }
+  void nmt(NmtCommand c, std::uint8_t node = kNode) { send(can::Nmt{c, node}); }
+
+  can::Sdo sdo(can::Sdo req) {
+    req.node = kNode;
+    req.to_server = true;
+    send(req);
+    std::vector<Frame> sdo;
+    for (const auto& f : received())
+      if (f.id == 0x580u + kNode) sdo.push_back(f);
+    EXPECT_EQ(sdo.size(), 1u) << "one SDO response per request";
+    if (sdo.empty()) return {};
+    const auto r = can::decodeSdo(sdo.back());
+    EXPECT_TRUE(r);
+    return r ? *r : can::Sdo{};
+  }
+  can::Sdo read(std::uint16_t i, std::uint8_t s) {
+    return sdo({kNode, true, SdoKind::kUpload, i, s, 0, 0});
+  }
+  can::Sdo write(std::uint16_t i, std::uint8_t s, std::uint32_t v, std::uint8_t size) {
+    return sdo({kNode, true, SdoKind::kDownload, i, s, v, size});
+  }
+  void expectAck(const can::Sdo& r) {
+    EXPECT_EQ(r.kind, SdoKind::kDownloadAck) << std::hex << "abort 0x" << r.value;
+  }
+  void expectAbort(const can::Sdo& r, std::uint32_t code) {
+    EXPECT_EQ(r.kind, SdoKind::kAbort);
+    EXPECT_EQ(r.value, code) << std::hex << "got 0x" << r.value << ", want 0x" << code;
+  }
+
+  /// Inside the default software limits 0x607D (100 000 .. 4 900 000 increments).
+  static constexpr Sample kInside{2'000'000, 0, 0};
+
+  void sync(const Sample& s = kInside) {
+    counter_ = static_cast<std::uint8_t>(counter_ % can::kSyncCounterMax + 1);
+    send(can::Sync{counter_});
+    drive_.onSync(counter_, now_, s);
+  }
+  void rpdo(std::uint16_t controlword, std::int16_t force = 0) {
+    send(can::Rpdo1{kNode, controlword, force});
+  }
+  std::optional<can::Tpdo1> tpdo(const std::vector<Frame>& frames) {
+    for (const auto& f : frames)
+      if (const auto t = can::decodeTpdo1(f)) return *t;
+    return std::nullopt;
+  }
+  std::vector<can::Emcy> emcys(const std::vector<Frame>& frames) {
+    std::vector<can::Emcy> out;
+    for (const auto& f : frames)
+      if (const auto e = can::decodeEmcy(f)) out.push_back(*e);
+    return out;
+  }
+  void boot() {
+    drive_.powerOn(now_);
+    received();
+  }
+  /// Operational and enabled through the spec's sequence, with the master's heartbeat seen.
+  void enable() {
+    boot();
+    nmt(NmtCommand::kStart);
+    send(can::Heartbeat{can::kMasterNode, NmtState::kOperational});
+    for (std::uint16_t c : {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation}) {
+      rpdo(c);
+      sync();
+    }
+    ASSERT_EQ(drive_.powerState(), State::kOperationEnabled);
+    received();
+  }
+  void advance(std::int64_t dt_ns) {
+    now_ += dt_ns;
+    drive_.poll(now_);
+  }
+  /// `n` cycles of 2 ms as the master runs them: SYNC, RPDO (enable operation) and, if
+  /// `master_heartbeat`, the master's heartbeat.
+  void cycles(int n, bool master_heartbeat) {
+    for (int k = 0; k < n; ++k) {
+      advance(2 * kMs);
+      sync();
+      rpdo(cw::kEnableOperation);
+      if (master_heartbeat) send(can::Heartbeat{can::kMasterNode, NmtState::kOperational});
+    }
+  }
+
+  can::MemoryBus bus_;
+  can::MemoryEndpoint& master_;
+  can::MemoryEndpoint& dev_;
+  Drive drive_;
+  std::int64_t now_ = 1'000 * kMs;
+  std::uint8_t counter_ = 0;
+};
+
+TEST_F(DriveOnBus, BootUpThenHeartbeatAtTheProducerPeriod) {
+  drive_.powerOn(now_);
+  auto f = received();
+  ASSERT_EQ(f.size(), 1u);
+  EXPECT_EQ(f[0].id, 0x700u + kNode);
+  EXPECT_EQ(can::decodeHeartbeat(f[0])->state, NmtState::kBootUp);
+  EXPECT_EQ(drive_.nmtState(), NmtState::kPreOperational);
+  advance(100 * kMs - 1);  // 0x1017 = 100 ms by default: nothing before it
+  EXPECT_TRUE(received().empty());
+  advance(1);
+  f = received();
+  ASSERT_EQ(f.size(), 1u);
+  EXPECT_EQ(can::decodeHeartbeat(f[0])->state, NmtState::kPreOperational);
+  EXPECT_EQ(drive_.nextDeadline(), now_ + 100 * kMs);
+  expectAck(write(0x1017, 0, 20, 2));
+  advance(20 * kMs);
+  EXPECT_EQ(received().size(), 1u);
+}
+
+TEST_F(DriveOnBus, NmtStatesAndResets) {
+  boot();
+  nmt(NmtCommand::kStart, 0);  // 0 = all nodes
+  EXPECT_EQ(drive_.nmtState(), NmtState::kOperational);
+  nmt(NmtCommand::kStop, 5);  // another node
+  EXPECT_EQ(drive_.nmtState(), NmtState::kOperational);
+  nmt(NmtCommand::kStop);
+  EXPECT_EQ(drive_.nmtState(), NmtState::kStopped);
+  send(can::Sdo{kNode, true, SdoKind::kUpload, 0x1000, 0, 0, 0});
+  EXPECT_TRUE(received().empty()) << "no SDO in stopped";
+  nmt(NmtCommand::kEnterPreOperational);
+  EXPECT_EQ(drive_.nmtState(), NmtState::kPreOperational);
+  expectAck(write(0x1017, 0, 55, 2));
+  expectAck(write(0x6072, 0, 2000, 2));
+  nmt(NmtCommand::kResetCommunication);
+  auto f = received();
+  ASSERT_EQ(f.size(), 1u);
+  EXPECT_EQ(can::decodeHeartbeat(f[0])->state, NmtState::kBootUp);
+  EXPECT_EQ(read(0x1017, 0).value, 100u) << "communication objects back to defaults";
+  EXPECT_EQ(read(0x6072, 0).value, 2000u) << "application objects kept";
+  nmt(NmtCommand::kResetNode);
+  received();
+  EXPECT_EQ(read(0x6072, 0).value, 3000u) << "reset node: every object back to its default";
+}
+
+TEST_F(DriveOnBus, SdoReadsWritesAndAborts) {
+  boot();
+  can::Sdo r = read(0x1000, 0);
+  EXPECT_EQ(r.kind, SdoKind::kUploadReply);
+  EXPECT_EQ(r.value, 0x00020192u);
+  EXPECT_EQ(r.size, 4);
+  EXPECT_EQ(read(0x1400, 1).value, 0x200u + kNode) << "$NODEID defaults";
+  EXPECT_EQ(read(0x1800, 1).value, 0x180u + kNode);
+  expectAck(write(0x1006, 0, 4000, 4));
+  EXPECT_EQ(read(0x1006, 0).value, 4000u);
+  EXPECT_EQ(drive_.cyclePeriodNs(), 4 * kMs);
+  expectAck(write(0x607D, 1, static_cast<std::uint32_t>(-5), 4));
+  EXPECT_EQ(drive_.od().getSigned(0x607D, 1), -5);
+  expectAbort(write(0x1000, 0, 1, 4), can::sdo_abort::kReadOnly);
+  expectAbort(write(0x6041, 0, 1, 2), can::sdo_abort::kReadOnly);
+  expectAbort(read(0x2000, 0), can::sdo_abort::kNoObject);
+  expectAbort(write(0x2000, 0, 1, 1), can::sdo_abort::kNoObject);
+  expectAbort(read(0x1016, 5), can::sdo_abort::kNoSubindex);
+  expectAbort(write(0x1017, 0, 50, 4), can::sdo_abort::kLengthMismatch);
+  expectAbort(write(0x6060, 0, 8, 1), can::sdo_abort::kValueRange);  // only CST (10)
+  expectAbort(write(0x6007, 0, 7, 2), can::sdo_abort::kValueRange);
+  expectAbort(write(0x6076, 0, 0, 4), can::sdo_abort::kValueRange);
+  expectAbort(write(0x1019, 0, 1, 1), can::sdo_abort::kValueRange);
+  expectAbort(write(0x1800, 2, 254, 1), can::sdo_abort::kValueRange);  // event-driven: no
+  expectAck(write(0x6060, 0, 10, 1));
+  EXPECT_EQ(read(0x6061, 0).value, 10u);
+  // A segmented download initiate (0x21) is refused, naming the object.
+  Frame seg;
+  seg.id = 0x600 + kNode;
+  seg.len = 8;
+  seg.data = {0x21, 0x00, 0x10, 0x00, 8, 0, 0, 0};
+  master_.send(seg);
+  deliver();
+  auto f = received();
+  ASSERT_EQ(f.size(), 1u);
+  const can::Sdo a = *can::decodeSdo(f[0]);
+  EXPECT_EQ(a.kind, SdoKind::kAbort);
+  EXPECT_EQ(a.index, 0x1000);
+  EXPECT_EQ(a.value, can::sdo_abort::kBadCommand);
+  // PDO records are not writable in operational.
+  nmt(NmtCommand::kStart);
+  expectAbort(write(0x1A00, 0, 0, 1), can::sdo_abort::kWrongState);
+  expectAbort(write(0x1800, 1, 0x190, 4), can::sdo_abort::kWrongState);
+  EXPECT_EQ(drive_.counters().sdo_aborts, 14u);
+}
+
+TEST_F(DriveOnBus, TpdoRemappingIsHonoured) {
+  boot();
+  // The CiA 301 procedure: sub 0 to 0, the entries, sub 0 to their number.
+  expectAbort(write(0x1A00, 1, 0x60640020, 4), can::sdo_abort::kWrongState);  // sub 0 != 0
+  expectAck(write(0x1A00, 0, 0, 1));
+  expectAck(write(0x1A00, 1, 0x60640020, 4));
+  expectAck(write(0x1A00, 2, 0x60770010, 4));
+  expectAbort(write(0x1A00, 3, 0x10000020, 4), can::sdo_abort::kCannotMap);  // not mappable
+  expectAbort(write(0x1A00, 3, 0x60640010, 4), can::sdo_abort::kCannotMap);  // wrong length
+  expectAck(write(0x1A00, 3, 0x606C0020, 4));
+  expectAbort(write(0x1A00, 0, 3, 1), can::sdo_abort::kMappingTooLong);  // 10 bytes > 8
+  expectAbort(write(0x1A00, 0, 5, 1), can::sdo_abort::kMappingTooLong);
+  expectAck(write(0x1A00, 0, 2, 1));
+  expectAck(write(0x1800, 1, 0x190, 4));  // another COB-ID
+  expectAck(write(0x1801, 1, 0x283, 4));  // TPDO2 valid, every 2nd SYNC
+  expectAck(write(0x1801, 2, 2, 1));
+  nmt(NmtCommand::kStart);
+  Sample s{123456, -789, -42};
+  std::vector<Frame> f;
+  for (int k = 0; k < 4; ++k) {
+    sync(s);
+    const auto got = received();
+    f.insert(f.end(), got.begin(), got.end());
+  }
+  int tpdo1 = 0, tpdo2 = 0;
+  for (const auto& fr : f) {
+    if (fr.id == 0x190) {
+      ++tpdo1;
+      ASSERT_EQ(fr.len, 6);  // position i32, then force actual i16
+      EXPECT_EQ(fr.data[0] | fr.data[1] << 8 | fr.data[2] << 16 | fr.data[3] << 24, 123456);
+      EXPECT_EQ(static_cast<std::int16_t>(fr.data[4] | fr.data[5] << 8), -42);
+    }
+    if (fr.id == 0x283) {
+      ++tpdo2;
+      const auto t = can::decodeTpdo2(fr);
+      ASSERT_TRUE(t);
+      EXPECT_EQ(t->velocity, -789);
+      EXPECT_EQ(t->force, -42);
+    }
+    EXPECT_NE(fr.id, 0x180u + kNode) << "the old COB-ID is not used any more";
+  }
+  EXPECT_EQ(tpdo1, 4);
+  EXPECT_EQ(tpdo2, 2);
+}
+
+TEST_F(DriveOnBus, RpdoMappingRefusesReadOnlyObjects) {
+  boot();
+  expectAck(write(0x1600, 0, 0, 1));
+  expectAbort(write(0x1600, 1, 0x60410010, 4), can::sdo_abort::kCannotMap);
+  expectAck(write(0x1600, 1, 0x60710010, 4));  // force first, then the controlword
+  expectAck(write(0x1600, 2, 0x60400010, 4));
+  expectAck(write(0x1600, 0, 2, 1));
+  nmt(NmtCommand::kStart);
+  Frame f;
+  f.id = 0x200 + kNode;
+  f.len = 4;
+  f.data = {0xC8, 0x00, 0x06, 0x00};  // 200 per-mille, shutdown
+  master_.send(f);
+  deliver();
+  sync();
+  EXPECT_EQ(drive_.powerState(), State::kReadyToSwitchOn);
+  EXPECT_EQ(drive_.od().getSigned(0x6071), 200);
+}
+
+TEST_F(DriveOnBus, EnableSequenceAndTheSynchronousRule) {
+  boot();
+  nmt(NmtCommand::kStart);
+  rpdo(cw::kShutdown, 200);
+  EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled) << "an RPDO waits for the next SYNC";
+  sync({1'000'000, 0, 0});
+  EXPECT_EQ(drive_.powerState(), State::kReadyToSwitchOn);
+  auto t = tpdo(received());
+  ASSERT_TRUE(t);
+  EXPECT_EQ(can::cia402::stateOf(t->statusword), State::kReadyToSwitchOn);
+  EXPECT_EQ(t->position, 1'000'000);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff) << "no force before enabled";
+  rpdo(cw::kSwitchOn, 200);
+  sync();
+  received();
+  rpdo(cw::kEnableOperation, 200);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
+  sync();
+  t = tpdo(received());
+  EXPECT_EQ(can::cia402::stateOf(t->statusword), State::kOperationEnabled);
+  const ForceCommand c = drive_.force();
+  EXPECT_EQ(c.mode, ForceCommand::Mode::kTarget);
+  EXPECT_DOUBLE_EQ(c.target_N, 100.0);       // 200 per-mille of 500 N
+  EXPECT_DOUBLE_EQ(c.max_force_N, 1500.0);   // 3000 per-mille of 500 N
+  rpdo(cw::kEnableOperation, 32767);         // beyond 0x6072: limited
+  sync();
+  EXPECT_DOUBLE_EQ(drive_.force().target_N, 1500.0);
+}
+
+TEST_F(DriveOnBus, MasterHeartbeatLossQuickStopsAtTheConsumerTimeNotBefore) {
+  enable();
+  // 0x1016:1 = 127 << 16 | 200 ms by default; the last master heartbeat at now_, the SYNCs and
+  // RPDOs go on.
+  rpdo(cw::kEnableOperation);
+  cycles(100, false);
+  EXPECT_EQ(drive_.powerState(), State::kOperationEnabled) << "not before the consumer time";
+  EXPECT_TRUE(emcys(received()).empty());
+  advance(1);
+  const auto e = emcys(received());
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].error_code, emcy::kHeartbeat);
+  EXPECT_EQ(e[0].error_register & 0x11, 0x11);
+  EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);  // 0x6007 = 3 by default
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kDamp);
+  advance(100 * kMs - 1);
+  EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
+  advance(1);
+  EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled);
+  received();
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
+  EXPECT_EQ(drive_.counters().heartbeat_timeouts, 1u);
+}
+
+TEST_F(DriveOnBus, AbortConnectionOptionCodes) {
+  const std::pair<std::int16_t, State> cases[] = {{0, State::kOperationEnabled},
+                                                  {1, State::kFault},
+                                                  {2, State::kSwitchOnDisabled},
+                                                  {3, State::kQuickStopActive}};
+  for (const auto& [option, expected] : cases) {
+    boot();  // power-on: every object at its default
+    expectAck(write(0x6007, 0, static_cast<std::uint16_t>(option), 2));
+    nmt(NmtCommand::kStart);
+    send(can::Heartbeat{can::kMasterNode, NmtState::kOperational});
+    for (std::uint16_t c : {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation}) {
+      rpdo(c);
+      sync();
+    }
+    ASSERT_EQ(drive_.powerState(), State::kOperationEnabled);
+    received();
+    rpdo(cw::kEnableOperation);
+    cycles(101, false);  // 202 ms without the master's heartbeat
+    advance(0);          // a fault reaction ends at the next poll
+    EXPECT_EQ(drive_.powerState(), expected) << "0x6007 = " << option;
+    const auto e = emcys(received());
+    ASSERT_GE(e.size(), 1u) << "0x6007 = " << option;
+    EXPECT_EQ(e[0].error_code, emcy::kHeartbeat);
+  }
+}
+
+TEST_F(DriveOnBus, SyncLossQuickStopsAfterTheSyncTimeoutNotBefore) {
+  enable();
+  sync();  // the last SYNC at now_
+  rpdo(cw::kEnableOperation);
+  received();
+  // Timeout = 3 x 0x1006 (2 ms) = 6 ms. The master heartbeat keeps coming.
+  for (int k = 0; k < 6; ++k) {
+    advance(kMs);
+    send(can::Heartbeat{can::kMasterNode, NmtState::kOperational});
+  }
+  EXPECT_EQ(drive_.powerState(), State::kOperationEnabled);
+  EXPECT_TRUE(emcys(received()).empty());
+  advance(1);
+  const auto e = emcys(received());
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].error_code, emcy::kCommunication);
+  EXPECT_EQ(e[0].vendor[0], emcy_reason::kSyncTimeout);
+  EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
+  EXPECT_EQ(drive_.counters().sync_timeouts, 1u);
+}
+
+TEST_F(DriveOnBus, RpdoLossQuickStopsAtTheThirdSyncWithoutOne) {
+  enable();
+  sync();
+  sync();
+  EXPECT_EQ(drive_.powerState(), State::kOperationEnabled) << "two SYNCs without RPDO: fine";
+  EXPECT_TRUE(emcys(received()).empty());
+  sync();
+  const auto e = emcys(received());
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].error_code, emcy::kRpdoTimeout);
+  EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
+}
+
+TEST_F(DriveOnBus, StrokeLimitFaultsWithEmcyAndNeedsAnExplicitReset) {
+  enable();
+  rpdo(cw::kEnableOperation);
+  sync({4'900'001, 0, 0});  // 0x607D:2 = 4 900 000 by default
+  const auto e = emcys(received());
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].error_code, emcy::kPositionLimit);
+  EXPECT_EQ(drive_.powerState(), State::kFaultReactionActive);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
+  advance(0);
+  EXPECT_EQ(drive_.powerState(), State::kFault);
+  rpdo(cw::kEnableOperation);
+  sync();
+  EXPECT_EQ(drive_.powerState(), State::kFault) << "no way out but a fault reset";
+  rpdo(cw::kFaultReset);
+  sync();
+  EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled);
+  const auto reset = emcys(received());
+  ASSERT_EQ(reset.size(), 1u);
+  EXPECT_EQ(reset[0].error_code, emcy::kReset);
+  EXPECT_EQ(reset[0].error_register, 0);
+}
+
+TEST_F(DriveOnBus, RaisedFaultAndShortRpdo) {
+  enable();
+  Frame f;
+  f.id = 0x200 + kNode;
+  f.len = 3;  // the mapping needs 4 bytes
+  master_.send(f);
+  deliver();
+  auto e = emcys(received());
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].error_code, emcy::kPdoLength);
+  EXPECT_EQ(drive_.powerState(), State::kOperationEnabled);
+  drive_.raiseFault(0x2310, now_);
+  e = emcys(received());
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].error_code, 0x2310);
+  EXPECT_EQ(e[0].error_register & 0x01, 0x01);
+  EXPECT_EQ(read(0x603F, 0).value, 0x2310u);
+}
+
+TEST_F(DriveOnBus, LeavingOperationalWhileEnabledIsAConnectionAbort) {
+  enable();
+  nmt(NmtCommand::kEnterPreOperational);
+  const auto e = emcys(received());
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].error_code, emcy::kCommunication);
+  EXPECT_EQ(e[0].vendor[0], emcy_reason::kNmtLeftOperational);
+  EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
+  sync();
+  EXPECT_TRUE(received().empty()) << "no PDOs outside operational";
+}
+
+TEST_F(DriveOnBus, MutedHeartbeatAndDroppedTpdo) {
+  enable();
+  drive_.setHeartbeatMuted(true);
+  drive_.setTpdoDropped(true);
+  rpdo(cw::kEnableOperation);
+  cycles(150, true);  // 300 ms: three heartbeat periods
+  EXPECT_TRUE(received().empty());
+  drive_.setHeartbeatMuted(false);
+  drive_.setTpdoDropped(false);
+  cycles(50, true);  // 100 ms: one heartbeat
+  int tpdos = 0, heartbeats = 0;
+  for (const auto& f : received()) {
+    tpdos += f.id == 0x180u + kNode;
+    heartbeats += f.id == 0x700u + kNode;
+  }
+  EXPECT_EQ(tpdos, 50);
+  EXPECT_EQ(heartbeats, 1);
+}
+
+}  // namespace
+}  // namespace stewart::drive
