@@ -142,9 +142,68 @@ TEST_F(ConfigTest, RigRefusesAHomePoseOutsideTheStrokeAndBadEnums) {
   EXPECT_EQ(e.value(), "\"pid\"");
   e = refusal(write("fd.toml", replaced(rig, "kind = \"classic\"", "kind = \"fd\"")), true);
   EXPECT_EQ(e.key(), "bus.data_bitrate_bps");
-  e = refusal(write("extra.toml", rig + "\n[plant]\nsubsteps = 20\n"), true);
-  EXPECT_EQ(e.key(), "plant");
+  e = refusal(write("extra.toml", replaced(rig, "substep_s =", "substeps = 20\nsubstep_s =")),
+              true);
+  EXPECT_EQ(e.key(), "plant.substeps");
   EXPECT_NE(e.reason().find("unknown key"), std::string::npos);
+  e = refusal(write("mode.toml", replaced(rig, "mode = \"realtime\"", "mode = \"fast\"")), true);
+  EXPECT_EQ(e.key(), "plant.mode");
+  e = refusal(write("sub.toml", replaced(rig, "substep_s = 1.0e-4", "substep_s = 0.01")), true);
+  EXPECT_EQ(e.key(), "plant.substep_s");
+  EXPECT_NE(e.reason().find("1/control.rate_hz"), std::string::npos) << e.what();
+  e = refusal(write("stroke.toml", replaced(rig, "stroke_m = [0.5,", "stroke_m = [0.4,")), true);
+  EXPECT_EQ(e.key(), "legs.stroke_m");
+  e = refusal(write("pads.toml", replaced(rig, "rest_pad_z_m = 0.2", "rest_pad_z_m = 0.35")), true);
+  EXPECT_EQ(e.key(), "plant.rest_pad_z_m");
+  EXPECT_NE(e.reason().find("not above the rest pads"), std::string::npos) << e.what();
+}
+
+TEST_F(ConfigTest, ScenarioEventsAreParsedSortedAndCheckedWithTheirLines) {
+  const auto sc = config::loadScenario(write("sc.toml", R"([[event]]
+at_s = 1.0
+kind = "payload"
+mass_kg = 2.0
+[[event]]
+at_s = 0.5
+kind = "wrench"
+force_N = [0, 0, 5]
+duration_s = 0.2
+[[event]]
+at_s = 0.7
+kind = "drive_fault"
+node = 3
+code = 0x2310
+)"));
+  ASSERT_EQ(sc.events.size(), 3u);
+  EXPECT_EQ(sc.events[0].kind, config::ScenarioEvent::Kind::kWrench);
+  EXPECT_DOUBLE_EQ(sc.events[0].wrench(2), 5.0);
+  EXPECT_DOUBLE_EQ(sc.events[0].duration_s, 0.2);
+  EXPECT_EQ(sc.events[1].code, 0x2310);
+  EXPECT_EQ(sc.events[1].node, 3);
+  EXPECT_DOUBLE_EQ(sc.events[2].mass_kg, 2.0);
+  EXPECT_LT(sc.events[2].duration_s, 0.0) << "a payload stays";
+  auto refuse = [&](const std::string& name, const std::string& text) {
+    try {
+      config::loadScenario(write(name, text));
+    } catch (const ConfigError& e) {
+      return e;
+    }
+    ADD_FAILURE() << name << " was accepted";
+    return ConfigError("", 0, "", "", "");
+  };
+  auto e = refuse("kind.toml", "[[event]]\nat_s = 1.0\nkind = \"explode\"\n");
+  EXPECT_EQ(e.key(), "event[0].kind");
+  EXPECT_EQ(e.line(), 3);
+  e = refuse("node.toml", "[[event]]\nat_s = 1.0\nkind = \"drop_tpdo\"\nnode = 7\n");
+  EXPECT_EQ(e.key(), "event[0].node");
+  EXPECT_NE(e.reason().find("[1, 6]"), std::string::npos) << e.what();
+  e = refuse("at.toml", "[[event]]\nkind = \"drop_tpdo\"\nnode = 1\n");
+  EXPECT_EQ(e.key(), "event[0].at_s");
+  EXPECT_NE(e.reason().find("missing"), std::string::npos);
+  e = refuse("typo.toml", "[[event]]\nat_s = 1\nkind = \"wrench\"\nforce = [0, 0, 5]\n");
+  EXPECT_EQ(e.key(), "event[0].force_N");
+  e = refuse("top.toml", "[events]\nx = 1\n");
+  EXPECT_EQ(e.key(), "events");
 }
 
 }  // namespace

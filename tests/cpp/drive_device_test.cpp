@@ -321,9 +321,9 @@ TEST_F(DriveOnBus, EnableSequenceAndTheSynchronousRule) {
   EXPECT_EQ(can::cia402::stateOf(t->statusword), State::kOperationEnabled);
   const ForceCommand c = drive_.force();
   EXPECT_EQ(c.mode, ForceCommand::Mode::kTarget);
-  EXPECT_DOUBLE_EQ(c.target_N, 100.0);       // 200 per-mille of 500 N
-  EXPECT_DOUBLE_EQ(c.max_force_N, 1500.0);   // 3000 per-mille of 500 N
-  rpdo(cw::kEnableOperation, 32767);         // beyond 0x6072: limited
+  EXPECT_DOUBLE_EQ(c.target_N, 100.0);      // 200 per-mille of 500 N
+  EXPECT_DOUBLE_EQ(c.max_force_N, 1500.0);  // 3000 per-mille of 500 N
+  rpdo(cw::kEnableOperation, 32767);        // beyond 0x6072: limited
   sync();
   EXPECT_DOUBLE_EQ(drive_.force().target_N, 1500.0);
 }

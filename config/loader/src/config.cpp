@@ -472,6 +472,7 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
         t.number("end_stop_stiffness_N_per_m", "mechanical end stop spring, N/m");
     p.end_stop_damping_N_s_per_m =
         t.number("end_stop_damping_N_s_per_m", "mechanical end stop damper, N s/m");
+    p.rest_pad_z_m = t.number("rest_pad_z_m", "height of the rest pads under the platform, m");
     const double T = 1.0 / cfg.control.rate_hz;
     if (!(p.substep_s > 0.0) || p.substep_s > T) {
       t.fail("substep_s", root["plant"]["substep_s"].node(),
@@ -482,6 +483,21 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
           "end_stop_stiffness_N_per_m", "end_stop_damping_N_s_per_m"}) {
       const double v = *root["plant"][key].value<double>();
       if (!(v >= 0.0)) t.fail(key, root["plant"][key].node(), "must be >= 0");
+    }
+    {
+      // The platform must be above its rest pads at home.
+      const model::Model m(cfg.truth);
+      model::KinematicsData kin;
+      model::inverseKinematics(m, cfg.truth.home, kin);
+      for (int i = 0; i < model::kLegs; ++i) {
+        const double z =
+            (cfg.truth.b[static_cast<std::size_t>(i)] + kin.l[static_cast<std::size_t>(i)])(2);
+        if (z <= p.rest_pad_z_m) {
+          t.fail("rest_pad_z_m", root["plant"]["rest_pad_z_m"].node(),
+                 "platform joint A" + std::to_string(i + 1) + " is at z = " + std::to_string(z) +
+                     " m at home, not above the rest pads");
+        }
+      }
     }
     t.finish();
   }

@@ -134,6 +134,28 @@ Vec6 Plant::legForces(const model::DynamicsData& d) const {
   return f;
 }
 
+Vec6 Plant::padWrench(const model::DynamicsData& d) const {
+  // Rest pads under the platform joints: A_i = b_i + l_i, velocity v + omega x (R a_i); a
+  // spring and damper normal to the pads, viscous drag along them.
+  const config::PlantConfig& pc = rig_.plant;
+  Vec6 w = Vec6::Zero();
+  const model::Vec3 v = d.twist.head<3>(), omega = d.twist.tail<3>();
+  const auto& b = models_[model_].params().b;
+  for (std::size_t i = 0; i < 6; ++i) {
+    const double z = b[i](2) + d.kin.l[i](2);
+    if (z >= pc.rest_pad_z_m) continue;
+    const model::Vec3 vA = v + omega.cross(d.kin.Ra[i]);
+    const double fz = std::max(0.0, pc.end_stop_stiffness_N_per_m * (pc.rest_pad_z_m - z) -
+                                        pc.end_stop_damping_N_s_per_m * vA(2));
+    // Pad friction as a viscous drag on the sliding velocity, while pressed.
+    const double c_t = fz > 0.0 ? pc.end_stop_damping_N_s_per_m : 0.0;
+    const model::Vec3 F(-c_t * vA(0), -c_t * vA(1), fz);
+    w.head<3>() += F;
+    w.tail<3>() += d.kin.Ra[i].cross(F);  // moment about the platform origin
+  }
+  return w;
+}
+
 void Plant::substep(double h) {
   applyEvents(t_s_, now_ns_);
   const double tau = rig_.plant.actuator_time_constant_s;
@@ -144,9 +166,10 @@ void Plant::substep(double h) {
       f_act_(static_cast<int>(i)) = cmd_[i].target_N;
   }
   const model::Model& m = models_[model_];
+  // The wrench law runs after the force law at each stage, on the same evaluated dynamics d_.
   x_ = model::rk4Step(
       m, x_, t_s_, h, [&](double, const model::DynamicsData& dd) { return legForces(dd); },
-      [&](double) { return wrench_; }, d_);
+      [&](double) { return (wrench_ + padWrench(d_)).eval(); }, d_);
   t_s_ += h;
   ++stats_.substeps;
   model::computeDynamics(m, x_.pose, x_.twist, d_);

@@ -98,6 +98,8 @@ struct PlantConfig {
   double quick_stop_damping_N_s_per_m = 2000.0;  ///< leg damping during a quick stop [N s/m]
   double end_stop_stiffness_N_per_m = 1e6;       ///< mechanical end stop spring [N/m]
   double end_stop_damping_N_s_per_m = 5000.0;    ///< mechanical end stop damper [N s/m]
+  double rest_pad_z_m =
+      0.2;  ///< height of the base's rest pads: platform joints A_i stop there [m]
 };
 
 /// The whole rig: the controller's nominal model and the plant's true one, legs, drives, bus,

@@ -69,6 +69,7 @@ class Plant {
   void substep(double h_s);
   void applyEvents(double t_s, std::int64_t now_ns);
   Vec6 legForces(const model::DynamicsData& d) const;
+  Vec6 padWrench(const model::DynamicsData& d) const;
 
   config::RigConfig rig_;
   config::Scenario scenario_;

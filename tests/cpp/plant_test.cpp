@@ -1,0 +1,335 @@
+// The plant on the in-memory bus with the test as the master: the platform is held until all six
+// drives are enabled, lockstep physics equals a direct RK4 integration of the same forces, the
+// encoder quantisation, the actuator lag, zero force lets it fall onto the end stops, the
+// scenario's events (wrench, payload, frozen encoder, dropped TPDO, muted heartbeat, drive
+// fault) act at their times, and bus timing serializes frames at their worst-case bit times.
+#include "stewart/plant/plant.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <vector>
+
+#include "stewart/can/codec.hpp"
+#include "stewart/can/memory_bus.hpp"
+#include "stewart/config/config.hpp"
+#include "stewart/plant/bus_timing.hpp"
+
+namespace stewart::plant {
+namespace {
+
+namespace cw = can::cia402::controlword;
+using can::Frame;
+
+config::RigConfig rig() {
+  config::RigConfig r = config::loadRigConfig(std::string(STEWART_CONFIG_DIR) + "/rig.toml");
+  r.plant.actuator_time_constant_s = 0.0;
+  return r;
+}
+
+config::Scenario scenario(const std::string& text, const std::string& name) {
+  const std::string path = ::testing::TempDir() + "/" + name + ".toml";
+  std::ofstream(path) << text;
+  return config::loadScenario(path);
+}
+
+/// The test as the CANopen master of the plant, lockstep, one 2 ms cycle per call.
+class Rig {
+ public:
+  explicit Rig(const config::RigConfig& r, const config::Scenario& sc = {})
+      : cfg_(r), master_(bus_.attach(1024)), ep_(bus_.attach(1024)), plant_(r, sc, true, ep_) {
+    plant_.powerOn(now_);
+    send(can::Nmt{can::NmtCommand::kStart, 0});
+    frames();
+  }
+  void send(const can::Message& m) {
+    master_.send(*can::encode(m));
+    Frame f;
+    while (ep_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      plant_.onFrame(f, now_);
+  }
+  std::vector<Frame> frames() {
+    std::vector<Frame> out;
+    Frame f;
+    while (master_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      out.push_back(f);
+    return out;
+  }
+  static constexpr std::uint16_t kNoRpdo = 0xFFFF;
+  /// RPDOs for the nodes in [first, last] then SYNC; returns what the drives sent.
+  std::vector<Frame> cycle(std::uint16_t controlword, const std::array<std::int16_t, 6>& pm,
+                           int first = 1, int last = 6) {
+    std::array<std::uint16_t, 6> cws;
+    for (int n = 1; n <= 6; ++n)
+      cws[static_cast<std::size_t>(n - 1)] = n >= first && n <= last ? controlword : kNoRpdo;
+    return cycle(cws, pm);
+  }
+  /// One controlword per node (kNoRpdo: none), then SYNC.
+  std::vector<Frame> cycle(const std::array<std::uint16_t, 6>& cws,
+                           const std::array<std::int16_t, 6>& pm) {
+    for (std::size_t i = 0; i < 6; ++i)
+      if (cws[i] != kNoRpdo) send(can::Rpdo1{static_cast<std::uint8_t>(i + 1), cws[i], pm[i]});
+    now_ += 2'000'000;
+    counter_ = static_cast<std::uint8_t>(counter_ % can::kSyncCounterMax + 1);
+    send(can::Sync{counter_});
+    send(can::Heartbeat{can::kMasterNode, can::NmtState::kOperational});
+    plant_.poll(now_);
+    return frames();
+  }
+  void enable(const std::array<std::int16_t, 6>& pm, int first = 1, int last = 6) {
+    for (std::uint16_t c : {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation})
+      cycle(c, pm, first, last);
+  }
+  /// Per-mille commands that hold the platform at home (nominal statics, rounded).
+  std::array<std::int16_t, 6> holding() const {
+    model::DynamicsData d;
+    const model::Vec6 f = model::staticForces(model::Model(cfg_.truth), cfg_.truth.home, d);
+    std::array<std::int16_t, 6> pm{};
+    for (int i = 0; i < 6; ++i)
+      pm[static_cast<std::size_t>(i)] =
+          static_cast<std::int16_t>(std::lround(f(i) / cfg_.drive.rated_force_N * 1000.0));
+    return pm;
+  }
+  static std::vector<can::Tpdo1> tpdos(const std::vector<Frame>& fs) {
+    std::vector<can::Tpdo1> out;
+    for (const auto& f : fs)
+      if (const auto t = can::decodeTpdo1(f)) out.push_back(*t);
+    return out;
+  }
+  Plant& plant() { return plant_; }
+
+ private:
+  config::RigConfig cfg_;
+  can::MemoryBus bus_;
+  can::MemoryEndpoint& master_;
+  can::MemoryEndpoint& ep_;
+  Plant plant_;
+  std::int64_t now_ = 1'000'000'000;
+  std::uint8_t counter_ = 0;
+};
+
+TEST(Plant, EncoderCountRoundsToTheNearestIncrementAndSaturates) {
+  EXPECT_EQ(Plant::encoderCount(0.35 + 0.26240004, 0.35, 1e-7), 2624000);
+  EXPECT_EQ(Plant::encoderCount(0.35 + 0.26240006, 0.35, 1e-7), 2624001);
+  EXPECT_EQ(Plant::encoderCount(0.34, 0.35, 1e-7), -100000);
+  EXPECT_EQ(Plant::encoderCount(1e6, 0.0, 1e-7), 2147483647);
+}
+
+TEST(Plant, HeldAtHomeUntilAllSixDrivesAreEnabled) {
+  const config::RigConfig r = rig();
+  Rig rg(r);
+  const auto pm = rg.holding();
+  rg.enable(pm, 1, 5);  // five of six
+  for (int k = 0; k < 20; ++k) rg.cycle(cw::kEnableOperation, pm, 1, 5);
+  EXPECT_FALSE(rg.plant().released());
+  EXPECT_EQ(rg.plant().state().pose, r.truth.home);
+  for (std::uint16_t c : {cw::kShutdown, cw::kSwitchOn}) {
+    rg.cycle({0x0F, 0x0F, 0x0F, 0x0F, 0x0F, c}, pm);
+    EXPECT_FALSE(rg.plant().released());
+  }
+  EXPECT_EQ(rg.plant().state().pose, r.truth.home);
+  rg.cycle({0x0F, 0x0F, 0x0F, 0x0F, 0x0F, 0x0F}, pm);
+  EXPECT_TRUE(rg.plant().released());
+  const auto t = Rig::tpdos(rg.cycle(cw::kEnableOperation, pm));
+  ASSERT_EQ(t.size(), 6u);
+  model::KinematicsData kin;
+  model::inverseKinematics(model::Model(r.truth), r.truth.home, kin);
+  for (const auto& p : t)
+    EXPECT_NEAR(p.position, (kin.L(p.node - 1) - 0.35) / 1e-7, 1.0) << "node " << int(p.node);
+}
+
+TEST(Plant, LockstepPhysicsEqualsDirectRk4WithTheQuantizedForces) {
+  const config::RigConfig r = rig();
+  Rig rg(r);
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  ASSERT_TRUE(rg.plant().released());
+  // The same integration, written here: 20 RK4 substeps of 0.1 ms per 2 ms SYNC period with the
+  // per-mille forces times 0.5 N, from rest at home.
+  const model::Model m(r.truth);
+  model::Vec6 f;
+  for (int i = 0; i < 6; ++i) f(i) = pm[static_cast<std::size_t>(i)] * 0.5;
+  model::State x{r.truth.home, model::Vec6::Zero()};
+  model::DynamicsData d;
+  for (int k = 0; k < 100; ++k) {  // 0.2 s
+    const auto t = Rig::tpdos(rg.cycle(cw::kEnableOperation, pm));
+    for (int s = 0; s < 20; ++s)
+      x = model::rk4Step(
+          m, x, 0.0, 2e-3 / 20, [&](double, const model::DynamicsData&) { return f; }, d);
+    model::inverseKinematics(m, x.pose, d.kin);
+    ASSERT_EQ(t.size(), 6u);
+    for (const auto& p : t)
+      EXPECT_EQ(p.position, Plant::encoderCount(d.kin.L(p.node - 1), 0.35, 1e-7));
+  }
+  EXPECT_LT((rg.plant().state().pose - x.pose).cwiseAbs().maxCoeff(), 1e-12);
+  // Holding forces rounded to 0.5 N do not hold an unstable platform: it has left home.
+  EXPECT_GT((x.pose - r.truth.home).head<3>().norm(), 1e-6);
+}
+
+TEST(Plant, ActuatorLagIsFirstOrderWithTheConfiguredTimeConstant) {
+  config::RigConfig r = rig();
+  r.plant.actuator_time_constant_s = 1e-3;
+  Rig rg(r);
+  const auto pm = rg.holding();
+  rg.enable(pm);  // released at the last SYNC: the lag starts from 0 N
+  rg.cycle(cw::kEnableOperation, pm);
+  // One 2 ms period of zero-order-hold updates: f = f_t (1 - exp(-T / tau)).
+  const Truth t = rg.plant().truth();
+  for (int i = 0; i < 6; ++i)
+    EXPECT_NEAR(t.force_N(i), pm[static_cast<std::size_t>(i)] * 0.5 * (1.0 - std::exp(-2.0)), 1e-9);
+}
+
+TEST(Plant, ZeroForceFallsOntoTheRestPadsAndComesToRest) {
+  const config::RigConfig r = rig();
+  Rig rg(r);
+  rg.enable({0, 0, 0, 0, 0, 0});
+  const double z0 = rg.plant().state().pose(2);
+  for (int k = 0; k < 1000; ++k) rg.cycle(cw::kEnableOperation, {0, 0, 0, 0, 0, 0});  // 2 s
+  const Truth t = rg.plant().truth();
+  EXPECT_LT(t.pose(2), z0 - 0.01) << "the platform fell";
+  EXPECT_LT(t.kinetic_J, 1e-3) << "and came to rest";
+  // A pad or stop carrying the whole weight (platform 40 kg + six legs of 4 kg) sinks by m g / k.
+  const double bound =
+      (r.truth.m_p + 6 * (r.truth.m_d + r.truth.m_u)) * 9.81 / r.plant.end_stop_stiffness_N_per_m;
+  model::KinematicsData kin;
+  model::inverseKinematics(model::Model(r.truth), t.pose, kin);
+  double lowest = 1e9;
+  for (int i = 0; i < 6; ++i) {
+    const double z =
+        (r.truth.b[static_cast<std::size_t>(i)] + kin.l[static_cast<std::size_t>(i)])(2);
+    lowest = std::min(lowest, z);
+    EXPECT_GT(z, r.plant.rest_pad_z_m - bound) << "joint A" << i + 1 << " on or above the pads";
+    EXPECT_GT(t.L(i), r.legs.zero_length_m(i) - bound);
+    EXPECT_LT(t.L(i), r.legs.zero_length_m(i) + r.legs.stroke_m(i) + bound);
+  }
+  EXPECT_LT(lowest, r.plant.rest_pad_z_m) << "resting on the pads";
+}
+
+TEST(Plant, DisabledDriveAppliesNoForce) {
+  const config::RigConfig r = rig();
+  Rig rg(r);
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  rg.cycle(cw::kDisableVoltage, pm);
+  EXPECT_EQ(rg.plant().drive(1).powerState(), drive::State::kSwitchOnDisabled);
+  rg.cycle(cw::kDisableVoltage, pm);
+  EXPECT_EQ(rg.plant().truth().force_N, model::Vec6::Zero());
+}
+
+TEST(Plant, WrenchAndPayloadEventsActAtTheirTimes) {
+  const config::RigConfig r = rig();
+  Rig plain(r);
+  Rig pushed(r, scenario("[[event]]\nat_s = 0.1\nkind = \"wrench\"\nforce_N = [0, 0, 5]\n"
+                         "duration_s = 0.05\n",
+                         "wrench"));
+  Rig loaded(r, scenario("[[event]]\nat_s = 0.1\nkind = \"payload\"\nmass_kg = 2.0\n"
+                         "offset_m = [0.05, 0, 0]\n",
+                         "payload"));
+  const auto pm = plain.holding();
+  for (Rig* rg : {&plain, &pushed, &loaded}) rg->enable(pm);
+  for (int k = 0; k < 50; ++k)  // t = 0.1 s
+    for (Rig* rg : {&plain, &pushed, &loaded}) rg->cycle(cw::kEnableOperation, pm);
+  EXPECT_EQ(pushed.plant().state().pose, plain.plant().state().pose) << "nothing before 0.1 s";
+  EXPECT_EQ(loaded.plant().state().pose, plain.plant().state().pose);
+  for (int k = 0; k < 10; ++k)
+    for (Rig* rg : {&plain, &pushed, &loaded}) rg->cycle(cw::kEnableOperation, pm);
+  // 5 N up for 20 ms on ~52 kg of moving mass: about 1 mm/s more upward velocity.
+  EXPECT_GT(pushed.plant().state().twist(2) - plain.plant().state().twist(2), 5e-4);
+  EXPECT_LT(loaded.plant().state().twist(2) - plain.plant().state().twist(2), -1e-3);
+  EXPECT_EQ(pushed.plant().stats().events_applied, 1u);
+}
+
+TEST(Plant, NodeFaultHooks) {
+  const config::RigConfig r = rig();
+  Rig rg(r, scenario(R"([[event]]
+at_s = 0.02
+kind = "freeze_encoder"
+node = 2
+[[event]]
+at_s = 0.02
+kind = "drop_tpdo"
+node = 4
+duration_s = 0.01
+[[event]]
+at_s = 0.02
+kind = "drive_fault"
+node = 5
+code = 0x2310
+[[event]]
+at_s = 0.0
+kind = "mute_heartbeat"
+node = 6
+)",
+                     "hooks"));
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  std::vector<Frame> all;
+  for (int k = 0; k < 100; ++k) {  // 0.2 s
+    const auto fs = rg.cycle(cw::kEnableOperation, pm);
+    all.insert(all.end(), fs.begin(), fs.end());
+  }
+  std::vector<std::int32_t> pos2;
+  int tpdo4 = 0, hb6 = 0, hb1 = 0;
+  std::vector<can::Emcy> emcy5;
+  for (const auto& f : all) {
+    if (const auto t = can::decodeTpdo1(f)) {
+      if (t->node == 2) pos2.push_back(t->position);
+      tpdo4 += t->node == 4;
+    }
+    if (const auto e = can::decodeEmcy(f); e && e->node == 5) emcy5.push_back(*e);
+    hb6 += f.id == 0x706;
+    hb1 += f.id == 0x701;
+  }
+  ASSERT_EQ(pos2.size(), 100u);
+  EXPECT_NE(pos2[0], pos2[9]) << "moving before the event";
+  for (std::size_t k = 11; k < pos2.size(); ++k) EXPECT_EQ(pos2[k], pos2[10]) << "frozen";
+  EXPECT_EQ(tpdo4, 95) << "five SYNCs (10 ms) without node 4's TPDO";
+  ASSERT_GE(emcy5.size(), 1u);
+  EXPECT_EQ(emcy5[0].error_code, 0x2310);
+  EXPECT_EQ(rg.plant().drive(5).powerState(), drive::State::kFault);
+  EXPECT_EQ(hb6, 0);
+  EXPECT_EQ(hb1, 2) << "0.2 s at 0x1017 = 100 ms";
+}
+
+TEST(BusTiming, FramesWaitForTheirBitTimesOneAfterAnother) {
+  config::BusConfig bus;
+  Frame tpdo;
+  tpdo.id = 0x181;
+  tpdo.len = 6;
+  EXPECT_EQ(frameTimeNs(tpdo, bus), 115'000);  // 55 + 10 x 6 bits at 1 Mbit/s
+  Frame hb;
+  hb.id = 0x701;
+  hb.len = 1;
+  EXPECT_EQ(frameTimeNs(hb, bus), 65'000);
+  can::MemoryBus mb;
+  can::MemoryEndpoint& rx = mb.attach();
+  can::MemoryEndpoint& tx = mb.attach();
+  BusTimedTransport timed(tx, bus);
+  timed.setNow(1'000'000);
+  for (int n = 1; n <= 6; ++n) {
+    tpdo.id = 0x180u + static_cast<std::uint32_t>(n);
+    ASSERT_EQ(timed.send(tpdo), can::SendStatus::kOk);
+  }
+  EXPECT_EQ(timed.nextRelease(), 1'115'000);
+  Frame f;
+  timed.pump(1'114'999);
+  EXPECT_EQ(rx.receive(f, std::chrono::nanoseconds::zero()), can::ReceiveStatus::kTimeout);
+  timed.pump(1'344'999);  // just before the third frame's end: two frames
+  int got = 0;
+  while (rx.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) ++got;
+  EXPECT_EQ(got, 2);
+  EXPECT_EQ(timed.nextRelease(), 1'345'000);
+  // The six TPDOs take 690 us: the last one is out at 1.69 ms.
+  timed.pump(1'689'999);
+  timed.pump(1'690'000);
+  while (rx.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) ++got;
+  EXPECT_EQ(got, 6);
+  // A frame sent after the bus went idle starts at its own request time.
+  timed.setNow(5'000'000);
+  timed.send(hb);
+  EXPECT_EQ(timed.nextRelease(), 5'065'000);
+}
+
+}  // namespace
+}  // namespace stewart::plant
