@@ -208,3 +208,20 @@ code = 0x2310
 
 }  // namespace
 }  // namespace stewart::test
+
+namespace stewart::test {
+namespace {
+
+TEST(ShippedScenarios, EveryFileUnderConfigScenariosLoads) {
+  int n = 0;
+  for (const auto& e :
+       std::filesystem::directory_iterator(std::string(STEWART_CONFIG_DIR) + "/scenarios")) {
+    const auto sc = config::loadScenario(e.path());
+    EXPECT_FALSE(sc.events.empty()) << e.path();
+    ++n;
+  }
+  EXPECT_GE(n, 2);
+}
+
+}  // namespace
+}  // namespace stewart::test

@@ -454,6 +454,15 @@ TEST_F(DriveOnBus, RaisedFaultAndShortRpdo) {
   EXPECT_EQ(read(0x603F, 0).value, 0x2310u);
 }
 
+TEST_F(DriveOnBus, SyncWithoutItsCounterIsReported) {
+  enable();
+  drive_.onBadSync();
+  const auto e = emcys(received());
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].error_code, emcy::kSyncLength);
+  EXPECT_EQ(drive_.powerState(), State::kOperationEnabled);
+}
+
 TEST_F(DriveOnBus, LeavingOperationalWhileEnabledIsAConnectionAbort) {
   enable();
   nmt(NmtCommand::kEnterPreOperational);

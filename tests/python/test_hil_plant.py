@@ -7,6 +7,8 @@ package as an independent master."""
 
 from __future__ import annotations
 
+import json
+import socket
 import struct
 import time
 from pathlib import Path
@@ -15,7 +17,7 @@ import can
 import numpy as np
 import pytest
 from conftest import project_binary
-from hil_fixtures import IFACE
+from hil_fixtures import IFACE, RCVBUF_BYTES, SO_RCVBUFFORCE
 from mini_master import (
     NMT_RESET_COMM,
     NMT_START,
@@ -49,9 +51,25 @@ def rig_file(tmp_path: Path, **plant: str) -> Path:
     return out
 
 
-def start_plant(processes, cfg: Path, *args: str):
-    argv = [str(project_binary("stewart-plant")), "--can", IFACE, "--config", str(cfg), *args]
-    return processes.start("plant", argv)
+class Plant:
+    """A running stewart-plant and its boot: a failed start reports the plant's own error."""
+
+    def __init__(self, processes, cfg: Path, *args: str) -> None:
+        argv = [str(project_binary("stewart-plant")), "--can", IFACE, "--config", str(cfg), *args]
+        self.proc = processes.start("plant", argv)
+
+    def boot(self, master: MiniMaster) -> None:
+        try:
+            master.boot()
+        except AssertionError as e:
+            raise AssertionError(f"{e}; plant stderr: {self.proc.stderr()}") from None
+
+    def stdout(self) -> str:
+        return self.proc.stdout()
+
+
+def start_plant(processes, cfg: Path, *args: str) -> Plant:
+    return Plant(processes, cfg, *args)
 
 
 def home_counts() -> np.ndarray:
@@ -71,17 +89,22 @@ def master(can_bus) -> MiniMaster:
 
 @pytest.fixture()
 def monitor():
-    """A second socket: sees every frame, the master's included, with kernel timestamps."""
+    """A second socket: sees every frame, the master's included, with kernel timestamps; its
+    receive buffer holds a whole test's frames (read at the end)."""
     bus = can.Bus(interface="socketcan", channel=IFACE, fd=True)
+    bus.socket.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, RCVBUF_BYTES)
     try:
         yield bus
     finally:
         bus.shutdown()
 
 
-def read_all(bus: can.BusABC, quiet_s: float = 0.2) -> list[can.Message]:
+def read_all(bus: can.BusABC, quiet_s: float = 0.2, max_s: float = 3.0) -> list[can.Message]:
+    """What the socket holds, until `quiet_s` passes without a frame or `max_s` in all (a
+    running plant keeps sending heartbeats)."""
     out = []
-    while (m := bus.recv(timeout=quiet_s)) is not None:
+    deadline = time.monotonic() + max_s
+    while time.monotonic() < deadline and (m := bus.recv(timeout=quiet_s)) is not None:
         out.append(m)
     return out
 
@@ -100,7 +123,7 @@ def enable(m: MiniMaster, forces: dict[int, int]) -> dict:
 
 def test_boot_up_heartbeat_and_nmt(master, processes, tmp_path):
     plant = start_plant(processes, rig_file(tmp_path))
-    master.boot()
+    plant.boot(master)
     # Pre-operational heartbeats at 0x1017 = 100 ms.
     t0 = time.monotonic()
     beats: dict[int, list[float]] = {n: [] for n in NODES}
@@ -115,17 +138,18 @@ def test_boot_up_heartbeat_and_nmt(master, processes, tmp_path):
         # the guest's scheduling, so its median (not each) is compared, to 10 %.
         assert np.median(np.diff(ts)) == pytest.approx(0.100, rel=0.1)
     master.nmt(NMT_START)
-    msg = master.wait_for(lambda x: x.arbitration_id == 0x701, 0.5, "heartbeat of node 1")
-    assert msg.data[0] == 0x05, "operational"
+    # Heartbeats already queued may still say pre-operational; within one period: operational.
+    master.wait_for(
+        lambda x: x.arbitration_id == 0x701 and x.data[0] == 0x05, 0.25, "operational heartbeat"
+    )
     master.nmt(NMT_RESET_COMM, 3)
-    msg = master.wait_for(lambda x: x.arbitration_id == 0x703, 0.5, "boot-up of node 3")
-    assert msg.data[0] == 0x00
-    assert plant.proc.poll() is None, plant.stderr()
+    master.wait_for(lambda x: x.arbitration_id == 0x703 and x.data[0] == 0x00, 0.5, "boot-up")
+    assert plant.proc.proc.poll() is None, plant.proc.stderr()
 
 
 def test_sdo_reads_writes_and_aborts(master, processes, tmp_path):
-    start_plant(processes, rig_file(tmp_path))
-    master.boot()
+    plant = start_plant(processes, rig_file(tmp_path))
+    plant.boot(master)
     for n in NODES:
         assert master.sdo_read(n, 0x1000) == 0x00020192
         assert master.sdo_read(n, 0x1800, 1) == 0x180 + n
@@ -151,8 +175,8 @@ def test_sdo_reads_writes_and_aborts(master, processes, tmp_path):
 
 
 def test_pdo_remapping_is_honoured(master, processes, tmp_path):
-    start_plant(processes, rig_file(tmp_path, mode='"lockstep"'))
-    master.boot()
+    plant = start_plant(processes, rig_file(tmp_path, mode='"lockstep"'))
+    plant.boot(master)
     for n in NODES:  # TPDO1: position only, on 0x190 + n; TPDO2: statusword + force actual
         master.sdo_write(n, 0x1A00, 0, 0, 1)
         master.sdo_write(n, 0x1A00, 1, 0x60640020, 4)
@@ -180,8 +204,8 @@ def test_pdo_remapping_is_honoured(master, processes, tmp_path):
 
 
 def test_enable_sequence_acknowledged_by_the_statusword(master, processes, tmp_path):
-    start_plant(processes, rig_file(tmp_path, mode='"lockstep"'))
-    master.boot()
+    plant = start_plant(processes, rig_file(tmp_path, mode='"lockstep"'))
+    plant.boot(master)
     master.nmt(NMT_START)
     seen = []
     for cw in (0x06, 0x07, 0x0F, 0x0F):
@@ -212,13 +236,8 @@ def run_realtime_cycles(m: MiniMaster, cycles: int, cw: int, forces: dict[int, i
 def test_master_heartbeat_loss_quick_stops_at_the_consumer_time(
     master, monitor, processes, tmp_path
 ):
-    start_plant(
-        processes,
-        rig_file(tmp_path, substep_s="1.0e-3", actuator_time_constant_s="0.0", rate_hz="50.0"),
-        "--mode",
-        "realtime",
-    )
-    master.boot()
+    cfg = rig_file(tmp_path, substep_s="1.0e-3", actuator_time_constant_s="0.0")
+    start_plant(processes, cfg, "--mode", "realtime").boot(master)
     configure_realtime(master)
     master.start_heartbeat(0.05)  # consumed by the drives with 0x1016:1 = 200 ms
     master.nmt(NMT_START)
@@ -249,9 +268,9 @@ def test_master_heartbeat_loss_quick_stops_at_the_consumer_time(
 
 def test_sync_loss_quick_stops_at_the_sync_timeout(master, monitor, processes, tmp_path):
     # 10 periods of 20 ms: a margin for a Python master's SYNC jitter in the guest.
-    cfg = rig_file(tmp_path, substep_s="1.0e-3", rate_hz="50.0", sync_timeout_periods="10")
-    start_plant(processes, cfg, "--mode", "realtime")
-    master.boot()
+    cfg = rig_file(tmp_path, substep_s="1.0e-3", sync_timeout_periods="10")
+    plant = start_plant(processes, cfg, "--mode", "realtime")
+    plant.boot(master)
     configure_realtime(master)
     master.nmt(NMT_START)
     forces = holding_per_mille()
@@ -292,8 +311,10 @@ def simulated_counts(forces: dict[int, int], duration_s: float) -> tuple[np.ndar
 
 
 def test_departure_under_holding_forces_follows_the_model(master, processes, tmp_path):
-    start_plant(processes, rig_file(tmp_path, mode='"lockstep"', actuator_time_constant_s="0.0"))
-    master.boot()
+    plant = start_plant(
+        processes, rig_file(tmp_path, mode='"lockstep"', actuator_time_constant_s="0.0")
+    )
+    plant.boot(master)
     master.nmt(NMT_START)
     forces = holding_per_mille()
     got = departure(master, forces, 100)  # 0.2 s
@@ -306,8 +327,10 @@ def test_departure_under_holding_forces_follows_the_model(master, processes, tmp
 
 
 def test_zero_force_falls_as_the_model_predicts(master, processes, tmp_path):
-    start_plant(processes, rig_file(tmp_path, mode='"lockstep"', actuator_time_constant_s="0.0"))
-    master.boot()
+    plant = start_plant(
+        processes, rig_file(tmp_path, mode='"lockstep"', actuator_time_constant_s="0.0")
+    )
+    plant.boot(master)
     master.nmt(NMT_START)
     zero = dict.fromkeys(NODES, 0)
     got = departure(master, zero, 50)  # 0.1 s: before any end stop or rest pad is reached
@@ -319,8 +342,9 @@ def test_zero_force_falls_as_the_model_predicts(master, processes, tmp_path):
     assert (home_counts() - got[-1]).max() > 10_000, "it fell by more than 1 mm"
 
 
-def bus_timing_spacings(master: MiniMaster, monitor, cycles: int) -> tuple[np.ndarray, np.ndarray]:
-    """(TPDO n - TPDO n-1, TPDO 1 - SYNC) [us] of `cycles` SYNCs, from kernel timestamps."""
+def tpdo_offsets(master: MiniMaster, monitor, cycles: int) -> np.ndarray:
+    """Per SYNC and node n: arrival of TPDO1 n after the SYNC minus the bus time of n TPDOs,
+    n x 115 us [us], from the kernel timestamps an independent socket saw (cycles x 6)."""
     for n in NODES:
         master.sdo_write(n, 0x1017, 0, 0, 2)  # no heartbeats between the TPDOs
     master.nmt(NMT_START)
@@ -328,7 +352,7 @@ def bus_timing_spacings(master: MiniMaster, monitor, cycles: int) -> tuple[np.nd
     for _ in range(cycles):
         master.cycle(0x00)
     frames = read_all(monitor, 0.3)
-    spacing, first = [], []
+    rows = []
     sync_t, tp = None, {}
     for x in frames:
         if x.arbitration_id == 0x080:
@@ -336,38 +360,49 @@ def bus_timing_spacings(master: MiniMaster, monitor, cycles: int) -> tuple[np.nd
         elif 0x181 <= x.arbitration_id <= 0x186 and sync_t is not None:
             tp[x.arbitration_id - 0x180] = x.timestamp
             if len(tp) == 6:
-                t = [tp[n] for n in NODES]
-                spacing += list(np.diff(t) * 1e6)
-                first.append((t[0] - sync_t) * 1e6)
-    assert len(first) == cycles
-    return np.array(spacing), np.array(first)
+                rows.append([(tp[n] - sync_t) * 1e6 - n * TPDO1_US for n in NODES])
+    assert len(rows) == cycles
+    return np.array(rows)
+
+
+TPDO1_US = 55 + 10 * 6  # TPDO1: 6 bytes, classic CAN at 1 Mbit/s (spec.md bus budget)
 
 
 def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, processes, tmp_path):
-    frame_us = 55 + 10 * 6  # TPDO1: 6 bytes, classic CAN at 1 Mbit/s (spec.md bus budget)
-    byte_us = 10  # one data byte with its worst-case stuff bits: the resolution claimed here
+    """A frame on a real bus cannot end before the frames ahead of it and itself were sent:
+    TPDO n ends at the earliest n x 115 us after the SYNC. The plant's releases are never early,
+    only late (a guest preempts it); so every arrival is at or after its analytic time (to the
+    1 us of the timestamps), and the lateness of the median frame is what the plant measured on
+    its own clock. Without --bus-timing the same check fails."""
     cfg = rig_file(tmp_path, mode='"lockstep"')
     plant = start_plant(processes, cfg, "--bus-timing")
-    master.boot()
-    spacing, first = bus_timing_spacings(master, monitor, 200)
+    plant.boot(master)
+    off = tpdo_offsets(master, monitor, 200)
     processes.stop_all()
+    summary = json.loads(plant.stdout())
+    spacing = np.diff(off, axis=1).ravel() + TPDO1_US
     print(
-        f"bus timing: TPDO spacing median {np.median(spacing):.1f} us (analytic {frame_us}), "
-        f"p10 {np.percentile(spacing, 10):.1f}, p90 {np.percentile(spacing, 90):.1f}; "
-        f"first TPDO after SYNC median {np.median(first):.1f} us, min {first.min():.1f}; "
-        f"plant: {plant.stdout().strip()[:400]}"
+        f"bus timing: TPDO n - SYNC - n x {TPDO1_US} us: median {np.median(off):.1f}, "
+        f"min {off.min():.1f} us; spacing median {np.median(spacing):.1f} us; plant release "
+        f"lateness mean {summary['bus_timing_late_mean_us']:.1f}, max "
+        f"{summary['bus_timing_late_max_us']:.1f} us"
     )
-    assert abs(np.median(spacing) - frame_us) <= byte_us
-    assert first.min() >= frame_us - 1, "no TPDO can finish before one frame time after SYNC"
-    assert np.median(np.abs(spacing - frame_us)) <= byte_us
-    # The control: without --bus-timing the six TPDOs leave back to back, far below one frame.
+    assert off.min() >= -1.0, "a TPDO arrived before a real bus could have delivered it"
+    # Spacing = 115 us + (lateness of frame n - lateness of frame n-1): its median departs from
+    # the analytic spacing by no more than the typical lateness the plant measured itself.
+    assert abs(np.median(spacing) - TPDO1_US) <= summary["bus_timing_late_mean_us"] + 1.0
+    # The control: without bus timing the same checks fail.
     processes.procs.clear()
     master.log.clear()
-    start_plant(processes, cfg)
-    master.boot()
-    spacing0, _ = bus_timing_spacings(master, monitor, 50)
-    print(f"without bus timing: spacing median {np.median(spacing0):.1f} us")
-    assert abs(np.median(spacing0) - frame_us) > byte_us
+    start_plant(processes, cfg).boot(master)
+    off0 = tpdo_offsets(master, monitor, 50)
+    spacing0 = np.diff(off0, axis=1).ravel() + TPDO1_US
+    print(
+        f"without bus timing: spacing median {np.median(spacing0):.1f} us, "
+        f"{100 * np.mean(off0 < -1.0):.0f} % of the TPDOs before their analytic times"
+    )
+    assert off0.min() < -1.0
+    assert abs(np.median(spacing0) - TPDO1_US) > summary["bus_timing_late_mean_us"] + 1.0
 
 
 def test_plant_truth_on_lcm(master, processes, tmp_path, lcm_url):
@@ -378,8 +413,8 @@ def test_plant_truth_on_lcm(master, processes, tmp_path, lcm_url):
     lc = lcm.LCM(lcm_url)
     got = []
     lc.subscribe("PLANT_TRUTH", lambda _ch, data: got.append(types.plant_truth_t.decode(data)))
-    start_plant(processes, rig_file(tmp_path, mode='"lockstep"'), "--lcm", lcm_url)
-    master.boot()
+    plant = start_plant(processes, rig_file(tmp_path, mode='"lockstep"'), "--lcm", lcm_url)
+    plant.boot(master)
     master.nmt(NMT_START)
     tps = [master.cycle(0x00) for _ in range(5)]
     deadline = time.monotonic() + 5.0
@@ -401,9 +436,14 @@ def test_canopen_package_as_an_independent_master(processes, tmp_path):
     net.connect(interface="socketcan", channel=IFACE)
     try:
         nodes = [net.add_node(n, str(ROOT / "can_protocol" / "drive.eds")) for n in NODES]
-        start_plant(processes, rig_file(tmp_path, mode='"lockstep"'))
-        for node in nodes:
-            node.nmt.wait_for_bootup(10)
+        booted: set[int] = set()
+        for n in NODES:
+            net.subscribe(0x700 + n, lambda cob, data, _t: data[0] == 0 and booted.add(cob - 0x700))
+        plant = start_plant(processes, rig_file(tmp_path, mode='"lockstep"'))
+        deadline = time.monotonic() + 10.0
+        while booted != set(NODES) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert booted == set(NODES), f"boot-ups: {sorted(booted)}; {plant.proc.stderr()}"
         home = home_counts()
         for node in nodes:
             assert node.sdo[0x1000].raw == 0x00020192
@@ -422,10 +462,20 @@ def test_canopen_package_as_an_independent_master(processes, tmp_path):
         for node in nodes:
             node.nmt.wait_for_heartbeat(2.0)
             assert node.nmt.state == "OPERATIONAL"
+        counter = iter(range(1, 241))  # 0x1019 = 240: SYNC carries a counter
+
+        def sync_and_collect() -> None:
+            before = {node.id: node.tpdo[1].timestamp for node in nodes}
+            net.sync.transmit(next(counter))
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline:
+                if all(node.tpdo[1].timestamp != before[node.id] for node in nodes):
+                    return
+                time.sleep(0.01)
+            raise AssertionError(f"TPDO1 missing after SYNC: {before}")
+
         for _ in range(3):
-            net.sync.transmit()
-            for node in nodes:
-                node.tpdo[1].wait_for_reception(2.0)
+            sync_and_collect()
         for node in nodes:
             assert node.tpdo[1]["Position actual value"].raw == home[node.id - 1]
             assert state_of(node.tpdo[1]["Statusword"].raw) == "switch on disabled"
@@ -435,9 +485,7 @@ def test_canopen_package_as_an_independent_master(processes, tmp_path):
             node.rpdo[1]["Target torque"].raw = 0
             node.rpdo[1].transmit()
         for _ in range(2):
-            net.sync.transmit()
-            for node in nodes:
-                node.tpdo[1].wait_for_reception(2.0)
+            sync_and_collect()
         for node in nodes:
             assert state_of(node.tpdo[1]["Statusword"].raw) == "ready to switch on"
         nodes[0].nmt.state = "PRE-OPERATIONAL"

@@ -213,6 +213,10 @@ void Drive::onRpdo(const can::Frame& f, std::int64_t now_ns) {
   ++counters_.rpdos_received;
 }
 
+void Drive::onBadSync() {
+  if (powered_ && nmt_ == NmtState::kOperational) sendEmcy(emcy::kSyncLength, 0);
+}
+
 void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
   (void)counter;
   if (!powered_ || nmt_ != NmtState::kOperational) return;

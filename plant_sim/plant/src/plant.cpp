@@ -74,7 +74,10 @@ void Plant::powerOn(std::int64_t now_ns) {
 void Plant::onFrame(const can::Frame& f, std::int64_t now_ns) {
   now_ns_ = now_ns;
   if (!f.error && !f.extended && !f.rtr && f.id == can::cob::kSync) {
-    if (const auto s = can::decodeSync(f)) onSync(s->counter, now_ns);
+    if (const auto s = can::decodeSync(f))
+      onSync(s->counter, now_ns);
+    else
+      for (auto& d : drives_) d.onBadSync();  // e.g. no counter although 0x1019 = 240
     return;
   }
   for (auto& d : drives_) d.onFrame(f, now_ns);

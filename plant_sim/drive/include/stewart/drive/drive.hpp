@@ -22,6 +22,7 @@ inline constexpr std::uint16_t kCommunication = 0x8100;      ///< SYNC loss, NMT
 inline constexpr std::uint16_t kHeartbeat = 0x8130;          ///< heartbeat consumer timeout
 inline constexpr std::uint16_t kPdoLength = 0x8210;          ///< RPDO too short: not processed
 inline constexpr std::uint16_t kPdoLengthExceeded = 0x8220;  ///< RPDO too long: prefix used
+inline constexpr std::uint16_t kSyncLength = 0x8240;         ///< SYNC with an unexpected length
 inline constexpr std::uint16_t kRpdoTimeout = 0x8250;        ///< no RPDO for too many SYNCs
 inline constexpr std::uint16_t kPositionLimit = 0x8612;      ///< outside 0x607D while enabled
 inline constexpr std::uint16_t kDeviceHardware = 0x5000;     ///< a raised drive fault (default)
@@ -76,6 +77,9 @@ class Drive {
   void onFrame(const can::Frame& frame, std::int64_t now_ns);
   /// SYNC: applies the RPDO received since the last SYNC, samples `s` and sends the TPDOs due.
   void onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s);
+  /// A SYNC whose length does not match 0x1019 (a counter 1..240 expected): EMCY 0x8240 in
+  /// operational, the SYNC is not acted on.
+  void onBadSync();
   /// Timers: heartbeat producer, heartbeat consumer, SYNC timeout, end of a quick stop.
   void poll(std::int64_t now_ns);
   /// The earliest time poll() has something to do [ns].
