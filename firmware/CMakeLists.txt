@@ -10,3 +10,9 @@ add_executable(stewart_care core/tools/care_main.cpp)
 add_executable(stewart::care ALIAS stewart_care)
 set_target_properties(stewart_care PROPERTIES OUTPUT_NAME stewart-care)
 target_link_libraries(stewart_care PRIVATE stewart::control stewart::warnings)
+
+# The CANopen master of the six drives (portable; on the transport interface).
+add_library(stewart_master core/src/master.cpp)
+add_library(stewart::master ALIAS stewart_master)
+target_include_directories(stewart_master PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core/include)
+target_link_libraries(stewart_master PUBLIC stewart::can_codec PRIVATE stewart::warnings)

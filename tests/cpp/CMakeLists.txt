@@ -42,3 +42,9 @@ add_executable(plant_test plant_test.cpp)
 target_link_libraries(plant_test PRIVATE stewart::plant GTest::gtest_main stewart::warnings)
 target_compile_definitions(plant_test PRIVATE STEWART_CONFIG_DIR="${STEWART_CONFIG_DIR}")
 gtest_discover_tests(plant_test DISCOVERY_TIMEOUT 60)
+
+# The master core against the plant's drives: only tests link both sides.
+add_executable(master_test master_test.cpp)
+target_link_libraries(master_test PRIVATE stewart::master stewart::drive stewart::can_transport
+                                          GTest::gtest_main stewart::warnings)
+gtest_discover_tests(master_test DISCOVERY_TIMEOUT 60)

@@ -348,10 +348,11 @@ def tpdo_offsets(master: MiniMaster, monitor, cycles: int) -> np.ndarray:
     for n in NODES:
         master.sdo_write(n, 0x1017, 0, 0, 2)  # no heartbeats between the TPDOs
     master.nmt(NMT_START)
-    read_all(monitor, 0.3)
+    read_all(monitor, 0.3, max_s=30.0)
+    t_start = time.time()  # kernel timestamps are CLOCK_REALTIME
     for _ in range(cycles):
         master.cycle(0x00)
-    frames = read_all(monitor, 0.3)
+    frames = [x for x in read_all(monitor, 0.3, max_s=30.0) if x.timestamp >= t_start]
     rows = []
     sync_t, tp = None, {}
     for x in frames:

@@ -1,0 +1,124 @@
+// The CANopen master (node 127) of the six drives, portable: boot (NMT reset communication, wait
+// for the boot-ups), SDO configuration of every drive with read-back, NMT start, the SYNC
+// producer with its counter, the master's heartbeat, the CiA 402 enable sequence, TPDO
+// collection per cycle, a heartbeat consumer of every drive and EMCY bookkeeping. Frames go out
+// through can::Transport; time is passed in (CLOCK_MONOTONIC ns), never read; nothing allocates
+// after construction (the SDO plan is built in the constructor).
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+#include "stewart/can/messages.hpp"
+#include "stewart/can/transport.hpp"
+
+namespace stewart::master {
+
+inline constexpr int kDrives = 6;
+
+/// One object the master writes to each drive in pre-operational and reads back.
+struct SdoItem {
+  std::uint16_t index = 0;
+  std::uint8_t sub = 0;
+  std::uint32_t value = 0;
+  std::uint8_t size = 0;  ///< bytes: 1, 2 or 4
+};
+
+struct MasterConfig {
+  std::uint32_t period_us = 2000;                  ///< 0x1006 [us]
+  std::uint16_t master_heartbeat_ms = 100;         ///< the master's own heartbeat period
+  std::uint16_t drive_heartbeat_ms = 100;          ///< 0x1017 written to the drives
+  std::uint16_t consumer_time_ms = 200;            ///< 0x1016:1 written to the drives
+  std::uint16_t drive_heartbeat_timeout_ms = 250;  ///< master's consumer of each drive
+  std::uint32_t rated_force_mN = 500000;           ///< 0x6076
+  std::uint16_t max_force_per_mille = 3000;        ///< 0x6072
+  std::array<std::int32_t, kDrives> limit_min{};   ///< 0x607D:1 [increments]
+  std::array<std::int32_t, kDrives> limit_max{};   ///< 0x607D:2 [increments]
+  std::int16_t abort_option = 3;                   ///< 0x6007: quick stop on master loss
+  std::int64_t boot_timeout_ns = 3'000'000'000;    ///< all boot-ups within this
+  std::int64_t sdo_timeout_ns = 500'000'000;       ///< each SDO answer within this
+};
+
+enum class Phase : std::uint8_t {
+  kIdle,
+  kWaitBootUp,  ///< NMT reset communication sent, waiting for six boot-ups
+  kConfigure,   ///< SDO downloads and read-backs
+  kStarted,     ///< NMT start sent: SYNC, PDOs and heartbeats run
+  kFailed,      ///< boot failed: error() says why
+};
+const char* toString(Phase p);
+
+/// What the master knows about one drive.
+struct DriveView {
+  bool booted = false;
+  can::NmtState nmt = can::NmtState::kBootUp;
+  std::int64_t last_heartbeat_ns = 0;
+  bool heartbeat_lost = false;  ///< no heartbeat for drive_heartbeat_timeout_ms
+  std::uint16_t statusword = 0;
+  std::int32_t position = 0;  ///< last TPDO1 [increments]
+  bool tpdo_in = false;       ///< TPDO1 of the current cycle received
+  std::int64_t tpdo_ns = 0;   ///< its arrival time
+  std::uint16_t last_emcy = 0;
+  std::uint32_t emcys = 0;
+};
+
+struct MasterCounters {
+  std::uint64_t syncs = 0, tpdos = 0, rpdos = 0, stray_tpdos = 0, sdo_requests = 0;
+  std::uint64_t emcys = 0, send_failures = 0, heartbeats = 0;
+};
+
+class Master {
+ public:
+  Master(const MasterConfig& config, can::Transport& tx);
+
+  /// Starts the boot: NMT reset communication to all, then waits for the boot-ups.
+  void startBoot(std::int64_t now_ns);
+  /// Every frame from the bus.
+  void onFrame(const can::Frame& f, std::int64_t now_ns);
+  /// Boot progress and timeouts, the master's heartbeat, the drives' heartbeat consumer.
+  void poll(std::int64_t now_ns);
+
+  /// The cycle: SYNC (counter 1..240); clears the per-cycle TPDO flags.
+  void sendSync(std::int64_t now_ns);
+  bool allTpdosIn() const;
+  /// RPDO1 to every drive: controlword and target force [per-mille of 0x6076].
+  void sendRpdos(const std::array<std::uint16_t, kDrives>& controlword,
+                 const std::array<std::int16_t, kDrives>& force_per_mille);
+  /// NMT to all (e.g. stop at shutdown).
+  void sendNmt(can::NmtCommand c);
+
+  Phase phase() const { return phase_; }
+  /// Why the boot failed: names the node, the object and both values (a fixed buffer).
+  const char* error() const { return error_; }
+  const DriveView& drive(int node) const { return drives_[static_cast<std::size_t>(node - 1)]; }
+  const MasterCounters& counters() const { return counters_; }
+  std::uint8_t syncCounter() const { return counter_; }
+  /// The SDO configuration the master writes to node `node` (for docs and tests).
+  const SdoItem* plan(int node, int& count) const;
+
+ private:
+  void send(const can::Frame& f);
+  void sendSdo(int i, std::int64_t now_ns);
+  void onSdo(int i, const can::Sdo& r, std::int64_t now_ns);
+  void fail(const char* fmt, ...);
+
+  static constexpr int kPlanMax = 24;
+  MasterConfig cfg_;
+  can::Transport& tx_;
+  Phase phase_ = Phase::kIdle;
+  std::int64_t boot_deadline_ns_ = 0, next_heartbeat_ns_ = 0;
+  std::array<DriveView, kDrives> drives_{};
+  std::array<std::array<SdoItem, kPlanMax>, kDrives> plan_{};
+  int plan_count_ = 0;
+  std::array<int, kDrives> step_{};  ///< 2 k: write item k; 2 k + 1: read it back
+  std::array<std::int64_t, kDrives> sdo_deadline_{};
+  std::uint8_t counter_ = 0;
+  MasterCounters counters_;
+  char error_[256] = "";
+};
+
+/// The controlword that moves a drive one step along the enable sequence of spec.md (shutdown,
+/// switch on, enable operation) from the state its statusword reports; fault: fault reset.
+std::uint16_t enableStep(std::uint16_t statusword);
+
+}  // namespace stewart::master

@@ -1,0 +1,266 @@
+// The CANopen master's boot and cycle bookkeeping (spec.md "Boot sequence (master)").
+#include "stewart/master/master.hpp"
+
+#include <cstdarg>
+#include <cstdio>
+
+#include "stewart/can/cia402.hpp"
+#include "stewart/can/codec.hpp"
+
+namespace stewart::master {
+namespace {
+
+constexpr std::int64_t kMs = 1'000'000;
+
+}  // namespace
+
+const char* toString(Phase p) {
+  switch (p) {
+    case Phase::kIdle: return "idle";
+    case Phase::kWaitBootUp: return "waiting for boot-up";
+    case Phase::kConfigure: return "configuring";
+    case Phase::kStarted: return "started";
+    case Phase::kFailed: return "failed";
+  }
+  return "?";
+}
+
+Master::Master(const MasterConfig& config, can::Transport& tx) : cfg_(config), tx_(tx) {
+  for (int i = 0; i < kDrives; ++i) {
+    const auto n = static_cast<std::uint32_t>(i + 1);
+    const SdoItem items[] = {
+        {0x6060, 0, 10, 1},  // cyclic synchronous torque (force)
+        {0x1006, 0, cfg_.period_us, 4},
+        {0x1017, 0, cfg_.drive_heartbeat_ms, 2},
+        {0x1016, 1, (std::uint32_t{can::kMasterNode} << 16) | cfg_.consumer_time_ms, 4},
+        {0x6007, 0, static_cast<std::uint16_t>(cfg_.abort_option), 2},
+        {0x6076, 0, cfg_.rated_force_mN, 4},
+        {0x6072, 0, cfg_.max_force_per_mille, 2},
+        {0x607D, 1, static_cast<std::uint32_t>(cfg_.limit_min[static_cast<std::size_t>(i)]), 4},
+        {0x607D, 2, static_cast<std::uint32_t>(cfg_.limit_max[static_cast<std::size_t>(i)]), 4},
+        // RPDO1: controlword, target force; every SYNC.
+        {0x1400, 1, 0x200 + n, 4},
+        {0x1400, 2, 1, 1},
+        {0x1600, 0, 0, 1},
+        {0x1600, 1, 0x60400010, 4},
+        {0x1600, 2, 0x60710010, 4},
+        {0x1600, 0, 2, 1},
+        // TPDO1: statusword, position actual; every SYNC. TPDO2 off.
+        {0x1800, 1, 0x180 + n, 4},
+        {0x1800, 2, 1, 1},
+        {0x1A00, 0, 0, 1},
+        {0x1A00, 1, 0x60410010, 4},
+        {0x1A00, 2, 0x60640020, 4},
+        {0x1A00, 0, 2, 1},
+        {0x1801, 1, 0x80000280 + n, 4},
+    };
+    plan_count_ = 0;
+    for (const SdoItem& it : items)
+      plan_[static_cast<std::size_t>(i)][static_cast<std::size_t>(plan_count_++)] = it;
+  }
+}
+
+const SdoItem* Master::plan(int node, int& count) const {
+  count = plan_count_;
+  return plan_[static_cast<std::size_t>(node - 1)].data();
+}
+
+void Master::send(const can::Frame& f) {
+  if (tx_.send(f) != can::SendStatus::kOk) ++counters_.send_failures;
+}
+
+void Master::fail(const char* fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  std::vsnprintf(error_, sizeof error_, fmt, ap);
+  va_end(ap);
+  phase_ = Phase::kFailed;
+}
+
+void Master::sendNmt(can::NmtCommand c) {
+  send(*can::encode(can::Nmt{c, 0}));
+}
+
+void Master::startBoot(std::int64_t now_ns) {
+  for (auto& d : drives_) d = DriveView{};
+  step_.fill(0);
+  error_[0] = '\0';
+  phase_ = Phase::kWaitBootUp;
+  boot_deadline_ns_ = now_ns + cfg_.boot_timeout_ns;
+  sendNmt(can::NmtCommand::kResetCommunication);
+}
+
+void Master::sendSdo(int i, std::int64_t now_ns) {
+  const SdoItem& it = plan_[static_cast<std::size_t>(i)]
+                           [static_cast<std::size_t>(step_[static_cast<std::size_t>(i)] / 2)];
+  can::Sdo q;
+  q.node = static_cast<std::uint8_t>(i + 1);
+  q.to_server = true;
+  q.index = it.index;
+  q.subindex = it.sub;
+  if (step_[static_cast<std::size_t>(i)] % 2 == 0) {
+    q.kind = can::SdoKind::kDownload;
+    q.value = it.value;
+    q.size = it.size;
+  } else {
+    q.kind = can::SdoKind::kUpload;
+  }
+  send(*can::encode(q));
+  ++counters_.sdo_requests;
+  sdo_deadline_[static_cast<std::size_t>(i)] = now_ns + cfg_.sdo_timeout_ns;
+}
+
+void Master::onSdo(int i, const can::Sdo& r, std::int64_t now_ns) {
+  const auto k = static_cast<std::size_t>(i);
+  if (phase_ != Phase::kConfigure || step_[k] >= 2 * plan_count_) return;
+  const SdoItem& it = plan_[k][static_cast<std::size_t>(step_[k] / 2)];
+  if (r.index != it.index || r.subindex != it.sub) return;  // not the answer to ours
+  const bool writing = step_[k] % 2 == 0;
+  if (r.kind == can::SdoKind::kAbort) {
+    return fail("node %d: %s 0x%04X:%u%s refused with SDO abort 0x%08X", i + 1,
+                writing ? "writing" : "reading back", it.index, it.sub, "", r.value);
+  }
+  if (writing && r.kind != can::SdoKind::kDownloadAck) {
+    return fail("node %d: 0x%04X:%u: no download acknowledgement", i + 1, it.index, it.sub);
+  }
+  if (!writing) {
+    const std::uint32_t mask = it.size >= 4 ? 0xFFFFFFFFu : (1u << (8 * it.size)) - 1u;
+    if (r.kind != can::SdoKind::kUploadReply || (r.value & mask) != (it.value & mask)) {
+      return fail("node %d: 0x%04X:%u read back %u (0x%X), the master wrote %u (0x%X)", i + 1,
+                  it.index, it.sub, r.value, r.value, it.value, it.value);
+    }
+  }
+  ++step_[k];
+  if (step_[k] < 2 * plan_count_) {
+    sendSdo(i, now_ns);
+    return;
+  }
+  for (int s : step_)
+    if (s < 2 * plan_count_) return;
+  // Every drive configured and verified: NMT start; SYNC and heartbeat from now on.
+  sendNmt(can::NmtCommand::kStart);
+  phase_ = Phase::kStarted;
+  next_heartbeat_ns_ = now_ns;
+  for (auto& d : drives_) d.last_heartbeat_ns = now_ns;
+}
+
+void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
+  if (f.error || f.extended || f.rtr) return;
+  const std::uint32_t id = f.id;
+  if (id > can::cob::kTpdo1 && id <= can::cob::kTpdo1 + kDrives) {
+    const auto t = can::decodeTpdo1(f);
+    if (!t) return;
+    DriveView& d = drives_[t->node - 1u];
+    if (d.tpdo_in) ++counters_.stray_tpdos;
+    d.tpdo_in = true;
+    d.tpdo_ns = now_ns;
+    d.statusword = t->statusword;
+    d.position = t->position;
+    ++counters_.tpdos;
+  } else if (id > can::cob::kEmcy && id <= can::cob::kEmcy + kDrives) {
+    if (const auto e = can::decodeEmcy(f)) {
+      DriveView& d = drives_[e->node - 1u];
+      d.last_emcy = e->error_code;
+      ++d.emcys;
+      ++counters_.emcys;
+    }
+  } else if (id > can::cob::kHeartbeat && id <= can::cob::kHeartbeat + kDrives) {
+    if (const auto hb = can::decodeHeartbeat(f)) {
+      DriveView& d = drives_[hb->node - 1u];
+      d.nmt = hb->state;
+      d.last_heartbeat_ns = now_ns;
+      if (hb->state == can::NmtState::kBootUp && phase_ == Phase::kWaitBootUp) d.booted = true;
+    }
+  } else if (id > can::cob::kSdoResponse && id <= can::cob::kSdoResponse + kDrives) {
+    if (const auto r = can::decodeSdo(f))
+      onSdo(static_cast<int>(id - can::cob::kSdoResponse) - 1, *r, now_ns);
+  }
+}
+
+void Master::poll(std::int64_t now_ns) {
+  switch (phase_) {
+    case Phase::kWaitBootUp: {
+      bool all = true;
+      for (const auto& d : drives_) all = all && d.booted;
+      if (all) {
+        phase_ = Phase::kConfigure;
+        for (int i = 0; i < kDrives; ++i) sendSdo(i, now_ns);
+      } else if (now_ns > boot_deadline_ns_) {
+        char missing[32] = "";
+        int at = 0;
+        for (int i = 0; i < kDrives; ++i)
+          if (!drives_[static_cast<std::size_t>(i)].booted)
+            at += std::snprintf(missing + at, sizeof missing - static_cast<std::size_t>(at), "%s%d",
+                                at ? " " : "", i + 1);
+        fail("no boot-up from node(s) %s within %lld ms of NMT reset communication", missing,
+             static_cast<long long>(cfg_.boot_timeout_ns / kMs));
+      }
+      break;
+    }
+    case Phase::kConfigure:
+      for (int i = 0; i < kDrives; ++i) {
+        const auto k = static_cast<std::size_t>(i);
+        if (step_[k] < 2 * plan_count_ && now_ns > sdo_deadline_[k]) {
+          const SdoItem& it = plan_[k][static_cast<std::size_t>(step_[k] / 2)];
+          return fail("node %d: no SDO answer for 0x%04X:%u within %lld ms", i + 1, it.index,
+                      it.sub, static_cast<long long>(cfg_.sdo_timeout_ns / kMs));
+        }
+      }
+      break;
+    case Phase::kStarted:
+      if (cfg_.master_heartbeat_ms > 0 && now_ns >= next_heartbeat_ns_) {
+        send(*can::encode(can::Heartbeat{can::kMasterNode, can::NmtState::kOperational}));
+        ++counters_.heartbeats;
+        next_heartbeat_ns_ += cfg_.master_heartbeat_ms * kMs;
+        if (next_heartbeat_ns_ <= now_ns)
+          next_heartbeat_ns_ = now_ns + cfg_.master_heartbeat_ms * kMs;
+      }
+      for (auto& d : drives_)
+        if (cfg_.drive_heartbeat_timeout_ms > 0 &&
+            now_ns - d.last_heartbeat_ns > cfg_.drive_heartbeat_timeout_ms * kMs)
+          d.heartbeat_lost = true;
+      break;
+    default: break;
+  }
+}
+
+void Master::sendSync(std::int64_t now_ns) {
+  (void)now_ns;
+  counter_ = static_cast<std::uint8_t>(counter_ % can::kSyncCounterMax + 1);
+  for (auto& d : drives_) d.tpdo_in = false;
+  send(*can::encode(can::Sync{counter_}));
+  ++counters_.syncs;
+}
+
+bool Master::allTpdosIn() const {
+  for (const auto& d : drives_)
+    if (!d.tpdo_in) return false;
+  return true;
+}
+
+void Master::sendRpdos(const std::array<std::uint16_t, kDrives>& controlword,
+                       const std::array<std::int16_t, kDrives>& force_per_mille) {
+  for (std::size_t i = 0; i < kDrives; ++i) {
+    send(*can::encode(
+        can::Rpdo1{static_cast<std::uint8_t>(i + 1), controlword[i], force_per_mille[i]}));
+    ++counters_.rpdos;
+  }
+}
+
+std::uint16_t enableStep(std::uint16_t statusword) {
+  namespace cw = can::cia402::controlword;
+  using can::cia402::State;
+  switch (can::cia402::stateOf(statusword)) {
+    case State::kSwitchOnDisabled: return cw::kShutdown;
+    case State::kReadyToSwitchOn: return cw::kSwitchOn;
+    case State::kSwitchedOn:
+    case State::kOperationEnabled: return cw::kEnableOperation;
+    case State::kFault: return cw::kFaultReset;
+    case State::kQuickStopActive:
+    case State::kFaultReactionActive:
+    case State::kNotReadyToSwitchOn: return cw::kDisableVoltage;
+  }
+  return cw::kDisableVoltage;
+}
+
+}  // namespace stewart::master

@@ -1,0 +1,182 @@
+// The CANopen master core against the plant's emulated drives on the in-memory bus (a test may
+// link both; firmware itself never links plant_sim): boot, SDO configuration verified by
+// read-back, NMT start, the enable sequence over RPDO1, the SYNC counter, a missing drive, a
+// read-back mismatch refused with node, object and both values, and a lost drive heartbeat.
+#include "stewart/master/master.hpp"
+
+#include <gtest/gtest.h>
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "stewart/can/codec.hpp"
+#include "stewart/can/memory_bus.hpp"
+#include "stewart/drive/drive.hpp"
+
+namespace stewart::master {
+namespace {
+
+constexpr std::int64_t kMs = 1'000'000;
+
+MasterConfig config() {
+  MasterConfig c;
+  for (std::size_t i = 0; i < kDrives; ++i) {
+    c.limit_min[i] = 100000;
+    c.limit_max[i] = 4900000;
+  }
+  c.rated_force_mN = 400000;  // not the drive's default: the read-back must show the write
+  c.max_force_per_mille = 3500;
+  return c;
+}
+
+/// Master and drives on one in-memory bus; the test moves the frames and the clock.
+class Bus : public ::testing::Test {
+ protected:
+  explicit Bus(int drives = 6)
+      : master_ep_(bus_.attach(1024)), drive_ep_(bus_.attach(1024)), master_(config(), master_ep_) {
+    for (int n = 1; n <= drives; ++n)
+      drives_.push_back(std::make_unique<drive::Drive>(static_cast<std::uint8_t>(n),
+                                                       drive::DriveSettings{}, drive_ep_));
+    for (auto& d : drives_) d->powerOn(now_);
+  }
+  void pump() {
+    can::Frame f;
+    bool moved = true;
+    while (moved) {
+      moved = false;
+      while (drive_ep_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
+        moved = true;
+        for (auto& d : drives_) d->onFrame(f, now_);
+      }
+      while (master_ep_.receive(f, std::chrono::nanoseconds::zero()) ==
+             can::ReceiveStatus::kFrame) {
+        moved = true;
+        if (rewrite_) rewrite_(f);
+        master_.onFrame(f, now_);
+      }
+    }
+  }
+  void step(std::int64_t dt_ns = kMs) {
+    now_ += dt_ns;
+    for (auto& d : drives_) d->poll(now_);
+    master_.poll(now_);
+    pump();
+  }
+  void bootToStarted() {
+    master_.startBoot(now_);
+    pump();
+    for (int k = 0;
+         k < 1000 && master_.phase() != Phase::kStarted && master_.phase() != Phase::kFailed; ++k)
+      step();
+    ASSERT_EQ(master_.phase(), Phase::kStarted) << master_.error();
+  }
+  /// One 2 ms cycle: SYNC, the drives sample and answer, RPDOs from enableStep().
+  void cycle(bool enable = true) {
+    step(2 * kMs);
+    master_.sendSync(now_);
+    pump();
+    for (auto& d : drives_) d->onSync(master_.syncCounter(), now_, drive::Sample{2'000'000, 0, 0});
+    pump();
+    std::array<std::uint16_t, kDrives> cw{};
+    for (int n = 1; n <= kDrives; ++n)
+      cw[static_cast<std::size_t>(n - 1)] = enable ? enableStep(master_.drive(n).statusword) : 0;
+    master_.sendRpdos(cw, {});
+    pump();
+  }
+
+  can::MemoryBus bus_;
+  can::MemoryEndpoint& master_ep_;
+  can::MemoryEndpoint& drive_ep_;
+  Master master_;
+  std::vector<std::unique_ptr<drive::Drive>> drives_;
+  std::function<void(can::Frame&)> rewrite_;  ///< edits frames on their way to the master
+  std::int64_t now_ = 5'000 * kMs;
+};
+
+TEST_F(Bus, BootsConfiguresVerifiesAndStartsTheSixDrives) {
+  bootToStarted();
+  for (auto& d : drives_) {
+    EXPECT_EQ(d->nmtState(), can::NmtState::kOperational);
+    EXPECT_EQ(d->od().get(0x6076), 400000u);
+    EXPECT_EQ(d->od().get(0x6072), 3500u);
+    EXPECT_EQ(d->od().get(0x1006), 2000u);
+    EXPECT_EQ(d->od().get(0x1016, 1), 0x007F00C8u);
+    EXPECT_EQ(d->od().get(0x1400, 1), 0x200u + d->node());
+  }
+  int count = 0;
+  master_.plan(1, count);
+  // Every item written and read back on each drive.
+  EXPECT_EQ(master_.counters().sdo_requests, static_cast<std::uint64_t>(2 * count * kDrives));
+}
+
+TEST_F(Bus, EnableSequenceOverRpdoAndTheSyncCounter) {
+  bootToStarted();
+  for (int k = 0; k < 5; ++k) cycle();
+  for (int n = 1; n <= kDrives; ++n) {
+    EXPECT_EQ(can::cia402::stateOf(master_.drive(n).statusword),
+              can::cia402::State::kOperationEnabled)
+        << "node " << n;
+    EXPECT_EQ(master_.drive(n).position, 2'000'000);
+  }
+  EXPECT_TRUE(master_.allTpdosIn());
+  for (int k = 0; k < 240; ++k) cycle();
+  EXPECT_EQ(master_.syncCounter(), 5) << "245 SYNCs: the counter wrapped from 240 to 1";
+  EXPECT_EQ(master_.counters().stray_tpdos, 0u);
+  // The drives consumed the master's heartbeat all along: no connection abort.
+  for (auto& d : drives_) EXPECT_EQ(d->counters().heartbeat_timeouts, 0u);
+}
+
+class FiveDrives : public Bus {
+ protected:
+  FiveDrives() : Bus(5) {}
+};
+
+TEST_F(FiveDrives, AMissingDriveFailsTheBootAndIsNamed) {
+  master_.startBoot(now_);
+  pump();
+  for (int k = 0; k < 3100; ++k) step();
+  ASSERT_EQ(master_.phase(), Phase::kFailed);
+  EXPECT_NE(std::string(master_.error()).find("node(s) 6"), std::string::npos) << master_.error();
+}
+
+TEST_F(Bus, AReadBackThatDisagreesIsRefusedWithNodeObjectAndBothValues) {
+  // Node 4 acknowledges the write of 0x6076 but reads back its own rating, as a real drive with
+  // a fixed rated force would: the master must refuse it.
+  rewrite_ = [](can::Frame& f) {
+    if (f.id == 0x584 && f.data[0] == 0x43 && f.data[1] == 0x76 && f.data[2] == 0x60) {
+      const std::uint32_t own = 500000;
+      for (int b = 0; b < 4; ++b)
+        f.data[static_cast<std::size_t>(4 + b)] = static_cast<std::uint8_t>(own >> (8 * b));
+    }
+  };
+  master_.startBoot(now_);
+  pump();
+  for (int k = 0; k < 1000 && master_.phase() != Phase::kFailed; ++k) step();
+  ASSERT_EQ(master_.phase(), Phase::kFailed);
+  const std::string e = master_.error();
+  EXPECT_NE(e.find("node 4"), std::string::npos) << e;
+  EXPECT_NE(e.find("0x6076:0"), std::string::npos) << e;
+  EXPECT_NE(e.find("read back 500000"), std::string::npos) << e;
+  EXPECT_NE(e.find("wrote 400000"), std::string::npos) << e;
+  EXPECT_EQ(drives_[3]->nmtState(), can::NmtState::kPreOperational) << "never started";
+}
+
+TEST_F(Bus, ALostDriveHeartbeatIsSeenAfterTheConsumerTimeNotBefore) {
+  bootToStarted();
+  cycle();
+  drives_[2]->setHeartbeatMuted(true);
+  const std::int64_t muted_at = now_;
+  // The last heartbeat of node 3 came at most 100 ms (0x1017) before muted_at.
+  while (now_ - muted_at < 150 * kMs) {
+    cycle();
+    EXPECT_FALSE(master_.drive(3).heartbeat_lost) << (now_ - muted_at) / kMs << " ms";
+  }
+  while (now_ - muted_at < 360 * kMs) cycle();
+  EXPECT_TRUE(master_.drive(3).heartbeat_lost);
+  EXPECT_FALSE(master_.drive(2).heartbeat_lost);
+}
+
+}  // namespace
+}  // namespace stewart::master
