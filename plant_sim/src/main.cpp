@@ -161,6 +161,10 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
   if (timed) {
     const auto& b = timed->timingStats();
     std::printf(
+        "\"bus_timing_late_p50_us\": %.0f, \"bus_timing_late_p71_us\": %.0f, "
+        "\"bus_timing_late_p99_us\": %.0f, ",
+        b.lateQuantileUs(0.5), b.lateQuantileUs(0.7071), b.lateQuantileUs(0.99));
+    std::printf(
         "\"bus_timing_frames\": %llu, \"bus_timing_late_max_us\": %.3f, "
         "\"bus_timing_late_mean_us\": %.3f, \"bus_timing_overflow\": %llu, ",
         static_cast<unsigned long long>(b.frames), static_cast<double>(b.late_max_ns) / 1e3,

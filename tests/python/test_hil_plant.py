@@ -386,12 +386,16 @@ def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, pr
         f"bus timing: TPDO n - SYNC - n x {TPDO1_US} us: median {np.median(off):.1f}, "
         f"min {off.min():.1f} us; spacing median {np.median(spacing):.1f} us; plant release "
         f"lateness mean {summary['bus_timing_late_mean_us']:.1f}, max "
-        f"{summary['bus_timing_late_max_us']:.1f} us"
+        f"{summary['bus_timing_late_max_us']:.1f} us, p50 {summary['bus_timing_late_p50_us']:.0f}, "
+        f"p71 {summary['bus_timing_late_p71_us']:.0f} us"
     )
     assert off.min() >= -1.0, "a TPDO arrived before a real bus could have delivered it"
-    # Spacing = 115 us + (lateness of frame n - lateness of frame n-1): its median departs from
-    # the analytic spacing by no more than the typical lateness the plant measured itself.
-    assert abs(np.median(spacing) - TPDO1_US) <= summary["bus_timing_late_mean_us"] + 1.0
+    # Spacing = 115 us + D, D = lateness of frame n - lateness of frame n-1 (releases are exact,
+    # sends late by a lateness >= 0 the plant measures on its own clock). |median D| <=
+    # median |D| <= median max(late_n, late_n-1), the 1/sqrt(2) = 70.7 % quantile of the
+    # lateness for independent frames; plus 1 us for the timestamps.
+    bound_us = summary["bus_timing_late_p71_us"] + 1.0
+    assert abs(np.median(spacing) - TPDO1_US) <= bound_us
     # The control: without bus timing the same checks fail.
     processes.procs.clear()
     master.log.clear()
@@ -403,7 +407,7 @@ def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, pr
         f"{100 * np.mean(off0 < -1.0):.0f} % of the TPDOs before their analytic times"
     )
     assert off0.min() < -1.0
-    assert abs(np.median(spacing0) - TPDO1_US) > summary["bus_timing_late_mean_us"] + 1.0
+    assert abs(np.median(spacing0) - TPDO1_US) > bound_us
 
 
 def test_plant_truth_on_lcm(master, processes, tmp_path, lcm_url):

@@ -38,9 +38,22 @@ void BusTimedTransport::pump(std::int64_t now_ns) {
     ++stats_.frames;
     stats_.late_max_ns = std::max(stats_.late_max_ns, late);
     stats_.late_sum_ns += static_cast<double>(late);
+    const auto bucket = static_cast<std::size_t>(std::max<std::int64_t>(0, late / 1000));
+    ++stats_.late_us_histogram[std::min(bucket, BusTimingStats::kBuckets - 1)];
     head_ = (head_ + 1) % queue_.size();
     --size_;
   }
+}
+
+double BusTimingStats::lateQuantileUs(double q) const {
+  if (frames == 0) return 0.0;
+  const double want = q * static_cast<double>(frames);
+  double seen = 0;
+  for (std::size_t b = 0; b < kBuckets; ++b) {
+    seen += late_us_histogram[b];
+    if (seen >= want) return static_cast<double>(b + 1);  // upper edge of the bucket
+  }
+  return static_cast<double>(kBuckets);
 }
 
 std::int64_t BusTimedTransport::nextRelease() const {

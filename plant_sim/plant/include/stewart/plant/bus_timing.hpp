@@ -20,6 +20,10 @@ struct BusTimingStats {
   std::uint64_t overflow = 0;    ///< frames refused because the queue was full
   std::int64_t late_max_ns = 0;  ///< largest (actual send - release time)
   double late_sum_ns = 0;
+  static constexpr std::size_t kBuckets = 4096;  ///< 1 us buckets; the last one holds the rest
+  std::array<std::uint32_t, kBuckets> late_us_histogram{};
+  /// Quantile q of the lateness [us] (bucket resolution 1 us).
+  double lateQuantileUs(double q) const;
 };
 
 class BusTimedTransport final : public can::Transport {
