@@ -48,3 +48,7 @@ add_executable(master_test master_test.cpp)
 target_link_libraries(master_test PRIVATE stewart::master stewart::drive stewart::can_transport
                                           GTest::gtest_main stewart::warnings)
 gtest_discover_tests(master_test DISCOVERY_TIMEOUT 60)
+
+add_executable(supervisor_test supervisor_test.cpp)
+target_link_libraries(supervisor_test PRIVATE stewart::control GTest::gtest_main stewart::warnings)
+gtest_discover_tests(supervisor_test DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,100 @@
+// The controller's supervisor, portable: each cycle it is told what the master and the control
+// law saw (missing TPDOs, positions, the one-cycle prediction, FK, heartbeats, EMCY, limits) and
+// decides whether the rig must go to its safe reaction, once a fault has lasted the configured
+// number of consecutive cycles. Latched until an explicit reset; the last N cycles are kept in
+// a preallocated fault record. No allocation after construction.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "stewart/model/types.hpp"
+
+namespace stewart::control {
+
+using model::Vec6;
+
+/// Fault kinds (bit flags).
+namespace fault {
+inline constexpr std::uint16_t kMissingTpdo = 1 << 0;  ///< a drive's TPDO1 not in by the deadline
+inline constexpr std::uint16_t kImplausiblePosition = 1
+                                                      << 1;  ///< far from the one-cycle prediction
+inline constexpr std::uint16_t kStalePosition = 1 << 2;      ///< unchanged while predicted to move
+inline constexpr std::uint16_t kFkFailed = 1 << 3;       ///< forward kinematics did not converge
+inline constexpr std::uint16_t kHeartbeatLost = 1 << 4;  ///< a drive's heartbeat stopped
+inline constexpr std::uint16_t kEmcy = 1 << 5;           ///< a drive sent an EMCY (not a reset)
+inline constexpr std::uint16_t kStrokeLimit = 1 << 6;    ///< a leg outside [min, max] length
+inline constexpr std::uint16_t kForceLimit = 1 << 7;     ///< a command at the force limit
+inline constexpr int kKinds = 8;
+}  // namespace fault
+const char* faultName(std::uint16_t single_fault_bit);
+
+enum class Reaction : std::uint8_t {
+  kQuickStop,  ///< every drive to quick stop (controlword 0x0002)
+  kSafeHold,   ///< keep the drives enabled and hold the last good pose
+};
+
+struct SupervisorConfig {
+  /// Consecutive faulty cycles after which each kind leads to the reaction (index = bit number).
+  int cycles[fault::kKinds] = {2, 2, 10, 1, 1, 1, 1, 25};
+  double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible
+  double stale_motion_m = 1e-6;  ///< predicted motion per cycle that a frozen count contradicts
+  Reaction reaction = Reaction::kQuickStop;
+  int record_cycles = 500;  ///< length of the fault record
+};
+
+struct SupervisorInput {
+  std::uint8_t tpdo_missing = 0;    ///< bit n-1: node n's TPDO1 missing this cycle
+  std::uint8_t heartbeat_lost = 0;  ///< bit n-1
+  std::uint8_t emcy = 0;            ///< bit n-1: node n sent an EMCY (error code != 0) this cycle
+  bool fk_ok = true;
+  bool force_saturated = false;       ///< the law hit the force limit this cycle
+  Vec6 L_m = Vec6::Zero();            ///< measured leg lengths [m]
+  Vec6 L_predicted_m = Vec6::Zero();  ///< last cycle's prediction for this SYNC [m]
+  bool prediction_valid = false;      ///< false on the first cycle
+};
+
+struct SupervisorVerdict {
+  bool react = false;          ///< the safe reaction is (still) required
+  bool triggered_now = false;  ///< this cycle latched it
+  std::uint16_t faults = 0;    ///< kinds present this cycle
+  std::uint16_t cause = 0;     ///< the kind that latched the reaction
+  std::int64_t latched_cycle = -1;
+};
+
+struct FaultRecordEntry {
+  std::int64_t cycle = 0;
+  std::uint16_t faults = 0;
+  Vec6 L_m = Vec6::Zero();
+  Vec6 L_predicted_m = Vec6::Zero();
+};
+
+class Supervisor {
+ public:
+  Supervisor(const SupervisorConfig& config, const Vec6& min_length_m, const Vec6& max_length_m);
+
+  /// One cycle; `cycle` is the SYNC count.
+  SupervisorVerdict step(std::int64_t cycle, const SupervisorInput& in);
+  /// The explicit fault reset: clears the latch and the counters (the drives need their own
+  /// fault reset too); returns false while a fault is still present in the last cycle.
+  bool reset();
+  bool latched() const { return verdict_.react; }
+  const SupervisorVerdict& verdict() const { return verdict_; }
+  /// The last record_cycles cycles, oldest first (copied into `out`, which must hold them).
+  std::size_t record(FaultRecordEntry* out, std::size_t capacity) const;
+  const SupervisorConfig& config() const { return cfg_; }
+
+ private:
+  SupervisorConfig cfg_;
+  Vec6 min_, max_;
+  int count_[fault::kKinds] = {};
+  Vec6 last_L_ = Vec6::Zero();
+  bool have_last_ = false;
+  int stale_count_[6] = {};
+  std::uint16_t last_faults_ = 0;
+  SupervisorVerdict verdict_;
+  std::vector<FaultRecordEntry> ring_;  ///< sized once in the constructor
+  std::size_t head_ = 0, size_ = 0;
+};
+
+}  // namespace stewart::control

@@ -1,0 +1,90 @@
+#include "stewart/control/supervisor.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace stewart::control {
+
+const char* faultName(std::uint16_t bit) {
+  switch (bit) {
+    case fault::kMissingTpdo: return "missing TPDO";
+    case fault::kImplausiblePosition: return "implausible position";
+    case fault::kStalePosition: return "stale position";
+    case fault::kFkFailed: return "forward kinematics failed";
+    case fault::kHeartbeatLost: return "drive heartbeat lost";
+    case fault::kEmcy: return "EMCY";
+    case fault::kStrokeLimit: return "stroke limit";
+    case fault::kForceLimit: return "force limit";
+    default: return "?";
+  }
+}
+
+Supervisor::Supervisor(const SupervisorConfig& config, const Vec6& min_length_m,
+                       const Vec6& max_length_m)
+    : cfg_(config), min_(min_length_m), max_(max_length_m) {
+  ring_.resize(static_cast<std::size_t>(std::max(1, cfg_.record_cycles)));
+}
+
+SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in) {
+  std::uint16_t f = 0;
+  const bool positions = in.tpdo_missing == 0;
+  if (in.tpdo_missing) f |= fault::kMissingTpdo;
+  if (in.heartbeat_lost) f |= fault::kHeartbeatLost;
+  if (in.emcy) f |= fault::kEmcy;
+  if (!in.fk_ok) f |= fault::kFkFailed;
+  if (in.force_saturated) f |= fault::kForceLimit;
+  if (positions) {
+    for (int i = 0; i < 6; ++i)
+      if (in.L_m(i) < min_(i) || in.L_m(i) > max_(i)) f |= fault::kStrokeLimit;
+    if (in.prediction_valid) {
+      const Vec6 err = (in.L_m - in.L_predicted_m).cwiseAbs();
+      if (err.maxCoeff() > cfg_.max_prediction_error_m) f |= fault::kImplausiblePosition;
+      bool stale = false;
+      for (int i = 0; i < 6; ++i) {
+        const bool frozen = have_last_ && in.L_m(i) == last_L_(i);
+        const bool should_move = std::abs(in.L_predicted_m(i) - last_L_(i)) > cfg_.stale_motion_m;
+        stale_count_[i] = frozen && should_move ? stale_count_[i] + 1 : 0;
+        stale = stale || stale_count_[i] > 0;
+      }
+      if (stale) f |= fault::kStalePosition;
+    }
+    last_L_ = in.L_m;
+    have_last_ = true;
+  }
+  verdict_.triggered_now = false;
+  for (int k = 0; k < fault::kKinds; ++k) {
+    const auto bit = static_cast<std::uint16_t>(1u << k);
+    count_[k] = (f & bit) ? count_[k] + 1 : 0;
+    if (!verdict_.react && count_[k] >= cfg_.cycles[k]) {
+      verdict_.react = true;
+      verdict_.triggered_now = true;
+      verdict_.cause = bit;
+      verdict_.latched_cycle = cycle;
+    }
+  }
+  verdict_.faults = f;
+  last_faults_ = f;
+  FaultRecordEntry& e = ring_[(head_ + size_) % ring_.size()];
+  e = FaultRecordEntry{cycle, f, in.L_m, in.L_predicted_m};
+  if (size_ < ring_.size())
+    ++size_;
+  else
+    head_ = (head_ + 1) % ring_.size();
+  return verdict_;
+}
+
+bool Supervisor::reset() {
+  if (last_faults_ != 0) return false;
+  verdict_ = SupervisorVerdict{};
+  std::fill(std::begin(count_), std::end(count_), 0);
+  std::fill(std::begin(stale_count_), std::end(stale_count_), 0);
+  return true;
+}
+
+std::size_t Supervisor::record(FaultRecordEntry* out, std::size_t capacity) const {
+  const std::size_t n = std::min(capacity, size_);
+  for (std::size_t i = 0; i < n; ++i) out[i] = ring_[(head_ + size_ - n + i) % ring_.size()];
+  return n;
+}
+
+}  // namespace stewart::control

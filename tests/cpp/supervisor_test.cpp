@@ -1,0 +1,132 @@
+// The supervisor reacts to each fault kind exactly when it has lasted its configured number of
+// consecutive cycles, not one cycle before; intermittent faults do not add up; the latch holds
+// until an explicit reset, which is refused while the fault is present; stale and implausible
+// positions are told from a platform at rest; the fault record keeps the last cycles in order.
+#include "stewart/control/supervisor.hpp"
+
+#include <gtest/gtest.h>
+
+#include <vector>
+
+namespace stewart::control {
+namespace {
+
+const Vec6 kMin = Vec6::Constant(0.36), kMax = Vec6::Constant(0.84);
+const Vec6 kL = (Vec6() << 0.6124, 0.4659, 0.4207, 0.7662, 0.5371, 0.4940).finished();
+
+SupervisorInput good() {
+  SupervisorInput in;
+  in.L_m = kL;
+  in.L_predicted_m = kL;
+  in.prediction_valid = true;
+  return in;
+}
+
+/// Makes `in` faulty in the way of fault bit k.
+void inject(int k, SupervisorInput& in) {
+  switch (1 << k) {
+    case fault::kMissingTpdo: in.tpdo_missing = 0x04; break;
+    case fault::kImplausiblePosition:
+      in.L_m(2) += 5e-3;
+      in.L_predicted_m = in.L_m;
+      in.L_predicted_m(2) -= 5e-3;
+      break;
+    case fault::kFkFailed: in.fk_ok = false; break;
+    case fault::kHeartbeatLost: in.heartbeat_lost = 0x20; break;
+    case fault::kEmcy: in.emcy = 0x01; break;
+    case fault::kStrokeLimit:
+      in.L_m(0) = 0.85;
+      in.L_predicted_m(0) = 0.85;
+      break;
+    case fault::kForceLimit: in.force_saturated = true; break;
+    default: break;
+  }
+}
+
+class EveryKind : public ::testing::TestWithParam<int> {};
+
+TEST_P(EveryKind, ReactsAtItsCycleCountAndNotBefore) {
+  const int k = GetParam();
+  SupervisorConfig cfg;
+  Supervisor s(cfg, kMin, kMax);
+  for (int c = 0; c < 5; ++c) EXPECT_FALSE(s.step(c, good()).react);
+  const int n = cfg.cycles[k];
+  for (int c = 1; c <= n; ++c) {
+    SupervisorInput in = good();
+    inject(k, in);
+    const SupervisorVerdict v = s.step(100 + c, in);
+    EXPECT_EQ(v.faults & (1 << k), 1 << k) << faultName(static_cast<std::uint16_t>(1 << k));
+    EXPECT_EQ(v.react, c == n) << faultName(static_cast<std::uint16_t>(1 << k)) << " cycle " << c;
+    if (c == n) {
+      EXPECT_TRUE(v.triggered_now);
+      EXPECT_EQ(v.cause, 1 << k);
+      EXPECT_EQ(v.latched_cycle, 100 + n);
+    }
+  }
+}
+
+// Every kind but the stale position (bit 2), which needs predicted motion: its own test below.
+INSTANTIATE_TEST_SUITE_P(Supervisor, EveryKind, ::testing::Values(0, 1, 3, 4, 5, 6, 7));
+
+TEST(Supervisor, IntermittentFaultsDoNotAddUp) {
+  SupervisorConfig cfg;
+  cfg.cycles[0] = 3;  // missing TPDO
+  Supervisor s(cfg, kMin, kMax);
+  SupervisorInput bad = good();
+  bad.tpdo_missing = 1;
+  for (int c = 0; c < 30; ++c) EXPECT_FALSE(s.step(c, c % 3 == 2 ? good() : bad).react) << c;
+  s.step(30, bad);
+  s.step(31, bad);
+  EXPECT_TRUE(s.step(32, bad).react);
+}
+
+TEST(Supervisor, LatchedUntilAnExplicitResetWhichWaitsForTheFaultToGo) {
+  Supervisor s(SupervisorConfig{}, kMin, kMax);
+  SupervisorInput bad = good();
+  bad.emcy = 2;
+  EXPECT_TRUE(s.step(0, bad).react);
+  EXPECT_TRUE(s.step(1, good()).react) << "latched";
+  EXPECT_FALSE(s.step(2, good()).triggered_now);
+  SupervisorInput still = good();
+  still.heartbeat_lost = 1;
+  s.step(3, still);
+  EXPECT_FALSE(s.reset()) << "a fault is present";
+  EXPECT_TRUE(s.latched());
+  s.step(4, good());
+  EXPECT_TRUE(s.reset());
+  EXPECT_FALSE(s.latched());
+  EXPECT_FALSE(s.step(5, good()).react);
+}
+
+TEST(Supervisor, StalePositionNeedsPredictedMotionARestingPlatformIsFine) {
+  SupervisorConfig cfg;
+  Supervisor s(cfg, kMin, kMax);
+  for (int c = 0; c < 50; ++c) EXPECT_FALSE(s.step(c, good()).react) << "at rest, counts constant";
+  // Frozen encoder on leg 4 while the prediction says the leg moves 10 um per cycle.
+  for (int c = 1; c <= cfg.cycles[2]; ++c) {
+    SupervisorInput in = good();
+    in.L_predicted_m(3) = kL(3) + 1e-5;
+    const SupervisorVerdict v = s.step(100 + c, in);
+    EXPECT_EQ(v.react, c == cfg.cycles[2]) << c;
+  }
+  EXPECT_EQ(s.verdict().cause, fault::kStalePosition);
+}
+
+TEST(Supervisor, FaultRecordKeepsTheLastCyclesInOrder) {
+  SupervisorConfig cfg;
+  cfg.record_cycles = 4;
+  Supervisor s(cfg, kMin, kMax);
+  for (int c = 0; c < 10; ++c) {
+    SupervisorInput in = good();
+    if (c == 8) in.fk_ok = false;
+    s.step(c, in);
+  }
+  std::vector<FaultRecordEntry> rec(8);
+  ASSERT_EQ(s.record(rec.data(), rec.size()), 4u);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(rec[static_cast<std::size_t>(i)].cycle, 6 + i);
+  EXPECT_EQ(rec[2].faults, fault::kFkFailed);
+  EXPECT_EQ(rec[3].faults, 0);
+}
+
+}  // namespace
+}  // namespace stewart::control
