@@ -100,6 +100,14 @@ class DriveOnBus : public ::testing::Test {
       if (const auto t = can::decodeTpdo1(f)) return *t;
     return std::nullopt;
   }
+  /// The one EMCY the drive sent since the last call, which must carry `code`.
+  can::Emcy oneEmcy(std::uint16_t code) {
+    const auto e = emcys(received());
+    EXPECT_EQ(e.size(), 1u);
+    if (e.empty()) return {};
+    EXPECT_EQ(e[0].error_code, code) << std::hex << "0x" << e[0].error_code;
+    return e[0];
+  }
   std::vector<can::Emcy> emcys(const std::vector<Frame>& frames) {
     std::vector<can::Emcy> out;
     for (const auto& f : frames)
@@ -337,10 +345,8 @@ TEST_F(DriveOnBus, MasterHeartbeatLossQuickStopsAtTheConsumerTimeNotBefore) {
   EXPECT_EQ(drive_.powerState(), State::kOperationEnabled) << "not before the consumer time";
   EXPECT_TRUE(emcys(received()).empty());
   advance(1);
-  const auto e = emcys(received());
-  ASSERT_EQ(e.size(), 1u);
-  EXPECT_EQ(e[0].error_code, emcy::kHeartbeat);
-  EXPECT_EQ(e[0].error_register & 0x11, 0x11);
+  const can::Emcy e = oneEmcy(emcy::kHeartbeat);
+  EXPECT_EQ(e.error_register & 0x11, 0x11);
   EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);  // 0x6007 = 3 by default
   EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kDamp);
   advance(100 * kMs - 1);
@@ -391,10 +397,8 @@ TEST_F(DriveOnBus, SyncLossQuickStopsAfterTheSyncTimeoutNotBefore) {
   EXPECT_EQ(drive_.powerState(), State::kOperationEnabled);
   EXPECT_TRUE(emcys(received()).empty());
   advance(1);
-  const auto e = emcys(received());
-  ASSERT_EQ(e.size(), 1u);
-  EXPECT_EQ(e[0].error_code, emcy::kCommunication);
-  EXPECT_EQ(e[0].vendor[0], emcy_reason::kSyncTimeout);
+  const can::Emcy e = oneEmcy(emcy::kCommunication);
+  EXPECT_EQ(e.vendor[0], emcy_reason::kSyncTimeout);
   EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
   EXPECT_EQ(drive_.counters().sync_timeouts, 1u);
 }
@@ -406,9 +410,7 @@ TEST_F(DriveOnBus, RpdoLossQuickStopsAtTheThirdSyncWithoutOne) {
   EXPECT_EQ(drive_.powerState(), State::kOperationEnabled) << "two SYNCs without RPDO: fine";
   EXPECT_TRUE(emcys(received()).empty());
   sync();
-  const auto e = emcys(received());
-  ASSERT_EQ(e.size(), 1u);
-  EXPECT_EQ(e[0].error_code, emcy::kRpdoTimeout);
+  oneEmcy(emcy::kRpdoTimeout);
   EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
 }
 
@@ -416,9 +418,7 @@ TEST_F(DriveOnBus, StrokeLimitFaultsWithEmcyAndNeedsAnExplicitReset) {
   enable();
   rpdo(cw::kEnableOperation);
   sync({4'900'001, 0, 0});  // 0x607D:2 = 4 900 000 by default
-  const auto e = emcys(received());
-  ASSERT_EQ(e.size(), 1u);
-  EXPECT_EQ(e[0].error_code, emcy::kPositionLimit);
+  oneEmcy(emcy::kPositionLimit);
   EXPECT_EQ(drive_.powerState(), State::kFaultReactionActive);
   EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
   advance(0);
@@ -429,10 +429,8 @@ TEST_F(DriveOnBus, StrokeLimitFaultsWithEmcyAndNeedsAnExplicitReset) {
   rpdo(cw::kFaultReset);
   sync();
   EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled);
-  const auto reset = emcys(received());
-  ASSERT_EQ(reset.size(), 1u);
-  EXPECT_EQ(reset[0].error_code, emcy::kReset);
-  EXPECT_EQ(reset[0].error_register, 0);
+  const can::Emcy reset = oneEmcy(emcy::kReset);
+  EXPECT_EQ(reset.error_register, 0);
 }
 
 TEST_F(DriveOnBus, RaisedFaultAndShortRpdo) {
@@ -457,19 +455,15 @@ TEST_F(DriveOnBus, RaisedFaultAndShortRpdo) {
 TEST_F(DriveOnBus, SyncWithoutItsCounterIsReported) {
   enable();
   drive_.onBadSync();
-  const auto e = emcys(received());
-  ASSERT_EQ(e.size(), 1u);
-  EXPECT_EQ(e[0].error_code, emcy::kSyncLength);
+  oneEmcy(emcy::kSyncLength);
   EXPECT_EQ(drive_.powerState(), State::kOperationEnabled);
 }
 
 TEST_F(DriveOnBus, LeavingOperationalWhileEnabledIsAConnectionAbort) {
   enable();
   nmt(NmtCommand::kEnterPreOperational);
-  const auto e = emcys(received());
-  ASSERT_EQ(e.size(), 1u);
-  EXPECT_EQ(e[0].error_code, emcy::kCommunication);
-  EXPECT_EQ(e[0].vendor[0], emcy_reason::kNmtLeftOperational);
+  const can::Emcy e = oneEmcy(emcy::kCommunication);
+  EXPECT_EQ(e.vendor[0], emcy_reason::kNmtLeftOperational);
   EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
   sync();
   EXPECT_TRUE(received().empty()) << "no PDOs outside operational";

@@ -56,30 +56,7 @@ def test_object_dictionary_matches_the_eds() -> None:
             canopen.objectdictionary.INTEGER32,
         )
         assert d["signed"] == signed, where
-    # The minimum set is there.
-    for index in (
-        0x1000,
-        0x1017,
-        0x1016,
-        0x1006,
-        0x6060,
-        0x6061,
-        0x6071,
-        0x6076,
-        0x6072,
-        0x607D,
-        0x6064,
-        0x606C,
-        0x6077,
-        0x6041,
-        0x1400,
-        0x1600,
-        0x1800,
-        0x1A00,
-        0x1801,
-        0x1A01,
-    ):
-        assert any(k[0] == index for k in dumped), hex(index)
+    # (test_can_codec.py checks that the EDS holds the minimum set of objects.)
 
 
 def test_missing_interface_is_a_clear_error() -> None:
