@@ -178,5 +178,22 @@ TEST_F(Bus, ALostDriveHeartbeatIsSeenAfterTheConsumerTimeNotBefore) {
   EXPECT_FALSE(master_.drive(2).heartbeat_lost);
 }
 
+TEST(BusBudget, TheDefaultCycleFitsAKilohertzOnClassicCanIsRefusedWithTheNumbers) {
+  can::BusLoadInput in;  // 6 drives, 500 Hz, classic 1 Mbit/s, heartbeats every 100 ms
+  BudgetCheck c = checkBusBudget(in, 0.70);
+  EXPECT_TRUE(c.ok) << c.message;
+  EXPECT_NEAR(100.0 * c.load.load, 66.7, 0.05);  // spec.md: 1325 bit per cycle + heartbeats
+  in.rate_hz = 1000.0;
+  c = checkBusBudget(in, 0.70);
+  EXPECT_FALSE(c.ok);
+  EXPECT_NE(c.message.find("133.0 %"), std::string::npos) << c.message;
+  EXPECT_NE(c.message.find("ceiling of 70.0 %"), std::string::npos) << c.message;
+  // (0.70 - 0.455 % of heartbeats) / 1325 us per cycle = 524.9 Hz.
+  EXPECT_NE(c.message.find("highest rate under it is 524.9 Hz"), std::string::npos) << c.message;
+  in.fd = true;
+  in.data_bps = 5e6;
+  EXPECT_TRUE(checkBusBudget(in, 0.70).ok) << "1 kHz needs CAN FD at 5 Mbit/s";
+}
+
 }  // namespace
 }  // namespace stewart::master

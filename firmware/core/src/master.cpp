@@ -247,6 +247,22 @@ void Master::sendRpdos(const std::array<std::uint16_t, kDrives>& controlword,
   }
 }
 
+BudgetCheck checkBusBudget(const can::BusLoadInput& in, double ceiling) {
+  BudgetCheck c;
+  c.load = can::busLoad(in);
+  c.ok = c.load.load <= ceiling;
+  c.message = can::describe(in, c.load);
+  if (!c.ok) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf,
+                  ": over the ceiling of %.1f %% (bus.budget_ceiling_percent); the highest rate "
+                  "under it is %.1f Hz",
+                  100.0 * ceiling, c.load.maxRateHz(ceiling));
+    c.message += buf;
+  }
+  return c;
+}
+
 std::uint16_t enableStep(std::uint16_t statusword) {
   namespace cw = can::cia402::controlword;
   using can::cia402::State;

@@ -8,7 +8,9 @@
 
 #include <array>
 #include <cstdint>
+#include <string>
 
+#include "stewart/can/busload.hpp"
 #include "stewart/can/messages.hpp"
 #include "stewart/can/transport.hpp"
 
@@ -116,6 +118,14 @@ class Master {
   MasterCounters counters_;
   char error_[256] = "";
 };
+
+/// The start-up check of the bus budget: the cycle's worst-case load against the ceiling.
+struct BudgetCheck {
+  bool ok = false;
+  can::BusLoad load;
+  std::string message;  ///< the numbers; on refusal also the ceiling and the highest rate
+};
+BudgetCheck checkBusBudget(const can::BusLoadInput& in, double ceiling);
 
 /// The controlword that moves a drive one step along the enable sequence of spec.md (shutdown,
 /// switch on, enable operation) from the state its statusword reports; fault: fault reset.
