@@ -333,3 +333,27 @@ TEST(BusTiming, FramesWaitForTheirBitTimesOneAfterAnother) {
 
 }  // namespace
 }  // namespace stewart::plant
+
+namespace stewart::plant {
+namespace {
+
+TEST(Plant, AnEventShorterThanASubstepLeavesNoTrace) {
+  const config::RigConfig r = rig();
+  // 10 us of 5 N inside one 100 us substep: begun and over at the same check.
+  Rig brief(r, scenario("[[event]]\nat_s = 0.01003\nkind = \"wrench\"\nforce_N = [0, 0, 5]\n"
+                        "duration_s = 1e-5\n",
+                        "brief"));
+  Rig plain(r);
+  const auto pm = plain.holding();
+  brief.enable(pm);
+  plain.enable(pm);
+  for (int k = 0; k < 20; ++k) {
+    brief.cycle(cw::kEnableOperation, pm);
+    plain.cycle(cw::kEnableOperation, pm);
+  }
+  EXPECT_EQ(brief.plant().state().pose, plain.plant().state().pose);
+  EXPECT_EQ(brief.plant().stats().events_applied, 1u);
+}
+
+}  // namespace
+}  // namespace stewart::plant

@@ -99,6 +99,9 @@ void Plant::applyEvents(double t_s, std::int64_t now_ns) {
     const bool on = !over;
     if (over) event_ended_[k] = true;
     if (!start && !over) continue;
+    // Begun and over at the same check (shorter than the step that reached it): no effect.
+    // (Payloads and faults have no duration_s: the loader refuses one.)
+    if (start && over) continue;
     switch (e.kind) {
       case K::kWrench: wrench_ += on ? e.wrench : Vec6(-e.wrench); break;
       case K::kPayload: model_ = payloads; break;
