@@ -16,3 +16,14 @@ add_library(stewart_master core/src/master.cpp)
 add_library(stewart::master ALIAS stewart_master)
 target_include_directories(stewart_master PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core/include)
 target_link_libraries(stewart_master PUBLIC stewart::can_codec PRIVATE stewart::warnings)
+
+# The Linux side of the controller: real-time set-up, the telemetry ring, the allocation
+# counter (an OBJECT library: its operator new must be linked into the executable).
+add_library(stewart_rt linux/src/realtime.cpp)
+add_library(stewart::rt ALIAS stewart_rt)
+target_include_directories(stewart_rt PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
+target_link_libraries(stewart_rt PRIVATE stewart::warnings)
+add_library(stewart_alloc_counter OBJECT linux/src/alloc_counter.cpp)
+add_library(stewart::alloc_counter ALIAS stewart_alloc_counter)
+target_include_directories(stewart_alloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
+target_link_libraries(stewart_alloc_counter PRIVATE stewart::warnings)

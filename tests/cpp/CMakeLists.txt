@@ -52,3 +52,8 @@ gtest_discover_tests(master_test DISCOVERY_TIMEOUT 60)
 add_executable(supervisor_test supervisor_test.cpp)
 target_link_libraries(supervisor_test PRIVATE stewart::control GTest::gtest_main stewart::warnings)
 gtest_discover_tests(supervisor_test DISCOVERY_TIMEOUT 60)
+
+add_executable(rt_test rt_test.cpp)
+target_link_libraries(rt_test PRIVATE stewart::rt stewart::alloc_counter GTest::gtest_main
+                                      stewart::warnings)
+gtest_discover_tests(rt_test DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,103 @@
+// The controller's Linux helpers: the telemetry ring keeps order across wrap-around and counts
+// what a full ring drops, also between two threads; the allocation counter counts an allocation
+// inside a tick scope, and only there and only while armed; the real-time set-up reports what it
+// got, with a notice for each refusal and memory locking checked in VmLck.
+#include <gtest/gtest.h>
+#include <sched.h>
+
+#include <thread>
+#include <vector>
+
+#include "stewart/linux/alloc_counter.hpp"
+#include "stewart/linux/realtime.hpp"
+#include "stewart/linux/spsc_ring.hpp"
+
+namespace stewart::linux_rt {
+namespace {
+
+TEST(SpscRing, OrderAcrossWrapAndCountedDrops) {
+  SpscRing<int, 8> r;
+  int v = 0;
+  for (int round = 0; round < 5; ++round) {
+    for (int i = 0; i < 6; ++i) ASSERT_TRUE(r.push(round * 10 + i));
+    for (int i = 0; i < 6; ++i) {
+      ASSERT_TRUE(r.pop(v));
+      EXPECT_EQ(v, round * 10 + i);
+    }
+  }
+  EXPECT_FALSE(r.pop(v));
+  for (int i = 0; i < 8; ++i) ASSERT_TRUE(r.push(i));
+  EXPECT_FALSE(r.push(99)) << "full: the new element is dropped";
+  EXPECT_EQ(r.dropped(), 1u);
+  ASSERT_TRUE(r.pop(v));
+  EXPECT_EQ(v, 0) << "the oldest survives";
+}
+
+TEST(SpscRing, TwoThreadsSeeEveryPushedElementInOrder) {
+  SpscRing<std::uint64_t, 1024> r;
+  constexpr std::uint64_t kN = 200'000;
+  std::vector<std::uint64_t> got;
+  got.reserve(kN);
+  std::thread consumer([&] {
+    std::uint64_t v = 0;
+    while (got.size() + r.dropped() < kN)
+      if (r.pop(v)) got.push_back(v);
+  });
+  for (std::uint64_t i = 0; i < kN; ++i) r.push(i);
+  consumer.join();
+  for (std::size_t k = 1; k < got.size(); ++k) ASSERT_LT(got[k - 1], got[k]);
+  EXPECT_EQ(got.size() + r.dropped(), kN);
+}
+
+TEST(AllocationCounter, CountsInsideTheTickScopeOnlyWhileArmed) {
+  ASSERT_TRUE(allocationCounterLinked());
+  std::vector<int> reserved;
+  reserved.reserve(64);
+  armAllocationCounter();
+  {
+    TickAllocationScope tick;
+    for (int i = 0; i < 64; ++i) reserved.push_back(i);  // within capacity: no allocation
+  }
+  EXPECT_EQ(allocationsInTicks(), 0u);
+  {
+    TickAllocationScope tick;
+    // A direct call: a new-expression whose result is unused may be elided by the compiler.
+    void* p = ::operator new(16);
+    ::operator delete(p);
+  }
+  EXPECT_EQ(allocationsInTicks(), 1u);
+  void* outside = ::operator new(16);
+  ::operator delete(outside);
+  EXPECT_EQ(allocationsInTicks(), 1u) << "outside a tick: counted in all, not in ticks";
+  EXPECT_GE(allocationsWhileArmed(), 2u);
+  disarmAllocationCounter();
+  {
+    TickAllocationScope tick;
+    void* again = ::operator new(16);
+    ::operator delete(again);
+  }
+  EXPECT_EQ(allocationsInTicks(), 1u) << "disarmed";
+}
+
+TEST(Realtime, ReportsWhatItGotWithANoticeForEachRefusal) {
+  RealtimeOptions o;
+  o.fifo_priority = 1;  // the lowest real-time priority: enough to see the permission
+  const RealtimeReport r = setupRealtime(o);
+  bool fifo_notice = false, lock_notice = false;
+  for (const auto& n : r.notices) {
+    fifo_notice = fifo_notice || n.find("SCHED_FIFO") != std::string::npos;
+    lock_notice = lock_notice || n.find("lock") != std::string::npos;
+  }
+  EXPECT_EQ(r.fifo, !fifo_notice);
+  EXPECT_EQ(r.memory_locked, r.vm_lock_kb > 0);
+  EXPECT_EQ(r.memory_locked, !lock_notice) << "an unlocked process says so";
+  if (r.fifo) {
+    EXPECT_EQ(sched_getscheduler(0), SCHED_FIFO);
+    sched_param sp{};
+    sched_setscheduler(0, SCHED_OTHER, &sp);
+  }
+  for (const auto& n : r.notices) std::printf("notice: %s\n", n.c_str());
+}
+
+}  // namespace
+}  // namespace stewart::linux_rt
