@@ -19,10 +19,10 @@ target_link_libraries(stewart_master PUBLIC stewart::can_codec PRIVATE stewart::
 
 # The Linux side of the controller: real-time set-up, the telemetry ring, the allocation
 # counter (an OBJECT library: its operator new must be linked into the executable).
-add_library(stewart_rt linux/src/realtime.cpp)
+add_library(stewart_rt linux/src/realtime.cpp linux/src/clocks.cpp)
 add_library(stewart::rt ALIAS stewart_rt)
 target_include_directories(stewart_rt PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
-target_link_libraries(stewart_rt PRIVATE stewart::warnings)
+target_link_libraries(stewart_rt PUBLIC stewart::control PRIVATE stewart::warnings)
 add_library(stewart_alloc_counter OBJECT linux/src/alloc_counter.cpp)
 add_library(stewart::alloc_counter ALIAS stewart_alloc_counter)
 target_include_directories(stewart_alloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)

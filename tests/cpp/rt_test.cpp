@@ -101,3 +101,52 @@ TEST(Realtime, ReportsWhatItGotWithANoticeForEachRefusal) {
 
 }  // namespace
 }  // namespace stewart::linux_rt
+
+#include <ctime>
+
+#include "stewart/linux/clocks.hpp"
+
+namespace stewart::linux_rt {
+namespace {
+
+void sleepNs(std::int64_t ns) {
+  timespec ts{static_cast<time_t>(ns / 1'000'000'000), static_cast<long>(ns % 1'000'000'000)};
+  nanosleep(&ts, nullptr);
+}
+
+TEST(WallClock, StaysOnTheGridCountsOverrunsAndNeverBursts) {
+  constexpr std::int64_t T = 2'000'000;  // 2 ms
+  const std::int64_t t0 = monotonicNs() + T;
+  WallClock clock(T, t0);
+  std::vector<control::CycleTiming> cycles;
+  for (int k = 0; k < 100; ++k) {
+    cycles.push_back(clock.next());
+    if (k == 40) sleepNs(5 * T + T / 4);  // an overrun of five periods and a quarter
+  }
+  std::uint64_t skipped = 0;
+  for (std::size_t k = 0; k < cycles.size(); ++k) {
+    const auto& c = cycles[k];
+    EXPECT_EQ((c.deadline_ns - t0) % T, 0) << "deadline on the grid t0 + k T";
+    EXPECT_GE(c.start_ns, c.deadline_ns) << "never early";
+    skipped += c.skipped;
+    if (k > 0) {
+      // By construction: the next deadline is at least T/2 after the end of the last cycle.
+      EXPECT_GE(c.start_ns - cycles[k - 1].start_ns, T / 2) << "a catch-up burst at " << k;
+      EXPECT_EQ(c.deadline_ns - cycles[k - 1].deadline_ns, T * (1 + c.skipped)) << k;
+    }
+  }
+  // At least the five whole periods slept through are skipped (more if this shared machine was
+  // slow elsewhere too), and counted where they happened.
+  EXPECT_GE(cycles[41].skipped, 5u);
+  EXPECT_EQ(clock.overruns(), skipped);
+}
+
+TEST(LockstepClock, StartsAtOnce) {
+  LockstepClock c;
+  const auto t = c.next();
+  EXPECT_EQ(t.lateness_ns, 0);
+  EXPECT_TRUE(c.lockstep());
+}
+
+}  // namespace
+}  // namespace stewart::linux_rt

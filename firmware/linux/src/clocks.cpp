@@ -1,0 +1,51 @@
+#include "stewart/linux/clocks.hpp"
+
+#include <cerrno>
+#include <ctime>
+
+namespace stewart::linux_rt {
+
+std::int64_t monotonicNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+WallClock::WallClock(std::int64_t period_ns, std::int64_t first_deadline_ns)
+    : period_ns_(period_ns), t0_ns_(first_deadline_ns), next_ns_(first_deadline_ns) {}
+
+control::CycleTiming WallClock::next() {
+  control::CycleTiming t;
+  if (!first_) {
+    // The next grid point after the last deadline, unless that is closer than T/2 to now:
+    // then the first grid point at least T/2 from now (the skipped ones are overruns).
+    const std::int64_t now = monotonicNs();
+    std::int64_t k = (next_ns_ - t0_ns_) / period_ns_ + 1;
+    const std::int64_t earliest = now + period_ns_ / 2;
+    const std::int64_t k_min = (earliest - t0_ns_ + period_ns_ - 1) / period_ns_;
+    if (k_min > k) {
+      t.skipped = static_cast<std::uint32_t>(k_min - k);
+      overruns_ += t.skipped;
+      k = k_min;
+    }
+    next_ns_ = t0_ns_ + k * period_ns_;
+  }
+  first_ = false;
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(next_ns_ / 1'000'000'000);
+  ts.tv_nsec = static_cast<long>(next_ns_ % 1'000'000'000);
+  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+  }
+  t.deadline_ns = next_ns_;
+  t.start_ns = monotonicNs();
+  t.lateness_ns = t.start_ns - t.deadline_ns;
+  return t;
+}
+
+control::CycleTiming LockstepClock::next() {
+  control::CycleTiming t;
+  t.start_ns = t.deadline_ns = monotonicNs();
+  return t;
+}
+
+}  // namespace stewart::linux_rt
