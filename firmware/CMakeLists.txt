@@ -1,5 +1,5 @@
-# firmware: the controller. core/ is portable (control law, gains, observer, trajectories; time is
-# passed in, never read); the Linux process around it comes with issue 7.
+# firmware: the controller. core/ is portable (control law, gains, observer, trajectories,
+# supervisor, CANopen master; time is passed in, never read); linux/ the process's helpers.
 add_library(stewart_control core/src/gains.cpp core/src/observer.cpp core/src/trajectory.cpp
                             core/src/ctc.cpp core/src/supervisor.cpp)
 add_library(stewart::control ALIAS stewart_control)
