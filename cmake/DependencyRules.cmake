@@ -1,0 +1,47 @@
+# The dependency direction of design.md section 2, enforced at configure time: firmware and
+# plant_sim both depend on model and can_protocol, never on each other. A target that reaches a
+# forbidden one through its link libraries (directly or transitively) stops the configuration
+# with the path that leads there.
+
+# Appends to OUT_VAR every target reachable from TARGET through LINK_LIBRARIES and
+# INTERFACE_LINK_LIBRARIES, as "a -> b -> c" paths.
+function(_stewart_link_closure target path out_var)
+  set(found ${${out_var}})
+  foreach(prop LINK_LIBRARIES INTERFACE_LINK_LIBRARIES)
+    get_target_property(libs ${target} ${prop})
+    if(NOT libs)
+      continue()
+    endif()
+    foreach(lib IN LISTS libs)
+      if(NOT TARGET ${lib})
+        continue()
+      endif()
+      get_target_property(real ${lib} ALIASED_TARGET)
+      if(real)
+        set(lib ${real})
+      endif()
+      if("${path}" MATCHES "(^| -> )${lib}( -> |$)")
+        continue()  # a cycle (static libraries may list each other)
+      endif()
+      list(APPEND found "${path} -> ${lib}")
+      _stewart_link_closure(${lib} "${path} -> ${lib}" found)
+    endforeach()
+  endforeach()
+  set(${out_var} ${found} PARENT_SCOPE)
+endfunction()
+
+# stewart_forbid_links(TARGETS t... FORBIDDEN f... REASON "...")
+function(stewart_forbid_links)
+  cmake_parse_arguments(ARG "" "REASON" "TARGETS;FORBIDDEN" ${ARGN})
+  foreach(t IN LISTS ARG_TARGETS)
+    set(paths "")
+    _stewart_link_closure(${t} ${t} paths)
+    foreach(p IN LISTS paths)
+      foreach(f IN LISTS ARG_FORBIDDEN)
+        if(p MATCHES " -> ${f}$")
+          message(FATAL_ERROR "dependency rule broken: ${p} (${ARG_REASON})")
+        endif()
+      endforeach()
+    endforeach()
+  endforeach()
+endfunction()
