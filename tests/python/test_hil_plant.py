@@ -101,12 +101,14 @@ def monitor():
 
 def read_all(bus: can.BusABC, quiet_s: float = 0.2, max_s: float = 3.0) -> list[can.Message]:
     """What the socket holds, until `quiet_s` passes without a frame or `max_s` in all (a
-    running plant keeps sending heartbeats)."""
+    running plant keeps sending heartbeats), in kernel-timestamp order: frames sent from
+    different CPUs can reach a socket out of order (each CPU's receive backlog is processed on
+    its own), while their timestamps are taken on reception by the interface."""
     out = []
     deadline = time.monotonic() + max_s
     while time.monotonic() < deadline and (m := bus.recv(timeout=quiet_s)) is not None:
         out.append(m)
-    return out
+    return sorted(out, key=lambda m: m.timestamp)
 
 
 def enable(m: MiniMaster, forces: dict[int, int]) -> dict:
@@ -354,14 +356,21 @@ def tpdo_offsets(master: MiniMaster, monitor, cycles: int) -> np.ndarray:
         master.cycle(0x00)
     frames = [x for x in read_all(monitor, 0.3, max_s=30.0) if x.timestamp >= t_start]
     rows = []
-    sync_t, tp = None, {}
+    sync_t, tp, syncs, extra = None, {}, 0, []
     for x in frames:
         if x.arbitration_id == 0x080:
             sync_t, tp = x.timestamp, {}
+            syncs += 1
         elif 0x181 <= x.arbitration_id <= 0x186 and sync_t is not None:
-            tp[x.arbitration_id - 0x180] = x.timestamp
+            node = x.arbitration_id - 0x180
+            if node in tp:
+                extra.append((syncs, node, x.data.hex()))
+                continue
+            tp[node] = x.timestamp
             if len(tp) == 6:
                 rows.append([(tp[n] - sync_t) * 1e6 - n * TPDO1_US for n in NODES])
+    assert syncs == cycles, f"{syncs} SYNCs seen for {cycles} sent"
+    assert not extra, f"TPDOs twice after one SYNC (cycle, node, data): {extra[:10]}"
     assert len(rows) == cycles
     return np.array(rows)
 
@@ -378,7 +387,11 @@ def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, pr
     cfg = rig_file(tmp_path, mode='"lockstep"')
     plant = start_plant(processes, cfg, "--bus-timing")
     plant.boot(master)
-    off = tpdo_offsets(master, monitor, 200)
+    try:
+        off = tpdo_offsets(master, monitor, 200)
+    except AssertionError as e:
+        processes.stop_all()
+        raise AssertionError(f"{e}; plant: {plant.stdout()}") from None
     processes.stop_all()
     summary = json.loads(plant.stdout())
     spacing = np.diff(off, axis=1).ravel() + TPDO1_US
@@ -396,7 +409,7 @@ def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, pr
     # lateness for independent frames; plus 1 us for the timestamps.
     bound_us = summary["bus_timing_late_p71_us"] + 1.0
     assert abs(np.median(spacing) - TPDO1_US) <= bound_us
-    # The control: without bus timing the same checks fail.
+    # The control: without bus timing the check fails.
     processes.procs.clear()
     master.log.clear()
     start_plant(processes, cfg).boot(master)
@@ -406,8 +419,9 @@ def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, pr
         f"without bus timing: spacing median {np.median(spacing0):.1f} us, "
         f"{100 * np.mean(off0 < -1.0):.0f} % of the TPDOs before their analytic times"
     )
+    # The never-early bound is the one that must fail here (robustly: a burst of six frames
+    # puts the sixth before 690 us in most cycles); the spacing's median is printed above.
     assert off0.min() < -1.0
-    assert abs(np.median(spacing0) - TPDO1_US) > bound_us
 
 
 def test_plant_truth_on_lcm(master, processes, tmp_path, lcm_url):
