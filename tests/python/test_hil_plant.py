@@ -419,8 +419,9 @@ def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, pr
         f"without bus timing: spacing median {np.median(spacing0):.1f} us, "
         f"{100 * np.mean(off0 < -1.0):.0f} % of the TPDOs before their analytic times"
     )
-    # The never-early bound is the one that must fail here (robustly: a burst of six frames
-    # puts the sixth before 690 us in most cycles); the spacing's median is printed above.
+    # The never-early bound is the one that must fail here (a burst of six frames puts the
+    # last ones before their analytic times in a fifth of the cycles or more); the spacing's
+    # median is printed above.
     assert off0.min() < -1.0
 
 
