@@ -121,6 +121,9 @@ class DriveOnBus : public ::testing::Test {
   /// Operational and enabled through the spec's sequence, with the master's heartbeat seen.
   void enable() {
     boot();
+    startAndEnable();
+  }
+  void startAndEnable() {
     nmt(NmtCommand::kStart);
     send(can::Heartbeat{can::kMasterNode, NmtState::kOperational});
     for (std::uint16_t c : {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation}) {
@@ -366,14 +369,7 @@ TEST_F(DriveOnBus, AbortConnectionOptionCodes) {
   for (const auto& [option, expected] : cases) {
     boot();  // power-on: every object at its default
     expectAck(write(0x6007, 0, static_cast<std::uint16_t>(option), 2));
-    nmt(NmtCommand::kStart);
-    send(can::Heartbeat{can::kMasterNode, NmtState::kOperational});
-    for (std::uint16_t c : {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation}) {
-      rpdo(c);
-      sync();
-    }
-    ASSERT_EQ(drive_.powerState(), State::kOperationEnabled);
-    received();
+    startAndEnable();
     rpdo(cw::kEnableOperation);
     cycles(101, false);  // 202 ms without the master's heartbeat
     advance(0);          // a fault reaction ends at the next poll
