@@ -117,8 +117,8 @@ void Master::onSdo(int i, const can::Sdo& r, std::int64_t now_ns) {
   if (r.index != it.index || r.subindex != it.sub) return;  // not the answer to ours
   const bool writing = step_[k] % 2 == 0;
   if (r.kind == can::SdoKind::kAbort) {
-    return fail("node %d: %s 0x%04X:%u%s refused with SDO abort 0x%08X", i + 1,
-                writing ? "writing" : "reading back", it.index, it.sub, "", r.value);
+    return fail("node %d: %s 0x%04X:%u refused with SDO abort 0x%08X", i + 1,
+                writing ? "writing" : "reading back", it.index, it.sub, r.value);
   }
   if (writing && r.kind != can::SdoKind::kDownloadAck) {
     return fail("node %d: 0x%04X:%u: no download acknowledgement", i + 1, it.index, it.sub);

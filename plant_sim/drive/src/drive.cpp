@@ -95,7 +95,7 @@ void Drive::onFrame(const can::Frame& f, std::int64_t now_ns) {
   const std::uint32_t rpdo_cob = od_.get(obj::kRpdo1Comm, 1);
   if ((rpdo_cob & 0x80000000u) == 0 && f.id == (rpdo_cob & 0x7FF) &&
       nmt_ == NmtState::kOperational) {
-    onRpdo(f, now_ns);
+    onRpdo(f);
   }
 }
 
@@ -142,18 +142,22 @@ void Drive::sendEmcy(std::uint16_t code, std::uint8_t reason) {
   ++counters_.emcys_sent;
 }
 
+void Drive::reportError(std::uint16_t code, std::uint8_t reason, std::uint8_t register_bits) {
+  od_.set(obj::kErrorCode, 0, code);
+  od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | register_bits);
+  sendEmcy(code, reason);
+}
+
 void Drive::raiseFault(std::uint16_t code, std::int64_t now_ns) {
   (void)now_ns;
   if (psm_.state() == State::kFault || psm_.state() == State::kFaultReactionActive) return;
   psm_.onFault();
   reaction_pending_ = true;
-  od_.set(obj::kErrorCode, 0, code);
+  updateStatusword();
   const std::uint8_t reg = (code & 0xFF00) == 0x8100   ? kRegCommunication
                            : (code & 0xF000) == 0x8000 ? kRegProfile
                                                        : 0;
-  od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | reg);
-  updateStatusword();
-  sendEmcy(code, 0);
+  reportError(code, 0, reg);
 }
 
 void Drive::connectionAbort(std::uint16_t code, std::uint8_t reason, std::int64_t now_ns) {
@@ -162,9 +166,7 @@ void Drive::connectionAbort(std::uint16_t code, std::uint8_t reason, std::int64_
     raiseFault(code, now_ns);
     return;
   }
-  od_.set(obj::kErrorCode, 0, code);
-  od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | kRegCommunication);
-  sendEmcy(code, reason);
+  reportError(code, reason, kRegCommunication);
   if (option == 2) applyControlword(can::cia402::controlword::kDisableVoltage, now_ns);
   if (option == 3 && psm_.state() == State::kOperationEnabled)
     applyControlword(can::cia402::controlword::kQuickStop, now_ns);
@@ -187,8 +189,7 @@ void Drive::applyControlword(std::uint16_t cw, std::int64_t now_ns) {
   updateStatusword();
 }
 
-void Drive::onRpdo(const can::Frame& f, std::int64_t now_ns) {
-  (void)now_ns;
+void Drive::onRpdo(const can::Frame& f) {
   const std::uint32_t n = od_.get(obj::kRpdo1Map, 0);
   std::size_t bytes = 0;
   for (std::uint8_t i = 1; i <= n; ++i) bytes += (od_.get(obj::kRpdo1Map, i) & 0xFF) / 8;
@@ -234,9 +235,7 @@ void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
              ++syncs_without_rpdo_ >= settings_.rpdo_timeout_periods) {
     syncs_without_rpdo_ = 0;
     ++counters_.rpdo_timeouts;
-    od_.set(obj::kErrorCode, 0, emcy::kRpdoTimeout);
-    od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | kRegCommunication);
-    sendEmcy(emcy::kRpdoTimeout, 0);
+    reportError(emcy::kRpdoTimeout, 0, kRegCommunication);
     applyControlword(can::cia402::controlword::kQuickStop, now_ns);
   }
   // 2. Sample.
@@ -279,18 +278,22 @@ void Drive::sendTpdo(std::uint16_t comm, std::uint16_t map) {
   ++counters_.tpdos_sent;
 }
 
-bool Drive::mappingValid(std::uint16_t map, bool receive, std::uint32_t count) const {
-  if (count > kMaxMapped) return false;
+bool Drive::entryMappable(std::uint32_t m, bool receive) const {
+  const OdEntry* e =
+      od_.find(static_cast<std::uint16_t>(m >> 16), static_cast<std::uint8_t>((m >> 8) & 0xFF));
+  return e && e->pdo_mappable && (m & 0xFF) == 8u * e->size &&
+         (!receive || e->access == Access::kRww);
+}
+
+std::uint32_t Drive::checkMapping(std::uint16_t map, bool receive, std::uint32_t count) const {
+  if (count > kMaxMapped) return abort::kMappingTooLong;
   std::uint32_t bits = 0;
   for (std::uint8_t i = 1; i <= count; ++i) {
     const std::uint32_t m = od_.get(map, i);
-    const OdEntry* e =
-        od_.find(static_cast<std::uint16_t>(m >> 16), static_cast<std::uint8_t>((m >> 8) & 0xFF));
-    if (!e || !e->pdo_mappable || (m & 0xFF) != 8u * e->size) return false;
-    if (receive && e->access != Access::kRww) return false;
+    if (!entryMappable(m, receive)) return abort::kCannotMap;
     bits += m & 0xFF;
   }
-  return bits <= 64;
+  return bits <= 64 ? 0 : abort::kMappingTooLong;  // a classic frame holds 8 bytes
 }
 
 std::uint32_t Drive::checkDownload(const OdEntry& e, std::uint32_t v) const {
@@ -302,30 +305,9 @@ std::uint32_t Drive::checkDownload(const OdEntry& e, std::uint32_t v) const {
   }
   if (isPdoMap(i)) {
     const bool receive = i == obj::kRpdo1Map;
-    if (e.sub == 0) {
-      if (v > kMaxMapped) return abort::kMappingTooLong;
-      if (!mappingValid(i, receive, v)) {
-        // Entries that cannot be mapped at all, or a total length over 8 bytes.
-        for (std::uint8_t k = 1; k <= v; ++k) {
-          const std::uint32_t m = od_.get(i, k);
-          const OdEntry* t = od_.find(static_cast<std::uint16_t>(m >> 16),
-                                      static_cast<std::uint8_t>((m >> 8) & 0xFF));
-          if (!t || !t->pdo_mappable || (m & 0xFF) != 8u * t->size ||
-              (receive && t->access != Access::kRww))
-            return abort::kCannotMap;
-        }
-        return abort::kMappingTooLong;
-      }
-      return 0;
-    }
+    if (e.sub == 0) return checkMapping(i, receive, v);
     if (od_.get(i, 0) != 0) return abort::kWrongState;  // set sub 0 to 0 first (CiA 301)
-    if (v == 0) return 0;
-    const OdEntry* t =
-        od_.find(static_cast<std::uint16_t>(v >> 16), static_cast<std::uint8_t>((v >> 8) & 0xFF));
-    if (!t || !t->pdo_mappable || (v & 0xFF) != 8u * t->size ||
-        (receive && t->access != Access::kRww))
-      return abort::kCannotMap;
-    return 0;
+    return v == 0 || entryMappable(v, receive) ? 0 : abort::kCannotMap;
   }
   switch (i) {
     case obj::kSyncOverflow: return v == 0 || (v >= 2 && v <= 240) ? 0 : abort::kValueRange;
@@ -418,9 +400,7 @@ void Drive::poll(std::int64_t now_ns) {
       now_ns - last_sync_ns_ > settings_.sync_timeout_periods * cyclePeriodNs()) {
     sync_lost_ = true;
     ++counters_.sync_timeouts;
-    od_.set(obj::kErrorCode, 0, emcy::kCommunication);
-    od_.set(obj::kErrorRegister, 0, od_.get(obj::kErrorRegister) | kRegGeneric | kRegCommunication);
-    sendEmcy(emcy::kCommunication, emcy_reason::kSyncTimeout);
+    reportError(emcy::kCommunication, emcy_reason::kSyncTimeout, kRegCommunication);
     if (psm_.state() == State::kOperationEnabled)
       applyControlword(can::cia402::controlword::kQuickStop, now_ns);
   }

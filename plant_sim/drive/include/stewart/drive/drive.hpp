@@ -104,7 +104,7 @@ class Drive {
   void bootUp(std::int64_t now_ns);
   void onNmt(const can::Nmt& m, std::int64_t now_ns);
   void onSdo(const can::Frame& f, std::int64_t now_ns);
-  void onRpdo(const can::Frame& f, std::int64_t now_ns);
+  void onRpdo(const can::Frame& f);
   void onHeartbeat(const can::Heartbeat& hb, std::int64_t now_ns);
   /// 0 if the SDO download may be done, else the abort code.
   std::uint32_t checkDownload(const OdEntry& e, std::uint32_t value) const;
@@ -115,7 +115,12 @@ class Drive {
   void sendTpdo(std::uint16_t comm, std::uint16_t map);
   void send(const can::Frame& f);
   void updateStatusword();
-  bool mappingValid(std::uint16_t map, bool receive, std::uint32_t count) const;
+  /// A mapping entry (index << 16 | sub << 8 | bits) that may go into a PDO (an RPDO: writable).
+  bool entryMappable(std::uint32_t entry, bool receive) const;
+  /// 0 if the first `count` entries of map record `map` form a valid PDO, else the abort code.
+  std::uint32_t checkMapping(std::uint16_t map, bool receive, std::uint32_t count) const;
+  /// Sets 0x603F and 0x1001 (generic + `register_bits`) and sends the EMCY.
+  void reportError(std::uint16_t code, std::uint8_t reason, std::uint8_t register_bits);
 
   std::uint8_t node_;
   DriveSettings settings_;
