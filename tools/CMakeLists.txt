@@ -1,4 +1,5 @@
 # Small C++ tools of the rig.
 add_subdirectory(model_cli)
 add_subdirectory(can_pacer)
+add_subdirectory(loop)
 add_subdirectory(sil)

@@ -1,4 +1,4 @@
-"""The control core through stewart-sil and stewart-care: the Riccati solver against scipy, the
+"""The control core through stewart-loop and stewart-care: the Riccati solver against scipy, the
 closed loop against its analytic and discrete-time models, the effect of a payload mismatch
 against a bound derived from it, and the commanded-force noise against a bound derived from the
 encoder quantum. Every bound is derived next to it (docs/control.md)."""
@@ -31,7 +31,7 @@ PD_PRINTED = (1225.0, 35.0)
 
 
 def sil(*args: str, csv_path: Path | None = None, config: Path | None = None) -> dict:
-    cmd = [str(project_binary("stewart-sil")), *args]
+    cmd = [str(project_binary("stewart-loop")), *args]
     if config:
         cmd += ["--config", str(config)]
     if csv_path:

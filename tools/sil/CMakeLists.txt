@@ -1,7 +1,8 @@
-# stewart-sil: controller core and plant dynamics in one process over the in-memory bus, lockstep.
+# stewart-sil: the whole rig in one process (firmware's controller application and plant_sim's
+# plant on the in-memory bus, lockstep, simulated time). A tool: it may link both sides.
 add_executable(stewart_sil main.cpp)
 add_executable(stewart::sil ALIAS stewart_sil)
 set_target_properties(stewart_sil PROPERTIES OUTPUT_NAME stewart-sil)
-target_link_libraries(stewart_sil PRIVATE stewart::control stewart::config stewart::can_transport
-                                          stewart::warnings)
+target_link_libraries(stewart_sil PRIVATE stewart::controller_core stewart::plant stewart::config
+                                          stewart::can_transport stewart::warnings)
 target_compile_definitions(stewart_sil PRIVATE STEWART_DEFAULT_RIG="${STEWART_CONFIG_DIR}/rig.toml")

@@ -40,13 +40,13 @@ STEP = ["--trajectory", "hold", "--force-step-z", "5", "--force-step-at", "0.5",
 
 def _sil(args: list[str], csv_path: Path) -> dict:
     r = subprocess.run(
-        [str(binary("stewart-sil")), *args, "--csv", str(csv_path)],
+        [str(binary("stewart-loop")), *args, "--csv", str(csv_path)],
         capture_output=True,
         text=True,
         timeout=600,
     )
     if r.returncode != 0:
-        raise RuntimeError(f"stewart-sil {' '.join(args)}: {r.stderr.strip()}")
+        raise RuntimeError(f"stewart-loop {' '.join(args)}: {r.stderr.strip()}")
     return json.loads(r.stdout)
 
 

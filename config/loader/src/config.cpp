@@ -450,6 +450,70 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     t.finish();
   }
   {
+    TableReader t = top.sub("controller");
+    ControllerConfig& c = cfg.controller;
+    auto ms = [&t](const char* key, std::int64_t lo, const char* what) {
+      return static_cast<int>(t.integer(key, lo, 65535, what));
+    };
+    c.master_heartbeat_ms = ms("master_heartbeat_ms", 1, "master heartbeat period, ms");
+    c.drive_heartbeat_ms = ms("drive_heartbeat_ms", 1, "0x1017 of the drives, ms");
+    c.drive_consumer_time_ms = ms("drive_consumer_time_ms", 1, "0x1016:1 of the drives, ms");
+    c.drive_heartbeat_timeout_ms =
+        ms("drive_heartbeat_timeout_ms", 1, "master's consumer of each drive, ms");
+    const auto positive = [&](const char* key, const char* what) {
+      const double v = t.number(key, what);
+      if (!(v > 0.0)) t.fail(key, root["controller"][key].node(), "must be > 0");
+      return v;
+    };
+    c.boot_timeout_s = positive("boot_timeout_s", "boot-up wait, s");
+    c.sdo_timeout_s = positive("sdo_timeout_s", "SDO answer wait, s");
+    c.drive_response_s = positive("drive_response_s", "drive's SYNC-to-TPDO allowance, s");
+    c.enable_timeout_s = positive("enable_timeout_s", "enable sequence limit, s");
+    c.stop_timeout_s = positive("stop_timeout_s", "safe stop limit, s");
+    c.fifo_priority =
+        static_cast<int>(t.integer("fifo_priority", 0, 99, "SCHED_FIFO priority; 0 none"));
+    c.cpu = static_cast<int>(t.integer("cpu", -1, 1023, "CPU of the control thread; -1 none"));
+    if (c.master_heartbeat_ms >= c.drive_consumer_time_ms) {
+      t.fail("master_heartbeat_ms", root["controller"]["master_heartbeat_ms"].node(),
+             "must be shorter than drive_consumer_time_ms, or the drives time the master out");
+    }
+    if (c.drive_heartbeat_ms >= c.drive_heartbeat_timeout_ms) {
+      t.fail("drive_heartbeat_ms", root["controller"]["drive_heartbeat_ms"].node(),
+             "must be shorter than drive_heartbeat_timeout_ms");
+    }
+    const double T = 1.0 / cfg.control.rate_hz;
+    if (c.drive_response_s >= T) {
+      t.fail("drive_response_s", root["controller"]["drive_response_s"].node(),
+             "must be shorter than one control period (1 / control.rate_hz)");
+    }
+    t.finish();
+  }
+  {
+    TableReader t = top.sub("supervisor");
+    SupervisorSettings& s = cfg.supervisor;
+    s.safe_hold = t.string("reaction", {"quick_stop", "safe_hold"}, "safe reaction") == "safe_hold";
+    const auto cycles = [&t](const char* key) {
+      return static_cast<int>(t.integer(key, 1, 100000, "consecutive cycles before the reaction"));
+    };
+    s.missing_tpdo_cycles = cycles("missing_tpdo_cycles");
+    s.implausible_position_cycles = cycles("implausible_position_cycles");
+    s.stale_position_cycles = cycles("stale_position_cycles");
+    s.fk_failure_cycles = cycles("fk_failure_cycles");
+    s.heartbeat_lost_cycles = cycles("heartbeat_lost_cycles");
+    s.emcy_cycles = cycles("emcy_cycles");
+    s.stroke_limit_cycles = cycles("stroke_limit_cycles");
+    s.force_limit_cycles = cycles("force_limit_cycles");
+    s.max_prediction_error_m = t.number("max_prediction_error_m", "implausibility bound, m");
+    s.stale_motion_m = t.number("stale_motion_m", "predicted motion a frozen count contradicts, m");
+    for (const char* key : {"max_prediction_error_m", "stale_motion_m"}) {
+      const double v = *root["supervisor"][key].value<double>();
+      if (!(v > 0.0)) t.fail(key, root["supervisor"][key].node(), "must be > 0");
+    }
+    s.record_cycles =
+        static_cast<int>(t.integer("record_cycles", 1, 1'000'000, "fault record length"));
+    t.finish();
+  }
+  {
     TableReader t = top.sub("plant");
     PlantConfig& p = cfg.plant;
     p.mode = t.string("mode", {"realtime", "lockstep"}, "physics clock") == "lockstep"

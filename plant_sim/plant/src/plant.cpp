@@ -230,6 +230,11 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
     if (all) {
       released_ = true;  // brakes off: from here on the platform moves (docs/plant.md)
       release_ns_ = now_ns;
+      // The brake opens after the drive's brake-release delay, by which the current loop has
+      // settled: the actuators start at their targets, not at zero.
+      for (std::size_t i = 0; i < 6; ++i)
+        if (cmd_[i].mode == drive::ForceCommand::Mode::kTarget)
+          f_act_(static_cast<int>(i)) = cmd_[i].target_N;
       t_s_ = 0.0;
       applyEvents(0.0, now_ns);
     }

@@ -102,6 +102,33 @@ struct PlantConfig {
       0.2;  ///< height of the base's rest pads: platform joints A_i stop there [m]
 };
 
+/// The controller process (firmware): the CANopen master's timing objects, the drives' response
+/// allowance behind the TPDO deadline, and the real-time set-up.
+struct ControllerConfig {
+  int master_heartbeat_ms = 100;          ///< the master's own heartbeat (0x77F) period [ms]
+  int drive_heartbeat_ms = 100;           ///< 0x1017 written to every drive [ms]
+  int drive_consumer_time_ms = 200;       ///< 0x1016:1 written to every drive (master loss) [ms]
+  int drive_heartbeat_timeout_ms = 250;   ///< the master's consumer of each drive [ms]
+  double boot_timeout_s = 3.0;            ///< all boot-ups within this after NMT reset [s]
+  double sdo_timeout_s = 0.5;             ///< each SDO answer within this [s]
+  double drive_response_s = 250e-6;       ///< a drive's SYNC-to-TPDO response allowance [s]
+  double enable_timeout_s = 1.0;          ///< all six enabled within this after NMT start [s]
+  double stop_timeout_s = 1.0;            ///< safe stop: all six disabled within this [s]
+  int fifo_priority = 80;                 ///< SCHED_FIFO priority when permitted; 0: none
+  int cpu = -1;                           ///< pin the control thread to this CPU; -1: no
+};
+
+/// The supervisor: consecutive faulty cycles per fault kind before the safe reaction.
+struct SupervisorSettings {
+  bool safe_hold = false;  ///< reaction: false = quick stop, true = safe hold where possible
+  int missing_tpdo_cycles = 2, implausible_position_cycles = 2, stale_position_cycles = 10;
+  int fk_failure_cycles = 1, heartbeat_lost_cycles = 1, emcy_cycles = 1;
+  int stroke_limit_cycles = 1, force_limit_cycles = 25;
+  double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible [m]
+  double stale_motion_m = 1e-6;          ///< predicted motion a frozen count contradicts [m]
+  int record_cycles = 500;               ///< fault record length [cycles]
+};
+
 /// The whole rig: the controller's nominal model and the plant's true one, legs, drives, bus,
 /// rate and outer-loop design values.
 struct RigConfig {
@@ -114,6 +141,8 @@ struct RigConfig {
   DriveConfig drive;
   BusConfig bus;
   ControlConfig control;
+  ControllerConfig controller;
+  SupervisorSettings supervisor;
   PlantConfig plant;
   std::vector<std::string> warnings;
 };

@@ -1,0 +1,146 @@
+// The controller application, portable: the CANopen master of the six drives, the CiA 402
+// enable sequence, Computed Torque Control and the supervisor, one cycle at a time. The process
+// (firmware/linux, stewart-controller) and the SIL (tools/sil, stewart-sil) drive the same code;
+// they differ only in the transport and the clock. Time is passed in, never read; nothing
+// allocates after construction.
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+#include "stewart/can/busload.hpp"
+#include "stewart/can/transport.hpp"
+#include "stewart/config/config.hpp"
+#include "stewart/control/ctc.hpp"
+#include "stewart/control/supervisor.hpp"
+#include "stewart/master/master.hpp"
+
+namespace stewart::controller {
+
+using model::Vec6;
+
+/// Everything the controller needs, derived from the rig file (settingsFor) and flags.
+struct Settings {
+  master::MasterConfig master;
+  control::CtcConfig ctc;
+  control::SupervisorConfig supervisor;
+  config::LegConfig legs;
+  double encoder_resolution_m = 1e-7;  ///< one count of 0x6064 [m]
+  double rated_force_N = 500;          ///< 0x6076 [N]
+  std::int16_t max_force_per_mille = 3000;
+  Vec6 home = Vec6::Zero();           ///< the pose the drives are enabled at [m, rad]
+  std::int64_t period_ns = 2'000'000;  ///< SYNC period T [ns]
+  /// TPDOs are due this long after SYNC (realtime): the worst-case bus time of SYNC + six TPDO1
+  /// plus the drive's response allowance (settingsFor, docs/controller.md).
+  std::int64_t tpdo_deadline_ns = 1'005'000;
+  int enable_timeout_cycles = 500;  ///< all six drives enabled within this many cycles
+  int stop_timeout_cycles = 500;    ///< safe stop: all six disabled within this many cycles
+};
+
+/// Settings from a loaded rig file: gains from the design values, master objects from the legs
+/// and drives, the TPDO deadline from the bus budget. Throws config::ConfigError (no LQR solution).
+Settings settingsFor(const config::RigConfig& rig);
+/// The bus-load calculator's input for the rig's bus, rate and heartbeats (start-up check).
+can::BusLoadInput busLoadInputFor(const config::RigConfig& rig);
+
+enum class RunState : std::uint8_t {
+  kBooting,   ///< NMT reset, boot-up, SDO configuration (the master's phases)
+  kEnabling,  ///< SYNC runs; CiA 402 enable sequence, holding forces commanded
+  kRunning,   ///< CTC on the trajectory
+  kReacting,  ///< the supervisor's safe reaction (quick stop or safe hold), latched
+  kStopping,  ///< a requested safe stop: quick stop until every drive is disabled
+  kStopped,   ///< done (drives disabled, NMT pre-operational)
+  kFailed,    ///< boot or enable failed: error() says why
+};
+const char* toString(RunState s);
+
+/// One cycle, as the telemetry and the logs see it (a POD: it crosses the telemetry ring).
+struct CycleRecord {
+  std::int64_t cycle = 0;    ///< SYNC count since NMT start (1 = first SYNC)
+  std::int64_t sync_ns = 0;  ///< when SYNC was sent [ns]
+  double t_s = -1;           ///< trajectory time of this SYNC [s]; < 0 before running
+  RunState state = RunState::kBooting;
+  std::uint8_t sync_counter = 0;
+  std::uint8_t tpdo_missing = 0;    ///< bit n-1: node n's TPDO1 not in at the deadline
+  std::uint8_t heartbeat_lost = 0;  ///< bit n-1
+  std::uint16_t faults = 0;         ///< supervisor fault bits this cycle
+  std::uint16_t cause = 0;          ///< the fault that latched the reaction (0: none)
+  int fk_iterations = 0;
+  bool saturated = false;
+  Vec6 L_m = Vec6::Zero();             ///< measured leg lengths [m]
+  Vec6 L_ref_m = Vec6::Zero();         ///< reference at the next SYNC [m]
+  Vec6 L_pred_m = Vec6::Zero();        ///< predicted lengths at the next SYNC [m]
+  Vec6 Ldot_est_m_s = Vec6::Zero();    ///< estimated leg velocities [m/s]
+  Vec6 pose = Vec6::Zero();            ///< FK pose [m, rad]
+  Vec6 force_N = Vec6::Zero();         ///< commanded forces as sent (quantised) [N]
+  std::array<std::uint16_t, 6> statusword{};
+  std::array<std::uint16_t, 6> controlword{};
+  std::array<std::int16_t, 6> force_per_mille{};
+  std::int64_t tpdo_last_after_sync_ns = -1;  ///< latest TPDO1 arrival after SYNC [ns]
+  // Filled by the process (its clock), not by the core:
+  std::int64_t wakeup_latency_ns = 0;  ///< cycle start - deadline [ns]
+  std::int64_t compute_ns = 0;         ///< endCycle() execution time [ns]
+  std::uint64_t overruns = 0;          ///< grid periods skipped since start
+};
+
+class Controller {
+ public:
+  /// `nominal` and `trajectory` must outlive the controller.
+  Controller(const model::Model& nominal, const Settings& settings,
+             const control::Trajectory& trajectory, can::Transport& tx);
+
+  void startBoot(std::int64_t now_ns);
+  void onFrame(const can::Frame& f, std::int64_t now_ns);
+  /// The master's timers (boot, SDO, heartbeats). Call often.
+  void poll(std::int64_t now_ns);
+
+  /// True once the drives are started and SYNC should run.
+  bool cyclic() const;
+  /// Starts a cycle: SYNC. `grid_index`: the clock's period count (trajectory time runs on it).
+  void beginCycle(std::int64_t now_ns, std::int64_t grid_index);
+  bool inputsComplete() const { return master_.allTpdosIn(); }
+  std::int64_t tpdoDeadlineNs() const { return record_.sync_ns + s_.tpdo_deadline_ns; }
+  /// Closes the cycle: supervisor, enable sequence or CTC or reaction, RPDOs. No allocation.
+  const CycleRecord& endCycle(std::int64_t now_ns);
+
+  /// A safe stop (SIGINT, SIGTERM, end of run): quick stop until every drive is disabled.
+  void requestStop();
+  /// The explicit fault reset: clears the supervisor's latch (false while a fault is present)
+  /// and re-enables the drives, holding the pose measured then.
+  bool resetFaults();
+
+  RunState state() const { return state_; }
+  bool finished() const { return state_ == RunState::kStopped || state_ == RunState::kFailed; }
+  const char* error() const { return error_; }
+  const master::Master& master() const { return master_; }
+  const control::Supervisor& supervisor() const { return supervisor_; }
+  const Settings& settings() const { return s_; }
+  const CycleRecord& last() const { return record_; }
+  std::int64_t runStartCycle() const { return run_start_cycle_; }
+
+ private:
+  void measure();
+  void enabling(std::array<std::uint16_t, 6>& cw, Vec6& f);
+  void running(std::array<std::uint16_t, 6>& cw, Vec6& f);
+  bool allInState(int state) const;
+
+  const model::Model& model_;
+  Settings s_;
+  const control::Trajectory& trajectory_;
+  control::HoldTrajectory hold_;
+  const control::Trajectory* active_;
+  master::Master master_;
+  control::CtcController ctc_;
+  control::Supervisor supervisor_;
+  RunState state_ = RunState::kBooting;
+  CycleRecord record_;
+  std::int64_t grid_index_ = 0, run_start_grid_ = 0, run_start_cycle_ = -1;
+  int phase_cycles_ = 0;  ///< cycles spent in the current enabling or stopping phase
+  Vec6 f_hold_ = Vec6::Zero(), f_last_ = Vec6::Zero(), L_pred_ = Vec6::Zero();
+  bool prediction_valid_ = false, ctc_started_ = false;
+  std::array<std::uint32_t, 6> emcys_seen_{};
+  std::uint8_t emcy_ = 0;  ///< bit n-1: a new EMCY (not an error reset) from node n this cycle
+  char error_[320] = "";
+};
+
+}  // namespace stewart::controller

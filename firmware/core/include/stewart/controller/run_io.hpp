@@ -1,0 +1,31 @@
+// What the controller process and the SIL share around the Controller: the trajectory named on
+// the command line, and one CSV row per cycle (the same columns in both, so a lockstep HIL run
+// and the SIL can be compared value by value). Formatting only: the caller owns the FILE.
+#pragma once
+
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "stewart/control/trajectory.hpp"
+#include "stewart/controller/controller.hpp"
+
+namespace stewart::controller {
+
+struct TrajectoryOptions {
+  double circle_radius_m = 0.01;  ///< docs/control.md: 10 mm is feasible, 20 mm is refused
+  double circle_period_s = 2.0;
+  double circle_ramp_s = 1.0;
+  double step_z_m = 0.005;
+  double step_at_s = 0.2;
+};
+
+/// hold | circle | step | a CSV file (control::FileTrajectory). Throws std::runtime_error.
+std::unique_ptr<control::Trajectory> makeTrajectory(const std::string& name, const Vec6& home,
+                                                    const TrajectoryOptions& o);
+
+void writeCsvHeader(std::FILE* f);
+/// All doubles with 17 significant digits (exact round trip).
+void writeCsvRow(std::FILE* f, const CycleRecord& r);
+
+}  // namespace stewart::controller

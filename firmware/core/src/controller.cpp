@@ -1,0 +1,362 @@
+// The controller's cycle (controller.hpp; docs/controller.md).
+#include "stewart/controller/controller.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "stewart/can/busload.hpp"
+#include "stewart/can/cia402.hpp"
+#include "stewart/control/gains.hpp"
+#include "stewart/model/dynamics.hpp"
+
+namespace stewart::controller {
+namespace {
+
+namespace cw = can::cia402::controlword;
+using can::cia402::State;
+
+std::int32_t counts(double L_m, double zero_m, double res_m) {
+  return static_cast<std::int32_t>(std::llround((L_m - zero_m) / res_m));
+}
+
+}  // namespace
+
+const char* toString(RunState s) {
+  switch (s) {
+    case RunState::kBooting: return "booting";
+    case RunState::kEnabling: return "enabling";
+    case RunState::kRunning: return "running";
+    case RunState::kReacting: return "reacting";
+    case RunState::kStopping: return "stopping";
+    case RunState::kStopped: return "stopped";
+    case RunState::kFailed: return "failed";
+  }
+  return "?";
+}
+
+can::BusLoadInput busLoadInputFor(const config::RigConfig& rig) {
+  can::BusLoadInput in;
+  in.rate_hz = rig.control.rate_hz;
+  in.fd = rig.bus.kind == config::BusKind::kFd;
+  in.nominal_bps = rig.bus.nominal_bitrate_bps;
+  in.data_bps = rig.bus.data_bitrate_bps;
+  in.heartbeat_period_s =
+      std::min(rig.controller.master_heartbeat_ms, rig.controller.drive_heartbeat_ms) / 1000.0;
+  return in;
+}
+
+Settings settingsFor(const config::RigConfig& rig) {
+  Settings s;
+  const double T = 1.0 / rig.control.rate_hz;
+  s.period_ns = std::llround(T * 1e9);
+  const config::ControllerConfig& c = rig.controller;
+  master::MasterConfig& m = s.master;
+  m.period_us = static_cast<std::uint32_t>(std::llround(T * 1e6));
+  m.master_heartbeat_ms = static_cast<std::uint16_t>(c.master_heartbeat_ms);
+  m.drive_heartbeat_ms = static_cast<std::uint16_t>(c.drive_heartbeat_ms);
+  m.consumer_time_ms = static_cast<std::uint16_t>(c.drive_consumer_time_ms);
+  m.drive_heartbeat_timeout_ms = static_cast<std::uint16_t>(c.drive_heartbeat_timeout_ms);
+  m.rated_force_mN = static_cast<std::uint32_t>(std::llround(rig.drive.rated_force_N * 1000.0));
+  m.max_force_per_mille = rig.drive.max_force_per_mille;
+  m.boot_timeout_ns = std::llround(c.boot_timeout_s * 1e9);
+  m.sdo_timeout_ns = std::llround(c.sdo_timeout_s * 1e9);
+  const double res = rig.drive.encoder_resolution_m;
+  for (std::size_t i = 0; i < master::kDrives; ++i) {
+    const int k = static_cast<int>(i);
+    m.limit_min[i] = counts(rig.legs.min_length_m(k), rig.legs.zero_length_m(k), res);
+    m.limit_max[i] = counts(rig.legs.max_length_m(k), rig.legs.zero_length_m(k), res);
+  }
+
+  control::CtcConfig& cc = s.ctc;
+  cc.period_s = T;
+  cc.max_force_N = rig.drive.maxForceN();
+  cc.observer_omega_rad_s = rig.control.observer_omega_rad_s;
+  cc.max_force_rate_N_per_s = rig.control.max_force_rate_N_per_s;
+  if (rig.control.outer_loop == config::OuterLoop::kPd) {
+    cc.gains = control::pdGains(rig.control.pd.omega_r_rad_s, rig.control.pd.xi);
+  } else {
+    const auto g = control::lqrGains(rig.control.lqr.q_position, rig.control.lqr.q_velocity,
+                                     rig.control.lqr.r);
+    if (!g) {
+      throw config::ConfigError(rig.file.string(), 0, "control.lqr", "",
+                                "the LQR design has no stabilizing solution");
+    }
+    cc.gains = *g;
+  }
+
+  const config::SupervisorSettings& sv = rig.supervisor;
+  control::SupervisorConfig& sc = s.supervisor;
+  const int cycles[control::fault::kKinds] = {
+      sv.missing_tpdo_cycles, sv.implausible_position_cycles, sv.stale_position_cycles,
+      sv.fk_failure_cycles,   sv.heartbeat_lost_cycles,       sv.emcy_cycles,
+      sv.stroke_limit_cycles, sv.force_limit_cycles};
+  std::copy(std::begin(cycles), std::end(cycles), std::begin(sc.cycles));
+  sc.max_prediction_error_m = sv.max_prediction_error_m;
+  sc.stale_motion_m = sv.stale_motion_m;
+  sc.reaction = sv.safe_hold ? control::Reaction::kSafeHold : control::Reaction::kQuickStop;
+  sc.record_cycles = sv.record_cycles;
+
+  s.legs = rig.legs;
+  s.encoder_resolution_m = res;
+  s.rated_force_N = rig.drive.rated_force_N;
+  s.max_force_per_mille = static_cast<std::int16_t>(std::min<int>(rig.drive.max_force_per_mille, 32767));
+  s.home = rig.nominal.home;
+  // The TPDO deadline from the bus budget: SYNC and the six TPDO1 at their worst-case frame
+  // times (spec.md "Bus budget", classic or FD), serialized, plus the drive's response.
+  const can::BusLoad bl = can::busLoad(busLoadInputFor(rig));
+  s.tpdo_deadline_ns = std::llround((bl.sync_s + 6.0 * bl.tpdo1_s + c.drive_response_s) * 1e9);
+  s.enable_timeout_cycles = std::max(1, static_cast<int>(std::lround(c.enable_timeout_s / T)));
+  s.stop_timeout_cycles = std::max(1, static_cast<int>(std::lround(c.stop_timeout_s / T)));
+  return s;
+}
+
+Controller::Controller(const model::Model& nominal, const Settings& settings,
+                       const control::Trajectory& trajectory, can::Transport& tx)
+    : model_(nominal),
+      s_(settings),
+      trajectory_(trajectory),
+      hold_(settings.home),
+      active_(&trajectory),
+      master_(settings.master, tx),
+      ctc_(nominal, settings.ctc),
+      supervisor_(settings.supervisor, settings.legs.min_length_m, settings.legs.max_length_m) {
+  model::DynamicsData d;
+  f_hold_ = model::staticForces(model_, s_.home, d);
+  f_last_ = f_hold_;
+}
+
+void Controller::startBoot(std::int64_t now_ns) {
+  state_ = RunState::kBooting;
+  master_.startBoot(now_ns);
+}
+
+void Controller::onFrame(const can::Frame& f, std::int64_t now_ns) {
+  master_.onFrame(f, now_ns);
+}
+
+void Controller::poll(std::int64_t now_ns) {
+  master_.poll(now_ns);
+  if (state_ == RunState::kBooting) {
+    if (master_.phase() == master::Phase::kFailed) {
+      std::snprintf(error_, sizeof error_, "boot failed: %s", master_.error());
+      state_ = RunState::kFailed;
+    } else if (master_.phase() == master::Phase::kStarted) {
+      state_ = RunState::kEnabling;
+      phase_cycles_ = 0;
+    }
+  }
+}
+
+bool Controller::cyclic() const {
+  return master_.phase() == master::Phase::kStarted && !finished();
+}
+
+void Controller::beginCycle(std::int64_t now_ns, std::int64_t grid_index) {
+  master_.sendSync(now_ns);
+  grid_index_ = grid_index;
+  record_.cycle = static_cast<std::int64_t>(master_.counters().syncs);
+  record_.sync_ns = now_ns;
+  record_.sync_counter = master_.syncCounter();
+}
+
+void Controller::measure() {
+  CycleRecord& r = record_;
+  r.tpdo_missing = 0;
+  r.heartbeat_lost = 0;
+  r.tpdo_last_after_sync_ns = -1;
+  std::uint8_t emcy = 0;
+  for (int n = 1; n <= master::kDrives; ++n) {
+    const auto i = static_cast<std::size_t>(n - 1);
+    const master::DriveView& d = master_.drive(n);
+    const auto bit = static_cast<std::uint8_t>(1u << (n - 1));
+    if (d.tpdo_in) {
+      r.L_m(n - 1) = s_.legs.zero_length_m(n - 1) + d.position * s_.encoder_resolution_m;
+      r.statusword[i] = d.statusword;
+      r.tpdo_last_after_sync_ns = std::max(r.tpdo_last_after_sync_ns, d.tpdo_ns - r.sync_ns);
+    } else {
+      r.tpdo_missing |= bit;
+      // Within the supervisor's tolerance the law runs on the one-cycle prediction.
+      if (prediction_valid_) r.L_m(n - 1) = L_pred_(n - 1);
+    }
+    if (d.heartbeat_lost) r.heartbeat_lost |= bit;
+    if (d.emcys != emcys_seen_[i]) {
+      emcys_seen_[i] = d.emcys;
+      if (d.last_emcy != 0) emcy |= bit;
+    }
+  }
+  emcy_ = emcy;
+}
+
+bool Controller::allInState(int state) const {
+  for (std::uint16_t sw : record_.statusword)
+    if (can::cia402::stateOf(sw) != static_cast<State>(state)) return false;
+  return true;
+}
+
+void Controller::enabling(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
+  for (std::size_t i = 0; i < 6; ++i) cwd[i] = master::enableStep(record_.statusword[i]);
+  f = f_last_;
+  if (record_.tpdo_missing == 0 && allInState(static_cast<int>(State::kOperationEnabled))) {
+    // Every drive applies the force in flight from this SYNC on: the law takes over.
+    state_ = RunState::kRunning;
+    run_start_grid_ = grid_index_;
+    run_start_cycle_ = record_.cycle;
+    if (!ctc_started_) {
+      ctc_.start(record_.L_m, s_.home, f_last_);
+      ctc_started_ = true;
+    } else {
+      ctc_.start(record_.L_m, record_.pose, f_last_);
+    }
+    prediction_valid_ = false;
+    running(cwd, f);
+    return;
+  }
+  if (++phase_cycles_ > s_.enable_timeout_cycles) {
+    int at = std::snprintf(error_, sizeof error_, "enable sequence not done within %d cycles:",
+                           s_.enable_timeout_cycles);
+    for (int n = 1; n <= 6 && at < static_cast<int>(sizeof error_); ++n)
+      at += std::snprintf(error_ + at, sizeof error_ - static_cast<std::size_t>(at),
+                          " node %d %s (0x%04X)%s", n,
+                          can::cia402::toString(can::cia402::stateOf(record_.statusword[static_cast<std::size_t>(n - 1)])),
+                          record_.statusword[static_cast<std::size_t>(n - 1)],
+                          (record_.tpdo_missing >> (n - 1)) & 1 ? " no TPDO" : "");
+    state_ = RunState::kFailed;
+  }
+}
+
+void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
+  CycleRecord& r = record_;
+  r.t_s = static_cast<double>(grid_index_ - run_start_grid_) * s_.ctc.period_s;
+  const control::CtcOutput out = ctc_.step(r.L_m, r.t_s, *active_);
+  r.fk_iterations = out.fk_iterations;
+  r.saturated = out.saturated;
+  const bool ok = out.status == control::CtcStatus::kOk;
+  if (ok) {
+    r.L_ref_m = out.L_ref_m;
+    r.L_pred_m = out.L_pred_m;
+    r.Ldot_est_m_s = out.Ldot_est_m_s;
+    r.pose = out.pose;
+  }
+  control::SupervisorInput in;
+  in.tpdo_missing = r.tpdo_missing;
+  in.heartbeat_lost = r.heartbeat_lost;
+  in.emcy = emcy_;
+  in.fk_ok = ok;
+  in.force_saturated = ok && out.saturated;
+  in.L_m = r.L_m;
+  in.L_predicted_m = L_pred_;
+  in.prediction_valid = prediction_valid_;
+  const control::SupervisorVerdict v = supervisor_.step(r.cycle, in);
+  r.faults = v.faults;
+  r.cause = v.cause;
+  if (ok) {
+    L_pred_ = out.L_pred_m;
+    prediction_valid_ = true;
+  } else {
+    prediction_valid_ = false;
+  }
+  if (v.react) {
+    using control::fault::kForceLimit;
+    using control::fault::kStrokeLimit;
+    const bool can_hold = s_.supervisor.reaction == control::Reaction::kSafeHold && ok &&
+                          (v.cause == kForceLimit || v.cause == kStrokeLimit);
+    if (can_hold && v.triggered_now) {
+      // Safe hold: keep the drives enabled and hold the pose measured now.
+      hold_ = control::HoldTrajectory(out.pose);
+      active_ = &hold_;
+      run_start_grid_ = grid_index_;
+    }
+    if (!can_hold) {
+      state_ = RunState::kReacting;
+      cwd.fill(cw::kQuickStop);
+      f.setZero();
+      return;
+    }
+  }
+  cwd.fill(cw::kEnableOperation);
+  f = ok ? out.force_N : f_last_;  // no command from a failed step: the last one stays
+}
+
+const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
+  (void)now_ns;
+  CycleRecord& r = record_;
+  measure();
+  std::array<std::uint16_t, 6> cwd{};
+  Vec6 f = Vec6::Zero();
+  r.fk_iterations = 0;
+  r.saturated = false;
+  r.faults = 0;
+  r.cause = supervisor_.verdict().cause;
+  switch (state_) {
+    case RunState::kEnabling:
+      enabling(cwd, f);
+      break;
+    case RunState::kRunning:
+      running(cwd, f);
+      break;
+    case RunState::kReacting:
+      cwd.fill(cw::kQuickStop);
+      break;
+    case RunState::kStopping: {
+      cwd.fill(cw::kQuickStop);
+      const bool all_off = r.tpdo_missing == 0 &&
+                           std::all_of(r.statusword.begin(), r.statusword.end(), [](std::uint16_t sw) {
+                             const State st = can::cia402::stateOf(sw);
+                             return st == State::kSwitchOnDisabled || st == State::kFault ||
+                                    st == State::kNotReadyToSwitchOn;
+                           });
+      if (all_off || ++phase_cycles_ > s_.stop_timeout_cycles) {
+        if (!all_off)
+          std::snprintf(error_, sizeof error_,
+                        "safe stop: drives not disabled within %d cycles (NMT stop sent)",
+                        s_.stop_timeout_cycles);
+        master_.sendNmt(all_off ? can::NmtCommand::kEnterPreOperational : can::NmtCommand::kStop);
+        state_ = RunState::kStopped;
+        r.state = state_;
+        return r;
+      }
+      break;
+    }
+    default: break;
+  }
+  r.state = state_;
+  // Quantise to what the drive applies: per-mille of the rated force, limited by 0x6072.
+  for (int i = 0; i < 6; ++i) {
+    const double pm = std::clamp(std::round(f(i) / s_.rated_force_N * 1000.0),
+                                 -static_cast<double>(s_.max_force_per_mille),
+                                 static_cast<double>(s_.max_force_per_mille));
+    r.force_per_mille[static_cast<std::size_t>(i)] = static_cast<std::int16_t>(pm);
+    r.force_N(i) = pm * s_.rated_force_N / 1000.0;
+  }
+  r.controlword = cwd;
+  if (state_ == RunState::kRunning || state_ == RunState::kEnabling) f_last_ = r.force_N;
+  if (state_ == RunState::kRunning) ctc_.commandSent(r.force_N);
+  if (state_ != RunState::kFailed) master_.sendRpdos(r.controlword, r.force_per_mille);
+  return r;
+}
+
+void Controller::requestStop() {
+  if (finished() || state_ == RunState::kStopping) return;
+  if (state_ == RunState::kBooting) {
+    state_ = RunState::kStopped;
+    return;
+  }
+  state_ = RunState::kStopping;
+  phase_cycles_ = 0;
+}
+
+bool Controller::resetFaults() {
+  if (state_ != RunState::kReacting) return false;
+  if (!supervisor_.reset()) return false;
+  // Re-enable (fault reset where needed) and hold the pose measured at the reset.
+  hold_ = control::HoldTrajectory(record_.pose);
+  active_ = &hold_;
+  model::DynamicsData d;
+  f_last_ = model::staticForces(model_, record_.pose, d);
+  state_ = RunState::kEnabling;
+  phase_cycles_ = 0;
+  return true;
+}
+
+}  // namespace stewart::controller

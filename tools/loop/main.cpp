@@ -1,0 +1,312 @@
+// stewart-loop: the control law's loop, for analysis against linear theory (docs/control.md). The
+// CTC core (nominal model) and the bare dynamics (true model) exchange SYNC, TPDO1 and RPDO1
+// through the codec over the in-memory bus, in lockstep, with optional ideal wire; no CANopen
+// drive logic and no actuator lag (stewart-sil runs the whole rig). One CSV row per cycle.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <string>
+
+#include "stewart/can/codec.hpp"
+#include "stewart/can/memory_bus.hpp"
+#include "stewart/config/config.hpp"
+#include "stewart/control/ctc.hpp"
+#include "stewart/model/integrator.hpp"
+
+namespace {
+
+using namespace stewart;
+using model::Vec6;
+
+constexpr const char* kUsage =
+    R"(usage: stewart-loop [--config RIG.toml] [--trajectory hold|circle|step|FILE]
+                   [--outer-loop lqr|pd] [--omega-r RAD_S] [--xi XI] [--duration S] [--rate HZ]
+                   [--circle-radius M] [--circle-period S] [--circle-ramp S] [--step-z M] [--step-at S]
+                   [--force-step-z N] [--force-step-at S] [--payload-kg KG] [--ideal-wire]
+                   [--ideal-encoder] [--ideal-force]
+                   [--no-predict] [--substep S] [--csv FILE]
+Runs controller and plant in one process; prints a JSON summary; --csv writes one row per cycle.
+  --ideal-wire     no encoder or force quantization (exact lengths and forces on the wire);
+                   --ideal-encoder, --ideal-force: only one of the two
+  --payload-kg KG  adds KG to the plant's (true) platform mass: a model mismatch
+  --force-step-z N an external force of N newtons along z on the platform from --force-step-at
+example: stewart-loop --trajectory circle --outer-loop lqr --duration 4 --csv results/circle.csv
+)";
+
+[[noreturn]] void usage(const std::string& m) {
+  std::fprintf(stderr, "stewart-loop: error: %s (see stewart-loop --help)\n", m.c_str());
+  std::exit(2);
+}
+
+double num(const std::string& flag, const char* s) {
+  char* end = nullptr;
+  const double v = std::strtod(s, &end);
+  if (end == s || *end != '\0' || !std::isfinite(v))
+    usage(flag + " expects a number, got '" + s + "'");
+  return v;
+}
+
+struct Options {
+  std::string config = STEWART_DEFAULT_RIG, trajectory = "hold", outer_loop, csv;
+  double omega_r = -1, xi = -1, duration = 2.0, rate = -1;
+  double circle_radius = 0.02, circle_period = 2.0, circle_ramp = 1.0, step_z = 0.005;
+  double force_z = 0.0, force_at = 0.5, payload = 0.0, substep = 1e-4, step_at = 0.2;
+  bool ideal_encoder = false, ideal_force = false, predict = true;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "-h" || a == "--help") {
+      std::fputs(kUsage, stdout);
+      std::exit(0);
+    }
+    if (a == "--ideal-wire" || a == "--ideal-encoder" || a == "--ideal-force") {
+      o.ideal_encoder = o.ideal_encoder || a != "--ideal-force";
+      o.ideal_force = o.ideal_force || a != "--ideal-encoder";
+      continue;
+    }
+    if (a == "--no-predict") {
+      o.predict = false;
+      continue;
+    }
+    if (i + 1 >= argc) usage(a + " expects a value");
+    const char* v = argv[++i];
+    if (a == "--config")
+      o.config = v;
+    else if (a == "--trajectory")
+      o.trajectory = v;
+    else if (a == "--outer-loop")
+      o.outer_loop = v;
+    else if (a == "--csv")
+      o.csv = v;
+    else if (a == "--omega-r")
+      o.omega_r = num(a, v);
+    else if (a == "--xi")
+      o.xi = num(a, v);
+    else if (a == "--duration")
+      o.duration = num(a, v);
+    else if (a == "--rate")
+      o.rate = num(a, v);
+    else if (a == "--circle-radius")
+      o.circle_radius = num(a, v);
+    else if (a == "--circle-period")
+      o.circle_period = num(a, v);
+    else if (a == "--circle-ramp")
+      o.circle_ramp = num(a, v);
+    else if (a == "--step-z")
+      o.step_z = num(a, v);
+    else if (a == "--force-step-z")
+      o.force_z = num(a, v);
+    else if (a == "--step-at")
+      o.step_at = num(a, v);
+    else if (a == "--force-step-at")
+      o.force_at = num(a, v);
+    else if (a == "--payload-kg")
+      o.payload = num(a, v);
+    else if (a == "--substep")
+      o.substep = num(a, v);
+    else
+      usage("unknown argument '" + a + "'");
+  }
+  if (o.outer_loop != "" && o.outer_loop != "lqr" && o.outer_loop != "pd")
+    usage("--outer-loop must be lqr or pd");
+  if (!(o.duration > 0)) usage("--duration must be > 0");
+  if (!(o.substep > 0)) usage("--substep must be > 0");
+  return o;
+}
+
+int run(const Options& o) {
+  config::RigConfig rig = config::loadRigConfig(o.config);
+  if (o.rate > 0) rig.control.rate_hz = o.rate;
+  if (!o.outer_loop.empty())
+    rig.control.outer_loop =
+        o.outer_loop == "pd" ? config::OuterLoop::kPd : config::OuterLoop::kLqr;
+  if (o.omega_r > 0) rig.control.pd.omega_r_rad_s = o.omega_r;
+  if (o.xi > 0) rig.control.pd.xi = o.xi;
+  model::Parameters truth = rig.truth;
+  if (o.payload != 0.0) {
+    // A payload at the platform COG: more mass, inertia scaled with it.
+    truth.I_p *= (truth.m_p + o.payload) / truth.m_p;
+    truth.m_p += o.payload;
+  }
+  const model::Model nominal(rig.nominal), plant(truth);
+  const double T = 1.0 / rig.control.rate_hz;
+  const int substeps = std::max(1, static_cast<int>(std::lround(T / o.substep)));
+  const double h = T / substeps;
+
+  control::CtcConfig cc;
+  cc.period_s = T;
+  cc.max_force_N = rig.drive.maxForceN();
+  cc.predict = o.predict;
+  cc.observer_omega_rad_s = rig.control.observer_omega_rad_s;
+  cc.max_force_rate_N_per_s = rig.control.max_force_rate_N_per_s;
+  if (rig.control.outer_loop == config::OuterLoop::kPd) {
+    cc.gains = control::pdGains(rig.control.pd.omega_r_rad_s, rig.control.pd.xi);
+  } else {
+    const auto g = control::lqrGains(rig.control.lqr.q_position, rig.control.lqr.q_velocity,
+                                     rig.control.lqr.r);
+    if (!g) usage("the LQR design of the config has no stabilizing solution");
+    cc.gains = *g;
+  }
+
+  const Vec6 home = rig.nominal.home;
+  std::unique_ptr<control::Trajectory> traj;
+  if (o.trajectory == "hold") {
+    traj = std::make_unique<control::HoldTrajectory>(home);
+  } else if (o.trajectory == "circle") {
+    traj = std::make_unique<control::CircleTrajectory>(home, o.circle_radius, o.circle_period,
+                                                       o.circle_ramp);
+  } else if (o.trajectory == "step") {
+    Vec6 delta = Vec6::Zero();
+    delta(2) = o.step_z;
+    traj = std::make_unique<control::StepTrajectory>(home, delta, o.step_at, 0.0);
+  } else {
+    traj = std::make_unique<control::FileTrajectory>(o.trajectory);
+  }
+  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m, 200.0,
+                                cc.max_force_N};
+  if (const std::string why = control::checkTrajectory(nominal, *traj, o.duration, T, lim);
+      !why.empty()) {
+    std::fprintf(stderr, "stewart-loop: error: trajectory refused: %s\n", why.c_str());
+    return 2;
+  }
+
+  // The bus: the master (controller) and the six drives (plant) on one in-memory bus.
+  can::MemoryBus bus;
+  can::MemoryEndpoint& master = bus.attach(64);
+  can::MemoryEndpoint& drives = bus.attach(64);
+  const double res = rig.drive.encoder_resolution_m;
+  const double rated = rig.drive.rated_force_N;
+
+  model::DynamicsData d;
+  model::State x{home, Vec6::Zero()};
+  Vec6 f_hold = model::staticForces(nominal, home, d);
+  Vec6 f_applied = f_hold, f_pending = f_hold;  // the drives start holding the nominal statics
+  control::CtcController ctc(nominal, cc);
+  model::inverseKinematics(plant, x.pose, d.kin);
+  ctc.start(d.kin.L, home, f_hold);
+
+  std::FILE* csv = nullptr;
+  if (!o.csv.empty()) {
+    csv = std::fopen(o.csv.c_str(), "w");
+    if (!csv) usage("cannot write --csv " + o.csv);
+    std::fprintf(csv, "t");
+    for (const char* k : {"L_ref", "L", "e", "Ldot", "Ldot_est", "f_cmd"})
+      for (int i = 1; i <= 6; ++i) std::fprintf(csv, ",%s%d", k, i);
+    std::fprintf(csv, ",x,y,z,alpha,beta,gamma,fk_iterations\n");
+  }
+  const long cycles = std::lround(o.duration / T);
+  double sum_e2 = 0, max_e = 0, peak_f = 0;
+  long saturated = 0, n_e = 0;
+  std::uint8_t counter = 0;
+  const auto wall0 = std::chrono::steady_clock::now();
+  for (long k = 0; k <= cycles; ++k) {
+    const double t = static_cast<double>(k) * T;
+    bus.setTime(static_cast<std::int64_t>(std::llround(t * 1e9)));
+    // SYNC k: the drives apply the force received last cycle and sample their positions.
+    counter = static_cast<std::uint8_t>(counter % can::kSyncCounterMax + 1);
+    master.send(*can::encode(can::Sync{counter}));
+    can::Frame fr;
+    f_applied = f_pending;
+    model::computeDynamics(plant, x.pose, x.twist, d);
+    const Vec6 L_true = d.kin.L, Ld_true = d.Ldot;
+    while (drives.receive(fr, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
+      if (!can::decodeSync(fr)) continue;
+      for (std::uint8_t n = 1; n <= 6; ++n) {
+        const double counts = (L_true(n - 1) - rig.legs.zero_length_m(n - 1)) / res;
+        const auto pos = static_cast<std::int32_t>(std::llround(counts));
+        drives.send(*can::encode(can::Tpdo1{n, 0x0027, pos}));
+      }
+    }
+    // The controller: the six TPDO1 of this SYNC, then the law.
+    Vec6 L_meas = Vec6::Zero();
+    int got = 0;
+    while (master.receive(fr, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
+      if (const auto p = can::decodeTpdo1(fr)) {
+        L_meas(p->node - 1) = rig.legs.zero_length_m(p->node - 1) + p->position * res;
+        ++got;
+      }
+    }
+    if (got != 6) usage("lost TPDO1 frames on the in-memory bus");
+    if (o.ideal_encoder) L_meas = L_true;
+    const control::CtcOutput out = ctc.step(L_meas, t, *traj);
+    if (out.status != control::CtcStatus::kOk) {
+      std::fprintf(stderr, "stewart-loop: error: controller fault at t = %.4f s: %s\n", t,
+                   control::toString(out.status));
+      return 1;
+    }
+    saturated += out.saturated;
+    for (std::uint8_t n = 1; n <= 6; ++n) {
+      const double pm =
+          std::clamp(std::round(out.force_N(n - 1) / rated * 1000.0), -32768.0, 32767.0);
+      master.send(*can::encode(can::Rpdo1{n, 0x000F, static_cast<std::int16_t>(pm)}));
+    }
+    while (drives.receive(fr, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
+      if (const auto r = can::decodeRpdo1(fr)) {
+        f_pending(r->node - 1) =
+            o.ideal_force ? out.force_N(r->node - 1) : r->target_force * rated / 1000.0;
+      }
+    }
+    // The error at this SYNC against the reference at t_k.
+    model::DynamicsData dref;
+    const control::Reference ref = traj->at(t);
+    model::inverseKinematics(nominal, ref.pose, dref.kin);
+    const Vec6 e = dref.kin.L - L_true;
+    sum_e2 += e.squaredNorm();
+    n_e += 6;
+    max_e = std::max(max_e, e.cwiseAbs().maxCoeff());
+    peak_f = std::max(peak_f, out.force_N.cwiseAbs().maxCoeff());
+    if (csv) {
+      std::fprintf(csv, "%.6f", t);
+      const Vec6* cols[] = {&dref.kin.L, &L_true, &e, &Ld_true, &out.Ldot_est_m_s, &out.force_N};
+      for (const Vec6* v : cols)
+        for (int i = 0; i < 6; ++i) std::fprintf(csv, ",%.10g", (*v)(i));
+      for (int i = 0; i < 6; ++i) std::fprintf(csv, ",%.10g", x.pose(i));
+      std::fprintf(csv, ",%d\n", out.fk_iterations);
+    }
+    // The plant over [t_k, t_k+1] with the force applied since this SYNC.
+    auto wrench = [&](double tt) {
+      Vec6 w = Vec6::Zero();
+      if (tt >= o.force_at) w(2) = o.force_z;
+      return w;
+    };
+    for (int s = 0; s < substeps; ++s) {
+      x = model::rk4Step(
+          plant, x, t + s * h, h, [&](double, const model::DynamicsData&) { return f_applied; },
+          wrench, d);
+    }
+    if (!x.pose.allFinite()) usage("the plant diverged");
+  }
+  if (csv) std::fclose(csv);
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  std::printf(
+      "{\"trajectory\": \"%s\", \"outer_loop\": \"%s\", \"kp\": %.10g, \"kd\": %.10g, \"rate_hz\": "
+      "%.10g, "
+      "\"cycles\": %ld, \"rms_error_m\": %.10g, \"max_error_m\": %.10g, \"peak_force_N\": %.10g, "
+      "\"saturated_cycles\": %ld, \"wall_s\": %.6g, \"realtime_factor\": %.6g, \"ideal_wire\": %s, "
+      "\"predict\": %s, \"payload_kg\": %.6g}\n",
+      traj->describe().c_str(), config::toString(rig.control.outer_loop), cc.gains.kp, cc.gains.kd,
+      rig.control.rate_hz, cycles + 1, std::sqrt(sum_e2 / static_cast<double>(n_e)), max_e, peak_f,
+      saturated, wall, o.duration / wall, o.ideal_encoder && o.ideal_force ? "true" : "false",
+      o.predict ? "true" : "false", o.payload);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(parse(argc, argv));
+  } catch (const config::ConfigError& e) {
+    std::fprintf(stderr, "stewart-loop: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "stewart-loop: error: %s\n", e.what());
+    return 1;
+  }
+}
