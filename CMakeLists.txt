@@ -45,7 +45,7 @@ add_subdirectory(tools)
 # design.md section 2: the controller never links the plant, the plant never links the
 # controller (only tools such as stewart-sil and the tests may link both).
 include(cmake/DependencyRules.cmake)
-stewart_forbid_links(TARGETS stewart_control stewart_master stewart_controller_core stewart_rt stewart_alloc_counter
+stewart_forbid_links(TARGETS stewart_control stewart_master stewart_controller_core stewart_controller_main stewart_rt stewart_alloc_counter
                      FORBIDDEN stewart_drive stewart_plant stewart_plant_main
                      REASON "firmware must never link plant_sim")
 stewart_forbid_links(TARGETS stewart_drive stewart_plant stewart_plant_main

@@ -35,3 +35,14 @@ add_library(stewart::controller_core ALIAS stewart_controller_core)
 target_include_directories(stewart_controller_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core/include)
 target_link_libraries(stewart_controller_core PUBLIC stewart::master stewart::control stewart::config
                                               PRIVATE stewart::warnings)
+
+# stewart-controller: the process (SocketCAN, clocks, real-time set-up, telemetry thread, LCM).
+find_package(Threads REQUIRED)
+add_executable(stewart_controller_main linux/src/controller_main.cpp)
+add_executable(stewart::controller ALIAS stewart_controller_main)
+set_target_properties(stewart_controller_main PROPERTIES OUTPUT_NAME stewart-controller)
+target_include_directories(stewart_controller_main PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
+target_link_libraries(stewart_controller_main PRIVATE stewart::controller_core stewart::rt stewart::alloc_counter
+                      stewart::can_transport stewart::lcm_types Threads::Threads stewart::warnings)
+target_compile_definitions(stewart_controller_main
+                           PRIVATE STEWART_DEFAULT_RIG="${STEWART_CONFIG_DIR}/rig.toml")

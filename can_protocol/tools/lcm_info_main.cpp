@@ -54,6 +54,9 @@ int main() {
   status.cycle = 500;
   status.force_cmd_n[2] = -1172.5;
   status.overruns = 2;
+  status.statusword[1] = 0x0027;
+  status.wakeup_latency_ns = 12345;
+  status.force_per_mille[4] = -2345;
   stewart_lcm::plant_truth_t truth{};
   truth.t_s = 1.5;
   truth.pose_m_rad[2] = 0.395;

@@ -172,12 +172,19 @@ TEST(Plant, ActuatorLagIsFirstOrderWithTheConfiguredTimeConstant) {
   r.plant.actuator_time_constant_s = 1e-3;
   Rig rg(r);
   const auto pm = rg.holding();
-  rg.enable(pm);  // released at the last SYNC: the lag starts from 0 N
-  rg.cycle(cw::kEnableOperation, pm);
-  // One 2 ms period of zero-order-hold updates: f = f_t (1 - exp(-T / tau)).
-  const Truth t = rg.plant().truth();
-  for (int i = 0; i < 6; ++i)
-    EXPECT_NEAR(t.force_N(i), pm[static_cast<std::size_t>(i)] * 0.5 * (1.0 - std::exp(-2.0)), 1e-9);
+  rg.enable(pm);  // released at the last SYNC: the actuators start at their targets
+  auto pm2 = pm;
+  for (auto& v : pm2) v = static_cast<std::int16_t>(v + 100);  // a 50 N step of every target
+  rg.cycle(cw::kEnableOperation, pm2);  // one period on the old target; the step acts from here
+  Truth t = rg.plant().truth();
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(t.force_N(i), pm[static_cast<std::size_t>(i)] * 0.5);
+  rg.cycle(cw::kEnableOperation, pm2);
+  // One 2 ms period of zero-order-hold updates: f = f2 + (f1 - f2) exp(-T / tau).
+  t = rg.plant().truth();
+  for (int i = 0; i < 6; ++i) {
+    const double f1 = pm[static_cast<std::size_t>(i)] * 0.5, f2 = pm2[static_cast<std::size_t>(i)] * 0.5;
+    EXPECT_NEAR(t.force_N(i), f2 + (f1 - f2) * std::exp(-2.0), 1e-9);
+  }
 }
 
 TEST(Plant, ZeroForceFallsOntoTheRestPadsAndComesToRest) {

@@ -38,6 +38,8 @@ def test_python_decodes_the_cxx_encoding(types, cxx_samples):
         bytes.fromhex(cxx_samples["controller_status_t"]["sample"])
     )
     assert status.cycle == 500 and status.force_cmd_n[2] == -1172.5 and status.overruns == 2
+    assert status.statusword[1] == 0x0027 and status.wakeup_latency_ns == 12345
+    assert status.force_per_mille[4] == -2345
     truth = types.plant_truth_t.decode(bytes.fromhex(cxx_samples["plant_truth_t"]["sample"]))
     assert truth.t_s == 1.5 and truth.pose_m_rad[2] == 0.395 and truth.drive_state[5] == 4
     # Same fingerprint on both sides (the first 8 bytes of every encoding).

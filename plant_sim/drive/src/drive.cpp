@@ -178,8 +178,10 @@ void Drive::applyControlword(std::uint16_t cw, std::int64_t now_ns) {
                           (od_.get(obj::kControlword) & can::cia402::controlword::kFaultReset) == 0;
   od_.set(obj::kControlword, 0, cw);
   const State after = psm_.onControlword(cw);
-  if (after == State::kQuickStopActive && before != State::kQuickStopActive)
+  if (after == State::kQuickStopActive && before != State::kQuickStopActive) {
     quick_stop_end_ns_ = now_ns + settings_.quick_stop_ns;
+    quick_stop_sync_ns_ = 0;
+  }
   if (reset_edge && od_.get(obj::kErrorRegister) != 0 && after != State::kFault &&
       after != State::kFaultReactionActive) {
     od_.set(obj::kErrorRegister, 0, 0);
@@ -225,6 +227,14 @@ void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
   last_sync_ns_ = now_ns;
   sync_seen_ = true;
   sync_lost_ = false;
+  // 0. On the SYNC clock (lockstep) a quick stop lasts its time in SYNC periods.
+  if (settings_.quick_stop_on_sync && psm_.state() == State::kQuickStopActive) {
+    quick_stop_sync_ns_ += cyclePeriodNs();
+    if (quick_stop_sync_ns_ >= settings_.quick_stop_ns) {
+      psm_.onReactionDone();
+      updateStatusword();
+    }
+  }
   // 1. The RPDO of the last cycle takes effect now.
   if (rpdo_pending_) {
     rpdo_pending_ = false;
@@ -404,7 +414,8 @@ void Drive::poll(std::int64_t now_ns) {
     if (psm_.state() == State::kOperationEnabled)
       applyControlword(can::cia402::controlword::kQuickStop, now_ns);
   }
-  if (psm_.state() == State::kQuickStopActive && now_ns >= quick_stop_end_ns_) {
+  if (!settings_.quick_stop_on_sync && psm_.state() == State::kQuickStopActive &&
+      now_ns >= quick_stop_end_ns_) {
     psm_.onReactionDone();
     updateStatusword();
   }
@@ -426,7 +437,8 @@ std::int64_t Drive::nextDeadline() const {
   if (settings_.sync_timeout_periods > 0 && sync_seen_ && !sync_lost_ &&
       nmt_ == NmtState::kOperational)
     t = std::min(t, last_sync_ns_ + settings_.sync_timeout_periods * cyclePeriodNs() + 1);
-  if (psm_.state() == State::kQuickStopActive) t = std::min(t, quick_stop_end_ns_);
+  if (!settings_.quick_stop_on_sync && psm_.state() == State::kQuickStopActive)
+    t = std::min(t, quick_stop_end_ns_);
   return t;
 }
 

@@ -21,6 +21,7 @@ drive::DriveSettings settingsOf(const config::PlantConfig& p, bool lockstep, boo
   s.sync_timeout_periods = lockstep ? 0 : p.sync_timeout_periods;
   s.rpdo_timeout_periods = p.rpdo_timeout_periods;
   s.quick_stop_ns = static_cast<std::int64_t>(std::llround(p.quick_stop_time_s * 1e9));
+  s.quick_stop_on_sync = lockstep;  // physics time, as everything else in lockstep
   s.fd = fd;
   return s;
 }

@@ -38,6 +38,7 @@ struct DriveSettings {
   int sync_timeout_periods = 3;  ///< SYNC loss after this many 0x1006 periods (0: off)
   int rpdo_timeout_periods = 3;  ///< RPDO loss after this many SYNCs while enabled (0: off)
   std::int64_t quick_stop_ns = 100'000'000;  ///< quick stop active this long, then disabled
+  bool quick_stop_on_sync = false;  ///< count the quick stop in SYNC periods (lockstep), not ns
   bool fd = false;                           ///< send TPDO2 as a CAN FD frame with BRS
 };
 
@@ -137,6 +138,7 @@ class Drive {
   bool sync_lost_ = false;
   std::int64_t last_sync_ns_ = 0;
   std::int64_t quick_stop_end_ns_ = 0;
+  std::int64_t quick_stop_sync_ns_ = 0;  ///< SYNC periods elapsed in the quick stop [ns]
   bool reaction_pending_ = false;  ///< fault reaction active: done at the next poll
 
   // RPDO received in this cycle, applied at the next SYNC.

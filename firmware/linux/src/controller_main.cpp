@@ -1,0 +1,509 @@
+// stewart-controller: the rig's fixed-rate controller process on SocketCAN. One control thread
+// runs firmware/core's Controller on an absolute CLOCK_MONOTONIC grid (or in lockstep with the
+// plant); telemetry leaves each tick through a preallocated ring that a second thread writes to
+// LCM and CSV. No allocation in the tick (counted), overruns counted, never caught up; SIGINT or
+// SIGTERM brings the drives to a safe stop before the process exits; SIGUSR1 is the fault reset.
+#include <sched.h>
+#include <sys/prctl.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <lcm/lcm-cpp.hpp>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "stewart/can/socketcan.hpp"
+#include "stewart/config/config.hpp"
+#include "stewart/controller/controller.hpp"
+#include "stewart/controller/run_io.hpp"
+#include "stewart/linux/alloc_counter.hpp"
+#include "stewart/linux/clocks.hpp"
+#include "stewart/linux/realtime.hpp"
+#include "stewart/linux/spsc_ring.hpp"
+#include "stewart/control/welford.hpp"
+#include "stewart_lcm/controller_status_t.hpp"
+
+namespace {
+
+using namespace stewart;
+using linux_rt::monotonicNs;
+
+constexpr const char* kUsage =
+    R"(usage: stewart-controller [--can IFACE] [--config RIG.toml] [--trajectory circle|hold|step|FILE]
+                          [--outer-loop lqr|pd] [--rate HZ] [--clock realtime|lockstep]
+                          [--lcm URL] [--duration S] [--csv FILE] [--fault-record FILE]
+                          [--circle-radius M] [--circle-period S] [--cpu N]
+The CANopen master (node 127) of the six drives and the control loop: boots and configures the
+drives by SDO (read back and verified), enables them, tracks the trajectory for S seconds of
+trajectory time (default: until SIGINT/SIGTERM), then brings the drives to a safe stop and prints
+a JSON summary. Flags override the config (docs/config.md, docs/controller.md).
+  --clock lockstep   SYNC k+1 as soon as all TPDOs of cycle k are in (with stewart-plant
+                     --mode lockstep: deterministic, equal to stewart-sil)
+  --lcm URL          telemetry on channel CONTROLLER_STATUS (use ?ttl=0)
+  --csv FILE         one row per cycle (the columns of stewart-sil --csv)
+  --fault-record F   the supervisor's record of the last cycles, written on exit
+                     (default: fault-record.csv in the current directory)
+  SIGUSR1            explicit fault reset after a safe reaction
+example: stewart-controller --can vcan0 --trajectory circle --duration 4 --csv results/ctl.csv
+)";
+
+volatile std::sig_atomic_t g_stop = 0, g_reset = 0;
+void onStop(int) {
+  g_stop = 1;
+}
+void onReset(int) {
+  g_reset = 1;
+}
+
+[[noreturn]] void usage(const std::string& m) {
+  std::fprintf(stderr, "stewart-controller: error: %s (see stewart-controller --help)\n",
+               m.c_str());
+  std::exit(2);
+}
+
+double num(const std::string& flag, const std::string& s) {
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (end == s.c_str() || *end != '\0' || !std::isfinite(v))
+    usage(flag + " expects a number, got '" + s + "'");
+  return v;
+}
+
+struct Options {
+  std::string can, config = STEWART_DEFAULT_RIG, trajectory = "hold", outer_loop, clock = "realtime";
+  std::string lcm, csv, fault_record = "fault-record.csv";
+  double duration_s = 0, rate_hz = -1;
+  int cpu = -2;  ///< -2: the config's
+  controller::TrajectoryOptions traj;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "-h" || a == "--help") {
+      std::fputs(kUsage, stdout);
+      std::exit(0);
+    }
+    if (i + 1 >= argc) usage(a + " expects a value");
+    const std::string v = argv[++i];
+    if (a == "--can")
+      o.can = v;
+    else if (a == "--config")
+      o.config = v;
+    else if (a == "--trajectory")
+      o.trajectory = v;
+    else if (a == "--outer-loop")
+      o.outer_loop = v;
+    else if (a == "--clock")
+      o.clock = v;
+    else if (a == "--lcm")
+      o.lcm = v;
+    else if (a == "--csv")
+      o.csv = v;
+    else if (a == "--fault-record")
+      o.fault_record = v;
+    else if (a == "--duration")
+      o.duration_s = num(a, v);
+    else if (a == "--rate")
+      o.rate_hz = num(a, v);
+    else if (a == "--circle-radius")
+      o.traj.circle_radius_m = num(a, v);
+    else if (a == "--circle-period")
+      o.traj.circle_period_s = num(a, v);
+    else if (a == "--cpu")
+      o.cpu = static_cast<int>(num(a, v));
+    else
+      usage("unknown argument '" + a + "'");
+  }
+  if (!o.outer_loop.empty() && o.outer_loop != "lqr" && o.outer_loop != "pd")
+    usage("--outer-loop must be lqr or pd, got '" + o.outer_loop + "'");
+  if (o.clock != "realtime" && o.clock != "lockstep")
+    usage("--clock must be realtime or lockstep, got '" + o.clock + "'");
+  if (o.duration_s < 0) usage("--duration must be > 0");
+  if (o.rate_hz != -1 && !(o.rate_hz > 0)) usage("--rate must be > 0");
+  return o;
+}
+
+/// What crosses the ring: the cycle and the running statistics at that cycle.
+struct Telemetry {
+  controller::CycleRecord r;
+  double period_mean_s = 0, period_std_s = 0, exec_mean_s = 0, exec_std_s = 0;
+};
+using Ring = linux_rt::SpscRing<Telemetry, 8192>;
+
+/// The telemetry thread: drains the ring into LCM and the CSV; the tick never waits for it.
+class TelemetryWriter {
+ public:
+  TelemetryWriter(Ring& ring, lcm::LCM* lc, std::FILE* csv) : ring_(ring), lc_(lc), csv_(csv) {
+    thread_ = std::thread([this] { loop(); });
+  }
+  ~TelemetryWriter() { finish(); }
+  void finish() {
+    if (!thread_.joinable()) return;
+    done_.store(true, std::memory_order_release);
+    thread_.join();
+  }
+  std::int64_t published() const { return published_; }
+
+ private:
+  void loop() {
+    Telemetry t;
+    for (;;) {
+      const bool done = done_.load(std::memory_order_acquire);
+      bool any = false;
+      while (ring_.pop(t)) {
+        any = true;
+        write(t);
+      }
+      if (done) break;
+      if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    if (csv_) std::fflush(csv_);
+  }
+  void write(const Telemetry& t) {
+    const controller::CycleRecord& r = t.r;
+    if (csv_) controller::writeCsvRow(csv_, r);
+    if (!lc_) return;
+    stewart_lcm::controller_status_t m{};
+    m.utime = r.sync_ns / 1000;
+    m.seq = published_++;
+    m.cycle = r.cycle;
+    m.supervisor_state = r.state == controller::RunState::kReacting ? 2
+                         : r.state == controller::RunState::kFailed ? 3
+                                                                    : 0;
+    for (int i = 0; i < 6; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      m.pose_m_rad[i] = r.pose(i);
+      m.leg_length_m[i] = r.L_m(i);
+      m.leg_length_ref_m[i] = r.L_ref_m(i);
+      m.leg_velocity_m_s[i] = r.Ldot_est_m_s(i);
+      m.force_cmd_n[i] = r.force_N(i);
+      m.leg_length_pred_m[i] = r.L_pred_m(i);
+      m.force_per_mille[i] = r.force_per_mille[k];
+      m.statusword[i] = r.statusword[k];
+    }
+    m.fk_iterations = r.fk_iterations;
+    m.overruns = static_cast<std::int64_t>(r.overruns);
+    m.period_mean_s = t.period_mean_s;
+    m.period_std_s = t.period_std_s;
+    m.exec_mean_s = t.exec_mean_s;
+    m.exec_std_s = t.exec_std_s;
+    m.t_s = r.t_s;
+    m.run_state = static_cast<std::int8_t>(r.state);
+    m.faults = r.faults;
+    m.cause = r.cause;
+    m.tpdo_missing = r.tpdo_missing;
+    m.wakeup_latency_ns = r.wakeup_latency_ns;
+    m.tpdo_last_after_sync_ns = r.tpdo_last_after_sync_ns;
+    m.compute_ns = r.compute_ns;
+    lc_->publish("CONTROLLER_STATUS", &m);
+  }
+
+  Ring& ring_;
+  lcm::LCM* lc_;
+  std::FILE* csv_;
+  std::atomic<bool> done_{false};
+  std::int64_t published_ = 0;
+  std::thread thread_;
+};
+
+/// Per-cycle timing figures, in constant memory (histograms of 10 us bins up to 100 ms).
+struct TimingStats {
+  static constexpr int kBins = 10000;
+  static constexpr std::int64_t kBinNs = 10'000;
+  std::array<std::uint32_t, kBins> latency{};
+  std::uint64_t cycles = 0, late_tpdo = 0, missed_run_max = 0, missed_run = 0, late_cycles = 0;
+  std::int64_t latency_max_ns = 0, tpdo_max_ns = -1, compute_max_ns = 0;
+  void add(const controller::CycleRecord& r, std::int64_t period_ns) {
+    ++cycles;
+    const std::int64_t l = std::max<std::int64_t>(0, r.wakeup_latency_ns);
+    latency[static_cast<std::size_t>(std::min<std::int64_t>(l / kBinNs, kBins - 1))]++;
+    latency_max_ns = std::max(latency_max_ns, l);
+    tpdo_max_ns = std::max(tpdo_max_ns, r.tpdo_last_after_sync_ns);
+    compute_max_ns = std::max(compute_max_ns, r.compute_ns);
+    if (r.tpdo_missing) ++late_tpdo;
+    // A late cycle: woken more than half a period late, or its TPDOs missed the deadline.
+    const bool late = l > period_ns / 2 || r.tpdo_missing;
+    late_cycles += late;
+    missed_run = late ? missed_run + 1 : 0;
+    missed_run_max = std::max(missed_run_max, missed_run);
+  }
+  double quantileUs(double q) const {
+    std::uint64_t n = 0, total = 0;
+    for (auto c : latency) total += c;
+    if (total == 0) return 0;
+    const auto want = static_cast<std::uint64_t>(std::ceil(q * static_cast<double>(total)));
+    for (int i = 0; i < kBins; ++i) {
+      n += latency[static_cast<std::size_t>(i)];
+      if (n >= want) return (i + 1) * kBinNs / 1e3;  // upper edge of the bin
+    }
+    return kBins * kBinNs / 1e3;
+  }
+};
+
+void writeFaultRecord(const std::string& path, const controller::Controller& ctl) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) {
+    std::fprintf(stderr, "stewart-controller: warning: cannot write the fault record to %s\n",
+                 path.c_str());
+    return;
+  }
+  std::vector<control::FaultRecordEntry> rec(
+      static_cast<std::size_t>(ctl.supervisor().config().record_cycles));
+  const std::size_t n = ctl.supervisor().record(rec.data(), rec.size());
+  std::fprintf(f, "cycle,faults");
+  for (const char* k : {"L", "L_pred"})
+    for (int i = 1; i <= 6; ++i) std::fprintf(f, ",%s%d", k, i);
+  std::fprintf(f, "\n");
+  for (std::size_t i = 0; i < n; ++i) {
+    std::fprintf(f, "%lld,%u", static_cast<long long>(rec[i].cycle), rec[i].faults);
+    for (int k = 0; k < 6; ++k) std::fprintf(f, ",%.17g", rec[i].L_m(k));
+    for (int k = 0; k < 6; ++k) std::fprintf(f, ",%.17g", rec[i].L_predicted_m(k));
+    std::fprintf(f, "\n");
+  }
+  std::fclose(f);
+}
+
+int run(const Options& o) {
+  config::RigConfig rig = config::loadRigConfig(o.config);
+  for (const auto& w : rig.warnings)
+    std::fprintf(stderr, "stewart-controller: warning: %s\n", w.c_str());
+  if (o.rate_hz > 0) rig.control.rate_hz = o.rate_hz;
+  if (!o.outer_loop.empty())
+    rig.control.outer_loop = o.outer_loop == "pd" ? config::OuterLoop::kPd : config::OuterLoop::kLqr;
+  if (o.cpu != -2) rig.controller.cpu = o.cpu;
+  const bool lockstep = o.clock == "lockstep";
+  const std::string iface = o.can.empty() ? rig.bus.interface : o.can;
+
+  // Start-up checks: the bus budget, then the trajectory against the stroke and force limits.
+  const master::BudgetCheck budget =
+      master::checkBusBudget(controller::busLoadInputFor(rig), rig.bus.budget_ceiling);
+  if (!budget.ok) {
+    std::fprintf(stderr, "stewart-controller: error: bus budget refused: %s\n",
+                 budget.message.c_str());
+    return 2;
+  }
+  const controller::Settings settings = controller::settingsFor(rig);
+  const model::Model nominal(rig.nominal);
+  const auto traj = controller::makeTrajectory(o.trajectory, rig.nominal.home, o.traj);
+  const double check_s = o.duration_s > 0 ? o.duration_s : 60.0;
+  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m, rig.control.max_cond_H,
+                                settings.ctc.max_force_N};
+  if (const std::string why = control::checkTrajectory(nominal, *traj, check_s, settings.ctc.period_s, lim);
+      !why.empty()) {
+    std::fprintf(stderr, "stewart-controller: error: trajectory refused: %s\n", why.c_str());
+    return 2;
+  }
+
+  std::unique_ptr<lcm::LCM> lc;
+  if (!o.lcm.empty()) {
+    lc = std::make_unique<lcm::LCM>(o.lcm);
+    if (!lc->good()) {
+      std::fprintf(stderr,
+                   "stewart-controller: error: cannot open LCM at '%s' (is there a multicast "
+                   "route? tools/vm/hil-env.sh adds one on lo)\n",
+                   o.lcm.c_str());
+      return 2;
+    }
+  }
+  std::FILE* csv = nullptr;
+  if (!o.csv.empty()) {
+    csv = std::fopen(o.csv.c_str(), "w");
+    if (!csv) usage("cannot write --csv " + o.csv);
+    controller::writeCsvHeader(csv);
+  }
+
+  can::SocketCanOptions so;
+  so.fd = rig.bus.kind == config::BusKind::kFd;
+  so.rcvbuf_bytes = 1 << 20;
+  can::SocketCanTransport bus(iface, so);
+
+  struct sigaction sa {};
+  sa.sa_handler = onStop;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  sa.sa_handler = onReset;
+  sigaction(SIGUSR1, &sa, nullptr);
+  prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);
+
+  // Real-time set-up. In lockstep the thread stays on one CPU so that the RPDOs and the next
+  // SYNC leave in order (vcan delivers per CPU: frames sent from two CPUs can be reordered).
+  linux_rt::RealtimeOptions ro;
+  ro.fifo_priority = rig.controller.fifo_priority;
+  ro.cpu = rig.controller.cpu;
+  if (lockstep && ro.cpu < 0) ro.cpu = sched_getcpu();
+  const linux_rt::RealtimeReport rt = linux_rt::setupRealtime(ro);
+  for (const auto& n : rt.notices) std::fprintf(stderr, "stewart-controller: notice: %s\n", n.c_str());
+
+  auto ring = std::make_unique<Ring>();
+  TelemetryWriter writer(*ring, lc.get(), csv);
+  controller::Controller ctl(nominal, settings, *traj, bus);
+  std::fprintf(stderr,
+               "stewart-controller: master on %s, %.6g Hz (%s clock), %s, %s; TPDO deadline %.0f us "
+               "after SYNC; %s\n",
+               iface.c_str(), rig.control.rate_hz, o.clock.c_str(),
+               config::toString(rig.control.outer_loop), traj->describe().c_str(),
+               static_cast<double>(settings.tpdo_deadline_ns) / 1e3, budget.message.c_str());
+
+  can::Frame f;
+  const std::int64_t T = settings.period_ns;
+  std::int64_t now = monotonicNs();
+  ctl.startBoot(now);
+  // Boot: NMT reset, boot-ups, SDO configuration (not time-critical; allocation not counted).
+  while (!ctl.cyclic() && !ctl.finished() && !g_stop) {
+    const auto st = bus.receive(f, std::chrono::milliseconds(1));
+    now = monotonicNs();
+    if (st == can::ReceiveStatus::kNetworkDown) {
+      std::fprintf(stderr, "stewart-controller: error: %s went down during boot\n", iface.c_str());
+      return 1;
+    }
+    if (st == can::ReceiveStatus::kFrame && !f.error) ctl.onFrame(f, now);
+    ctl.poll(now);
+  }
+  if (g_stop && !ctl.cyclic()) {
+    std::fprintf(stderr, "stewart-controller: stopped during boot\n");
+    return 1;
+  }
+
+  TimingStats stats;
+  control::Welford period, exec;
+  std::unique_ptr<control::CycleClock> clock;
+  const std::int64_t first = monotonicNs() + T;
+  if (lockstep)
+    clock = std::make_unique<linux_rt::LockstepClock>();
+  else
+    clock = std::make_unique<linux_rt::WallClock>(T, first);
+  const bool counter = linux_rt::allocationCounterLinked();
+  linux_rt::armAllocationCounter();
+  std::int64_t grid = 0, last_sync = 0;
+  std::uint64_t overruns = 0;
+  bool stop_requested = false, net_down = false;
+  constexpr std::int64_t kLockstepWaitNs = 1'000'000'000;  // a TPDO later than 1 s is missing
+  while (!ctl.finished()) {
+    const control::CycleTiming ct = clock->next();
+    linux_rt::TickAllocationScope tick;
+    now = ct.start_ns;
+    overruns += ct.skipped;
+    grid = lockstep ? grid + 1 : (ct.deadline_ns - first) / T;
+    while (bus.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      if (!f.error) ctl.onFrame(f, monotonicNs());
+    ctl.poll(now);
+    if (g_stop && !stop_requested) {
+      ctl.requestStop();
+      stop_requested = true;
+    }
+    if (g_reset) {
+      g_reset = 0;
+      ctl.resetFaults();
+    }
+    const std::int64_t sync_ns = monotonicNs();
+    ctl.beginCycle(sync_ns, grid);
+    const std::int64_t deadline = lockstep ? sync_ns + kLockstepWaitNs : ctl.tpdoDeadlineNs();
+    while (!ctl.inputsComplete()) {
+      now = monotonicNs();
+      if (now >= deadline) break;
+      const auto st = bus.receive(f, std::chrono::nanoseconds(std::min<std::int64_t>(deadline - now, 1'000'000)));
+      if (st == can::ReceiveStatus::kNetworkDown) {
+        net_down = true;
+        break;
+      }
+      if (st == can::ReceiveStatus::kFrame && !f.error) ctl.onFrame(f, monotonicNs());
+      if (lockstep) ctl.poll(monotonicNs());
+    }
+    const std::int64_t t0 = monotonicNs();
+    controller::CycleRecord r = ctl.endCycle(t0);
+    const std::int64_t t1 = monotonicNs();
+    r.wakeup_latency_ns = ct.lateness_ns;
+    r.compute_ns = t1 - t0;
+    r.overruns = overruns;
+    stats.add(r, T);
+    if (last_sync) period.add(static_cast<double>(sync_ns - last_sync) * 1e-9);
+    exec.add(static_cast<double>(r.compute_ns) * 1e-9);
+    last_sync = sync_ns;
+    Telemetry t{r, period.mean(), period.stddev(), exec.mean(), exec.stddev()};
+    ring->push(t);
+    if (net_down) break;
+    if (!stop_requested && o.duration_s > 0 && r.t_s >= o.duration_s) {
+      ctl.requestStop();
+      stop_requested = true;
+    }
+  }
+  linux_rt::disarmAllocationCounter();
+  const std::uint64_t allocations = linux_rt::allocationsInTicks();
+  writer.finish();
+  if (csv) std::fclose(csv);
+  writeFaultRecord(o.fault_record, ctl);
+  if (net_down) std::fprintf(stderr, "stewart-controller: error: %s went down\n", iface.c_str());
+  if (ctl.error()[0]) std::fprintf(stderr, "stewart-controller: error: %s\n", ctl.error());
+
+  const auto& sv = ctl.supervisor().verdict();
+  const auto& mc = ctl.master().counters();
+  const can::TransportStats ts = bus.stats();
+  std::fprintf(stderr, "stewart-controller: allocations in tick: %llu%s\n",
+               static_cast<unsigned long long>(allocations),
+               counter ? "" : " (counter not linked)");
+  std::printf(
+      "{\"state\": \"%s\", \"error\": \"%s\", \"clock\": \"%s\", \"rate_hz\": %.10g, "
+      "\"outer_loop\": \"%s\", \"trajectory\": \"%s\", \"cycles\": %llu, \"run_start_cycle\": %lld, "
+      "\"allocations_in_tick\": %llu, \"overruns\": %llu, \"late_cycles\": %llu, "
+      "\"late_cycle_fraction\": %.6g, \"longest_late_run\": %llu, \"tpdo_missed_cycles\": %llu, ",
+      controller::toString(ctl.state()), ctl.error(), o.clock.c_str(), rig.control.rate_hz,
+      config::toString(rig.control.outer_loop), traj->describe().c_str(),
+      static_cast<unsigned long long>(stats.cycles), static_cast<long long>(ctl.runStartCycle()),
+      static_cast<unsigned long long>(allocations), static_cast<unsigned long long>(overruns),
+      static_cast<unsigned long long>(stats.late_cycles),
+      stats.cycles ? static_cast<double>(stats.late_cycles) / static_cast<double>(stats.cycles) : 0.0,
+      static_cast<unsigned long long>(stats.missed_run_max),
+      static_cast<unsigned long long>(stats.late_tpdo));
+  std::printf(
+      "\"wakeup_latency_p50_us\": %.0f, \"wakeup_latency_p99_us\": %.0f, "
+      "\"wakeup_latency_p999_us\": %.0f, \"wakeup_latency_max_us\": %.1f, "
+      "\"tpdo_after_sync_max_us\": %.1f, \"compute_max_us\": %.1f, \"period_mean_s\": %.9g, "
+      "\"period_std_s\": %.6g, \"exec_mean_s\": %.6g, \"exec_std_s\": %.6g, ",
+      stats.quantileUs(0.5), stats.quantileUs(0.99), stats.quantileUs(0.999),
+      static_cast<double>(stats.latency_max_ns) / 1e3, static_cast<double>(stats.tpdo_max_ns) / 1e3,
+      static_cast<double>(stats.compute_max_ns) / 1e3, period.mean(), period.stddev(), exec.mean(),
+      exec.stddev());
+  std::printf(
+      "\"reaction\": %s, \"cause\": \"%s\", \"latched_cycle\": %lld, \"fault_record\": \"%s\", "
+      "\"syncs\": %llu, \"tpdos\": %llu, \"rpdos\": %llu, \"emcys\": %llu, \"sent\": %llu, "
+      "\"received\": %llu, \"kernel_drops\": %llu, \"send_failures\": %llu, "
+      "\"telemetry_dropped\": %llu, \"lcm_published\": %lld, \"realtime\": {\"fifo\": %s, "
+      "\"priority\": %d, \"memory_locked\": %s, \"pinned\": %s}}\n",
+      sv.cause ? "true" : "false", sv.cause ? control::faultName(sv.cause) : "",
+      static_cast<long long>(sv.latched_cycle), o.fault_record.c_str(),
+      static_cast<unsigned long long>(mc.syncs), static_cast<unsigned long long>(mc.tpdos),
+      static_cast<unsigned long long>(mc.rpdos), static_cast<unsigned long long>(mc.emcys),
+      static_cast<unsigned long long>(ts.sent), static_cast<unsigned long long>(ts.received),
+      static_cast<unsigned long long>(ts.kernel_drops),
+      static_cast<unsigned long long>(mc.send_failures),
+      static_cast<unsigned long long>(ring->dropped()), static_cast<long long>(writer.published()),
+      rt.fifo ? "true" : "false", rt.priority, rt.memory_locked ? "true" : "false",
+      rt.pinned ? "true" : "false");
+  std::fflush(stdout);
+  if (net_down || ctl.state() == controller::RunState::kFailed) return 1;
+  return allocations == 0 ? 0 : 3;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(parse(argc, argv));
+  } catch (const config::ConfigError& e) {
+    std::fprintf(stderr, "stewart-controller: error: %s\n", e.what());
+    return 2;
+  } catch (const can::TransportError& e) {
+    std::fprintf(stderr, "stewart-controller: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "stewart-controller: error: %s\n", e.what());
+    return 1;
+  }
+}
