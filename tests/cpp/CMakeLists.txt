@@ -57,3 +57,9 @@ add_executable(rt_test rt_test.cpp)
 target_link_libraries(rt_test PRIVATE stewart::rt stewart::alloc_counter GTest::gtest_main
                                       stewart::warnings)
 gtest_discover_tests(rt_test DISCOVERY_TIMEOUT 60)
+
+# The controller application against the plant (stewart::sil_rig links both sides; a test may).
+add_executable(controller_test controller_test.cpp)
+target_link_libraries(controller_test PRIVATE stewart::sil_rig GTest::gtest_main stewart::warnings)
+target_compile_definitions(controller_test PRIVATE STEWART_CONFIG_DIR="${STEWART_CONFIG_DIR}")
+gtest_discover_tests(controller_test DISCOVERY_TIMEOUT 60)

@@ -8,11 +8,10 @@
 #include <cstdlib>
 #include <string>
 
-#include "stewart/can/memory_bus.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/controller/controller.hpp"
 #include "stewart/controller/run_io.hpp"
-#include "stewart/plant/plant.hpp"
+#include "stewart/sil/sil_rig.hpp"
 
 namespace {
 
@@ -104,64 +103,28 @@ int run(const Options& o) {
     return 2;
   }
 
-  can::MemoryBus bus;
-  can::MemoryEndpoint& ctrl_ep = bus.attach(4096);
-  can::MemoryEndpoint& plant_ep = bus.attach(4096);
-  plant::Plant plant(rig, scenario, /*lockstep=*/true, plant_ep);
-  controller::Controller ctl(nominal, settings, *traj, ctrl_ep);
-
+  sil::SilRig sim(rig, scenario, settings, nominal, *traj);
+  controller::Controller& ctl = sim.controller();
   std::FILE* csv = nullptr;
   if (!o.csv.empty()) {
     csv = std::fopen(o.csv.c_str(), "w");
     if (!csv) usage("cannot write --csv " + o.csv);
     controller::writeCsvHeader(csv);
   }
-  std::int64_t now = 0;
-  auto pump = [&] {
-    can::Frame f;
-    bool moved = true;
-    while (moved) {
-      moved = false;
-      while (plant_ep.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
-        plant.onFrame(f, now);
-        moved = true;
-      }
-      while (ctrl_ep.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
-        ctl.onFrame(f, now);
-        moved = true;
-      }
-    }
-  };
-  auto tick = [&](std::int64_t t) {
-    now = t;
-    bus.setTime(now);
-    plant.poll(now);
-    ctl.poll(now);
-    pump();
-  };
   const auto wall0 = std::chrono::steady_clock::now();
-  plant.powerOn(now);
-  ctl.startBoot(now);
-  pump();
-  // Boot and SDO configuration: 1 ms steps of simulated time.
-  while (!ctl.cyclic() && !ctl.finished()) tick(now + 1'000'000);
+  sim.boot();
   double sum_e2 = 0, max_e = 0, peak_f = 0;
   long n_e = 0, cycles = 0, saturated = 0;
-  std::int64_t grid = 0;
   bool stop_sent = false;
   while (!ctl.finished()) {
-    tick(now + (grid == 0 ? 0 : settings.period_ns));
-    ctl.beginCycle(now, grid++);
-    pump();
-    const controller::CycleRecord& r = ctl.endCycle(now);
-    pump();
+    const controller::CycleRecord& r = sim.cycle();
     ++cycles;
     if (csv) controller::writeCsvRow(csv, r);
     if (r.state == controller::RunState::kRunning) {
       // The error at this SYNC: the reference at t_k (the record's is for t_k+1).
       model::KinematicsData kin;
       model::inverseKinematics(nominal, traj->at(r.t_s).pose, kin);
-      const model::Vec6 e = kin.L - plant.truth().L;
+      const model::Vec6 e = kin.L - sim.plant().truth().L;
       sum_e2 += e.squaredNorm();
       n_e += 6;
       max_e = std::max(max_e, e.cwiseAbs().maxCoeff());
@@ -188,7 +151,7 @@ int run(const Options& o) {
       cycles, static_cast<long long>(ctl.runStartCycle()),
       n_e ? std::sqrt(sum_e2 / static_cast<double>(n_e)) : 0.0, max_e, peak_f, saturated,
       sv.cause ? "true" : "false", sv.cause ? control::faultName(sv.cause) : "",
-      static_cast<long long>(sv.latched_cycle), plant.released() ? "true" : "false", wall);
+      static_cast<long long>(sv.latched_cycle), sim.plant().released() ? "true" : "false", wall);
   return ctl.state() == controller::RunState::kFailed ? 1 : 0;
 }
 

@@ -200,8 +200,11 @@ void Controller::enabling(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   if (record_.tpdo_missing == 0 && allInState(static_cast<int>(State::kOperationEnabled))) {
     // Every drive applies the force in flight from this SYNC on: the law takes over.
     state_ = RunState::kRunning;
-    run_start_grid_ = grid_index_;
-    run_start_cycle_ = record_.cycle;
+    traj_origin_grid_ = grid_index_;
+    if (run_start_cycle_ < 0) {
+      run_start_grid_ = grid_index_;
+      run_start_cycle_ = record_.cycle;
+    }
     if (!ctc_started_) {
       ctc_.start(record_.L_m, s_.home, f_last_);
       ctc_started_ = true;
@@ -227,8 +230,8 @@ void Controller::enabling(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
 
 void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   CycleRecord& r = record_;
-  r.t_s = static_cast<double>(grid_index_ - run_start_grid_) * s_.ctc.period_s;
-  const control::CtcOutput out = ctc_.step(r.L_m, r.t_s, *active_);
+  const double t_traj = static_cast<double>(grid_index_ - traj_origin_grid_) * s_.ctc.period_s;
+  const control::CtcOutput out = ctc_.step(r.L_m, t_traj, *active_);
   r.fk_iterations = out.fk_iterations;
   r.saturated = out.saturated;
   const bool ok = out.status == control::CtcStatus::kOk;
@@ -265,7 +268,7 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
       // Safe hold: keep the drives enabled and hold the pose measured now.
       hold_ = control::HoldTrajectory(out.pose);
       active_ = &hold_;
-      run_start_grid_ = grid_index_;
+      traj_origin_grid_ = grid_index_;
     }
     if (!can_hold) {
       state_ = RunState::kReacting;
@@ -288,6 +291,8 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
   r.saturated = false;
   r.faults = 0;
   r.cause = supervisor_.verdict().cause;
+  if (run_start_cycle_ >= 0)
+    r.t_s = static_cast<double>(grid_index_ - run_start_grid_) * s_.ctc.period_s;
   switch (state_) {
     case RunState::kEnabling:
       enabling(cwd, f);
@@ -295,9 +300,17 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
     case RunState::kRunning:
       running(cwd, f);
       break;
-    case RunState::kReacting:
+    case RunState::kReacting: {
+      // The supervisor keeps watching (a fault reset needs a fault-free last cycle).
       cwd.fill(cw::kQuickStop);
+      control::SupervisorInput in;
+      in.tpdo_missing = r.tpdo_missing;
+      in.heartbeat_lost = r.heartbeat_lost;
+      in.emcy = emcy_;
+      in.L_m = r.L_m;
+      r.faults = supervisor_.step(r.cycle, in).faults;
       break;
+    }
     case RunState::kStopping: {
       cwd.fill(cw::kQuickStop);
       const bool all_off = r.tpdo_missing == 0 &&
@@ -347,13 +360,45 @@ void Controller::requestStop() {
 }
 
 bool Controller::resetFaults() {
-  if (state_ != RunState::kReacting) return false;
-  if (!supervisor_.reset()) return false;
-  // Re-enable (fault reset where needed) and hold the pose measured at the reset.
-  hold_ = control::HoldTrajectory(record_.pose);
-  active_ = &hold_;
+  refusal_[0] = '\0';
+  if (state_ != RunState::kReacting) {
+    std::snprintf(refusal_, sizeof refusal_, "fault reset ignored: nothing latched (%s)",
+                  toString(state_));
+    return false;
+  }
+  if (record_.tpdo_missing != 0) {
+    std::snprintf(refusal_, sizeof refusal_, "fault reset refused: TPDOs missing (0x%02X)",
+                  record_.tpdo_missing);
+    return false;
+  }
+  // Re-enable (fault reset where needed) and hold the pose measured now (FK of the last
+  // lengths; the platform may have settled on its rest pads during the quick stop).
+  model::KinematicsData kin;
+  const model::FkResult fk =
+      model::forwardKinematics(model_, record_.L_m, record_.pose, s_.ctc.fk, kin);
+  if (!fk.converged()) {
+    std::snprintf(refusal_, sizeof refusal_, "fault reset refused: forward kinematics failed");
+    return false;
+  }
   model::DynamicsData d;
-  f_last_ = model::staticForces(model_, record_.pose, d);
+  const Vec6 f_hold = model::staticForces(model_, fk.pose, d);
+  int leg = 0;
+  if (f_hold.cwiseAbs().maxCoeff(&leg) > s_.ctc.max_force_N) {
+    std::snprintf(refusal_, sizeof refusal_,
+                  "fault reset refused: holding the measured pose needs %.0f N on leg %d, above "
+                  "the %.0f N limit",
+                  f_hold(leg), leg + 1, s_.ctc.max_force_N);
+    return false;
+  }
+  if (!supervisor_.reset()) {
+    std::snprintf(refusal_, sizeof refusal_, "fault reset refused: a fault is still present (0x%X)",
+                  supervisor_.verdict().faults);
+    return false;
+  }
+  record_.pose = fk.pose;
+  hold_ = control::HoldTrajectory(fk.pose);
+  active_ = &hold_;
+  f_last_ = f_hold;
   state_ = RunState::kEnabling;
   phase_cycles_ = 0;
   return true;

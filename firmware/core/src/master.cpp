@@ -169,6 +169,7 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
       DriveView& d = drives_[hb->node - 1u];
       d.nmt = hb->state;
       d.last_heartbeat_ns = now_ns;
+      d.heartbeat_lost = false;  // the supervisor latches the loss, not the view
       if (hb->state == can::NmtState::kBootUp && phase_ == Phase::kWaitBootUp) d.booted = true;
     }
   } else if (id > can::cob::kSdoResponse && id <= can::cob::kSdoResponse + kDrives) {

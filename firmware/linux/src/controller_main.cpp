@@ -134,6 +134,7 @@ Options parse(int argc, char** argv) {
 struct Telemetry {
   controller::CycleRecord r;
   double period_mean_s = 0, period_std_s = 0, exec_mean_s = 0, exec_std_s = 0;
+  char notice[160] = "";  ///< printed by the telemetry thread (e.g. a refused fault reset)
 };
 using Ring = linux_rt::SpscRing<Telemetry, 8192>;
 
@@ -168,6 +169,8 @@ class TelemetryWriter {
   }
   void write(const Telemetry& t) {
     const controller::CycleRecord& r = t.r;
+    if (t.notice[0]) std::fprintf(stderr, "stewart-controller: cycle %lld: %s\n",
+                                  static_cast<long long>(r.cycle), t.notice);
     if (csv_) controller::writeCsvRow(csv_, r);
     if (!lc_) return;
     stewart_lcm::controller_status_t m{};
@@ -372,6 +375,7 @@ int run(const Options& o) {
   }
 
   TimingStats stats;
+  Telemetry tele;
   control::Welford period, exec;
   std::unique_ptr<control::CycleClock> clock;
   const std::int64_t first = monotonicNs() + T;
@@ -398,9 +402,10 @@ int run(const Options& o) {
       ctl.requestStop();
       stop_requested = true;
     }
+    bool reset_refused = false;
     if (g_reset) {
       g_reset = 0;
-      ctl.resetFaults();
+      reset_refused = !ctl.resetFaults();
     }
     const std::int64_t sync_ns = monotonicNs();
     ctl.beginCycle(sync_ns, grid);
@@ -426,8 +431,13 @@ int run(const Options& o) {
     if (last_sync) period.add(static_cast<double>(sync_ns - last_sync) * 1e-9);
     exec.add(static_cast<double>(r.compute_ns) * 1e-9);
     last_sync = sync_ns;
-    Telemetry t{r, period.mean(), period.stddev(), exec.mean(), exec.stddev()};
-    ring->push(t);
+    tele.r = r;
+    tele.period_mean_s = period.mean();
+    tele.period_std_s = period.stddev();
+    tele.exec_mean_s = exec.mean();
+    tele.exec_std_s = exec.stddev();
+    std::snprintf(tele.notice, sizeof tele.notice, "%s", reset_refused ? ctl.resetRefusal() : "");
+    ring->push(tele);
     if (net_down) break;
     if (!stop_requested && o.duration_s > 0 && r.t_s >= o.duration_s) {
       ctl.requestStop();

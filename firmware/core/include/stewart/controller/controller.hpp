@@ -58,7 +58,7 @@ const char* toString(RunState s);
 struct CycleRecord {
   std::int64_t cycle = 0;    ///< SYNC count since NMT start (1 = first SYNC)
   std::int64_t sync_ns = 0;  ///< when SYNC was sent [ns]
-  double t_s = -1;           ///< trajectory time of this SYNC [s]; < 0 before running
+  double t_s = -1;           ///< time of this SYNC since the law first took over [s]; < 0 before
   RunState state = RunState::kBooting;
   std::uint8_t sync_counter = 0;
   std::uint8_t tpdo_missing = 0;    ///< bit n-1: node n's TPDO1 not in at the deadline
@@ -105,9 +105,11 @@ class Controller {
 
   /// A safe stop (SIGINT, SIGTERM, end of run): quick stop until every drive is disabled.
   void requestStop();
-  /// The explicit fault reset: clears the supervisor's latch (false while a fault is present)
-  /// and re-enables the drives, holding the pose measured then.
+  /// The explicit fault reset: clears the supervisor's latch and re-enables the drives, holding
+  /// the pose measured then. Refused (false, resetRefusal() says why) while a fault is present,
+  /// TPDOs are missing, FK fails, or holding that pose needs more than the force limit.
   bool resetFaults();
+  const char* resetRefusal() const { return refusal_; }
 
   RunState state() const { return state_; }
   bool finished() const { return state_ == RunState::kStopped || state_ == RunState::kFailed; }
@@ -135,12 +137,14 @@ class Controller {
   RunState state_ = RunState::kBooting;
   CycleRecord record_;
   std::int64_t grid_index_ = 0, run_start_grid_ = 0, run_start_cycle_ = -1;
+  std::int64_t traj_origin_grid_ = 0;  ///< t = 0 of the active trajectory
   int phase_cycles_ = 0;  ///< cycles spent in the current enabling or stopping phase
   Vec6 f_hold_ = Vec6::Zero(), f_last_ = Vec6::Zero(), L_pred_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
   std::array<std::uint32_t, 6> emcys_seen_{};
   std::uint8_t emcy_ = 0;  ///< bit n-1: a new EMCY (not an error reset) from node n this cycle
   char error_[320] = "";
+  char refusal_[160] = "";
 };
 
 }  // namespace stewart::controller

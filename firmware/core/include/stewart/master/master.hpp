@@ -55,7 +55,7 @@ struct DriveView {
   bool booted = false;
   can::NmtState nmt = can::NmtState::kBootUp;
   std::int64_t last_heartbeat_ns = 0;
-  bool heartbeat_lost = false;  ///< no heartbeat for drive_heartbeat_timeout_ms
+  bool heartbeat_lost = false;  ///< no heartbeat for drive_heartbeat_timeout_ms (until the next)
   std::uint16_t statusword = 0;
   std::int32_t position = 0;  ///< last TPDO1 [increments]
   bool tpdo_in = false;       ///< TPDO1 of the current cycle received

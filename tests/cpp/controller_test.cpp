@@ -1,0 +1,237 @@
+// The controller application (firmware/core) against the plant's drives and dynamics on the
+// in-memory bus (sil::SilRig, as stewart-sil runs it): boot and enable in the cycles the CiA 402
+// sequence needs, the TPDO deadline from the bus budget, the supervisor's reactions after exactly
+// the configured number of cycles and not one before, no re-enable without an explicit fault
+// reset, the safe stop, and the fault record.
+#include "stewart/controller/controller.hpp"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include "stewart/can/cia402.hpp"
+#include "stewart/sil/sil_rig.hpp"
+
+namespace stewart::controller {
+namespace {
+
+using can::cia402::State;
+namespace fault = control::fault;
+
+config::RigConfig rig() {
+  return config::loadRigConfig(std::string(STEWART_CONFIG_DIR) + "/rig.toml");
+}
+
+config::Scenario scenario(const std::string& text, const std::string& name) {
+  if (text.empty()) return {};
+  const std::string path = ::testing::TempDir() + "/" + name + ".toml";
+  std::ofstream(path) << text;
+  return config::loadScenario(path);
+}
+
+/// A rig with a hold trajectory at home, booted.
+struct Rig {
+  explicit Rig(const config::RigConfig& r, const std::string& events = "",
+               const std::string& name = "none")
+      : cfg(r),
+        settings(settingsFor(r)),
+        nominal(r.nominal),
+        hold(r.nominal.home),
+        sim(std::make_unique<sil::SilRig>(r, scenario(events, name), settings, nominal, hold)) {
+    EXPECT_TRUE(sim->boot()) << sim->controller().error();
+  }
+  const CycleRecord& cycle() { return sim->cycle(); }
+  Controller& ctl() { return sim->controller(); }
+  config::RigConfig cfg;
+  Settings settings;
+  model::Model nominal;
+  control::HoldTrajectory hold;
+  std::unique_ptr<sil::SilRig> sim;
+};
+
+TEST(ControllerSettings, TpdoDeadlineIsTheBusTimeOfSyncAndSixTpdosPlusTheDriveResponse) {
+  config::RigConfig r = rig();
+  // spec.md: 55 + 10 n bits worst case; SYNC (1 byte) 65 bits, TPDO1 (6 bytes) 115 bits each:
+  // 755 bits = 755 us at 1 Mbit/s, plus controller.drive_response_s (250 us).
+  EXPECT_EQ(settingsFor(r).tpdo_deadline_ns, 755'000 + 250'000);
+  r.bus.nominal_bitrate_bps = 500'000;
+  EXPECT_EQ(settingsFor(r).tpdo_deadline_ns, 1'510'000 + 250'000);
+  // The master's objects come from the legs and drives.
+  const Settings s = settingsFor(rig());
+  EXPECT_EQ(s.master.period_us, 2000u);
+  EXPECT_EQ(s.master.rated_force_mN, 500'000u);
+  EXPECT_EQ(s.master.limit_min[0], 100'000);  // (0.36 - 0.35) m / 0.1 um
+  EXPECT_EQ(s.master.limit_max[5], 4'900'000);
+}
+
+TEST(Controller, EnablesInFourSyncsAndHoldsHomeWithoutFaults) {
+  Rig rg(rig());
+  // SYNC 1: switch on disabled -> shutdown; 2: ready -> switch on; 3: switched on -> enable;
+  // SYNC 4 reports operation enabled: the law takes over there.
+  for (int k = 1; k <= 3; ++k) EXPECT_EQ(rg.cycle().state, RunState::kEnabling) << k;
+  const CycleRecord& r = rg.cycle();
+  EXPECT_EQ(r.state, RunState::kRunning);
+  EXPECT_EQ(rg.ctl().runStartCycle(), 4);
+  EXPECT_TRUE(rg.sim->plant().released());
+  for (int k = 0; k < 500; ++k) {
+    const CycleRecord& c = rg.cycle();
+    ASSERT_EQ(c.state, RunState::kRunning) << c.cycle;
+    ASSERT_EQ(c.faults, 0) << c.cycle;
+    ASSERT_EQ(c.tpdo_missing, 0);
+  }
+  for (int n = 1; n <= 6; ++n)
+    EXPECT_EQ(rg.sim->plant().drive(n).powerState(), State::kOperationEnabled);
+}
+
+/// Runs until the first cycle whose record has `fault_bit`; returns that cycle number.
+std::int64_t firstFaultCycle(Rig& rg, std::uint16_t fault_bit, int max_cycles) {
+  for (int k = 0; k < max_cycles; ++k) {
+    const CycleRecord& c = rg.cycle();
+    if (c.faults & fault_bit) return c.cycle;
+    EXPECT_NE(c.state, RunState::kReacting) << "reacted before the fault at cycle " << c.cycle;
+  }
+  return -1;
+}
+
+TEST(Controller, HeartbeatLossReactsAfterTheConfiguredCyclesAndNotBefore) {
+  config::RigConfig r = rig();
+  r.supervisor.heartbeat_lost_cycles = 3;
+  Rig rg(r, "[[event]]\nat_s = 0.1\nkind = \"mute_heartbeat\"\nnode = 3\n", "mute");
+  const std::int64_t k0 = firstFaultCycle(rg, fault::kHeartbeatLost, 1000);
+  ASSERT_GT(k0, 0);
+  // The last heartbeat left in (0.1 s - 100 ms, 0.1 s]; the master declares the loss once
+  // 250 ms have passed without one, at the next poll (each cycle).
+  const double t0 = static_cast<double>(k0 - rg.ctl().runStartCycle()) * 0.002;
+  EXPECT_GT(t0, 0.1 - 0.1 + 0.25);
+  EXPECT_LE(t0, 0.1 + 0.25 + 0.002);
+  EXPECT_EQ(rg.ctl().last().state, RunState::kRunning);  // 1 of 3
+  EXPECT_EQ(rg.cycle().state, RunState::kRunning);       // 2 of 3
+  const CycleRecord& c = rg.cycle();                     // 3 of 3
+  EXPECT_EQ(c.state, RunState::kReacting);
+  EXPECT_EQ(c.cause, fault::kHeartbeatLost);
+  EXPECT_EQ(rg.ctl().supervisor().verdict().latched_cycle, k0 + 2);
+  for (std::uint16_t cw : c.controlword) EXPECT_EQ(cw, can::cia402::controlword::kQuickStop);
+}
+
+TEST(Controller, MissingTpdosWithinTheToleranceAreBridgedBeyondItReacted) {
+  config::RigConfig r = rig();
+  r.supervisor.missing_tpdo_cycles = 3;
+  {
+    // Two missing cycles (4 ms at 500 Hz) < 3: bridged by the prediction, no reaction.
+    Rig rg(r, "[[event]]\nat_s = 0.2\nkind = \"drop_tpdo\"\nnode = 4\nduration_s = 0.004\n", "d2");
+    int missing = 0;
+    for (int k = 0; k < 300; ++k) {
+      const CycleRecord& c = rg.cycle();
+      missing += (c.tpdo_missing & 0x08) != 0;
+      ASSERT_NE(c.state, RunState::kReacting) << c.cycle;
+    }
+    EXPECT_EQ(missing, 2);
+  }
+  {
+    Rig rg(r, "[[event]]\nat_s = 0.2\nkind = \"drop_tpdo\"\nnode = 4\nduration_s = 0.02\n", "d10");
+    const std::int64_t k0 = firstFaultCycle(rg, fault::kMissingTpdo, 300);
+    ASSERT_GT(k0, 0);
+    EXPECT_EQ(rg.cycle().state, RunState::kRunning);
+    const CycleRecord& c = rg.cycle();
+    EXPECT_EQ(c.state, RunState::kReacting);
+    EXPECT_EQ(c.cause, fault::kMissingTpdo);
+  }
+}
+
+/// Rest pads `below_m` under the lowest platform joint at home, so a quick stop ends close to home.
+config::RigConfig padsJustBelowHome(double below_m) {
+  config::RigConfig r = rig();
+  const model::Model m(r.truth);
+  model::KinematicsData kin;
+  model::inverseKinematics(m, r.truth.home, kin);
+  double lowest = 1e9;
+  for (std::size_t i = 0; i < 6; ++i) lowest = std::min(lowest, (r.truth.b[i] + kin.l[i])(2));
+  r.plant.rest_pad_z_m = lowest - below_m;
+  return r;
+}
+
+TEST(Controller, ReEnablesOnlyAfterAnExplicitFaultReset) {
+  Rig rg(padsJustBelowHome(0.002),
+         "[[event]]\nat_s = 0.1\nkind = \"mute_heartbeat\"\nnode = 2\nduration_s = 0.3\n",
+         "mute_short");
+  ASSERT_GT(firstFaultCycle(rg, fault::kHeartbeatLost, 1000), 0);
+  ASSERT_EQ(rg.ctl().state(), RunState::kReacting);
+  // While the fault is present the reset is refused.
+  EXPECT_FALSE(rg.ctl().resetFaults());
+  EXPECT_NE(std::string(rg.ctl().resetRefusal()).find("still present"), std::string::npos)
+      << rg.ctl().resetRefusal();
+  // 1 s later the heartbeat is back and the drives are disabled; nothing re-enables them.
+  for (int k = 0; k < 500; ++k) {
+    const CycleRecord& c = rg.cycle();
+    ASSERT_EQ(c.state, RunState::kReacting);
+    for (std::uint16_t sw : c.statusword)
+      ASSERT_NE(can::cia402::stateOf(sw), State::kOperationEnabled) << c.cycle;
+  }
+  EXPECT_EQ(rg.ctl().last().faults, 0);
+  ASSERT_TRUE(rg.ctl().resetFaults()) << rg.ctl().resetRefusal();
+  RunState st = RunState::kEnabling;
+  for (int k = 0; k < 10 && st != RunState::kRunning; ++k) st = rg.cycle().state;
+  EXPECT_EQ(st, RunState::kRunning);
+  for (int k = 0; k < 250; ++k) {
+    const CycleRecord& c = rg.cycle();
+    ASSERT_EQ(c.state, RunState::kRunning) << c.cycle << " " << control::faultName(c.cause);
+  }
+  for (int n = 1; n <= 6; ++n)
+    EXPECT_EQ(rg.sim->plant().drive(n).powerState(), State::kOperationEnabled);
+}
+
+TEST(Controller, FaultResetRefusedWhereHoldingNeedsMoreThanTheForceLimit) {
+  // The default pads: the platform falls 0.12 m and tilts; holding that pose needs ~2.6 kN.
+  Rig rg(rig(), "[[event]]\nat_s = 0.1\nkind = \"mute_heartbeat\"\nnode = 2\nduration_s = 0.3\n",
+         "mute_fall");
+  ASSERT_GT(firstFaultCycle(rg, fault::kHeartbeatLost, 1000), 0);
+  for (int k = 0; k < 1000; ++k) rg.cycle();
+  EXPECT_FALSE(rg.ctl().resetFaults());
+  EXPECT_NE(std::string(rg.ctl().resetRefusal()).find("above the 1500 N limit"), std::string::npos)
+      << rg.ctl().resetRefusal();
+  EXPECT_EQ(rg.ctl().state(), RunState::kReacting);
+}
+
+TEST(Controller, SafeStopQuickStopsEveryDriveThenPreOperational) {
+  const config::RigConfig r = rig();
+  Rig rg(r);
+  for (int k = 0; k < 100; ++k) rg.cycle();
+  rg.ctl().requestStop();
+  // The quick stop lasts plant.quick_stop_time_s (0.1 s = 50 SYNCs in lockstep), then the drives
+  // report switch on disabled in the TPDO of the next SYNC.
+  const int bound = static_cast<int>(r.plant.quick_stop_time_s * r.control.rate_hz) + 2;
+  int k = 0;
+  while (!rg.ctl().finished() && k < 2 * bound) {
+    const CycleRecord& c = rg.cycle();
+    for (std::uint16_t cw : c.controlword) ASSERT_EQ(cw, can::cia402::controlword::kQuickStop);
+    ++k;
+  }
+  EXPECT_EQ(rg.ctl().state(), RunState::kStopped) << rg.ctl().error();
+  EXPECT_LE(k, bound);
+  EXPECT_GE(k, bound - 2);
+  rg.sim->idle(1'000'000);
+  for (int n = 1; n <= 6; ++n) {
+    EXPECT_EQ(rg.sim->plant().drive(n).powerState(), State::kSwitchOnDisabled);
+    EXPECT_EQ(rg.sim->plant().drive(n).nmtState(), can::NmtState::kPreOperational);
+  }
+}
+
+TEST(Controller, FaultRecordHoldsTheLastCyclesUpToTheLatch) {
+  config::RigConfig r = rig();
+  r.supervisor.record_cycles = 50;
+  Rig rg(r, "[[event]]\nat_s = 0.2\nkind = \"drop_tpdo\"\nnode = 1\nduration_s = 0.1\n", "rec");
+  while (rg.ctl().state() != RunState::kReacting) ASSERT_LT(rg.cycle().cycle, 2000);
+  const std::int64_t latched = rg.ctl().supervisor().verdict().latched_cycle;
+  std::vector<control::FaultRecordEntry> rec(50);
+  ASSERT_EQ(rg.ctl().supervisor().record(rec.data(), rec.size()), 50u);
+  EXPECT_EQ(rec.back().cycle, latched);
+  EXPECT_EQ(rec.front().cycle, latched - 49);
+  EXPECT_TRUE(rec.back().faults & fault::kMissingTpdo);
+  EXPECT_TRUE(rec[48].faults & fault::kMissingTpdo);  // two cycles (missing_tpdo_cycles = 2)
+  EXPECT_FALSE(rec[47].faults & fault::kMissingTpdo);
+}
+
+}  // namespace
+}  // namespace stewart::controller
