@@ -12,6 +12,8 @@ from .build import BuildError
 from .model import ModelCommandError
 from .netns import NetnsError
 from .paths import RESULTS_DIR, MissingBinaryError, binary
+from .report import LogError
+from .rig import RigError
 from .vcan import VcanError
 from .vm import VmError
 
@@ -24,8 +26,31 @@ def _parser() -> argparse.ArgumentParser:
         "0 0 0.395 0 0 0",
     )
     sub = p.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="the rig's main job (for now: the model demo)")
+    demo = sub.add_parser("demo", help="the rig's main job: the circle on the whole rig")
     demo.add_argument("--out", help="output directory (default: results/demo/<time>)")
+    demo.add_argument("--outer-loop", choices=("lqr", "pd"), default="lqr")
+    demo.add_argument("--clock", choices=("auto", "realtime", "lockstep"), default="auto")
+    md = sub.add_parser("model-demo", help="the model alone: open loop and leg springs")
+    md.add_argument("--out", help="output directory (default: results/model-demo/<time>)")
+    run = sub.add_parser(
+        "run", help="plant, controller and LCM logger on vcan; summary, log, plots"
+    )
+    run.add_argument("--trajectory", default="circle", help="circle | hold | step | CSV file")
+    run.add_argument("--outer-loop", choices=("lqr", "pd"), default="lqr")
+    run.add_argument("--duration", type=float, default=4.0, help="trajectory time [s]")
+    run.add_argument(
+        "--clock",
+        choices=("auto", "realtime", "lockstep"),
+        default="auto",
+        help="auto: realtime with native vcan, lockstep in the TCG guest",
+    )
+    run.add_argument("--rate", type=float, help="SYNC rate [Hz] (default: the config's)")
+    run.add_argument("--config", type=Path, help="rig file (default: config/rig.toml)")
+    run.add_argument("--scenario", type=Path, help="plant scenario (config/scenarios/*.toml)")
+    run.add_argument("--out", type=Path, help="output directory (default: results/run/<time>)")
+    rep = sub.add_parser("report", help="summary, plots and table of a rig run's LCM log")
+    rep.add_argument("log", type=Path)
+    rep.add_argument("--out", type=Path, help="output directory (default: the log's)")
     test = sub.add_parser("test", help="every test tier with one summary")
     test.add_argument("--quick", action="store_true", help="default preset only, no ASan build")
     test.add_argument("--preset", action="append", help="run only this preset (repeatable)")
@@ -66,7 +91,31 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "demo":
             from .demo import run_demo
 
-            run_demo(Path(args.out) if args.out else None)
+            return run_demo(Path(args.out) if args.out else None, args.outer_loop, args.clock)
+        if args.command == "model-demo":
+            from .demo import run_model_demo
+
+            run_model_demo(Path(args.out) if args.out else None)
+            return 0
+        if args.command == "run":
+            from .rig import RunOptions, run_rig
+
+            return run_rig(
+                RunOptions(
+                    trajectory=args.trajectory,
+                    outer_loop=args.outer_loop,
+                    duration_s=args.duration,
+                    clock=args.clock,
+                    rate_hz=args.rate,
+                    config=args.config,
+                    scenario=args.scenario,
+                    out=args.out,
+                )
+            )
+        if args.command == "report":
+            from .report import report, summary_text
+
+            print(summary_text(report(args.log, args.out)))
             return 0
         if args.command == "test":
             from .testrun import run_tests
@@ -111,7 +160,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "model":
             cmd = [str(binary("stewart-model")), *args.args]
             os.execv(cmd[0], cmd)
-    except (MissingBinaryError, ModelCommandError, BuildError, VmError, VcanError, NetnsError) as e:
+    except (
+        MissingBinaryError,
+        ModelCommandError,
+        BuildError,
+        VmError,
+        VcanError,
+        NetnsError,
+        RigError,
+        LogError,
+    ) as e:
         print(f"stewart-hil: error: {e}", file=sys.stderr)
         return 2
     except subprocess.TimeoutExpired as e:

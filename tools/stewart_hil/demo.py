@@ -1,8 +1,10 @@
-"""`stewart-hil demo`: the model's home-pose figures and two short free-motion simulations.
+"""`stewart-hil demo`: the rig's main job, and `stewart-hil model-demo`, the model alone.
 
-Until the controller and plant land (issues 5-7) the demo exercises the model alone: the home
-pose, the open-loop instability under constant holding forces, and an energy-conserving run on
-leg springs. It prints the figures and writes CSV files and a PNG plot under results/demo/.
+demo: the home-pose figures of the model, then the whole rig on vcan (lcm-logger, stewart-plant,
+stewart-controller; in the test guest where this machine has no vcan) tracking the circle with
+the chosen outer loop; prints the summary and writes the log, CSV, plots and summary.md under
+results/demo/<time>/. model-demo: the open-loop instability under constant holding forces and an
+energy-conserving run on leg springs (CSV files and a PNG plot).
 """
 
 from __future__ import annotations
@@ -35,9 +37,34 @@ def _rig() -> dict:
     return json.loads(model.run_model(["rig"]))
 
 
-def run_demo(out_dir: Path | None = None) -> Path:
-    """Runs the demo, prints its figures and returns the directory it wrote."""
+def run_demo(out_dir: Path | None, outer_loop: str = "lqr", clock: str = "auto") -> int:
+    """The rig end to end: home figures, then the circle on plant + controller over vcan."""
+    from .rig import RunOptions, run_rig
+
     out = out_dir or RESULTS_DIR / "demo" / time.strftime("%Y%m%d-%H%M%S")
+    _home_figures()
+    print(f"\nThe rig: circle of 10 mm radius, period 2 s, {outer_loop.upper()} outer loop, 4 s")
+    return run_rig(
+        RunOptions(trajectory="circle", outer_loop=outer_loop, duration_s=4.0, clock=clock, out=out)
+    )
+
+
+def _home_figures() -> None:
+    p = model.params()
+    home = p["home"]
+    ik = model.ik(home)
+    f_hold = model.statics(home)["f"]
+    weight = (p["m_p"] + 6 * (p["m_d"] + p["m_u"])) * p["g"]
+    print("Home pose p = [" + " ".join(f"{v:.3f}" for v in home[:3]) + "] m, no rotation")
+    print("  leg lengths L [m]:        " + " ".join(f"{v:8.4f}" for v in ik["L"]))
+    print("  holding forces f [N]:     " + " ".join(f"{v:8.1f}" for v in f_hold))
+    print(f"  cond(H):                  {ik['cond_H']:.1f}")
+    print(f"  weight of platform+legs:  {weight:.1f} N; sum of |f|: {np.abs(f_hold).sum():.0f} N")
+
+
+def run_model_demo(out_dir: Path | None = None) -> Path:
+    """The model alone: prints its figures and returns the directory it wrote."""
+    out = out_dir or RESULTS_DIR / "model-demo" / time.strftime("%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     p = model.params()
     rig = _rig()

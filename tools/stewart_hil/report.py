@@ -1,0 +1,254 @@
+"""`stewart-hil report LOG`: a rig run's LCM log turned into a summary, plots and a table.
+
+Reads the controller's telemetry (CONTROLLER_STATUS, one message per cycle) and the plant's true
+state (PLANT_TRUTH) from an lcm-logger file. The tracking error of cycle k is the reference the
+controller computed at SYNC k-1 for SYNC k minus the length measured at SYNC k. A truncated or
+damaged log yields the events before the damage and says where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .paths import import_lcm_types
+
+RUN_STATES = ("booting", "enabling", "running", "reacting", "stopping", "stopped", "failed")
+FAULTS = (
+    "missing TPDO",
+    "implausible position",
+    "stale position",
+    "forward kinematics failed",
+    "drive heartbeat lost",
+    "EMCY",
+    "stroke limit",
+    "force limit",
+)
+
+
+class LogError(RuntimeError):
+    """A log that cannot be read at all (missing, not an LCM log, no controller telemetry)."""
+
+
+@dataclass
+class Series:
+    """The decoded telemetry, one row per cycle (arrays of shape (n,) or (n, 6))."""
+
+    cycle: np.ndarray
+    t_s: np.ndarray
+    state: np.ndarray
+    faults: np.ndarray
+    cause: np.ndarray
+    L: np.ndarray
+    L_ref: np.ndarray
+    f_cmd: np.ndarray
+    pose: np.ndarray
+    wakeup_ns: np.ndarray
+    tpdo_ns: np.ndarray
+    compute_ns: np.ndarray
+    overruns: np.ndarray
+    utime_us: np.ndarray
+    truth_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    truth_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    damage: str = ""  # where reading stopped, if the log was damaged
+
+
+def read_log(path: Path) -> Series:
+    """Decodes CONTROLLER_STATUS and PLANT_TRUTH; stops at the first damaged event."""
+    import lcm
+
+    if not path.is_file():
+        raise LogError(f"{path}: no such log file")
+    types = import_lcm_types()
+    rows: list = []
+    truth: list = []
+    damage = ""
+    try:
+        log = lcm.EventLog(str(path), "r")
+    except (OSError, ValueError) as e:
+        raise LogError(f"{path}: not an LCM log ({e})") from e
+    n_events = 0
+    try:
+        while True:
+            try:
+                ev = log.read_next_event()
+            except (OSError, ValueError) as e:
+                damage = f"event {n_events + 1} (after {n_events} good events): {e}"
+                break
+            if ev is None:
+                break
+            n_events += 1
+            try:
+                if ev.channel == "CONTROLLER_STATUS":
+                    rows.append(types.controller_status_t.decode(ev.data))
+                elif ev.channel == "PLANT_TRUTH":
+                    truth.append(types.plant_truth_t.decode(ev.data))
+            except ValueError as e:
+                damage = f"event {n_events} on {ev.channel}: cannot decode ({e})"
+                break
+    finally:
+        log.close()
+    if not rows:
+        why = f"; reading stopped at {damage}" if damage else ""
+        raise LogError(f"{path}: no CONTROLLER_STATUS messages{why}")
+    rows.sort(key=lambda m: m.cycle)
+
+    def col(name: str, dtype: type = float) -> np.ndarray:
+        return np.array([getattr(m, name) for m in rows], dtype=dtype)
+
+    return Series(
+        cycle=col("cycle", int),
+        t_s=col("t_s"),
+        state=col("run_state", int),
+        faults=col("faults", int),
+        cause=col("cause", int),
+        L=col("leg_length_m"),
+        L_ref=col("leg_length_ref_m"),
+        f_cmd=col("force_cmd_n"),
+        pose=col("pose_m_rad"),
+        wakeup_ns=col("wakeup_latency_ns", int),
+        tpdo_ns=col("tpdo_last_after_sync_ns", int),
+        compute_ns=col("compute_ns", int),
+        overruns=col("overruns", int),
+        utime_us=col("utime", int),
+        truth_t_s=np.array([m.t_s for m in truth], dtype=float),
+        truth_pose=np.array([m.pose_m_rad for m in truth], dtype=float).reshape(-1, 6),
+        damage=damage,
+    )
+
+
+def _pct(x: np.ndarray, q: float) -> float:
+    return float(np.percentile(x, q)) if x.size else 0.0
+
+
+def summarize(s: Series) -> dict:
+    """The run's figures: tracking, forces, faults, timing (all from the log)."""
+    running = s.state == RUN_STATES.index("running")
+    # e_k = L_ref(k-1) - L(k) on consecutive running cycles.
+    both = running[1:] & running[:-1] & (np.diff(s.cycle) == 1)
+    e = s.L_ref[:-1][both] - s.L[1:][both]
+    cause_bits = int(np.bitwise_or.reduce(s.cause)) if s.cause.size else 0
+    causes = [FAULTS[k] for k in range(len(FAULTS)) if cause_bits & (1 << k)]
+    seen = int(np.bitwise_or.reduce(s.faults)) if s.faults.size else 0
+    cyc = s.state >= RUN_STATES.index("enabling")
+    wake = s.wakeup_ns[cyc] / 1e3
+    tpdo = s.tpdo_ns[cyc & (s.tpdo_ns >= 0)] / 1e3
+    comp = s.compute_ns[cyc] / 1e3
+    sync_period = np.diff(s.utime_us[cyc]) / 1e3 if cyc.sum() > 1 else np.zeros(0)
+    out = {
+        "cycles": int(s.cycle.size),
+        "running_cycles": int(running.sum()),
+        "duration_running_s": float(running.sum())
+        * (float(np.median(np.diff(s.t_s[running]))) if running.sum() > 1 else 0.0),
+        "final_state": RUN_STATES[int(s.state[-1])] if 0 <= s.state[-1] < len(RUN_STATES) else "?",
+        "rms_error_um": float(np.sqrt(np.mean(e**2)) * 1e6) if e.size else 0.0,
+        "max_error_um": float(np.max(np.abs(e)) * 1e6) if e.size else 0.0,
+        "peak_force_N": float(np.max(np.abs(s.f_cmd[running]))) if running.any() else 0.0,
+        "reaction": bool(causes),
+        "reaction_cause": ", ".join(causes),
+        "faults_seen": [FAULTS[k] for k in range(len(FAULTS)) if seen & (1 << k)],
+        "overruns": int(s.overruns[-1]),
+        "wakeup_latency_p50_us": _pct(wake, 50),
+        "wakeup_latency_p99_us": _pct(wake, 99),
+        "tpdo_after_sync_p50_us": _pct(tpdo, 50),
+        "tpdo_after_sync_p99_us": _pct(tpdo, 99),
+        "compute_p50_us": _pct(comp, 50),
+        "compute_p99_us": _pct(comp, 99),
+        "sync_period_mean_ms": float(np.mean(sync_period)) if sync_period.size else 0.0,
+        "sync_period_std_ms": float(np.std(sync_period)) if sync_period.size else 0.0,
+        "plant_truth_messages": int(s.truth_t_s.size),
+        "log_damage": s.damage,
+    }
+    return out
+
+
+def summary_text(summary: dict) -> str:
+    """The printed form (the same text `stewart-hil run` prints)."""
+    s = summary
+    lines = [
+        f"cycles: {s['cycles']} ({s['running_cycles']} running, "
+        f"{s['duration_running_s']:.3f} s); final state: {s['final_state']}",
+        f"tracking error (leg length): rms {s['rms_error_um']:.2f} um, "
+        f"max {s['max_error_um']:.2f} um; peak force {s['peak_force_N']:.1f} N",
+        "supervisor: "
+        + (f"reacted ({s['reaction_cause']})" if s["reaction"] else "no reaction")
+        + (f"; faults seen: {', '.join(s['faults_seen'])}" if s["faults_seen"] else ""),
+        f"timing: wake-up latency p50 {s['wakeup_latency_p50_us']:.0f} us, "
+        f"p99 {s['wakeup_latency_p99_us']:.0f} us; TPDO after SYNC p50 "
+        f"{s['tpdo_after_sync_p50_us']:.0f} us, p99 {s['tpdo_after_sync_p99_us']:.0f} us; "
+        f"compute p50 {s['compute_p50_us']:.0f} us, p99 {s['compute_p99_us']:.0f} us; "
+        f"overruns {s['overruns']}",
+        f"SYNC period (controller clock): mean {s['sync_period_mean_ms']:.4f} ms, "
+        f"std {s['sync_period_std_ms']:.4f} ms",
+    ]
+    if s["log_damage"]:
+        lines.append(f"log damaged: read up to {s['log_damage']}")
+    return "\n".join(lines)
+
+
+def _plots(s: Series, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    running = s.state == RUN_STATES.index("running")
+    both = running[1:] & running[:-1] & (np.diff(s.cycle) == 1)
+    t = s.t_s[1:][both]
+    e = (s.L_ref[:-1][both] - s.L[1:][both]) * 1e6
+    fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    for i in range(6):
+        ax[0].plot(t, e[:, i], lw=0.8, label=f"leg {i + 1}")
+        ax[1].plot(s.t_s[running], s.f_cmd[running, i], lw=0.8)
+    ax[0].set_ylabel("L_ref - L [um]")
+    ax[0].legend(ncol=6, fontsize=7)
+    ax[1].set_ylabel("commanded force [N]")
+    ax[2].plot(s.t_s[running], s.wakeup_ns[running] / 1e3, lw=0.6, label="wake-up latency")
+    tp = running & (s.tpdo_ns >= 0)
+    ax[2].plot(s.t_s[tp], s.tpdo_ns[tp] / 1e3, lw=0.6, label="last TPDO after SYNC")
+    ax[2].set_ylabel("[us]")
+    ax[2].set_xlabel("t since the law took over [s]")
+    ax[2].legend(fontsize=7)
+    fig.tight_layout()
+    paths.append(out / "tracking.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
+    ax[0].plot(s.pose[running, 0] * 1e3, s.pose[running, 1] * 1e3, lw=0.8, label="measured (FK)")
+    if s.truth_pose.size:
+        ax[0].plot(
+            s.truth_pose[:, 0] * 1e3, s.truth_pose[:, 1] * 1e3, lw=0.6, ls="--", label="plant truth"
+        )
+    ax[0].set_xlabel("x [mm]")
+    ax[0].set_ylabel("y [mm]")
+    ax[0].set_aspect("equal", adjustable="datalim")
+    ax[0].legend(fontsize=7)
+    cyc = s.state >= RUN_STATES.index("enabling")
+    ax[1].hist(s.wakeup_ns[cyc] / 1e3, bins=60)
+    ax[1].set_xlabel("wake-up latency [us]")
+    ax[1].set_ylabel("cycles")
+    fig.tight_layout()
+    paths.append(out / "platform_and_latency.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def report(log: Path, out: Path | None = None) -> dict:
+    """Reads `log`, writes summary.json, summary.md and PNG plots into `out` (default: the
+    log's directory) and returns the summary."""
+    s = read_log(log)
+    out = out or log.parent
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(s)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plots = _plots(s, out)
+    md = ["# Rig run", "", f"Log: `{log}`", "", "```", summary_text(summary), "```", ""]
+    md += [f"![{p.stem}]({p.name})" for p in plots]
+    (out / "summary.md").write_text("\n".join(md) + "\n")
+    return summary

@@ -1,0 +1,182 @@
+"""`stewart-hil run` (and `./hil demo`): the rig end to end on vcan.
+
+Starts lcm-logger, stewart-plant and stewart-controller on vcan0 (inside the QEMU test guest when
+this machine has no vcan), runs the trajectory, stops everything (the controller first brings
+the drives to a safe stop), then prints the summary that `stewart-hil report` computes from the
+run's log and writes the log, CSV, summary and plots under results/run/<time>/.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import report
+from .paths import RESULTS_DIR, ROOT, bin_dir, binary
+
+IFACE = "vcan0"
+LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+class RigError(RuntimeError):
+    """A rig run that could not start or did not finish; says which process and why."""
+
+
+@dataclass
+class RunOptions:
+    trajectory: str = "circle"
+    outer_loop: str = "lqr"
+    duration_s: float = 4.0
+    clock: str = "auto"  # auto: realtime with native vcan, lockstep in the TCG guest
+    rate_hz: float | None = None
+    config: Path | None = None
+    scenario: Path | None = None
+    out: Path | None = None
+
+
+def _here() -> bool:
+    """True where vcan0 exists: the guest or namespace of hil-env.sh, or a native vcan."""
+    return Path(f"/sys/class/net/{IFACE}").exists()
+
+
+def _args(o: RunOptions) -> list[str]:
+    a = ["--trajectory", o.trajectory, "--outer-loop", o.outer_loop]
+    a += ["--duration", repr(float(o.duration_s)), "--clock", o.clock]
+    if o.rate_hz:
+        a += ["--rate", repr(float(o.rate_hz))]
+    if o.config:
+        a += ["--config", str(Path(o.config).resolve())]
+    if o.scenario:
+        a += ["--scenario", str(Path(o.scenario).resolve())]
+    if o.out:
+        a += ["--out", str(Path(o.out).resolve())]
+    return a
+
+
+def run_rig(o: RunOptions) -> int:
+    """Runs the rig here if vcan0 exists, else inside the test guest; returns the exit code."""
+    o.out = o.out or RESULTS_DIR / "run" / time.strftime("%Y%m%d-%H%M%S")
+    if _here():
+        return _run_here(o)
+    from .vm import run_in_vm
+
+    print("stewart-hil run: no vcan0 on this machine; running the rig in the test guest (TCG)")
+    cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli", "run"]
+    if o.clock == "auto":
+        # The TCG guest runs code 30-48x slower than the host (docs/benchmarks.md): 500 Hz
+        # realtime does not fit its CPU budget; lockstep runs the same cycle at whatever pace.
+        o.clock = "lockstep"
+    out = Path(o.out)
+    out.mkdir(parents=True, exist_ok=True)
+    return run_in_vm([*cmd, *_args(o)], rwdirs=[RESULTS_DIR.resolve(), out.resolve()])
+
+
+def _wait_for(path: Path, text: str, proc: subprocess.Popen, name: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if text in path.read_text(errors="replace"):
+            return
+        if proc.poll() is not None:
+            raise RigError(f"{name} exited ({proc.returncode}): {path.read_text().strip()}")
+        time.sleep(0.05)
+    raise RigError(f"{name} did not start within {timeout_s} s: {path.read_text().strip()}")
+
+
+def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def _settle(log: Path, quiet_s: float = 0.6, timeout_s: float = 15.0) -> None:
+    """Waits until lcm-logger has written what it received: the log stops growing."""
+    deadline = time.monotonic() + timeout_s
+    size, since = -1, time.monotonic()
+    while time.monotonic() < deadline:
+        now_size = log.stat().st_size if log.exists() else 0
+        if now_size != size:
+            size, since = now_size, time.monotonic()
+        elif time.monotonic() - since >= quiet_s:
+            return
+        time.sleep(0.1)
+
+
+def _run_here(o: RunOptions) -> int:
+    clock = "realtime" if o.clock == "auto" else o.clock
+    out = Path(o.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    os.environ.setdefault("MPLCONFIGDIR", tempfile.mkdtemp(prefix="mpl-"))
+    url = os.environ.get("LCM_DEFAULT_URL", LCM_URL)
+    if not url.endswith("ttl=0"):
+        raise RigError(f"LCM URL {url} must end with ttl=0 (nothing may leave this machine)")
+    config = ["--config", str(o.config)] if o.config else []
+    log = out / "rig.lcmlog"
+    logger_bin = Path(sys.executable).parent / "lcm-logger"
+    if not logger_bin.is_file():
+        raise RigError(f"lcm-logger not found at {logger_bin} (./hil installs the lcm wheel)")
+    procs: list[subprocess.Popen] = []
+    try:
+        logger = subprocess.Popen(
+            [str(logger_bin), "-q", "-f", f"--lcm-url={url}", str(log)],
+            stdout=(out / "lcm-logger.log").open("w"),
+            stderr=subprocess.STDOUT,
+        )
+        procs.append(logger)
+        plant_err = out / "plant.log"
+        plant_cmd = [str(binary("stewart-plant")), "--can", IFACE, "--mode", clock, "--lcm", url]
+        plant_cmd += config + (["--scenario", str(o.scenario)] if o.scenario else [])
+        plant = subprocess.Popen(
+            plant_cmd, stdout=(out / "plant.json").open("w"), stderr=plant_err.open("w")
+        )
+        procs.append(plant)
+        _wait_for(plant_err, "6 drives on", plant, "stewart-plant", 20.0)
+        ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--clock", clock]
+        ctl_cmd += ["--trajectory", o.trajectory, "--outer-loop", o.outer_loop]
+        ctl_cmd += ["--duration", repr(float(o.duration_s)), "--lcm", url]
+        ctl_cmd += ["--csv", str(out / "controller.csv")]
+        ctl_cmd += ["--fault-record", str(out / "fault-record.csv")] + config
+        if o.rate_hz:
+            ctl_cmd += ["--rate", repr(float(o.rate_hz))]
+        print(f"stewart-hil run: {clock} rig on {IFACE}: {' '.join(ctl_cmd[1:])}", flush=True)
+        ctl_err = out / "controller.log"
+        # Boot (<= 3 s + 0.5 s per SDO), the run, and the safe stop; the guest is slow.
+        timeout_s = 120.0 + 60.0 * o.duration_s
+        with (out / "controller.json").open("w") as js, ctl_err.open("w") as err:
+            try:
+                rc = subprocess.run(ctl_cmd, stdout=js, stderr=err, timeout=timeout_s).returncode
+            except subprocess.TimeoutExpired as e:
+                raise RigError(
+                    f"stewart-controller did not finish within {timeout_s:.0f} s (see {ctl_err})"
+                ) from e
+        _settle(log)
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+    ctl_text = (out / "controller.json").read_text().strip()
+    if rc != 0 or not ctl_text:
+        raise RigError(f"stewart-controller failed ({rc}): {ctl_err.read_text().strip()[-2000:]}")
+    process = json.loads(ctl_text)
+    summary = report.report(log, out)
+    print(report.summary_text(summary))
+    print(
+        f"controller process: allocations in tick: {process['allocations_in_tick']}, "
+        f"overruns {process['overruns']}, late cycles {process['late_cycles']}, "
+        f"kernel drops {process['kernel_drops']}, SYNCs {process['syncs']}, "
+        f"SCHED_FIFO {process['realtime']['fifo']}, memory locked "
+        f"{process['realtime']['memory_locked']}"
+    )
+    print(
+        f"log, CSV, summary and plots: {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}"
+    )
+    return 0
