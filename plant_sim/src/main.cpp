@@ -179,7 +179,8 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
         "%s{\"node\": %d, \"nmt\": %u, \"state\": \"%s\", \"syncs\": %llu, \"tpdos\": %llu, "
         "\"rpdos\": %llu, \"sdo_requests\": %llu, \"sdo_aborts\": %llu, \"emcys\": %llu, "
         "\"heartbeats\": %llu, \"sync_timeouts\": %llu, \"rpdo_timeouts\": %llu, "
-        "\"heartbeat_timeouts\": %llu, \"send_failures\": %llu}",
+        "\"heartbeat_timeouts\": %llu, \"send_failures\": %llu, \"rated_force_mN\": %u, "
+        "\"cycle_period_us\": %lld}",
         n > 1 ? ", " : "", n, static_cast<unsigned>(d.nmtState()),
         can::cia402::toString(d.powerState()), static_cast<unsigned long long>(c.syncs),
         static_cast<unsigned long long>(c.tpdos_sent),
@@ -191,7 +192,8 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
         static_cast<unsigned long long>(c.sync_timeouts),
         static_cast<unsigned long long>(c.rpdo_timeouts),
         static_cast<unsigned long long>(c.heartbeat_timeouts),
-        static_cast<unsigned long long>(c.send_failures));
+        static_cast<unsigned long long>(c.send_failures), d.od().get(drive::obj::kRatedForce),
+        static_cast<long long>(d.cyclePeriodNs() / 1000));
   }
   std::printf("]}\n");
   std::fflush(stdout);

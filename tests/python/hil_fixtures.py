@@ -18,8 +18,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import can
 import numpy as np
 import pytest
+from stewart_hil.paths import CONFIG_DIR
 
 IFACE = "vcan0"
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
@@ -176,3 +178,42 @@ def cyclictest_baseline() -> LatencyBaseline:
     """cyclictest at the rig's 500 Hz (2 ms), 5 s, in this same environment and run."""
     require_hil_env()
     return measure_cyclictest(2000, 2500)
+
+
+def rig_file(tmp_path: Path, **plant: str) -> Path:
+    """config/rig.toml with keys replaced (values as TOML text; each key unique in the file)."""
+    text = (CONFIG_DIR / "rig.toml").read_text()
+    for key, value in plant.items():
+        lines = text.splitlines()
+        hits = [i for i, line in enumerate(lines) if line.startswith(f"{key} =")]
+        assert len(hits) == 1, key
+        lines[hits[0]] = f"{key} = {value}"
+        text = "\n".join(lines) + "\n"
+    (tmp_path / "paper.toml").write_text((CONFIG_DIR / "paper.toml").read_text())
+    out = tmp_path / "rig.toml"
+    out.write_text(text)
+    return out
+
+
+@pytest.fixture()
+def monitor():
+    """A second socket: sees every frame, the master's included, with kernel timestamps; its
+    receive buffer holds a whole test's frames (read at the end)."""
+    bus = can.Bus(interface="socketcan", channel=IFACE, fd=True)
+    bus.socket.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, RCVBUF_BYTES)
+    try:
+        yield bus
+    finally:
+        bus.shutdown()
+
+
+def read_all(bus: can.BusABC, quiet_s: float = 0.2, max_s: float = 3.0) -> list[can.Message]:
+    """What the socket holds, until `quiet_s` passes without a frame or `max_s` in all (a
+    running plant keeps sending heartbeats), in kernel-timestamp order: frames sent from
+    different CPUs can reach a socket out of order (each CPU's receive backlog is processed on
+    its own), while their timestamps are taken on reception by the interface."""
+    out = []
+    deadline = time.monotonic() + max_s
+    while time.monotonic() < deadline and (m := bus.recv(timeout=quiet_s)) is not None:
+        out.append(m)
+    return sorted(out, key=lambda m: m.timestamp)

@@ -8,16 +8,14 @@ package as an independent master."""
 from __future__ import annotations
 
 import json
-import socket
 import struct
 import time
 from pathlib import Path
 
-import can
 import numpy as np
 import pytest
 from conftest import project_binary
-from hil_fixtures import IFACE, RCVBUF_BYTES, SO_RCVBUFFORCE
+from hil_fixtures import IFACE, read_all, rig_file
 from mini_master import (
     NMT_RESET_COMM,
     NMT_START,
@@ -27,28 +25,13 @@ from mini_master import (
     state_of,
 )
 from stewart_hil import model
-from stewart_hil.paths import CONFIG_DIR, ROOT
+from stewart_hil.paths import ROOT
 
 pytestmark = pytest.mark.hil
 
 ZERO_M, RES_M, RATED_N = 0.35, 1e-7, 500.0  # config/rig.toml: legs.zero_length_m, drive.*
 PERIOD_S = 0.002  # lockstep: 0x1006 = 2000 us (the drive's default)
 RT_PERIOD_US = 20_000  # realtime tests: 50 Hz, a rate a Python master holds in the guest
-
-
-def rig_file(tmp_path: Path, **plant: str) -> Path:
-    """config/rig.toml with [plant] keys replaced (values as TOML text)."""
-    text = (CONFIG_DIR / "rig.toml").read_text()
-    for key, value in plant.items():
-        lines = text.splitlines()
-        hits = [i for i, line in enumerate(lines) if line.startswith(f"{key} =")]
-        assert len(hits) == 1, key
-        lines[hits[0]] = f"{key} = {value}"
-        text = "\n".join(lines) + "\n"
-    (tmp_path / "paper.toml").write_text((CONFIG_DIR / "paper.toml").read_text())
-    out = tmp_path / "rig.toml"
-    out.write_text(text)
-    return out
 
 
 class Plant:
@@ -85,30 +68,6 @@ def holding_per_mille() -> dict[int, int]:
 @pytest.fixture()
 def master(can_bus) -> MiniMaster:
     return MiniMaster(can_bus)
-
-
-@pytest.fixture()
-def monitor():
-    """A second socket: sees every frame, the master's included, with kernel timestamps; its
-    receive buffer holds a whole test's frames (read at the end)."""
-    bus = can.Bus(interface="socketcan", channel=IFACE, fd=True)
-    bus.socket.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, RCVBUF_BYTES)
-    try:
-        yield bus
-    finally:
-        bus.shutdown()
-
-
-def read_all(bus: can.BusABC, quiet_s: float = 0.2, max_s: float = 3.0) -> list[can.Message]:
-    """What the socket holds, until `quiet_s` passes without a frame or `max_s` in all (a
-    running plant keeps sending heartbeats), in kernel-timestamp order: frames sent from
-    different CPUs can reach a socket out of order (each CPU's receive backlog is processed on
-    its own), while their timestamps are taken on reception by the interface."""
-    out = []
-    deadline = time.monotonic() + max_s
-    while time.monotonic() < deadline and (m := bus.recv(timeout=quiet_s)) is not None:
-        out.append(m)
-    return sorted(out, key=lambda m: m.timestamp)
 
 
 def enable(m: MiniMaster, forces: dict[int, int]) -> dict:

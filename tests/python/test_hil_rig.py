@@ -1,0 +1,386 @@
+"""The controller process on vcan: against six python-can drives of the test's own (mini_drives),
+and against stewart-plant as the whole rig, in lockstep (equal to stewart-sil) and in realtime
+at the rate the guest's CPU budget allows (50 Hz here, docs/controller.md), with its reactions
+to a killed plant and a muted drive heartbeat, and its safe stop on SIGINT."""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import project_binary
+from hil_fixtures import IFACE, measure_cyclictest, read_all, rig_file
+from mini_drives import MiniDrives
+from stewart_hil import model
+
+pytestmark = pytest.mark.hil
+
+ZERO_M, RES_M, RATED_N = 0.35, 1e-7, 500.0  # config/rig.toml
+LEGS = range(1, 7)
+# 50 Hz in the guest: the controller's tick takes up to ~7 ms there and the plant's physics
+# catch-up delays its TPDOs by up to ~8 ms (docs/controller.md); at 100 Hz cycles overran.
+# The observer's poles follow the rate (omega T = 1), the plant steps 2 ms, and the drive's
+# response allowance is 12 ms of the 20 ms period (the worst TPDO seen was 8.2 ms after SYNC).
+RT = {
+    "rate_hz": "50.0",
+    "observer_omega_rad_s": "50.0",
+    "substep_s": "2.0e-3",
+    "drive_response_s": "0.012",
+}
+T_RT = 0.02
+
+
+def rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def legs(rs: list[dict[str, str]], key: str) -> np.ndarray:
+    return np.array([[float(r[f"{key}{i}"]) for i in LEGS] for r in rs])
+
+
+def controller(processes, cfg: Path, tmp: Path, *args: str, name: str = "controller"):
+    argv = [str(project_binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
+    argv += ["--csv", str(tmp / f"{name}.csv"), "--fault-record", str(tmp / f"{name}-fr.csv")]
+    return processes.start(name, [*argv, *args])
+
+
+def plant(processes, cfg: Path, *args: str):
+    argv = [str(project_binary("stewart-plant")), "--can", IFACE, "--config", str(cfg), *args]
+    p = processes.start("plant", argv)
+    deadline = time.monotonic() + 20
+    while "6 drives on" not in p.stderr():
+        assert p.proc.poll() is None, f"stewart-plant exited: {p.stderr()}"
+        assert time.monotonic() < deadline, f"stewart-plant did not start: {p.stderr()}"
+        time.sleep(0.05)
+    return p
+
+
+def finish(processes, m, timeout_s: float) -> dict:
+    rc = processes.wait(m, timeout_s)
+    out = m.stdout().strip()
+    assert out, f"{m.name} printed no summary (exit {rc}): {m.stderr()}"
+    js = json.loads(out)
+    assert rc == 0, f"{m.name} exit {rc}: {m.stderr()}"
+    assert js["allocations_in_tick"] == 0
+    assert "allocations in tick: 0" in m.stderr()
+    return js
+
+
+def stop(processes, m, timeout_s: float = 10.0) -> str:
+    m.proc.send_signal(signal.SIGINT)
+    processes.wait(m, timeout_s)
+    return m.stdout()
+
+
+def sil(cfg: Path, csv_path: Path, *args: str) -> dict:
+    r = subprocess.run(
+        [str(project_binary("stewart-sil")), "--config", str(cfg), "--csv", str(csv_path), *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def home_counts() -> list[int]:
+    L = model.ik(model.params()["home"])["L"]
+    return [round((x - ZERO_M) / RES_M) for x in L]
+
+
+# --- The controller against drives of the test's own -------------------------------------------
+
+
+def expected_sdo(node: int, period_us: int) -> dict[tuple[int, int], int]:
+    """spec.md "Boot sequence" with config/rig.toml's values."""
+    return {
+        (0x6060, 0): 10,  # cyclic synchronous torque (force)
+        (0x1006, 0): period_us,
+        (0x1017, 0): 100,
+        (0x1016, 1): (127 << 16) | 200,
+        (0x6007, 0): 3,
+        (0x6076, 0): 500_000,  # rated force [mN]
+        (0x6072, 0): 3000,
+        (0x607D, 1): round((0.36 - ZERO_M) / RES_M),
+        (0x607D, 2): round((0.84 - ZERO_M) / RES_M),
+        (0x1400, 1): 0x200 + node,
+        (0x1600, 0): 2,
+        (0x1600, 1): 0x60400010,
+        (0x1600, 2): 0x60710010,
+        (0x1800, 1): 0x180 + node,
+        (0x1A00, 0): 2,
+        (0x1A00, 1): 0x60410010,
+        (0x1A00, 2): 0x60640020,
+        (0x1801, 1): 0x80000280 + node,
+    }
+
+
+def test_controller_boots_configures_and_enables_python_drives(can_bus, processes, tmp_path):
+    cfg = rig_file(tmp_path, **RT)
+    with MiniDrives(can_bus, home_counts()) as drives:
+        ctl = controller(processes, cfg, tmp_path, "--trajectory", "hold", "--duration", "3")
+        js = finish(processes, ctl, 120)
+    assert js["state"] == "stopped" and not js["reaction"], js
+    frames = drives.frames
+    ids = [f.arbitration_id for f in frames]
+    # Boot: NMT reset communication to all first, NMT start only after every SDO answer.
+    assert (ids[0], bytes(frames[0].data)) == (0x000, bytes([0x82, 0])), frames[0]
+    start = next(i for i, f in enumerate(frames) if ids[i] == 0 and f.data[0] == 0x01)
+    assert max(i for i, c in enumerate(ids) if 0x601 <= c <= 0x606) < start
+    for n in LEGS:
+        od = drives.drives[n].od
+        for key, value in expected_sdo(n, 20_000).items():
+            assert od.get(key) == value, f"node {n} 0x{key[0]:04X}:{key[1]}: {od.get(key)}"
+    # The master's heartbeat: polled once per cycle, so each one is late by less than one period
+    # plus the wake-up latency; their mean interval is 100 ms within that over the count.
+    hb = np.array([f.timestamp for f in frames if f.arbitration_id == 0x77F])
+    assert all(f.data[0] == 0x05 for f in frames if f.arbitration_id == 0x77F)
+    late_s = T_RT + js["wakeup_latency_max_us"] * 1e-6
+    d_hb = np.diff(hb)
+    assert len(d_hb) >= 20 and np.all(np.abs(d_hb - 0.1) <= late_s), d_hb
+    assert abs(float(np.mean(d_hb)) - 0.1) <= 2 * late_s / len(d_hb)
+    # SYNC: the counter runs 1..240, the mean period is T, never two closer than T/2.
+    ts, counters = np.array([s[0] for s in drives.syncs]), [s[1] for s in drives.syncs]
+    assert len(ts) == js["syncs"]
+    assert counters == [(k % 240) + 1 for k in range(len(counters))]
+    d_sync = np.diff(ts)
+    assert d_sync.min() >= T_RT / 2, d_sync.min()
+    assert abs(float(np.mean(d_sync)) - T_RT) <= 2 * late_s / len(d_sync) + T_RT * js[
+        "overruns"
+    ] / len(d_sync)
+    # The CiA 402 enable sequence, then at the end the safe stop: quick stop, NMT pre-op.
+    for n in LEGS:
+        cws = drives.drives[n].controlwords
+        distinct = [c for i, c in enumerate(cws) if i == 0 or c != cws[i - 1]]
+        assert distinct[:3] == [0x06, 0x07, 0x0F], (n, distinct[:5])
+        assert distinct[-1] == 0x0002, (n, distinct[-3:])
+    assert ids[-1] == 0 or any(f.arbitration_id == 0 and f.data[0] == 0x80 for f in frames[-50:])
+    # At rest at home the command is the statics: positions quantised to 0.05 um at most, so
+    # K_P A e adds < 0.01 N, and the per-mille rounds by <= 0.25 N: within one quantum (0.5 N).
+    f_stat = model.statics(model.params()["home"])["f"]
+    for n in LEGS:
+        applied = drives.drives[n].forces
+        enabled = [f for f in applied[len(applied) // 2 :] if f != 0]
+        assert enabled, n
+        err = np.abs(np.array(enabled) * RATED_N / 1000.0 - f_stat[n - 1])
+        assert err.max() <= RATED_N / 1000.0, (n, err.max())
+
+
+def test_controller_refuses_a_drive_whose_read_back_disagrees(can_bus, processes, tmp_path):
+    cfg = rig_file(tmp_path, **RT)
+    with MiniDrives(can_bus, home_counts(), readback_override=(3, 0x6076, 0, 400_000)):
+        ctl = controller(processes, cfg, tmp_path, "--trajectory", "hold", "--duration", "2")
+        rc = processes.wait(ctl, 60)
+    assert rc == 1
+    msg = "node 3: 0x6076:0 read back 400000 (0x61A80), the master wrote 500000 (0x7A120)"
+    assert msg in ctl.stderr(), ctl.stderr()
+
+
+# --- The whole rig: lockstep equals the SIL ------------------------------------------------------
+
+
+COMPARED = ("L", "L_ref", "L_pred", "Ldot_est", "f_cmd", "f_pm")
+
+
+def run_lockstep(processes, cfg: Path, tmp: Path, duration_s: float) -> tuple[dict, dict]:
+    p = plant(processes, cfg, "--mode", "lockstep")
+    argv = ["--clock", "lockstep", "--trajectory", "circle", "--duration", str(duration_s)]
+    js = finish(processes, controller(processes, cfg, tmp, *argv), 300)
+    pj = json.loads(stop(processes, p))
+    return js, pj
+
+
+def assert_equal_runs(a: list[dict], b: list[dict]) -> None:
+    assert len(a) == len(b), (len(a), len(b))
+    assert [r["state"] for r in a] == [r["state"] for r in b]
+    for key in COMPARED:
+        diff = np.abs(legs(a, key) - legs(b, key)).max()
+        assert diff <= 1e-9, f"{key}: {diff}"
+
+
+def test_lockstep_rig_equals_the_sil(processes, tmp_path):
+    cfg = rig_file(tmp_path)
+    js, pj = run_lockstep(processes, cfg, tmp_path, 1.0)
+    s = sil(cfg, tmp_path / "sil.csv", "--trajectory", "circle", "--duration", "1.0")
+    hil = rows(tmp_path / "controller.csv")
+    assert_equal_runs(hil, rows(tmp_path / "sil.csv"))
+    assert js["state"] == s["state"] == "stopped" and js["kernel_drops"] == pj["kernel_drops"] == 0
+    assert js["sent"] == pj["received"] and js["cycles"] == s["cycles"] == pj["syncs"]
+    assert {d["state"] for d in pj["drives"]} == {"switch on disabled"}
+
+
+def test_swapping_drives_is_configuration_only(processes, tmp_path):
+    # Other encoder zeros (and so strokes), half the resolution, half the rated force (twice the
+    # per-mille limit): the same code, configured by SDO, reproduces its SIL exactly.
+    cfg = rig_file(
+        tmp_path,
+        zero_length_m="[0.34, 0.345, 0.33, 0.34, 0.35, 0.32]",
+        stroke_m="[0.51, 0.505, 0.52, 0.51, 0.5, 0.53]",
+        encoder_resolution_m="5.0e-8",
+        rated_force_N="250.0",
+        max_force_per_mille="6000",
+    )
+    js, pj = run_lockstep(processes, cfg, tmp_path, 1.0)
+    sil(cfg, tmp_path / "sil.csv", "--trajectory", "circle", "--duration", "1.0")
+    hil = rows(tmp_path / "controller.csv")
+    assert_equal_runs(hil, rows(tmp_path / "sil.csv"))
+    assert {d["rated_force_mN"] for d in pj["drives"]} == {250_000}
+    # The default drives track the same circle; the difference is the finer quantisation only.
+    base = tmp_path / "base"
+    base.mkdir()
+    sil(rig_file(base), base / "sil.csv", "--trajectory", "circle", "--duration", "1.0")
+    a = rows(base / "sil.csv")
+    run = [i for i, r in enumerate(hil) if r["state"] == "running"]
+    d = np.abs(legs([hil[i] for i in run], "L") - legs([a[i] for i in run], "L")).max()
+    print(f"default vs swapped drives: max leg length difference {d * 1e6:.2f} um")
+
+
+# --- The whole rig in realtime ---------------------------------------------------------------------
+
+
+def tracking_rms(rs: list[dict]) -> float:
+    """RMS of L_ref(k-1) - L(k) over consecutive running cycles [m]."""
+    run = [r["state"] == "running" for r in rs]
+    e = [
+        legs([rs[k - 1]], "L_ref") - legs([rs[k]], "L")
+        for k in range(1, len(rs))
+        if run[k] and run[k - 1]
+    ]
+    return float(np.sqrt(np.mean(np.concatenate(e) ** 2)))
+
+
+def test_realtime_rig_tracks_the_circle_next_to_cyclictest(monitor, processes, tmp_path):
+    base = measure_cyclictest(int(T_RT * 1e6), 250)
+    cfg = rig_file(tmp_path, **RT)
+    p = plant(processes, cfg)
+    js = finish(
+        processes,
+        controller(processes, cfg, tmp_path, "--trajectory", "circle", "--duration", "4"),
+        120,
+    )
+    pj = json.loads(stop(processes, p))
+    frames = read_all(monitor)
+    print(
+        f"realtime 50 Hz: late cycles {js['late_cycles']}/{js['cycles']} "
+        f"({100 * js['late_cycle_fraction']:.2f} %), longest run {js['longest_late_run']}, "
+        f"overruns {js['overruns']}; wake-up latency p50/p99 {js['wakeup_latency_p50_us']:.0f}/"
+        f"{js['wakeup_latency_p99_us']:.0f} us; cyclictest at 20 ms p50/p99 "
+        f"{base.p50_us:.0f}/{base.p99_us:.0f} us (max {base.max_us:.0f})"
+    )
+    assert js["state"] == "stopped" and not js["reaction"], js
+    assert js["kernel_drops"] == 0 and pj["kernel_drops"] == 0
+    # Frame counts: what one side sent the other received; the monitor saw the same.
+    assert js["sent"] == pj["received"]
+    ids = [f.arbitration_id for f in frames]
+    assert ids.count(0x080) == js["syncs"]
+    assert sum(1 for i in ids if 0x201 <= i <= 0x206) == js["rpdos"]
+    assert sum(1 for i in ids if 0x181 <= i <= 0x186) == sum(d["tpdos"] for d in pj["drives"])
+    # Within the supervisor's tolerance: never as many late cycles in a row as make it react.
+    assert js["longest_late_run"] < 2  # supervisor.missing_tpdo_cycles of config/rig.toml
+    # Tracking: the lockstep SIL at this rate, plus what a late sample can add (the fastest leg
+    # reference speed times the p99 wake-up latency).
+    rs = rows(tmp_path / "controller.csv")
+    sil(cfg, tmp_path / "sil.csv", "--trajectory", "circle", "--duration", "4")
+    ref = legs(rows(tmp_path / "sil.csv"), "L_ref")
+    v_max = np.abs(np.diff(ref, axis=0)).max() / T_RT
+    bound = tracking_rms(rows(tmp_path / "sil.csv")) + v_max * js["wakeup_latency_p99_us"] * 1e-6
+    assert tracking_rms(rs) <= bound, (tracking_rms(rs), bound)
+
+
+def consecutive(bits: list[int]) -> list[int]:
+    out, n = [], 0
+    for b in bits:
+        n = n + 1 if b else 0
+        out.append(n)
+    return out
+
+
+def test_killing_the_plant_quick_stops_after_the_configured_cycles(processes, tmp_path):
+    cfg = rig_file(tmp_path, **RT)
+    p = plant(processes, cfg)
+    ctl = controller(processes, cfg, tmp_path, "--trajectory", "hold")
+    time.sleep(4.0)  # boot, enable, hold
+    p.proc.kill()
+    p.proc.wait()
+    time.sleep(1.0)
+    js = json.loads(stop(processes, ctl, 20))
+    rs = rows(tmp_path / "controller.csv")
+    run = [r for r in rs if r["state"] in ("running", "reacting")]
+    assert any(r["state"] == "running" for r in run), "never ran"
+    missing = consecutive([int(r["tpdo_missing"]) for r in run])
+    latch = next(i for i, r in enumerate(run) if r["state"] == "reacting")
+    # The reaction comes at the 2nd consecutive cycle with a TPDO missing (missing_tpdo_cycles),
+    # not one cycle before; quick stop to every drive from then on.
+    assert missing[latch] == 2 and max(missing[:latch]) < 2, missing[latch - 3 : latch + 1]
+    assert int(run[latch]["cause"]) == 1 and js["cause"] == "missing TPDO"
+    assert all(int(run[latch][f"controlword{i}"]) == 0x0002 for i in LEGS)
+    assert int(run[latch]["tpdo_missing"]) == 0x3F  # the plant's death, not a late cycle
+    rec = rows(tmp_path / "controller-fr.csv")
+    assert int(rec[-1]["cycle"]) >= js["latched_cycle"] and len(rec) > 0
+
+
+def test_muted_heartbeat_reacts_within_the_configured_cycles(monitor, processes, tmp_path):
+    cfg = rig_file(tmp_path, **RT)
+    scen = tmp_path / "mute.toml"
+    scen.write_text('[[event]]\nat_s = 1.0\nkind = "mute_heartbeat"\nnode = 2\n')
+    p = plant(processes, cfg, "--scenario", str(scen))
+    js = finish(
+        processes,
+        controller(processes, cfg, tmp_path, "--trajectory", "hold", "--duration", "3"),
+        120,
+    )
+    stop(processes, p)
+    frames = read_all(monitor)
+    rs = [r for r in rows(tmp_path / "controller.csv") if int(r["cycle"]) > 0]
+    k0 = next(i for i, r in enumerate(rs) if int(r["heartbeat_lost"]) & 0x02)
+    # heartbeat_lost_cycles = 1: the same cycle reacts, none before.
+    assert rs[k0]["state"] == "reacting" and int(rs[k0]["cause"]) == 16
+    assert all(r["state"] != "reacting" for r in rs[:k0])
+    # Not before 250 ms (drive_heartbeat_timeout_ms) after node 2's last heartbeat; at most two
+    # periods plus two wake-up latencies later (it is read at a cycle start, judged at the next).
+    syncs = [f.timestamp for f in frames if f.arbitration_id == 0x080]
+    hb2 = [f.timestamp for f in frames if f.arbitration_id == 0x702]
+    t_sync = syncs[int(rs[k0]["cycle"]) - 1]
+    last = max(t for t in hb2 if t < t_sync)
+    late = 2 * (T_RT + js["wakeup_latency_max_us"] * 1e-6)
+    assert 0.25 < t_sync - last <= 0.25 + late, t_sync - last
+
+
+def test_sigint_brings_the_drives_to_a_safe_stop_first(monitor, processes, tmp_path):
+    cfg = rig_file(tmp_path, **RT)
+    p = plant(processes, cfg)
+    ctl = controller(processes, cfg, tmp_path, "--trajectory", "hold")
+    time.sleep(4.0)
+    t_int = time.time()
+    js = json.loads(stop(processes, ctl, 20))
+    pj = json.loads(stop(processes, p))
+    frames = [f for f in read_all(monitor) if f.timestamp >= t_int]
+    assert js["state"] == "stopped" and js["error"] == "", js
+    rpdo = [f for f in frames if 0x201 <= f.arbitration_id <= 0x206]
+    first_qs = next(i for i, f in enumerate(rpdo) if f.data[0] == 0x02)
+    assert first_qs <= 12, rpdo[:14]  # the signal acts at the next cycle start (<= 2 cycles)
+    assert len(rpdo) - first_qs >= 6
+    assert all(f.data[0] == 0x02 and f.data[1] == 0 for f in rpdo[first_qs:])
+    nmt = [i for i, f in enumerate(frames) if f.arbitration_id == 0x000]
+    assert nmt and frames[nmt[-1]].data[0] == 0x80  # pre-operational, after the drives stopped
+    assert max(i for i, f in enumerate(frames) if 0x201 <= f.arbitration_id <= 0x206) < nmt[-1]
+    assert {d["state"] for d in pj["drives"]} == {"switch on disabled"}
+
+
+def test_firmware_links_no_plant_code():
+    """The controller binary holds no symbol of plant_sim (design.md section 2; the configure
+    step refuses such a link, tests/cmake/dependency_rule shows it)."""
+    nm = subprocess.run(
+        ["nm", "-C", str(project_binary("stewart-controller"))], capture_output=True, text=True
+    )
+    assert nm.returncode == 0, nm.stderr
+    bad = [s for s in nm.stdout.splitlines() if "stewart::plant::" in s or "stewart::drive::" in s]
+    assert not bad, bad[:5]
+    assert "stewart::controller::Controller" in nm.stdout
