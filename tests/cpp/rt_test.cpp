@@ -130,7 +130,7 @@ TEST(WallClock, StaysOnTheGridCountsOverrunsAndNeverBursts) {
     EXPECT_GE(c.start_ns, c.deadline_ns) << "never early";
     skipped += c.skipped;
     if (k > 0) {
-      // By construction: the next deadline is at least T/2 after the end of the last cycle.
+      // By construction: the next deadline is at least T/2 after the start of the last cycle.
       EXPECT_GE(c.start_ns - cycles[k - 1].start_ns, T / 2) << "a catch-up burst at " << k;
       EXPECT_EQ(c.deadline_ns - cycles[k - 1].deadline_ns, T * (1 + c.skipped)) << k;
     }
@@ -139,6 +139,26 @@ TEST(WallClock, StaysOnTheGridCountsOverrunsAndNeverBursts) {
   // slow elsewhere too), and counted where they happened.
   EXPECT_GE(cycles[41].skipped, 5u);
   EXPECT_EQ(clock.overruns(), skipped);
+}
+
+TEST(WallClock, SkipsOnlyWhenTheLastCycleOverranOrWokeTooLate) {
+  // Cycles that work 0.6 T: longer than T/2, shorter than T. A skip is due exactly when the last
+  // cycle ended after the next grid point, or started less than T/2 before it; never otherwise
+  // (the policy before this test skipped whenever a cycle worked longer than T/2).
+  constexpr std::int64_t T = 10'000'000;  // 10 ms
+  WallClock clock(T, monotonicNs() + T);
+  std::vector<control::CycleTiming> cycles;
+  std::vector<std::int64_t> ends;
+  for (int k = 0; k < 60; ++k) {
+    cycles.push_back(clock.next());
+    sleepNs(6 * T / 10);
+    ends.push_back(monotonicNs());
+  }
+  for (std::size_t k = 1; k < cycles.size(); ++k) {
+    const std::int64_t due = cycles[k - 1].deadline_ns + T;
+    const bool must = ends[k - 1] > due || cycles[k - 1].start_ns + T / 2 > due;
+    EXPECT_EQ(cycles[k].skipped > 0, must) << "cycle " << k;
+  }
 }
 
 TEST(LockstepClock, StartsAtOnce) {

@@ -154,6 +154,9 @@ bool Controller::cyclic() const {
 
 void Controller::beginCycle(std::int64_t now_ns, std::int64_t grid_index) {
   master_.sendSync(now_ns);
+  // A skipped period (an overrun) invalidates the one-period prediction: the platform moved for
+  // more than T since the last SYNC, so plausibility cannot be judged against it this cycle.
+  if (grid_index - grid_index_ != 1) prediction_valid_ = false;
   grid_index_ = grid_index;
   record_.cycle = static_cast<std::int64_t>(master_.counters().syncs);
   record_.sync_ns = now_ns;
@@ -344,7 +347,9 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
   }
   r.controlword = cwd;
   if (state_ == RunState::kRunning || state_ == RunState::kEnabling) f_last_ = r.force_N;
-  if (state_ == RunState::kRunning) ctc_.commandSent(r.force_N);
+  // The prediction keeps the unquantised command (docs/controller.md): predicting with the
+  // quantised one tracks the circle better (rms 3.0 instead of 4.1 um at 500 Hz) but the law then
+  // answers its own rounding error and the command dithers by up to +-1 N at rest.
   if (state_ != RunState::kFailed) master_.sendRpdos(r.controlword, r.force_per_mille);
   return r;
 }

@@ -1,5 +1,6 @@
 #include "stewart/linux/clocks.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <ctime>
 
@@ -17,11 +18,12 @@ WallClock::WallClock(std::int64_t period_ns, std::int64_t first_deadline_ns)
 control::CycleTiming WallClock::next() {
   control::CycleTiming t;
   if (!first_) {
-    // The next grid point after the last deadline, unless that is closer than T/2 to now:
-    // then the first grid point at least T/2 from now (the skipped ones are overruns).
+    // The next grid point after the last deadline, unless it has passed (the last cycle overran)
+    // or lies closer than T/2 to the last cycle's start (it woke very late): then the first grid
+    // point at or after both, and the skipped ones are counted as overruns.
     const std::int64_t now = monotonicNs();
     std::int64_t k = (next_ns_ - t0_ns_) / period_ns_ + 1;
-    const std::int64_t earliest = now + period_ns_ / 2;
+    const std::int64_t earliest = std::max(now, last_start_ns_ + period_ns_ / 2);
     const std::int64_t k_min = (earliest - t0_ns_ + period_ns_ - 1) / period_ns_;
     if (k_min > k) {
       t.skipped = static_cast<std::uint32_t>(k_min - k);
@@ -39,6 +41,7 @@ control::CycleTiming WallClock::next() {
   t.deadline_ns = next_ns_;
   t.start_ns = monotonicNs();
   t.lateness_ns = t.start_ns - t.deadline_ns;
+  last_start_ns_ = t.start_ns;
   return t;
 }
 

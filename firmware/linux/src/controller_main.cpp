@@ -421,6 +421,10 @@ int run(const Options& o) {
       if (st == can::ReceiveStatus::kFrame && !f.error) ctl.onFrame(f, monotonicNs());
       if (lockstep) ctl.poll(monotonicNs());
     }
+    // What else is already queued (e.g. a drive that froze sends the TPDO of the last SYNC and
+    // of this one back to back): the newest position of each drive counts.
+    while (!net_down && bus.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      if (!f.error) ctl.onFrame(f, monotonicNs());
     const std::int64_t t0 = monotonicNs();
     controller::CycleRecord r = ctl.endCycle(t0);
     const std::int64_t t1 = monotonicNs();

@@ -49,8 +49,6 @@ class CtcController {
   /// One SYNC: the lengths sampled at t_k [m], the reference trajectory; returns the force to
   /// apply from SYNC k+1. No allocation.
   CtcOutput step(const Vec6& L_measured_m, double t_k_s, const Trajectory& reference);
-  /// The force actually sent (quantised by the wire): the prediction of the next step uses it.
-  void commandSent(const Vec6& force_N) { force_in_flight_ = force_N; }
   const CtcConfig& config() const { return cfg_; }
 
  private:

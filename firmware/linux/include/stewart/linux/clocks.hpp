@@ -1,7 +1,9 @@
 // The two clocks of the controller on Linux. WallClock: CLOCK_MONOTONIC absolute deadlines on a
-// fixed grid t0 + k T (clock_nanosleep TIMER_ABSTIME). After an overrun it never catches up: the
-// next deadline is the first grid point at least T/2 after the cycle that overran, so no two
-// cycles start closer than T/2, and the skipped grid points are counted. LockstepClock: no
+// fixed grid t0 + k T (clock_nanosleep TIMER_ABSTIME). It never catches up: when the next grid
+// point has passed (the last cycle overran) or lies closer than T/2 to the last cycle's start
+// (it woke very late), the next deadline is the first grid point after both, so no two cycles
+// start closer than T/2, and the skipped grid points are counted. A cycle may work longer than
+// T/2 without a skip, as long as it ends before the next grid point. LockstepClock: no
 // waiting; the loop starts the next cycle when the last one's TPDOs are in.
 #pragma once
 
@@ -22,7 +24,7 @@ class WallClock final : public control::CycleClock {
   std::uint64_t overruns() const { return overruns_; }
 
  private:
-  std::int64_t period_ns_, t0_ns_, next_ns_;
+  std::int64_t period_ns_, t0_ns_, next_ns_, last_start_ns_ = 0;
   bool first_ = true;
   std::uint64_t overruns_ = 0;
 };
