@@ -182,7 +182,8 @@ TEST(Plant, ActuatorLagIsFirstOrderWithTheConfiguredTimeConstant) {
   // One 2 ms period of zero-order-hold updates: f = f2 + (f1 - f2) exp(-T / tau).
   t = rg.plant().truth();
   for (int i = 0; i < 6; ++i) {
-    const double f1 = pm[static_cast<std::size_t>(i)] * 0.5, f2 = pm2[static_cast<std::size_t>(i)] * 0.5;
+    const double f1 = pm[static_cast<std::size_t>(i)] * 0.5,
+                 f2 = pm2[static_cast<std::size_t>(i)] * 0.5;
     EXPECT_NEAR(t.force_N(i), f2 + (f1 - f2) * std::exp(-2.0), 1e-9);
   }
 }

@@ -88,15 +88,16 @@ int run(const Options& o) {
   config::RigConfig rig = config::loadRigConfig(o.config);
   if (o.rate_hz > 0) rig.control.rate_hz = o.rate_hz;
   if (!o.outer_loop.empty())
-    rig.control.outer_loop = o.outer_loop == "pd" ? config::OuterLoop::kPd : config::OuterLoop::kLqr;
+    rig.control.outer_loop =
+        o.outer_loop == "pd" ? config::OuterLoop::kPd : config::OuterLoop::kLqr;
   const config::Scenario scenario =
       o.scenario.empty() ? config::Scenario{} : config::loadScenario(o.scenario);
   const controller::Settings settings = controller::settingsFor(rig);
   const model::Model nominal(rig.nominal);
   const auto traj = controller::makeTrajectory(o.trajectory, rig.nominal.home, o.traj);
   const double T = settings.ctc.period_s;
-  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m, rig.control.max_cond_H,
-                                settings.ctc.max_force_N};
+  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m,
+                                rig.control.max_cond_H, settings.ctc.max_force_N};
   if (const std::string why = control::checkTrajectory(nominal, *traj, o.duration_s, T, lim);
       !why.empty()) {
     std::fprintf(stderr, "stewart-sil: error: trajectory refused: %s\n", why.c_str());

@@ -100,7 +100,8 @@ Settings settingsFor(const config::RigConfig& rig) {
   s.legs = rig.legs;
   s.encoder_resolution_m = res;
   s.rated_force_N = rig.drive.rated_force_N;
-  s.max_force_per_mille = static_cast<std::int16_t>(std::min<int>(rig.drive.max_force_per_mille, 32767));
+  s.max_force_per_mille =
+      static_cast<std::int16_t>(std::min<int>(rig.drive.max_force_per_mille, 32767));
   s.home = rig.nominal.home;
   // The TPDO deadline from the bus budget: SYNC and the six TPDO1 at their worst-case frame
   // times (spec.md "Bus budget", classic or FD), serialized, plus the drive's response.
@@ -219,14 +220,15 @@ void Controller::enabling(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
     return;
   }
   if (++phase_cycles_ > s_.enable_timeout_cycles) {
-    int at = std::snprintf(error_, sizeof error_, "enable sequence not done within %d cycles:",
-                           s_.enable_timeout_cycles);
+    int at = std::snprintf(error_, sizeof error_,
+                           "enable sequence not done within %d cycles:", s_.enable_timeout_cycles);
     for (int n = 1; n <= 6 && at < static_cast<int>(sizeof error_); ++n)
-      at += std::snprintf(error_ + at, sizeof error_ - static_cast<std::size_t>(at),
-                          " node %d %s (0x%04X)%s", n,
-                          can::cia402::toString(can::cia402::stateOf(record_.statusword[static_cast<std::size_t>(n - 1)])),
-                          record_.statusword[static_cast<std::size_t>(n - 1)],
-                          (record_.tpdo_missing >> (n - 1)) & 1 ? " no TPDO" : "");
+      at += std::snprintf(
+          error_ + at, sizeof error_ - static_cast<std::size_t>(at), " node %d %s (0x%04X)%s", n,
+          can::cia402::toString(
+              can::cia402::stateOf(record_.statusword[static_cast<std::size_t>(n - 1)])),
+          record_.statusword[static_cast<std::size_t>(n - 1)],
+          (record_.tpdo_missing >> (n - 1)) & 1 ? " no TPDO" : "");
     state_ = RunState::kFailed;
   }
 }
@@ -297,12 +299,8 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
   if (run_start_cycle_ >= 0)
     r.t_s = static_cast<double>(grid_index_ - run_start_grid_) * s_.ctc.period_s;
   switch (state_) {
-    case RunState::kEnabling:
-      enabling(cwd, f);
-      break;
-    case RunState::kRunning:
-      running(cwd, f);
-      break;
+    case RunState::kEnabling: enabling(cwd, f); break;
+    case RunState::kRunning: running(cwd, f); break;
     case RunState::kReacting: {
       // The supervisor keeps watching (a fault reset needs a fault-free last cycle).
       cwd.fill(cw::kQuickStop);
@@ -316,12 +314,13 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
     }
     case RunState::kStopping: {
       cwd.fill(cw::kQuickStop);
-      const bool all_off = r.tpdo_missing == 0 &&
-                           std::all_of(r.statusword.begin(), r.statusword.end(), [](std::uint16_t sw) {
-                             const State st = can::cia402::stateOf(sw);
-                             return st == State::kSwitchOnDisabled || st == State::kFault ||
-                                    st == State::kNotReadyToSwitchOn;
-                           });
+      const bool all_off =
+          r.tpdo_missing == 0 &&
+          std::all_of(r.statusword.begin(), r.statusword.end(), [](std::uint16_t sw) {
+            const State st = can::cia402::stateOf(sw);
+            return st == State::kSwitchOnDisabled || st == State::kFault ||
+                   st == State::kNotReadyToSwitchOn;
+          });
       if (all_off || ++phase_cycles_ > s_.stop_timeout_cycles) {
         if (!all_off)
           std::snprintf(error_, sizeof error_,

@@ -19,8 +19,8 @@ std::unique_ptr<control::Trajectory> makeTrajectory(const std::string& name, con
 
 void writeCsvHeader(std::FILE* f) {
   std::fprintf(f, "cycle,t_s,state,sync_counter,faults,cause,tpdo_missing,heartbeat_lost");
-  for (const char* k : {"L", "L_ref", "L_pred", "Ldot_est", "f_cmd", "f_pm", "statusword",
-                        "controlword"})
+  for (const char* k :
+       {"L", "L_ref", "L_pred", "Ldot_est", "f_cmd", "f_pm", "statusword", "controlword"})
     for (int i = 1; i <= 6; ++i) std::fprintf(f, ",%s%d", k, i);
   std::fprintf(f,
                ",x,y,z,alpha,beta,gamma,fk_iterations,saturated,sync_ns,tpdo_last_after_sync_ns,"
@@ -33,7 +33,8 @@ void writeCsvRow(std::FILE* f, const CycleRecord& r) {
                r.heartbeat_lost);
   for (const Vec6* v : {&r.L_m, &r.L_ref_m, &r.L_pred_m, &r.Ldot_est_m_s, &r.force_N})
     for (int i = 0; i < 6; ++i) std::fprintf(f, ",%.17g", (*v)(i));
-  for (int i = 0; i < 6; ++i) std::fprintf(f, ",%d", r.force_per_mille[static_cast<std::size_t>(i)]);
+  for (int i = 0; i < 6; ++i)
+    std::fprintf(f, ",%d", r.force_per_mille[static_cast<std::size_t>(i)]);
   for (int i = 0; i < 6; ++i) std::fprintf(f, ",%u", r.statusword[static_cast<std::size_t>(i)]);
   for (int i = 0; i < 6; ++i) std::fprintf(f, ",%u", r.controlword[static_cast<std::size_t>(i)]);
   for (int i = 0; i < 6; ++i) std::fprintf(f, ",%.17g", r.pose(i));

@@ -19,13 +19,13 @@
 
 #include "stewart/can/socketcan.hpp"
 #include "stewart/config/config.hpp"
+#include "stewart/control/welford.hpp"
 #include "stewart/controller/controller.hpp"
 #include "stewart/controller/run_io.hpp"
 #include "stewart/linux/alloc_counter.hpp"
 #include "stewart/linux/clocks.hpp"
 #include "stewart/linux/realtime.hpp"
 #include "stewart/linux/spsc_ring.hpp"
-#include "stewart/control/welford.hpp"
 #include "stewart_lcm/controller_status_t.hpp"
 
 namespace {
@@ -75,7 +75,8 @@ double num(const std::string& flag, const std::string& s) {
 }
 
 struct Options {
-  std::string can, config = STEWART_DEFAULT_RIG, trajectory = "hold", outer_loop, clock = "realtime";
+  std::string can, config = STEWART_DEFAULT_RIG, trajectory = "hold", outer_loop,
+                   clock = "realtime";
   std::string lcm, csv, fault_record = "fault-record.csv";
   double duration_s = 0, rate_hz = -1;
   int cpu = -2;  ///< -2: the config's
@@ -169,8 +170,9 @@ class TelemetryWriter {
   }
   void write(const Telemetry& t) {
     const controller::CycleRecord& r = t.r;
-    if (t.notice[0]) std::fprintf(stderr, "stewart-controller: cycle %lld: %s\n",
-                                  static_cast<long long>(r.cycle), t.notice);
+    if (t.notice[0])
+      std::fprintf(stderr, "stewart-controller: cycle %lld: %s\n", static_cast<long long>(r.cycle),
+                   t.notice);
     if (csv_) controller::writeCsvRow(csv_, r);
     if (!lc_) return;
     stewart_lcm::controller_status_t m{};
@@ -279,7 +281,8 @@ int run(const Options& o) {
     std::fprintf(stderr, "stewart-controller: warning: %s\n", w.c_str());
   if (o.rate_hz > 0) rig.control.rate_hz = o.rate_hz;
   if (!o.outer_loop.empty())
-    rig.control.outer_loop = o.outer_loop == "pd" ? config::OuterLoop::kPd : config::OuterLoop::kLqr;
+    rig.control.outer_loop =
+        o.outer_loop == "pd" ? config::OuterLoop::kPd : config::OuterLoop::kLqr;
   if (o.cpu != -2) rig.controller.cpu = o.cpu;
   const bool lockstep = o.clock == "lockstep";
   const std::string iface = o.can.empty() ? rig.bus.interface : o.can;
@@ -296,9 +299,10 @@ int run(const Options& o) {
   const model::Model nominal(rig.nominal);
   const auto traj = controller::makeTrajectory(o.trajectory, rig.nominal.home, o.traj);
   const double check_s = o.duration_s > 0 ? o.duration_s : 60.0;
-  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m, rig.control.max_cond_H,
-                                settings.ctc.max_force_N};
-  if (const std::string why = control::checkTrajectory(nominal, *traj, check_s, settings.ctc.period_s, lim);
+  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m,
+                                rig.control.max_cond_H, settings.ctc.max_force_N};
+  if (const std::string why =
+          control::checkTrajectory(nominal, *traj, check_s, settings.ctc.period_s, lim);
       !why.empty()) {
     std::fprintf(stderr, "stewart-controller: error: trajectory refused: %s\n", why.c_str());
     return 2;
@@ -342,17 +346,19 @@ int run(const Options& o) {
   ro.cpu = rig.controller.cpu;
   if (lockstep && ro.cpu < 0) ro.cpu = sched_getcpu();
   const linux_rt::RealtimeReport rt = linux_rt::setupRealtime(ro);
-  for (const auto& n : rt.notices) std::fprintf(stderr, "stewart-controller: notice: %s\n", n.c_str());
+  for (const auto& n : rt.notices)
+    std::fprintf(stderr, "stewart-controller: notice: %s\n", n.c_str());
 
   auto ring = std::make_unique<Ring>();
   TelemetryWriter writer(*ring, lc.get(), csv);
   controller::Controller ctl(nominal, settings, *traj, bus);
-  std::fprintf(stderr,
-               "stewart-controller: master on %s, %.6g Hz (%s clock), %s, %s; TPDO deadline %.0f us "
-               "after SYNC; %s\n",
-               iface.c_str(), rig.control.rate_hz, o.clock.c_str(),
-               config::toString(rig.control.outer_loop), traj->describe().c_str(),
-               static_cast<double>(settings.tpdo_deadline_ns) / 1e3, budget.message.c_str());
+  std::fprintf(
+      stderr,
+      "stewart-controller: master on %s, %.6g Hz (%s clock), %s, %s; TPDO deadline %.0f us "
+      "after SYNC; %s\n",
+      iface.c_str(), rig.control.rate_hz, o.clock.c_str(), config::toString(rig.control.outer_loop),
+      traj->describe().c_str(), static_cast<double>(settings.tpdo_deadline_ns) / 1e3,
+      budget.message.c_str());
 
   can::Frame f;
   const std::int64_t T = settings.period_ns;
@@ -413,7 +419,8 @@ int run(const Options& o) {
     while (!ctl.inputsComplete()) {
       now = monotonicNs();
       if (now >= deadline) break;
-      const auto st = bus.receive(f, std::chrono::nanoseconds(std::min<std::int64_t>(deadline - now, 1'000'000)));
+      const auto st = bus.receive(
+          f, std::chrono::nanoseconds(std::min<std::int64_t>(deadline - now, 1'000'000)));
       if (st == can::ReceiveStatus::kNetworkDown) {
         net_down = true;
         break;
@@ -423,7 +430,8 @@ int run(const Options& o) {
     }
     // What else is already queued (e.g. a drive that froze sends the TPDO of the last SYNC and
     // of this one back to back): the newest position of each drive counts.
-    while (!net_down && bus.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+    while (!net_down &&
+           bus.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
       if (!f.error) ctl.onFrame(f, monotonicNs());
     const std::int64_t t0 = monotonicNs();
     controller::CycleRecord r = ctl.endCycle(t0);
@@ -464,7 +472,8 @@ int run(const Options& o) {
                counter ? "" : " (counter not linked)");
   std::printf(
       "{\"state\": \"%s\", \"error\": \"%s\", \"clock\": \"%s\", \"rate_hz\": %.10g, "
-      "\"outer_loop\": \"%s\", \"trajectory\": \"%s\", \"cycles\": %llu, \"run_start_cycle\": %lld, "
+      "\"outer_loop\": \"%s\", \"trajectory\": \"%s\", \"cycles\": %llu, \"run_start_cycle\": "
+      "%lld, "
       "\"allocations_in_tick\": %llu, \"overruns\": %llu, \"late_cycles\": %llu, "
       "\"late_cycle_fraction\": %.6g, \"longest_late_run\": %llu, \"tpdo_missed_cycles\": %llu, ",
       controller::toString(ctl.state()), ctl.error(), o.clock.c_str(), rig.control.rate_hz,
@@ -472,7 +481,8 @@ int run(const Options& o) {
       static_cast<unsigned long long>(stats.cycles), static_cast<long long>(ctl.runStartCycle()),
       static_cast<unsigned long long>(allocations), static_cast<unsigned long long>(overruns),
       static_cast<unsigned long long>(stats.late_cycles),
-      stats.cycles ? static_cast<double>(stats.late_cycles) / static_cast<double>(stats.cycles) : 0.0,
+      stats.cycles ? static_cast<double>(stats.late_cycles) / static_cast<double>(stats.cycles)
+                   : 0.0,
       static_cast<unsigned long long>(stats.missed_run_max),
       static_cast<unsigned long long>(stats.late_tpdo));
   std::printf(

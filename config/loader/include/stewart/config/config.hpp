@@ -105,17 +105,17 @@ struct PlantConfig {
 /// The controller process (firmware): the CANopen master's timing objects, the drives' response
 /// allowance behind the TPDO deadline, and the real-time set-up.
 struct ControllerConfig {
-  int master_heartbeat_ms = 100;          ///< the master's own heartbeat (0x77F) period [ms]
-  int drive_heartbeat_ms = 100;           ///< 0x1017 written to every drive [ms]
-  int drive_consumer_time_ms = 200;       ///< 0x1016:1 written to every drive (master loss) [ms]
-  int drive_heartbeat_timeout_ms = 250;   ///< the master's consumer of each drive [ms]
-  double boot_timeout_s = 3.0;            ///< all boot-ups within this after NMT reset [s]
-  double sdo_timeout_s = 0.5;             ///< each SDO answer within this [s]
-  double drive_response_s = 250e-6;       ///< a drive's SYNC-to-TPDO response allowance [s]
-  double enable_timeout_s = 1.0;          ///< all six enabled within this after NMT start [s]
-  double stop_timeout_s = 1.0;            ///< safe stop: all six disabled within this [s]
-  int fifo_priority = 80;                 ///< SCHED_FIFO priority when permitted; 0: none
-  int cpu = -1;                           ///< pin the control thread to this CPU; -1: no
+  int master_heartbeat_ms = 100;         ///< the master's own heartbeat (0x77F) period [ms]
+  int drive_heartbeat_ms = 100;          ///< 0x1017 written to every drive [ms]
+  int drive_consumer_time_ms = 200;      ///< 0x1016:1 written to every drive (master loss) [ms]
+  int drive_heartbeat_timeout_ms = 250;  ///< the master's consumer of each drive [ms]
+  double boot_timeout_s = 3.0;           ///< all boot-ups within this after NMT reset [s]
+  double sdo_timeout_s = 0.5;            ///< each SDO answer within this [s]
+  double drive_response_s = 250e-6;      ///< a drive's SYNC-to-TPDO response allowance [s]
+  double enable_timeout_s = 1.0;         ///< all six enabled within this after NMT start [s]
+  double stop_timeout_s = 1.0;           ///< safe stop: all six disabled within this [s]
+  int fifo_priority = 80;                ///< SCHED_FIFO priority when permitted; 0: none
+  int cpu = -1;                          ///< pin the control thread to this CPU; -1: no
 };
 
 /// The supervisor: consecutive faulty cycles per fault kind before the safe reaction.

@@ -28,7 +28,7 @@ struct Settings {
   double encoder_resolution_m = 1e-7;  ///< one count of 0x6064 [m]
   double rated_force_N = 500;          ///< 0x6076 [N]
   std::int16_t max_force_per_mille = 3000;
-  Vec6 home = Vec6::Zero();           ///< the pose the drives are enabled at [m, rad]
+  Vec6 home = Vec6::Zero();            ///< the pose the drives are enabled at [m, rad]
   std::int64_t period_ns = 2'000'000;  ///< SYNC period T [ns]
   /// TPDOs are due this long after SYNC (realtime): the worst-case bus time of SYNC + six TPDO1
   /// plus the drive's response allowance (settingsFor, docs/controller.md).
@@ -67,12 +67,12 @@ struct CycleRecord {
   std::uint16_t cause = 0;          ///< the fault that latched the reaction (0: none)
   int fk_iterations = 0;
   bool saturated = false;
-  Vec6 L_m = Vec6::Zero();             ///< measured leg lengths [m]
-  Vec6 L_ref_m = Vec6::Zero();         ///< reference at the next SYNC [m]
-  Vec6 L_pred_m = Vec6::Zero();        ///< predicted lengths at the next SYNC [m]
-  Vec6 Ldot_est_m_s = Vec6::Zero();    ///< estimated leg velocities [m/s]
-  Vec6 pose = Vec6::Zero();            ///< FK pose [m, rad]
-  Vec6 force_N = Vec6::Zero();         ///< commanded forces as sent (quantised) [N]
+  Vec6 L_m = Vec6::Zero();           ///< measured leg lengths [m]
+  Vec6 L_ref_m = Vec6::Zero();       ///< reference at the next SYNC [m]
+  Vec6 L_pred_m = Vec6::Zero();      ///< predicted lengths at the next SYNC [m]
+  Vec6 Ldot_est_m_s = Vec6::Zero();  ///< estimated leg velocities [m/s]
+  Vec6 pose = Vec6::Zero();          ///< FK pose [m, rad]
+  Vec6 force_N = Vec6::Zero();       ///< commanded forces as sent (quantised) [N]
   std::array<std::uint16_t, 6> statusword{};
   std::array<std::uint16_t, 6> controlword{};
   std::array<std::int16_t, 6> force_per_mille{};
@@ -138,7 +138,7 @@ class Controller {
   CycleRecord record_;
   std::int64_t grid_index_ = 0, run_start_grid_ = 0, run_start_cycle_ = -1;
   std::int64_t traj_origin_grid_ = 0;  ///< t = 0 of the active trajectory
-  int phase_cycles_ = 0;  ///< cycles spent in the current enabling or stopping phase
+  int phase_cycles_ = 0;               ///< cycles spent in the current enabling or stopping phase
   Vec6 f_hold_ = Vec6::Zero(), f_last_ = Vec6::Zero(), L_pred_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
   std::array<std::uint32_t, 6> emcys_seen_{};

@@ -39,7 +39,7 @@ struct DriveSettings {
   int rpdo_timeout_periods = 3;  ///< RPDO loss after this many SYNCs while enabled (0: off)
   std::int64_t quick_stop_ns = 100'000'000;  ///< quick stop active this long, then disabled
   bool quick_stop_on_sync = false;  ///< count the quick stop in SYNC periods (lockstep), not ns
-  bool fd = false;                           ///< send TPDO2 as a CAN FD frame with BRS
+  bool fd = false;                  ///< send TPDO2 as a CAN FD frame with BRS
 };
 
 /// What the plant measures at SYNC for this drive (already quantized).
@@ -139,7 +139,7 @@ class Drive {
   std::int64_t last_sync_ns_ = 0;
   std::int64_t quick_stop_end_ns_ = 0;
   std::int64_t quick_stop_sync_ns_ = 0;  ///< SYNC periods elapsed in the quick stop [ns]
-  bool reaction_pending_ = false;  ///< fault reaction active: done at the next poll
+  bool reaction_pending_ = false;        ///< fault reaction active: done at the next poll
 
   // RPDO received in this cycle, applied at the next SYNC.
   bool rpdo_pending_ = false;
