@@ -158,6 +158,32 @@ TEST_F(ConfigTest, RigRefusesAHomePoseOutsideTheStrokeAndBadEnums) {
   EXPECT_NE(e.reason().find("not above the rest pads"), std::string::npos) << e.what();
 }
 
+TEST_F(ConfigTest, ControllerAndSupervisorSectionsAreLoadedAndChecked) {
+  fs::copy_file(kConfigDir / "paper.toml", dir_ / "paper.toml");
+  const std::string rig = read(kConfigDir / "rig.toml");
+  const config::RigConfig ok = config::loadRigConfig(write("ok.toml", rig));
+  EXPECT_EQ(ok.controller.drive_heartbeat_timeout_ms, 250);
+  EXPECT_EQ(ok.controller.drive_response_s, 0.00025);
+  EXPECT_EQ(ok.supervisor.missing_tpdo_cycles, 2);
+  EXPECT_FALSE(ok.supervisor.safe_hold);
+  // The master's heartbeat must come more often than the drives' timeout on it.
+  auto e = refusal(
+      write("hb.toml", replaced(rig, "master_heartbeat_ms = 100", "master_heartbeat_ms = 200")),
+      true);
+  EXPECT_EQ(e.key(), "controller.master_heartbeat_ms");
+  e = refusal(
+      write("resp.toml", replaced(rig, "drive_response_s = 0.00025", "drive_response_s = 0.002")),
+      true);
+  EXPECT_EQ(e.key(), "controller.drive_response_s");
+  EXPECT_NE(e.reason().find("one control period"), std::string::npos) << e.what();
+  e = refusal(
+      write("react.toml", replaced(rig, "reaction = \"quick_stop\"", "reaction = \"stop\"")), true);
+  EXPECT_EQ(e.key(), "supervisor.reaction");
+  e = refusal(
+      write("cyc.toml", replaced(rig, "missing_tpdo_cycles = 2", "missing_tpdo_cycles = 0")), true);
+  EXPECT_EQ(e.key(), "supervisor.missing_tpdo_cycles");
+}
+
 TEST_F(ConfigTest, ScenarioEventsAreParsedSortedAndCheckedWithTheirLines) {
   const auto sc = config::loadScenario(write("sc.toml", R"([[event]]
 at_s = 1.0

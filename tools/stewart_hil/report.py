@@ -70,7 +70,7 @@ def read_log(path: Path) -> Series:
         log = lcm.EventLog(str(path), "r")
     except (OSError, ValueError) as e:
         raise LogError(f"{path}: not an LCM log ({e})") from e
-    n_events = 0
+    n_events = good_end = 0
     try:
         while True:
             try:
@@ -79,8 +79,16 @@ def read_log(path: Path) -> Series:
                 damage = f"event {n_events + 1} (after {n_events} good events): {e}"
                 break
             if ev is None:
+                # lcm stops quietly at a partial or damaged event: compare with the file size.
+                at, size = good_end, path.stat().st_size
+                if at < size:
+                    damage = (
+                        f"byte {at} of {size}, after {n_events} good events (truncated or "
+                        "damaged; the rest is ignored)"
+                    )
                 break
             n_events += 1
+            good_end = log.tell()
             try:
                 if ev.channel == "CONTROLLER_STATUS":
                     rows.append(types.controller_status_t.decode(ev.data))

@@ -1,0 +1,46 @@
+"""`stewart-hil run` end to end on vcan: plant, controller and lcm-logger start and stop, the run
+leaves its log, CSV, summary and plots, and the printed summary is what `stewart-hil report`
+computes from that log."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from stewart_hil import report
+
+pytestmark = pytest.mark.hil
+
+
+def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "stewart_hil.cli", "run", "--clock", "lockstep"]
+    cmd += ["--duration", "0.5", "--out", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    assert r.returncode == 0, r.stdout + r.stderr
+    for name in ("rig.lcmlog", "controller.csv", "summary.md", "summary.json", "tracking.png"):
+        assert (out / name).stat().st_size > 0, name
+    printed = json.loads((out / "summary.json").read_text())
+    again = report.summarize(report.read_log(out / "rig.lcmlog"))
+    assert again == printed
+    assert report.summary_text(again) in r.stdout
+    # Every cycle the controller ran reached the log (the logger is stopped only after it).
+    ctl = json.loads((out / "controller.json").read_text())
+    assert again["cycles"] == ctl["cycles"] and again["final_state"] == "stopped"
+    assert "allocations in tick: 0" in r.stdout and not again["reaction"]
+    # 0.5 s at 500 Hz: 250 running cycles; the log's tracking error is the CSV's (same cycles).
+    assert again["running_cycles"] >= 250
+    with (out / "controller.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    e = [
+        float(rows[k - 1][f"L_ref{i}"]) - float(rows[k][f"L{i}"])
+        for k in range(1, len(rows))
+        if rows[k]["state"] == rows[k - 1]["state"] == "running"
+        for i in range(1, 7)
+    ]
+    assert again["rms_error_um"] == pytest.approx(float(np.sqrt(np.mean(np.square(e)))) * 1e6)
