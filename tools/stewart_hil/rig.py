@@ -128,7 +128,7 @@ def _run_here(o: RunOptions) -> int:
     procs: list[subprocess.Popen] = []
     try:
         logger = subprocess.Popen(
-            [str(logger_bin), "-q", "-f", f"--lcm-url={url}", str(log)],
+            [str(logger_bin), "-q", "-f", "--flush-interval=20", f"--lcm-url={url}", str(log)],
             stdout=(out / "lcm-logger.log").open("w"),
             stderr=subprocess.STDOUT,
         )
@@ -159,7 +159,7 @@ def _run_here(o: RunOptions) -> int:
                 raise RigError(
                     f"stewart-controller did not finish within {timeout_s:.0f} s (see {ctl_err})"
                 ) from e
-        _settle(log)
+        _settle(log, quiet_s=1.5)
     finally:
         for p in reversed(procs):
             _stop(p)
@@ -177,6 +177,9 @@ def _run_here(o: RunOptions) -> int:
         f"{process['realtime']['memory_locked']}"
     )
     print(
-        f"log, CSV, summary and plots: {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}"
+        f"telemetry in the log: {summary['cycles']} of {process['lcm_published']} cycles published"
+        f" (controller.csv has all {process['cycles']})"
     )
+    where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
+    print(f"log, CSV, summary and plots: {where}")
     return 0
