@@ -13,6 +13,7 @@
 #include "stewart/can/memory_bus.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/control/ctc.hpp"
+#include "stewart/controller/controller.hpp"
 #include "stewart/model/integrator.hpp"
 
 namespace {
@@ -138,20 +139,9 @@ int run(const Options& o) {
   const int substeps = std::max(1, static_cast<int>(std::lround(T / o.substep)));
   const double h = T / substeps;
 
-  control::CtcConfig cc;
-  cc.period_s = T;
-  cc.max_force_N = rig.drive.maxForceN();
+  // The law's settings as the controller derives them from the rig file (gains from the design).
+  control::CtcConfig cc = controller::settingsFor(rig).ctc;
   cc.predict = o.predict;
-  cc.observer_omega_rad_s = rig.control.observer_omega_rad_s;
-  cc.max_force_rate_N_per_s = rig.control.max_force_rate_N_per_s;
-  if (rig.control.outer_loop == config::OuterLoop::kPd) {
-    cc.gains = control::pdGains(rig.control.pd.omega_r_rad_s, rig.control.pd.xi);
-  } else {
-    const auto g = control::lqrGains(rig.control.lqr.q_position, rig.control.lqr.q_velocity,
-                                     rig.control.lqr.r);
-    if (!g) usage("the LQR design of the config has no stabilizing solution");
-    cc.gains = *g;
-  }
 
   const Vec6 home = rig.nominal.home;
   std::unique_ptr<control::Trajectory> traj;
