@@ -85,6 +85,20 @@ TEST(Controller, EnablesInFourSyncsAndHoldsHomeWithoutFaults) {
     EXPECT_EQ(rg.sim->plant().drive(n).powerState(), State::kOperationEnabled);
 }
 
+TEST(Controller, EnableTimeoutFailsNamingEachDriveAndQuickStops) {
+  config::RigConfig r = rig();
+  r.controller.enable_timeout_s = 0.002;  // one cycle; the sequence needs four SYNCs
+  Rig rg(r);
+  EXPECT_EQ(rg.cycle().state, RunState::kEnabling);
+  const CycleRecord& c = rg.cycle();
+  EXPECT_EQ(c.state, RunState::kFailed);
+  for (std::uint16_t cw : c.controlword) EXPECT_EQ(cw, can::cia402::controlword::kQuickStop);
+  const std::string e = rg.ctl().error();
+  EXPECT_NE(e.find("enable sequence not done within 1 cycles"), std::string::npos) << e;
+  EXPECT_NE(e.find("node 6 ready to switch on"), std::string::npos) << e;
+  EXPECT_TRUE(rg.ctl().finished());
+}
+
 /// Runs until the first cycle whose record has `fault_bit`; returns that cycle number.
 std::int64_t firstFaultCycle(Rig& rg, std::uint16_t fault_bit, int max_cycles) {
   for (int k = 0; k < max_cycles; ++k) {

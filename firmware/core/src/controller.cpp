@@ -230,6 +230,9 @@ void Controller::enabling(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
           record_.statusword[static_cast<std::size_t>(n - 1)],
           (record_.tpdo_missing >> (n - 1)) & 1 ? " no TPDO" : "");
     state_ = RunState::kFailed;
+    // The drives that did enable must not stay enabled without a law: quick stop, no force.
+    cwd.fill(can::cia402::controlword::kQuickStop);
+    f.setZero();
   }
 }
 
@@ -349,7 +352,7 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
   // The prediction keeps the unquantised command (docs/controller.md): predicting with the
   // quantised one tracks the circle better (rms 3.0 instead of 4.1 um at 500 Hz) but the law then
   // answers its own rounding error and the command dithers by up to +-1 N at rest.
-  if (state_ != RunState::kFailed) master_.sendRpdos(r.controlword, r.force_per_mille);
+  master_.sendRpdos(r.controlword, r.force_per_mille);
   return r;
 }
 
