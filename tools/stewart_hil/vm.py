@@ -8,10 +8,12 @@ up is reported as a boot failure. KVM is used when a short probe shows it works,
 
 from __future__ import annotations
 
+import contextlib
 import os
 import selectors
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -87,13 +89,26 @@ def kvm_works() -> bool:
         if cached_boot == boot:
             return verdict.strip() == "kvm-ok"
     argv = _command(["true"], [], kvm=True, memory="512M", cpus=1)
+    # Its own process group: on a timeout the hung QEMU under vng must go too (killing vng
+    # alone left a guest spinning a host CPU for the rest of the run, slowing the HIL tier).
+    proc = subprocess.Popen(
+        argv,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     try:
-        proc = subprocess.run(
-            argv, env=_env(), capture_output=True, text=True, timeout=KVM_PROBE_TIMEOUT_S
-        )
-        ok = proc.returncode == 0 and MARK_READY in proc.stdout + proc.stderr
+        out, _ = proc.communicate(timeout=KVM_PROBE_TIMEOUT_S)
+        ok = proc.returncode == 0 and MARK_READY in out
     except subprocess.TimeoutExpired:
         ok = False
+    finally:
+        if proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     KVM_PROBE_CACHE.parent.mkdir(parents=True, exist_ok=True)
     KVM_PROBE_CACHE.write_text(f"{boot} {'kvm-ok' if ok else 'kvm-hangs'}\n")
     return ok
