@@ -448,7 +448,8 @@ int run(const Options& o) {
     tele.period_std_s = period.stddev();
     tele.exec_mean_s = exec.mean();
     tele.exec_std_s = exec.stddev();
-    std::snprintf(tele.notice, sizeof tele.notice, "%s", reset_refused ? ctl.resetRefusal() : "");
+    tele.notice[0] = '\0';
+    if (reset_refused) std::snprintf(tele.notice, sizeof tele.notice, "%s", ctl.resetRefusal());
     ring->push(tele);
     if (net_down) break;
     if (!stop_requested && o.duration_s > 0 && r.t_s >= o.duration_s) {
