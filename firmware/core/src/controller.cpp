@@ -350,8 +350,9 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
   r.controlword = cwd;
   if (state_ == RunState::kRunning || state_ == RunState::kEnabling) f_last_ = r.force_N;
   // The prediction keeps the unquantised command (docs/controller.md): predicting with the
-  // quantised one tracks the circle better (rms 3.0 instead of 4.1 um at 500 Hz, docs/controller.md) but the law then
-  // answers its own rounding error and the command dithers by up to +-1 N at rest.
+  // quantised one tracks the circle better (rms 3.0 instead of 4.1 um at 500 Hz,
+  // docs/controller.md) but the law then answers its own rounding error and the command dithers by
+  // up to +-1 N at rest.
   master_.sendRpdos(r.controlword, r.force_per_mille);
   return r;
 }
