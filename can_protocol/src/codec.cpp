@@ -77,6 +77,27 @@ const char* toString(CodecError e) {
   return "unknown codec error";
 }
 
+const char* sdoAbortText(std::uint32_t code) {
+  namespace a = sdo_abort;
+  switch (code) {
+    case a::kBadCommand: return "command specifier not valid or unknown";
+    case a::kReadOnly: return "attempt to write a read only object";
+    case a::kNoObject: return "object does not exist in the object dictionary";
+    case a::kCannotMap: return "object cannot be mapped to the PDO";
+    case a::kMappingTooLong:
+      return "the number and length of the objects to be mapped would exceed the PDO length";
+    case a::kLengthMismatch:
+      return "data type does not match, length of service parameter does not match";
+    case a::kLengthTooHigh: return "data type does not match, length of service parameter too high";
+    case a::kLengthTooLow: return "data type does not match, length of service parameter too low";
+    case a::kNoSubindex: return "sub-index does not exist";
+    case a::kValueRange: return "invalid value for parameter";
+    case a::kWrongState: return "data cannot be transferred because of the present device state";
+    case 0x06010000: return "unsupported access to an object";
+    default: return "?";
+  }
+}
+
 const char* toString(SdoKind kind) {
   switch (kind) {
     case SdoKind::kDownload: return "download";

@@ -8,6 +8,7 @@
 #include <optional>
 #include <vector>
 
+#include "pdo_setup.hpp"
 #include "stewart/can/codec.hpp"
 #include "stewart/can/memory_bus.hpp"
 #include "stewart/drive/drive.hpp"
@@ -114,8 +115,17 @@ class DriveOnBus : public ::testing::Test {
       if (const auto e = can::decodeEmcy(f)) out.push_back(*e);
     return out;
   }
+  /// Power-on, then the rig's PDOs by the CiA 301 procedure, as the master writes them
+  /// (spec.md "Boot sequence"): RPDO1 controlword + target force and TPDO1 statusword +
+  /// position, both synchronous; PDO2-4 invalid.
   void boot() {
     drive_.powerOn(now_);
+    received();
+    configurePdos();
+  }
+  void configurePdos() {
+    for (const auto& w : test::rigPdoWrites(kNode))
+      expectAck(write(w.index, w.sub, w.value, w.size));
     received();
   }
   /// Operational and enabled through the spec's sequence, with the master's heartbeat seen.
@@ -218,12 +228,14 @@ TEST_F(DriveOnBus, SdoReadsWritesAndAborts) {
   expectAbort(read(0x2000, 0), can::sdo_abort::kNoObject);
   expectAbort(write(0x2000, 0, 1, 1), can::sdo_abort::kNoObject);
   expectAbort(read(0x1016, 5), can::sdo_abort::kNoSubindex);
-  expectAbort(write(0x1017, 0, 50, 4), can::sdo_abort::kLengthMismatch);
-  expectAbort(write(0x6060, 0, 8, 1), can::sdo_abort::kValueRange);  // only CST (10)
+  expectAbort(write(0x1017, 0, 50, 4), can::sdo_abort::kLengthTooHigh);  // u16 written as 4 B
+  expectAbort(write(0x1006, 0, 50, 2), can::sdo_abort::kLengthTooLow);   // u32 written as 2 B
+  expectAbort(write(0x6060, 0, 8, 1), can::sdo_abort::kValueRange);      // only CST (10)
   expectAbort(write(0x6007, 0, 7, 2), can::sdo_abort::kValueRange);
   expectAbort(write(0x6076, 0, 0, 4), can::sdo_abort::kValueRange);
   expectAbort(write(0x1019, 0, 1, 1), can::sdo_abort::kValueRange);
-  expectAbort(write(0x1800, 2, 254, 1), can::sdo_abort::kValueRange);  // event-driven: no
+  expectAbort(write(0x1800, 2, 241, 1), can::sdo_abort::kValueRange);  // reserved
+  expectAbort(write(0x1800, 2, 252, 1), can::sdo_abort::kValueRange);  // RTR-only: not here
   expectAck(write(0x6060, 0, 10, 1));
   EXPECT_EQ(read(0x6061, 0).value, 10u);
   // A segmented download initiate (0x21) is refused, naming the object.
@@ -243,13 +255,15 @@ TEST_F(DriveOnBus, SdoReadsWritesAndAborts) {
   nmt(NmtCommand::kStart);
   expectAbort(write(0x1A00, 0, 0, 1), can::sdo_abort::kWrongState);
   expectAbort(write(0x1800, 1, 0x190, 4), can::sdo_abort::kWrongState);
-  EXPECT_EQ(drive_.counters().sdo_aborts, 14u);
+  EXPECT_EQ(drive_.counters().sdo_aborts, 16u);
 }
 
 TEST_F(DriveOnBus, TpdoRemappingIsHonoured) {
   boot();
-  // The CiA 301 procedure: sub 0 to 0, the entries, sub 0 to their number.
-  expectAbort(write(0x1A00, 1, 0x60640020, 4), can::sdo_abort::kWrongState);  // sub 0 != 0
+  // The CiA 301 procedure: the PDO invalid, sub 0 to 0, the entries, sub 0 to their number,
+  // the PDO valid again.
+  expectAck(write(0x1800, 1, 0x80000000u | (0x180 + kNode), 4));
+  expectAbort(write(0x1A00, 1, 0x60640020, 4), can::sdo_abort::kValueRange);  // sub 0 != 0
   expectAck(write(0x1A00, 0, 0, 1));
   expectAck(write(0x1A00, 1, 0x60640020, 4));
   expectAck(write(0x1A00, 2, 0x60770010, 4));
@@ -259,9 +273,13 @@ TEST_F(DriveOnBus, TpdoRemappingIsHonoured) {
   expectAbort(write(0x1A00, 0, 3, 1), can::sdo_abort::kMappingTooLong);  // 10 bytes > 8
   expectAbort(write(0x1A00, 0, 5, 1), can::sdo_abort::kMappingTooLong);
   expectAck(write(0x1A00, 0, 2, 1));
-  expectAck(write(0x1800, 1, 0x190, 4));  // another COB-ID
-  expectAck(write(0x1801, 1, 0x283, 4));  // TPDO2 valid, every 2nd SYNC
-  expectAck(write(0x1801, 2, 2, 1));
+  expectAck(write(0x1800, 1, 0x190, 4));  // another COB-ID, while invalid
+  expectAck(write(0x1801, 2, 2, 1));      // TPDO2 every 2nd SYNC, then valid
+  expectAck(write(0x1A01, 0, 0, 1));
+  expectAck(write(0x1A01, 1, 0x606C0020, 4));
+  expectAck(write(0x1A01, 2, 0x60770010, 4));
+  expectAck(write(0x1A01, 0, 2, 1));
+  expectAck(write(0x1801, 1, 0x283, 4));
   nmt(NmtCommand::kStart);
   Sample s{123456, -789, -42};
   std::vector<Frame> f;
@@ -293,11 +311,13 @@ TEST_F(DriveOnBus, TpdoRemappingIsHonoured) {
 
 TEST_F(DriveOnBus, RpdoMappingRefusesReadOnlyObjects) {
   boot();
+  expectAck(write(0x1400, 1, 0x80000000u | (0x200 + kNode), 4));
   expectAck(write(0x1600, 0, 0, 1));
   expectAbort(write(0x1600, 1, 0x60410010, 4), can::sdo_abort::kCannotMap);
   expectAck(write(0x1600, 1, 0x60710010, 4));  // force first, then the controlword
   expectAck(write(0x1600, 2, 0x60400010, 4));
   expectAck(write(0x1600, 0, 2, 1));
+  expectAck(write(0x1400, 1, 0x200 + kNode, 4));
   nmt(NmtCommand::kStart);
   Frame f;
   f.id = 0x200 + kNode;
@@ -482,6 +502,136 @@ TEST_F(DriveOnBus, MutedHeartbeatAndDroppedTpdo) {
   }
   EXPECT_EQ(tpdos, 50);
   EXPECT_EQ(heartbeats, 1);
+}
+
+TEST_F(DriveOnBus, PowerOnDefaultsAreThePredefinedConnectionSetAndEventDriven) {
+  drive_.powerOn(now_);
+  received();
+  for (std::uint16_t k = 0; k < kPdos; ++k) {
+    EXPECT_EQ(read(0x1400 + k, 1).value, 0x200u + 0x100u * k + kNode);
+    EXPECT_EQ(read(0x1800 + k, 1).value, 0x180u + 0x100u * k + kNode);
+    EXPECT_EQ(read(0x1400 + k, 2).value, 255u);
+    EXPECT_EQ(read(0x1800 + k, 2).value, 255u);
+  }
+  EXPECT_EQ(read(0x1A00, 0).value, 1u);
+  EXPECT_EQ(read(0x1A00, 1).value, 0x60410010u);
+  // Operational: every event-driven TPDO goes out once on entry, then again when its data
+  // change (TPDO2 maps the position: the next SYNC's sample changes it), never at a SYNC as such.
+  nmt(NmtCommand::kStart);
+  auto f = received();
+  ASSERT_EQ(f.size(), 4u);
+  for (std::uint16_t k = 0; k < kPdos; ++k) EXPECT_EQ(f[k].id, 0x180u + 0x100u * k + kNode);
+  EXPECT_EQ(f[0].len, 2) << "statusword only";
+  sync(kInside);
+  f = received();
+  ASSERT_EQ(f.size(), 1u) << "only TPDO2 (statusword, position) changed";
+  EXPECT_EQ(f[0].id, 0x280u + kNode);
+  sync(kInside);
+  EXPECT_TRUE(received().empty()) << "same data, no event";
+  // RPDO1 (type 255) takes effect on receipt, not at the next SYNC; the statusword changes and
+  // the TPDOs that map it follow at once.
+  Frame r;
+  r.id = 0x200 + kNode;
+  r.len = 2;
+  r.data = {0x06, 0x00};  // shutdown
+  master_.send(r);
+  deliver();
+  EXPECT_EQ(drive_.powerState(), State::kReadyToSwitchOn);
+  EXPECT_EQ(received().size(), 4u);
+}
+
+TEST_F(DriveOnBus, TheCia301PdoRulesAreEnforcedWithTheirAbortCodes) {
+  drive_.powerOn(now_);
+  received();
+  const std::uint32_t rpdo1 = 0x200 + kNode, invalid = 0x80000000u;
+  // The master's old sequence: the mapping's sub-index 0 while RPDO1 is valid. Refused.
+  expectAck(write(0x1400, 1, rpdo1, 4));
+  expectAbort(write(0x1600, 0, 0, 1), can::sdo_abort::kValueRange);
+  expectAbort(write(0x1600, 1, 0x60710010, 4), can::sdo_abort::kValueRange);
+  // A valid PDO's CAN-ID is not changed to another valid one; bit 31 may be set at any time.
+  expectAbort(write(0x1400, 1, 0x210, 4), can::sdo_abort::kValueRange);
+  expectAck(write(0x1400, 1, invalid | rpdo1, 4));
+  // Entries only while sub-index 0 is 0.
+  expectAbort(write(0x1600, 1, 0x60710010, 4), can::sdo_abort::kValueRange);
+  expectAck(write(0x1600, 0, 0, 1));
+  // Not valid with nothing mapped; never on a reserved CAN-ID.
+  expectAbort(write(0x1400, 1, rpdo1, 4), can::sdo_abort::kValueRange);
+  expectAck(write(0x1600, 1, 0x60400010, 4));
+  expectAbort(write(0x1600, 2, 0x10000020, 4), can::sdo_abort::kCannotMap);  // not mappable
+  expectAbort(write(0x1600, 2, 0x60410010, 4), can::sdo_abort::kCannotMap);  // read-only: no RPDO
+  expectAbort(write(0x1600, 2, 0x60640048, 4), can::sdo_abort::kMappingTooLong);  // 72 bit
+  expectAck(write(0x1600, 0, 1, 1));
+  expectAbort(write(0x1400, 1, 0x701, 4), can::sdo_abort::kValueRange);  // heartbeat's ID
+  expectAbort(write(0x1400, 1, 0x581, 4), can::sdo_abort::kValueRange);  // SDO's
+  expectAbort(write(0x1400, 1, 0x20000000u | rpdo1, 4), can::sdo_abort::kValueRange);  // 29-bit
+  expectAck(write(0x1400, 1, rpdo1, 4));
+  // Over 64 bits or more than four entries: 0x06040042.
+  expectAck(write(0x1800, 1, invalid | (0x180 + kNode), 4));
+  expectAck(write(0x1A00, 0, 0, 1));
+  expectAck(write(0x1A00, 1, 0x60640020, 4));
+  expectAck(write(0x1A00, 2, 0x606C0020, 4));
+  expectAck(write(0x1A00, 3, 0x60410010, 4));
+  expectAbort(write(0x1A00, 0, 3, 1), can::sdo_abort::kMappingTooLong);
+  expectAbort(write(0x1A00, 0, 5, 1), can::sdo_abort::kMappingTooLong);
+  expectAck(write(0x1A00, 0, 2, 1));
+  // The inhibit time only while invalid; transmission types 241..253 never.
+  expectAck(write(0x1800, 3, 10, 2));
+  expectAck(write(0x1800, 1, 0x180 + kNode, 4));
+  expectAbort(write(0x1800, 3, 20, 2), can::sdo_abort::kValueRange);
+  expectAbort(write(0x1800, 2, 253, 1), can::sdo_abort::kValueRange);
+  expectAck(write(0x1800, 5, 50, 2));  // the event timer: at any time
+  // Nothing of a PDO changes in operational.
+  nmt(NmtCommand::kStart);
+  received();
+  expectAbort(write(0x1400, 1, invalid | rpdo1, 4), can::sdo_abort::kWrongState);
+  expectAbort(write(0x1602, 0, 0, 1), can::sdo_abort::kWrongState);
+  // A read-only object, an object that does not exist, wrong sizes.
+  expectAbort(write(0x1800, 0, 5, 1), can::sdo_abort::kReadOnly);
+  expectAbort(read(0x1804, 1), can::sdo_abort::kNoObject);
+  expectAbort(read(0x1800, 4), can::sdo_abort::kNoSubindex);
+  expectAbort(write(0x6040, 0, 6, 4), can::sdo_abort::kLengthTooHigh);
+  expectAbort(write(0x6076, 0, 6, 1), can::sdo_abort::kLengthTooLow);
+}
+
+TEST_F(DriveOnBus, EventTimerAndInhibitTimeOfAnEventDrivenTpdo) {
+  drive_.powerOn(now_);
+  received();
+  for (std::uint16_t k = 1; k < kPdos; ++k)
+    expectAck(write(0x1800 + k, 1, 0x80000000u | (0x180u + 0x100u * k + kNode), 4));
+  expectAck(write(0x1800, 1, 0x80000000u | (0x180 + kNode), 4));
+  expectAck(write(0x1800, 3, 100, 2));  // inhibit 10 ms (100 us units)
+  expectAck(write(0x1800, 5, 50, 2));   // event timer 50 ms
+  expectAck(write(0x1800, 1, 0x180 + kNode, 4));
+  nmt(NmtCommand::kStart);
+  ASSERT_EQ(received().size(), 1u) << "once on entering operational";
+  EXPECT_EQ(drive_.nextDeadline(), now_ + 50 * kMs) << "the event timer";
+  advance(50 * kMs - 1);
+  EXPECT_TRUE(received().empty());
+  advance(1);
+  EXPECT_EQ(received().size(), 1u) << "the event timer ran out: sent unchanged";
+  // A change 1 ms later waits for the inhibit time (10 ms after the last transmission).
+  advance(kMs);
+  expectAck(write(0x6040, 0, 0x06, 2));  // shutdown: the statusword changes
+  EXPECT_TRUE(received().empty()) << "within the inhibit time";
+  EXPECT_EQ(drive_.nextDeadline(), now_ + 9 * kMs);
+  advance(9 * kMs);
+  auto f = received();
+  ASSERT_EQ(f.size(), 1u);
+  EXPECT_EQ(can::cia402::stateOf(static_cast<std::uint16_t>(f[0].data[0] | f[0].data[1] << 8)),
+            State::kReadyToSwitchOn);
+}
+
+TEST_F(DriveOnBus, ModesOfOperationMayBeWrittenWhileEnabledOnlyCstExists) {
+  enable();
+  // CiA 402 lets the master change 0x6060 in any state; this drive has cyclic synchronous
+  // torque (10) only, so 10 is acknowledged (no change) and every other mode refused, in
+  // operation enabled as in every other state.
+  expectAck(write(0x6060, 0, 10, 1));
+  EXPECT_EQ(drive_.powerState(), State::kOperationEnabled);
+  expectAbort(write(0x6060, 0, 8, 1), can::sdo_abort::kValueRange);  // cyclic sync. position
+  expectAbort(write(0x6060, 0, 1, 1), can::sdo_abort::kValueRange);  // profile position
+  EXPECT_EQ(read(0x6061, 0).value, 10u);
+  EXPECT_EQ(drive_.powerState(), State::kOperationEnabled);
 }
 
 }  // namespace

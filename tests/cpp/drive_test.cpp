@@ -3,6 +3,8 @@
 // statuswords it reports decode to its state through the protocol's own masks.
 #include <gtest/gtest.h>
 
+#include <vector>
+
 #include "stewart/can/cia402.hpp"
 #include "stewart/drive/power_state_machine.hpp"
 
@@ -72,6 +74,50 @@ TEST(PowerStateMachine, EveryStatuswordDecodesToItsState) {
   }
   m.onFault();
   EXPECT_EQ(can::cia402::stateOf(m.statusword()), State::kFaultReactionActive);
+}
+
+// Every command in every state against CiA 402-2's transition table: a command that the table
+// does not allow from a state changes nothing (no transition, no fault), as in a CiA 402 drive.
+TEST(PowerStateMachine, EveryCommandFromEveryStateFollowsTheTransitionTable) {
+  using S = State;
+  const std::uint16_t cmds[] = {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation,
+                                cw::kDisableVoltage, cw::kQuickStop};
+  struct Row {
+    const char* name;
+    std::vector<std::uint16_t> reach;
+    S next[5];  // after shutdown, switch on (= disable operation), enable operation,
+                // disable voltage, quick stop
+  };
+  const Row rows[] = {
+      {"switch on disabled",
+       {},
+       {S::kReadyToSwitchOn, S::kSwitchOnDisabled, S::kSwitchOnDisabled, S::kSwitchOnDisabled,
+        S::kSwitchOnDisabled}},  // 2
+      {"ready to switch on",
+       {cw::kShutdown},
+       {S::kReadyToSwitchOn, S::kSwitchedOn, S::kOperationEnabled, S::kSwitchOnDisabled,
+        S::kSwitchOnDisabled}},  // 3, 3+4, 7, 7
+      {"switched on",
+       {cw::kShutdown, cw::kSwitchOn},
+       {S::kReadyToSwitchOn, S::kSwitchedOn, S::kOperationEnabled, S::kSwitchOnDisabled,
+        S::kSwitchOnDisabled}},  // 6, 4, 10, 10
+      {"operation enabled",
+       {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation},
+       {S::kReadyToSwitchOn, S::kSwitchedOn, S::kOperationEnabled, S::kSwitchOnDisabled,
+        S::kQuickStopActive}},  // 8, 5, 9, 11
+      {"quick stop active",
+       {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation, cw::kQuickStop},
+       {S::kQuickStopActive, S::kQuickStopActive, S::kQuickStopActive, S::kSwitchOnDisabled,
+        S::kQuickStopActive}},  // 12 only (16 needs a quick stop option code 5..8)
+  };
+  for (const Row& r : rows) {
+    for (int c = 0; c < 5; ++c) {
+      PowerStateMachine m;
+      for (std::uint16_t w : r.reach) m.onControlword(w);
+      EXPECT_EQ(m.onControlword(cmds[c]), r.next[c])
+          << r.name << ", command 0x" << std::hex << cmds[c];
+    }
+  }
 }
 
 }  // namespace

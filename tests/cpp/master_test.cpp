@@ -1,7 +1,9 @@
 // The CANopen master core against the plant's emulated drives on the in-memory bus (a test may
 // link both; firmware itself never links plant_sim): boot, SDO configuration verified by
 // read-back, NMT start, the enable sequence over RPDO1, the SYNC counter, a missing drive, a
-// read-back mismatch refused with node, object and both values, and a lost drive heartbeat.
+// read-back mismatch refused with node, object and both values, and a lost drive heartbeat. The
+// drives power on with the predefined connection set (PDO1-4 valid, event-driven), so the PDO
+// configuration must follow the CiA 301 procedure or they refuse it.
 #include "stewart/master/master.hpp"
 
 #include <gtest/gtest.h>
@@ -48,12 +50,14 @@ class Bus : public ::testing::Test {
       moved = false;
       while (drive_ep_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
         moved = true;
+        to_drives_.push_back(f);
         for (auto& d : drives_) d->onFrame(f, now_);
       }
       while (master_ep_.receive(f, std::chrono::nanoseconds::zero()) ==
              can::ReceiveStatus::kFrame) {
         moved = true;
         if (rewrite_) rewrite_(f);
+        to_master_.push_back(f);
         master_.onFrame(f, now_);
       }
     }
@@ -91,7 +95,8 @@ class Bus : public ::testing::Test {
   can::MemoryEndpoint& drive_ep_;
   Master master_;
   std::vector<std::unique_ptr<drive::Drive>> drives_;
-  std::function<void(can::Frame&)> rewrite_;  ///< edits frames on their way to the master
+  std::function<void(can::Frame&)> rewrite_;       ///< edits frames on their way to the master
+  std::vector<can::Frame> to_drives_, to_master_;  ///< every frame on the bus, by direction
   std::int64_t now_ = 5'000 * kMs;
 };
 
@@ -161,6 +166,110 @@ TEST_F(Bus, AReadBackThatDisagreesIsRefusedWithNodeObjectAndBothValues) {
   EXPECT_NE(e.find("read back 500000"), std::string::npos) << e;
   EXPECT_NE(e.find("wrote 400000"), std::string::npos) << e;
   EXPECT_EQ(drives_[3]->nmtState(), can::NmtState::kPreOperational) << "never started";
+}
+
+/// The master's SDO downloads to `node`, in the order they went on the bus.
+std::vector<can::Sdo> downloads(const std::vector<can::Frame>& frames, int node) {
+  std::vector<can::Sdo> out;
+  for (const auto& f : frames)
+    if (f.id == 0x600u + static_cast<unsigned>(node))
+      if (const auto q = can::decodeSdo(f); q && q->kind == can::SdoKind::kDownload)
+        out.push_back(*q);
+  return out;
+}
+
+TEST_F(Bus, PdosAreConfiguredByTheCia301ProcedureAgainstDrivesWithTheirPowerOnDefaults) {
+  // Power-on: the predefined connection set, valid and event-driven (what a real drive ships).
+  for (auto& d : drives_) {
+    for (std::uint16_t k = 0; k < 4; ++k) {
+      EXPECT_EQ(d->od().get(0x1400 + k, 1), 0x200u + 0x100u * k + d->node());
+      EXPECT_EQ(d->od().get(0x1800 + k, 1), 0x180u + 0x100u * k + d->node());
+      EXPECT_EQ(d->od().get(0x1400 + k, 2), 255u);
+      EXPECT_EQ(d->od().get(0x1800 + k, 2), 255u);
+    }
+    EXPECT_EQ(d->od().get(0x1A00, 0), 1u) << "TPDO1 maps the statusword alone";
+  }
+  bootToStarted();
+  for (int n = 1; n <= kDrives; ++n) {
+    const auto& d = *drives_[static_cast<std::size_t>(n - 1)];
+    EXPECT_EQ(d.od().get(0x1400, 1), 0x200u + n);
+    EXPECT_EQ(d.od().get(0x1800, 1), 0x180u + n);
+    EXPECT_EQ(d.od().get(0x1400, 2), 1u);
+    EXPECT_EQ(d.od().get(0x1800, 2), 1u);
+    EXPECT_EQ(d.od().get(0x1600, 0), 2u);
+    EXPECT_EQ(d.od().get(0x1A00, 2), 0x60640020u);
+    for (std::uint16_t k = 1; k < 4; ++k) {
+      EXPECT_NE(d.od().get(0x1400 + k, 1) & 0x80000000u, 0u) << "RPDO" << k + 1 << " invalid";
+      EXPECT_NE(d.od().get(0x1800 + k, 1) & 0x80000000u, 0u) << "TPDO" << k + 1 << " invalid";
+    }
+    // On the bus: each mapping record is written only between its PDO's COB-ID with bit 31
+    // (before) and without it (after), and its entries only while sub-index 0 is 0.
+    bool valid[2] = {true, true};  // RPDO1, TPDO1 as they power on
+    std::uint32_t count[2] = {1, 1};
+    bool made_valid[2] = {false, false};
+    for (const can::Sdo& q : downloads(to_drives_, n)) {
+      const int which = q.index == 0x1400 || q.index == 0x1600   ? 0
+                        : q.index == 0x1800 || q.index == 0x1A00 ? 1
+                                                                 : -1;
+      if (which < 0) continue;
+      const auto w = static_cast<std::size_t>(which);
+      if (q.index == 0x1400 || q.index == 0x1800) {
+        if (q.subindex == 1) {
+          valid[w] = (q.value & 0x80000000u) == 0;
+          made_valid[w] = made_valid[w] || (valid[w] && count[w] == 2);
+        }
+        continue;
+      }
+      EXPECT_FALSE(valid[w]) << "node " << n << ": 0x" << std::hex << q.index << ":"
+                             << int{q.subindex} << " written while the PDO is valid";
+      if (q.subindex == 0)
+        count[w] = q.value;
+      else
+        EXPECT_EQ(count[w], 0u) << "node " << n << ": an entry written while sub 0 != 0";
+    }
+    EXPECT_TRUE(made_valid[0] && made_valid[1]) << "node " << n << ": RPDO1/TPDO1 made valid";
+  }
+  EXPECT_EQ(master_.counters().sdo_absent, 0u);
+  // Cycles: one synchronous TPDO1 per drive and SYNC, none of the event-driven PDO2-4.
+  to_master_.clear();
+  for (int k = 0; k < 20; ++k) cycle();
+  int tpdo1 = 0;
+  for (const auto& f : to_master_) {
+    if (f.id > 0x180 && f.id <= 0x186) ++tpdo1;
+    EXPECT_FALSE(f.id > 0x280 && f.id < 0x500) << "a PDO2-4 frame 0x" << std::hex << f.id;
+  }
+  EXPECT_EQ(tpdo1, 20 * kDrives);
+}
+
+TEST_F(Bus, APdoTheDriveDoesNotHaveIsSkippedAnyOtherAbortStopsTheBootNamingIt) {
+  // Node 2 has no RPDO4 and no TPDO4 (it answers 0x06020000): fine, nothing to make invalid.
+  rewrite_ = [](can::Frame& f) {
+    if (f.id == 0x582 && f.data[0] == 0x60 && f.data[3] == 1 && f.data[2] == 0x14 &&
+        (f.data[1] == 0x03)) {
+      f.data = {0x80, 0x03, 0x14, 0x01, 0x00, 0x00, 0x02, 0x06};
+    }
+    if (f.id == 0x582 && f.data[0] == 0x60 && f.data[3] == 1 && f.data[2] == 0x18 &&
+        (f.data[1] == 0x03)) {
+      f.data = {0x80, 0x03, 0x18, 0x01, 0x00, 0x00, 0x02, 0x06};
+    }
+  };
+  bootToStarted();
+  EXPECT_EQ(master_.counters().sdo_absent, 2u);
+}
+
+TEST_F(Bus, ARefusedPdoWriteStopsTheBootWithNodeObjectValueAndAbortCode) {
+  // Node 5 refuses to make RPDO2 invalid with 0x06090030: not "absent", so the boot fails.
+  rewrite_ = [](can::Frame& f) {
+    if (f.id == 0x585 && f.data[0] == 0x60 && f.data[1] == 0x01 && f.data[2] == 0x14)
+      f.data = {0x80, 0x01, 0x14, 0x01, 0x30, 0x00, 0x09, 0x06};
+  };
+  master_.startBoot(now_);
+  pump();
+  for (int k = 0; k < 1000 && master_.phase() != Phase::kFailed; ++k) step();
+  ASSERT_EQ(master_.phase(), Phase::kFailed);
+  const std::string e = master_.error();
+  for (const char* want : {"node 5", "0x1401:1", "0x80000305", "0x06090030", "invalid value"})
+    EXPECT_NE(e.find(want), std::string::npos) << want << " in: " << e;
 }
 
 TEST_F(Bus, ALostDriveHeartbeatIsSeenAfterTheConsumerTimeNotBefore) {

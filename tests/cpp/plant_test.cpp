@@ -11,6 +11,7 @@
 #include <fstream>
 #include <vector>
 
+#include "pdo_setup.hpp"
 #include "stewart/can/codec.hpp"
 #include "stewart/can/memory_bus.hpp"
 #include "stewart/config/config.hpp"
@@ -40,6 +41,10 @@ class Rig {
   explicit Rig(const config::RigConfig& r, const config::Scenario& sc = {})
       : cfg_(r), master_(bus_.attach(1024)), ep_(bus_.attach(1024)), plant_(r, sc, true, ep_) {
     plant_.powerOn(now_);
+    for (std::uint8_t n = 1; n <= 6; ++n)
+      for (const auto& w : test::rigPdoWrites(n))
+        send(can::Sdo{n, true, can::SdoKind::kDownload, w.index, w.sub, w.value, w.size});
+    frames();
     send(can::Nmt{can::NmtCommand::kStart, 0});
     frames();
   }

@@ -124,8 +124,29 @@ class MiniMaster:
         assert data[0] == 0x60, f"not a download ack: {data.hex()}"
 
     # -- cycles ------------------------------------------------------------------------------
+    def configure_pdos(self, node: int) -> None:
+        """The rig's PDOs by the CiA 301 procedure, as stewart-controller's master writes them
+        (can_protocol/spec.md "Boot sequence"): the drives power on with the predefined
+        connection set and refuse mapping writes to a valid PDO."""
+        invalid = 0x80000000
+        for comm, cob, entries in (
+            (0x1400, 0x200, (0x60400010, 0x60710010)),
+            (0x1800, 0x180, (0x60410010, 0x60640020)),
+        ):
+            self.sdo_write(node, comm, 1, invalid | (cob + node), 4)
+            self.sdo_write(node, comm, 2, 1, 1)
+            self.sdo_write(node, comm + 0x200, 0, 0, 1)
+            for sub, entry in enumerate(entries, start=1):
+                self.sdo_write(node, comm + 0x200, sub, entry, 4)
+            self.sdo_write(node, comm + 0x200, 0, len(entries), 1)
+            self.sdo_write(node, comm, 1, cob + node, 4)
+        for k in (1, 2, 3):
+            self.sdo_write(node, 0x1400 + k, 1, invalid | (0x200 + 0x100 * k + node), 4)
+            self.sdo_write(node, 0x1800 + k, 1, invalid | (0x180 + 0x100 * k + node), 4)
+
     def boot(self, timeout_s: float = 10.0) -> None:
-        """Waits for the six boot-up messages (the plant sends them when it starts)."""
+        """Waits for the six boot-up messages (the plant sends them when it starts), then
+        configures every drive's PDOs (configure_pdos)."""
         seen: set[int] = set()
         deadline = time.monotonic() + timeout_s
         while seen != set(NODES):
@@ -134,6 +155,8 @@ class MiniMaster:
             m = self.pump(left)
             if m is not None and 0x701 <= m.arbitration_id <= 0x706 and m.data[0] == 0x00:
                 seen.add(m.arbitration_id - 0x700)
+        for n in NODES:
+            self.configure_pdos(n)
 
     def cycle(
         self,

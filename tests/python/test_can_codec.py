@@ -217,11 +217,15 @@ def test_canopen_loads_the_eds_with_the_objects_of_the_spec():
         0x1A01,
     ):
         assert index in od, hex(index)
-    assert od[0x1800][1].default == 0x184  # $NODEID + 0x180
-    assert od[0x1400][1].default == 0x204
-    assert od[0x1801][1].default == 0x80000284  # TPDO2 disabled by default (bit 31)
-    assert od[0x1A00][2].default == 0x60640020  # position actual, 32 bits
-    assert od[0x1600][2].default == 0x60710010  # target force, 16 bits
+    # Power-on: the predefined connection set (PDO1-4 valid, event-driven), not the rig's
+    # configuration, which the master writes by the CiA 301 procedure.
+    for k in range(4):
+        assert od[0x1400 + k][1].default == 0x204 + 0x100 * k  # $NODEID + 0x200 + 0x100 k
+        assert od[0x1800 + k][1].default == 0x184 + 0x100 * k  # $NODEID + 0x180 + 0x100 k
+        assert od[0x1400 + k][2].default == od[0x1800 + k][2].default == 255
+    assert od[0x1A00][0].default == 1 and od[0x1A00][1].default == 0x60410010  # statusword
+    assert od[0x1A01][2].default == 0x60640020  # position actual, 32 bits
+    assert od[0x1601][2].default == 0x60710010  # target force, 16 bits
     assert od[0x6060].default == 10  # cyclic synchronous torque (force)
     assert od[0x6064].pdo_mappable and od[0x6071].pdo_mappable
     assert od[0x6041].access_type == "ro"

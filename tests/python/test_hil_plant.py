@@ -122,7 +122,11 @@ def test_sdo_reads_writes_and_aborts(master, processes, tmp_path):
         (lambda: master.sdo_write(2, 0x1000, 0, 1, 4), 0x06010002),  # read-only
         (lambda: master.sdo_read(2, 0x2000), 0x06020000),  # no object
         (lambda: master.sdo_read(2, 0x1016, 7), 0x06090011),  # no subindex
-        (lambda: master.sdo_write(2, 0x1017, 0, 5, 4), 0x06070010),  # length
+        (lambda: master.sdo_write(2, 0x1017, 0, 5, 4), 0x06070012),  # length too high
+        (lambda: master.sdo_write(2, 0x1006, 0, 5, 2), 0x06070013),  # length too low
+        # The master's sequence before the CiA 301 procedure: a mapping write to a valid PDO.
+        (lambda: master.sdo_write(2, 0x1600, 0, 0, 1), 0x06090030),
+        (lambda: master.sdo_write(2, 0x1400, 1, 0x210, 4), 0x06090030),  # valid -> other valid
         (lambda: master.sdo_write(2, 0x6060, 0, 8, 1), 0x06090030),  # only CST (10)
     ]
     for call, code in cases:
@@ -139,10 +143,12 @@ def test_pdo_remapping_is_honoured(master, processes, tmp_path):
     plant = start_plant(processes, rig_file(tmp_path, mode='"lockstep"'))
     plant.boot(master)
     for n in NODES:  # TPDO1: position only, on 0x190 + n; TPDO2: statusword + force actual
+        master.sdo_write(n, 0x1800, 1, 0x80000180 + n, 4)  # CiA 301: invalid before mapping
         master.sdo_write(n, 0x1A00, 0, 0, 1)
         master.sdo_write(n, 0x1A00, 1, 0x60640020, 4)
         master.sdo_write(n, 0x1A00, 0, 1, 1)
         master.sdo_write(n, 0x1800, 1, 0x190 + n, 4)
+        master.sdo_write(n, 0x1801, 2, 1, 1)  # every SYNC (TPDO2 is invalid after boot())
         master.sdo_write(n, 0x1A01, 0, 0, 1)
         master.sdo_write(n, 0x1A01, 1, 0x60410010, 4)
         master.sdo_write(n, 0x1A01, 2, 0x60770010, 4)

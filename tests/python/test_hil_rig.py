@@ -124,14 +124,18 @@ def expected_sdo(node: int, period_us: int) -> dict[tuple[int, int], int]:
         (0x607D, 1): round((0.36 - ZERO_M) / RES_M),
         (0x607D, 2): round((0.84 - ZERO_M) / RES_M),
         (0x1400, 1): 0x200 + node,
+        (0x1400, 2): 1,
         (0x1600, 0): 2,
         (0x1600, 1): 0x60400010,
         (0x1600, 2): 0x60710010,
         (0x1800, 1): 0x180 + node,
+        (0x1800, 2): 1,
         (0x1A00, 0): 2,
         (0x1A00, 1): 0x60410010,
         (0x1A00, 2): 0x60640020,
-        (0x1801, 1): 0x80000280 + node,
+        # PDO2-4 of the predefined connection set made invalid (COB-ID bit 31).
+        **{(0x1400 + k, 1): 0x80000200 + 0x100 * k + node for k in (1, 2, 3)},
+        **{(0x1800 + k, 1): 0x80000180 + 0x100 * k + node for k in (1, 2, 3)},
     }
 
 

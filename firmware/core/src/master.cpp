@@ -11,6 +11,7 @@ namespace stewart::master {
 namespace {
 
 constexpr std::int64_t kMs = 1'000'000;
+constexpr std::uint32_t kInvalid = 0x80000000u;  ///< COB-ID bit 31: the PDO is not valid
 
 }  // namespace
 
@@ -38,22 +39,35 @@ Master::Master(const MasterConfig& config, can::Transport& tx) : cfg_(config), t
         {0x6072, 0, cfg_.max_force_per_mille, 2},
         {0x607D, 1, static_cast<std::uint32_t>(cfg_.limit_min[static_cast<std::size_t>(i)]), 4},
         {0x607D, 2, static_cast<std::uint32_t>(cfg_.limit_max[static_cast<std::size_t>(i)]), 4},
-        // RPDO1: controlword, target force; every SYNC.
-        {0x1400, 1, 0x200 + n, 4},
+        // The PDOs by the CiA 301 procedure: the PDO invalid (COB-ID bit 31), its transmission
+        // type, the mapping's sub-index 0 to 0, the entries, sub-index 0 to their number, then
+        // the COB-ID without bit 31. A drive refuses mapping writes to a valid PDO (0x06090030).
+        // RPDO1: controlword, target force; synchronous (every SYNC).
+        {0x1400, 1, kInvalid | (0x200 + n), 4},
         {0x1400, 2, 1, 1},
         {0x1600, 0, 0, 1},
         {0x1600, 1, 0x60400010, 4},
         {0x1600, 2, 0x60710010, 4},
         {0x1600, 0, 2, 1},
-        // TPDO1: statusword, position actual; every SYNC. TPDO2 off.
-        {0x1800, 1, 0x180 + n, 4},
+        {0x1400, 1, 0x200 + n, 4},
+        // RPDO2-4 of the predefined connection set, which drives ship valid: made invalid.
+        {0x1401, 1, kInvalid | (0x300 + n), 4, true},
+        {0x1402, 1, kInvalid | (0x400 + n), 4, true},
+        {0x1403, 1, kInvalid | (0x500 + n), 4, true},
+        // TPDO1: statusword, position actual; synchronous (every SYNC).
+        {0x1800, 1, kInvalid | (0x180 + n), 4},
         {0x1800, 2, 1, 1},
         {0x1A00, 0, 0, 1},
         {0x1A00, 1, 0x60410010, 4},
         {0x1A00, 2, 0x60640020, 4},
         {0x1A00, 0, 2, 1},
-        {0x1801, 1, 0x80000280 + n, 4},
+        {0x1800, 1, 0x180 + n, 4},
+        // TPDO2-4: invalid (TPDO2 is for CAN FD or a low rate, spec.md).
+        {0x1801, 1, kInvalid | (0x280 + n), 4, true},
+        {0x1802, 1, kInvalid | (0x380 + n), 4, true},
+        {0x1803, 1, kInvalid | (0x480 + n), 4, true},
     };
+    static_assert(std::size(items) <= kPlanMax);
     plan_count_ = 0;
     for (const SdoItem& it : items)
       plan_[static_cast<std::size_t>(i)][static_cast<std::size_t>(plan_count_++)] = it;
@@ -116,9 +130,19 @@ void Master::onSdo(int i, const can::Sdo& r, std::int64_t now_ns) {
   const SdoItem& it = plan_[k][static_cast<std::size_t>(step_[k] / 2)];
   if (r.index != it.index || r.subindex != it.sub) return;  // not the answer to ours
   const bool writing = step_[k] % 2 == 0;
+  if (r.kind == can::SdoKind::kAbort && writing && it.may_be_absent &&
+      r.value == can::sdo_abort::kNoObject) {
+    step_[k] += 2;  // the drive has no such PDO: nothing to make invalid, nothing to read back
+    ++counters_.sdo_absent;
+    return next(i, now_ns);
+  }
   if (r.kind == can::SdoKind::kAbort) {
-    return fail("node %d: %s 0x%04X:%u refused with SDO abort 0x%08X", i + 1,
-                writing ? "writing" : "reading back", it.index, it.sub, r.value);
+    if (writing) {
+      return fail("node %d: writing %u (0x%X) to 0x%04X:%u refused with SDO abort 0x%08X (%s)",
+                  i + 1, it.value, it.value, it.index, it.sub, r.value, can::sdoAbortText(r.value));
+    }
+    return fail("node %d: reading back 0x%04X:%u refused with SDO abort 0x%08X (%s)", i + 1,
+                it.index, it.sub, r.value, can::sdoAbortText(r.value));
   }
   if (writing && r.kind != can::SdoKind::kDownloadAck) {
     return fail("node %d: 0x%04X:%u: no download acknowledgement", i + 1, it.index, it.sub);
@@ -131,7 +155,11 @@ void Master::onSdo(int i, const can::Sdo& r, std::int64_t now_ns) {
     }
   }
   ++step_[k];
-  if (step_[k] < 2 * plan_count_) {
+  next(i, now_ns);
+}
+
+void Master::next(int i, std::int64_t now_ns) {
+  if (step_[static_cast<std::size_t>(i)] < 2 * plan_count_) {
     sendSdo(i, now_ns);
     return;
   }

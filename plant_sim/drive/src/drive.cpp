@@ -17,11 +17,26 @@ constexpr std::int64_t kMs = 1'000'000;
 constexpr std::uint8_t kRegGeneric = 0x01, kRegCommunication = 0x10, kRegProfile = 0x20;
 constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
 
+bool inRange(std::uint16_t i, std::uint16_t base) {
+  return i >= base && i < base + kPdos;
+}
 bool isPdoComm(std::uint16_t i) {
-  return i == obj::kRpdo1Comm || i == obj::kTpdo1Comm || i == obj::kTpdo2Comm;
+  return inRange(i, obj::kRpdoComm) || inRange(i, obj::kTpdoComm);
 }
 bool isPdoMap(std::uint16_t i) {
-  return i == obj::kRpdo1Map || i == obj::kTpdo1Map || i == obj::kTpdo2Map;
+  return inRange(i, obj::kRpdoMap) || inRange(i, obj::kTpdoMap);
+}
+std::uint16_t at(std::uint16_t base, int k) {
+  return static_cast<std::uint16_t>(base + k);
+}
+/// CAN-IDs CiA 301 reserves for NMT, SYNC, EMCY, TIME, SDO, heartbeat and LSS: never a PDO's.
+bool restrictedCanId(std::uint32_t id) {
+  return id <= 0x7F || (id >= 0x101 && id <= 0x180) || (id >= 0x581 && id <= 0x5FF) ||
+         (id >= 0x601 && id <= 0x67F) || (id >= 0x6E0 && id <= 0x6FF) || id >= 0x701;
+}
+bool sameFrame(const can::Frame& a, const can::Frame& b) {
+  return a.id == b.id && a.len == b.len &&
+         std::equal(a.data.begin(), a.data.begin() + a.len, b.data.begin());
 }
 
 }  // namespace
@@ -53,9 +68,9 @@ void Drive::bootUp(std::int64_t now_ns) {
   master_seen_ = false;
   sync_seen_ = false;
   sync_lost_ = false;
-  rpdo_pending_ = false;
+  rpdo_pending_ = pending_has_controlword_ = pending_has_target_ = rpdo_since_sync_ = false;
   syncs_without_rpdo_ = 0;
-  tpdo_sync_count_[0] = tpdo_sync_count_[1] = 0;
+  for (auto& t : tpdo_) t = TpdoState{};
   updateStatusword();
 }
 
@@ -81,22 +96,22 @@ void Drive::onFrame(const can::Frame& f, std::int64_t now_ns) {
   if (f.id == can::cob::kNmt) {
     if (const auto m = can::decodeNmt(f); m && (m->node == 0 || m->node == node_))
       onNmt(*m, now_ns);
+  } else if (!powered_) {
     return;
-  }
-  if (!powered_) return;
-  if (f.id == can::cob::kSdoRequest + node_) {
+  } else if (f.id == can::cob::kSdoRequest + node_) {
     if (nmt_ == NmtState::kPreOperational || nmt_ == NmtState::kOperational) onSdo(f, now_ns);
-    return;
-  }
-  if (f.id == can::cob::kHeartbeat + can::kMasterNode) {
+  } else if (f.id == can::cob::kHeartbeat + can::kMasterNode) {
     if (const auto hb = can::decodeHeartbeat(f)) onHeartbeat(*hb, now_ns);
-    return;
+  } else if (nmt_ == NmtState::kOperational) {
+    for (int k = 0; k < kPdos; ++k) {
+      const std::uint32_t cob = od_.get(at(obj::kRpdoComm, k), 1);
+      if ((cob & kPdoInvalid) == 0 && f.id == (cob & 0x7FF)) {
+        onRpdo(k, f, now_ns);
+        break;
+      }
+    }
   }
-  const std::uint32_t rpdo_cob = od_.get(obj::kRpdo1Comm, 1);
-  if ((rpdo_cob & 0x80000000u) == 0 && f.id == (rpdo_cob & 0x7FF) &&
-      nmt_ == NmtState::kOperational) {
-    onRpdo(f);
-  }
+  eventTpdos(now_ns);  // an NMT start, an SDO write or an RPDO may have changed what they map
 }
 
 void Drive::onNmt(const can::Nmt& m, std::int64_t now_ns) {
@@ -107,7 +122,11 @@ void Drive::onNmt(const can::Nmt& m, std::int64_t now_ns) {
       connectionAbort(emcy::kCommunication, emcy_reason::kNmtLeftOperational, now_ns);
   };
   switch (m.command) {
-    case can::NmtCommand::kStart: nmt_ = NmtState::kOperational; break;
+    case can::NmtCommand::kStart:
+      if (!was_operational)
+        for (auto& t : tpdo_) t.sent = false;  // event-driven TPDOs go out once on entry
+      nmt_ = NmtState::kOperational;
+      break;
     case can::NmtCommand::kStop:
       leaveOperational();
       nmt_ = NmtState::kStopped;
@@ -191,29 +210,53 @@ void Drive::applyControlword(std::uint16_t cw, std::int64_t now_ns) {
   updateStatusword();
 }
 
-void Drive::onRpdo(const can::Frame& f) {
-  const std::uint32_t n = od_.get(obj::kRpdo1Map, 0);
+void Drive::onRpdo(int k, const can::Frame& f, std::int64_t now_ns) {
+  const std::uint16_t map = at(obj::kRpdoMap, k);
+  const std::uint32_t n = od_.get(map, 0);
   std::size_t bytes = 0;
-  for (std::uint8_t i = 1; i <= n; ++i) bytes += (od_.get(obj::kRpdo1Map, i) & 0xFF) / 8;
+  for (std::uint8_t i = 1; i <= n; ++i) bytes += (od_.get(map, i) & 0xFF) / 8;
   if (f.len < bytes) {
     sendEmcy(emcy::kPdoLength, 0);
     return;
   }
   if (f.len > bytes) sendEmcy(emcy::kPdoLengthExceeded, 0);
-  std::size_t at = 0;
+  bool has_cw = false, has_target = false;
+  std::uint16_t cw = 0;
+  std::uint32_t target = 0;
+  std::size_t pos = 0;
   for (std::uint8_t i = 1; i <= n; ++i) {
-    const std::uint32_t m = od_.get(obj::kRpdo1Map, i);
+    const std::uint32_t m = od_.get(map, i);
     const std::size_t len = (m & 0xFF) / 8;
     std::uint32_t v = 0;
     for (std::size_t b = 0; b < len; ++b)
-      v |= static_cast<std::uint32_t>(f.data[at + b]) << (8 * b);
-    at += len;
+      v |= static_cast<std::uint32_t>(f.data[pos + b]) << (8 * b);
+    pos += len;
     const auto index = static_cast<std::uint16_t>(m >> 16);
-    if (index == obj::kControlword) pending_controlword_ = static_cast<std::uint16_t>(v);
-    if (index == obj::kTargetForce) pending_target_ = v;
+    if (index == obj::kControlword) {
+      has_cw = true;
+      cw = static_cast<std::uint16_t>(v);
+    }
+    if (index == obj::kTargetForce) {
+      has_target = true;
+      target = v;
+    }
   }
-  rpdo_pending_ = true;
   ++counters_.rpdos_received;
+  rpdo_since_sync_ = true;
+  if (od_.get(at(obj::kRpdoComm, k), 2) <= 240) {  // synchronous: takes effect at the next SYNC
+    rpdo_pending_ = true;
+    if (has_cw) {
+      pending_has_controlword_ = true;
+      pending_controlword_ = cw;
+    }
+    if (has_target) {
+      pending_has_target_ = true;
+      pending_target_ = target;
+    }
+    return;
+  }
+  if (has_target) od_.set(obj::kTargetForce, 0, target);  // event-driven (254, 255): at once
+  if (has_cw) applyControlword(cw, now_ns);
 }
 
 void Drive::onBadSync() {
@@ -235,12 +278,16 @@ void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
       updateStatusword();
     }
   }
-  // 1. The RPDO of the last cycle takes effect now.
+  // 1. The synchronous RPDOs of the last cycle take effect now.
   if (rpdo_pending_) {
     rpdo_pending_ = false;
+    if (pending_has_target_) od_.set(obj::kTargetForce, 0, pending_target_);
+    if (pending_has_controlword_) applyControlword(pending_controlword_, now_ns);
+    pending_has_target_ = pending_has_controlword_ = false;
+  }
+  if (rpdo_since_sync_) {
+    rpdo_since_sync_ = false;
     syncs_without_rpdo_ = 0;
-    od_.set(obj::kTargetForce, 0, pending_target_);
-    applyControlword(pending_controlword_, now_ns);
   } else if (psm_.state() == State::kOperationEnabled && settings_.rpdo_timeout_periods > 0 &&
              ++syncs_without_rpdo_ >= settings_.rpdo_timeout_periods) {
     syncs_without_rpdo_ = 0;
@@ -258,37 +305,68 @@ void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
     raiseFault(emcy::kPositionLimit, now_ns);
   }
   updateStatusword();
-  // 3. The TPDOs due at this SYNC.
-  const std::uint16_t comms[2] = {obj::kTpdo1Comm, obj::kTpdo2Comm};
-  const std::uint16_t maps[2] = {obj::kTpdo1Map, obj::kTpdo2Map};
-  for (int k = 0; k < 2; ++k) {
-    if (od_.get(comms[k], 1) & 0x80000000u) continue;  // PDO not valid
-    const std::uint32_t type = od_.get(comms[k], 2);
-    if (type > 1 && ++tpdo_sync_count_[k] < static_cast<int>(type)) continue;
-    tpdo_sync_count_[k] = 0;
-    if (!tpdo_dropped_) sendTpdo(comms[k], maps[k]);
+  // 3. The synchronous TPDOs due at this SYNC: type 0 when its data changed, 1..240 every
+  // that many SYNCs; then the event-driven ones whose data the sample changed.
+  for (int k = 0; k < kPdos; ++k) {
+    const std::uint16_t comm = at(obj::kTpdoComm, k);
+    if (od_.get(comm, 1) & kPdoInvalid) continue;
+    const std::uint32_t type = od_.get(comm, 2);
+    if (type > 240) continue;
+    TpdoState& st = tpdo_[static_cast<std::size_t>(k)];
+    can::Frame f;
+    buildTpdo(k, f);
+    if (type == 0 ? st.sent && sameFrame(f, st.last) : ++st.sync_count < static_cast<int>(type))
+      continue;
+    st.sync_count = 0;
+    if (!tpdo_dropped_) sendTpdo(k, f, now_ns);
   }
+  eventTpdos(now_ns);
 }
 
-void Drive::sendTpdo(std::uint16_t comm, std::uint16_t map) {
-  can::Frame f;
-  f.id = od_.get(comm, 1) & 0x7FF;
+void Drive::buildTpdo(int k, can::Frame& f) const {
+  const std::uint16_t map = at(obj::kTpdoMap, k);
+  f.id = od_.get(at(obj::kTpdoComm, k), 1) & 0x7FF;
   const std::uint32_t n = od_.get(map, 0);
-  std::size_t at = 0;
+  std::size_t pos = 0;
   for (std::uint8_t i = 1; i <= n; ++i) {
     const std::uint32_t m = od_.get(map, i);
+    if (m == 0) continue;  // an empty entry maps nothing (CiA 301 allows it)
     const std::uint32_t v =
         od_.get(static_cast<std::uint16_t>(m >> 16), static_cast<std::uint8_t>((m >> 8) & 0xFF));
     for (std::size_t b = 0; b < (m & 0xFF) / 8; ++b)
-      f.data[at++] = static_cast<std::uint8_t>(v >> (8 * b));
+      f.data[pos++] = static_cast<std::uint8_t>(v >> (8 * b));
   }
-  f.len = static_cast<std::uint8_t>(at);
-  if (settings_.fd && comm == obj::kTpdo2Comm) f.fd = f.brs = true;
+  f.len = static_cast<std::uint8_t>(pos);
+  if (settings_.fd && k == 1) f.fd = f.brs = true;  // TPDO2 (velocity, force) on a CAN FD bus
+}
+
+void Drive::sendTpdo(int k, const can::Frame& f, std::int64_t now_ns) {
   send(f);
   ++counters_.tpdos_sent;
+  TpdoState& st = tpdo_[static_cast<std::size_t>(k)];
+  st.sent = true;
+  st.last = f;
+  st.last_ns = now_ns;
+}
+
+void Drive::eventTpdos(std::int64_t now_ns) {
+  if (!powered_ || nmt_ != NmtState::kOperational || tpdo_dropped_) return;
+  for (int k = 0; k < kPdos; ++k) {
+    const std::uint16_t comm = at(obj::kTpdoComm, k);
+    if ((od_.get(comm, 1) & kPdoInvalid) || od_.get(comm, 2) < 254) continue;
+    TpdoState& st = tpdo_[static_cast<std::size_t>(k)];
+    const std::int64_t inhibit_ns = std::int64_t{od_.get(comm, 3)} * 100'000;  // 100 us units
+    const std::int64_t event_ns = std::int64_t{od_.get(comm, 5)} * kMs;
+    if (st.sent && now_ns - st.last_ns < inhibit_ns) continue;
+    can::Frame f;
+    buildTpdo(k, f);
+    const bool timer = event_ns > 0 && now_ns - st.last_ns >= event_ns;
+    if (!st.sent || timer || !sameFrame(f, st.last)) sendTpdo(k, f, now_ns);
+  }
 }
 
 bool Drive::entryMappable(std::uint32_t m, bool receive) const {
+  if (m == 0) return true;  // an empty entry (length 0), as CANopenNode and Lely accept
   const OdEntry* e =
       od_.find(static_cast<std::uint16_t>(m >> 16), static_cast<std::uint8_t>((m >> 8) & 0xFF));
   return e && e->pdo_mappable && (m & 0xFF) == 8u * e->size &&
@@ -303,22 +381,50 @@ std::uint32_t Drive::checkMapping(std::uint16_t map, bool receive, std::uint32_t
     if (!entryMappable(m, receive)) return abort::kCannotMap;
     bits += m & 0xFF;
   }
-  return bits <= 64 ? 0 : abort::kMappingTooLong;  // a classic frame holds 8 bytes
+  if (bits > 64) return abort::kMappingTooLong;  // a classic frame holds 8 bytes
+  return count > 0 && bits == 0 ? abort::kValueRange : 0;
+}
+
+// The CiA 301 PDO rules, refused with the codes Lely's CANopen stack answers (lely/co rpdo.c and
+// tpdo.c): a mapping changes only while the PDO is invalid (COB-ID bit 31 set) and its entries
+// only while sub-index 0 is 0 (0x06090030; CANopenNode v4 refuses the same writes with
+// 0x06010000); a valid PDO's CAN-ID is not changed to another (0x06090030, as both stacks); a PDO
+// is made valid only with something mapped and never on a reserved CAN-ID (both stacks);
+// transmission types 241..253 are refused (no RTR-only PDOs here); the inhibit time only while
+// invalid (CANopenNode). Nothing of a PDO changes in operational (0x08000022).
+std::uint32_t Drive::checkPdoDownload(const OdEntry& e, std::uint32_t v) const {
+  if (nmt_ == NmtState::kOperational) return abort::kWrongState;
+  const bool is_comm = isPdoComm(e.index);
+  const auto comm = static_cast<std::uint16_t>(is_comm ? e.index : e.index - 0x200);
+  const auto map = static_cast<std::uint16_t>(comm + 0x200);
+  const bool receive = comm < obj::kTpdoComm;
+  const std::uint32_t cob = od_.get(comm, 1);
+  const bool valid = (cob & kPdoInvalid) == 0;
+  if (is_comm) {
+    switch (e.sub) {
+      case 1: {
+        if ((v & 0x3FFFF800u) != 0) return abort::kValueRange;  // 29-bit IDs, reserved bits
+        if (v & kPdoInvalid) return 0;                          // making it invalid: always
+        const std::uint32_t id = v & 0x7FF;
+        if (valid && id != (cob & 0x7FF)) return abort::kValueRange;
+        if (restrictedCanId(id) || od_.get(map, 0) == 0) return abort::kValueRange;
+        return 0;
+      }
+      case 2: return v <= 240 || v >= 254 ? 0 : abort::kValueRange;
+      case 3: return valid ? abort::kValueRange : 0;
+      default: return 0;  // the event timer, at any time
+    }
+  }
+  if (valid) return abort::kValueRange;  // "PDO must be disabled before mapping configuration"
+  if (e.sub == 0) return checkMapping(map, receive, v);
+  if (od_.get(map, 0) != 0) return abort::kValueRange;  // sub-index 0 to 0 first
+  if ((v & 0xFF) > 64) return abort::kMappingTooLong;
+  return entryMappable(v, receive) ? 0 : abort::kCannotMap;
 }
 
 std::uint32_t Drive::checkDownload(const OdEntry& e, std::uint32_t v) const {
   const std::uint16_t i = e.index;
-  if ((isPdoComm(i) || isPdoMap(i)) && nmt_ == NmtState::kOperational) return abort::kWrongState;
-  if (isPdoComm(i) && e.sub == 1 && (v & 0x3FFFF800u) != 0) return abort::kValueRange;
-  if (isPdoComm(i) && e.sub == 2) {
-    if (v > 240) return abort::kValueRange;  // only synchronous PDOs (0..240)
-  }
-  if (isPdoMap(i)) {
-    const bool receive = i == obj::kRpdo1Map;
-    if (e.sub == 0) return checkMapping(i, receive, v);
-    if (od_.get(i, 0) != 0) return abort::kWrongState;  // set sub 0 to 0 first (CiA 301)
-    return v == 0 || entryMappable(v, receive) ? 0 : abort::kCannotMap;
-  }
+  if (isPdoComm(i) || isPdoMap(i)) return checkPdoDownload(e, v);
   switch (i) {
     case obj::kSyncOverflow: return v == 0 || (v >= 2 && v <= 240) ? 0 : abort::kValueRange;
     case obj::kAbortConnection: {
@@ -378,8 +484,10 @@ void Drive::onSdo(const can::Frame& f, std::int64_t now_ns) {
   if (!e) return reply(can::SdoKind::kAbort, q.index, q.subindex, missing(), 0);
   if (e->access == Access::kRo)
     return reply(can::SdoKind::kAbort, q.index, q.subindex, abort::kReadOnly, 0);
-  if (q.size != e->size)
-    return reply(can::SdoKind::kAbort, q.index, q.subindex, abort::kLengthMismatch, 0);
+  if (q.size != e->size) {  // the size the request indicated is not the object's
+    return reply(can::SdoKind::kAbort, q.index, q.subindex,
+                 q.size > e->size ? abort::kLengthTooHigh : abort::kLengthTooLow, 0);
+  }
   if (const std::uint32_t code = checkDownload(*e, q.value); code != 0)
     return reply(can::SdoKind::kAbort, q.index, q.subindex, code, 0);
   e->value = q.value;
@@ -424,6 +532,7 @@ void Drive::poll(std::int64_t now_ns) {
     psm_.onReactionDone();
     updateStatusword();
   }
+  eventTpdos(now_ns);
 }
 
 std::int64_t Drive::nextDeadline() const {
@@ -439,6 +548,21 @@ std::int64_t Drive::nextDeadline() const {
     t = std::min(t, last_sync_ns_ + settings_.sync_timeout_periods * cyclePeriodNs() + 1);
   if (!settings_.quick_stop_on_sync && psm_.state() == State::kQuickStopActive)
     t = std::min(t, quick_stop_end_ns_);
+  // Event-driven TPDOs: the end of an inhibit time or an event timer.
+  if (nmt_ == NmtState::kOperational && !tpdo_dropped_) {
+    for (int k = 0; k < kPdos; ++k) {
+      const std::uint16_t comm = at(obj::kTpdoComm, k);
+      const TpdoState& st = tpdo_[static_cast<std::size_t>(k)];
+      if ((od_.get(comm, 1) & kPdoInvalid) || od_.get(comm, 2) < 254 || !st.sent) continue;
+      can::Frame f;
+      buildTpdo(k, f);
+      const std::uint32_t inhibit = od_.get(comm, 3);
+      if (inhibit > 0 && !sameFrame(f, st.last))  // a change waits for its inhibit time
+        t = std::min(t, st.last_ns + std::int64_t{inhibit} * 100'000);
+      if (const std::uint32_t event = od_.get(comm, 5); event > 0)
+        t = std::min(t, st.last_ns + std::int64_t{event} * kMs);
+    }
+  }
   return t;
 }
 

@@ -2,7 +2,9 @@
 // compares this table with the EDS through `stewart-plant --dump-od`).
 #include "stewart/drive/object_dictionary.hpp"
 
+#include <algorithm>
 #include <cassert>
+#include <utility>
 
 namespace stewart::drive {
 namespace {
@@ -20,6 +22,8 @@ struct Def {
 };
 
 constexpr Access RO = Access::kRo, RW = Access::kRw, RWW = Access::kRww;
+constexpr const char* kMappedNames[kMaxMapped] = {"Mapped object 1", "Mapped object 2",
+                                                  "Mapped object 3", "Mapped object 4"};
 
 constexpr Def kDefs[] = {
     {0x1000, 0, 4, false, RO, false, obj::kDeviceTypeValue, false, "Device type"},
@@ -29,30 +33,6 @@ constexpr Def kDefs[] = {
     {0x1016, 1, 4, false, RW, false, 0x007F00C8, false, "Consumer heartbeat time 1"},
     {0x1017, 0, 2, false, RW, false, 100, false, "Producer heartbeat time"},
     {0x1019, 0, 1, false, RW, false, 240, false, "Synchronous counter overflow value"},
-    {0x1400, 0, 1, false, RO, false, 2, false, "Highest sub-index supported"},
-    {0x1400, 1, 4, false, RW, false, 0x200, true, "COB-ID used by RPDO"},
-    {0x1400, 2, 1, false, RW, false, 1, false, "Transmission type"},
-    {0x1600, 0, 1, false, RW, false, 2, false, "Number of mapped objects"},
-    {0x1600, 1, 4, false, RW, false, 0x60400010, false, "Mapped object 1"},
-    {0x1600, 2, 4, false, RW, false, 0x60710010, false, "Mapped object 2"},
-    {0x1600, 3, 4, false, RW, false, 0, false, "Mapped object 3"},
-    {0x1600, 4, 4, false, RW, false, 0, false, "Mapped object 4"},
-    {0x1800, 0, 1, false, RO, false, 2, false, "Highest sub-index supported"},
-    {0x1800, 1, 4, false, RW, false, 0x180, true, "COB-ID used by TPDO"},
-    {0x1800, 2, 1, false, RW, false, 1, false, "Transmission type"},
-    {0x1801, 0, 1, false, RO, false, 2, false, "Highest sub-index supported"},
-    {0x1801, 1, 4, false, RW, false, 0x80000280, true, "COB-ID used by TPDO"},
-    {0x1801, 2, 1, false, RW, false, 1, false, "Transmission type"},
-    {0x1A00, 0, 1, false, RW, false, 2, false, "Number of mapped objects"},
-    {0x1A00, 1, 4, false, RW, false, 0x60410010, false, "Mapped object 1"},
-    {0x1A00, 2, 4, false, RW, false, 0x60640020, false, "Mapped object 2"},
-    {0x1A00, 3, 4, false, RW, false, 0, false, "Mapped object 3"},
-    {0x1A00, 4, 4, false, RW, false, 0, false, "Mapped object 4"},
-    {0x1A01, 0, 1, false, RW, false, 2, false, "Number of mapped objects"},
-    {0x1A01, 1, 4, false, RW, false, 0x606C0020, false, "Mapped object 1"},
-    {0x1A01, 2, 4, false, RW, false, 0x60770010, false, "Mapped object 2"},
-    {0x1A01, 3, 4, false, RW, false, 0, false, "Mapped object 3"},
-    {0x1A01, 4, 4, false, RW, false, 0, false, "Mapped object 4"},
     {0x6007, 0, 2, true, RW, false, 3, false, "Abort connection option code"},
     {0x603F, 0, 2, false, RO, false, 0, false, "Error code"},
     {0x6040, 0, 2, false, RWW, true, 0, false, "Controlword"},
@@ -69,12 +49,35 @@ constexpr Def kDefs[] = {
     {0x607D, 1, 4, true, RW, false, 100000, false, "Min position limit"},
     {0x607D, 2, 4, true, RW, false, 4900000, false, "Max position limit"},
 };
-static_assert(std::size(kDefs) <= ObjectDictionary::kEntries);
+
+// The PDO records at power-on: the predefined connection set of CiA 301 (RPDOn 0x100 n + 0x100
+// + $NODEID, TPDOn 0x100 n + 0x80 + $NODEID, all valid, transmission type 255: event-driven),
+// with the mappings a CiA 402 drive ships (controlword or statusword first; CiA 402-3's
+// predefined mappings, restricted to the objects this drive has). Not the rig's
+// configuration: the master writes that (spec.md, "Boot sequence").
+struct PdoDefault {
+  std::uint32_t entries[kMaxMapped];
+  std::uint8_t count;
+};
+constexpr PdoDefault kRpdoDefaults[kPdos] = {
+    {{0x60400010}, 1},
+    {{0x60400010, 0x60710010}, 2},
+    {{0x60400010, 0x60710010}, 2},
+    {{0x60400010, 0x60710010}, 2},
+};
+constexpr PdoDefault kTpdoDefaults[kPdos] = {
+    {{0x60410010}, 1},
+    {{0x60410010, 0x60640020}, 2},
+    {{0x60410010, 0x60770010}, 2},
+    {{0x60410010, 0x606C0020}, 2},
+};
+constexpr std::size_t kPdoEntries = kPdos * (3 + 1 + kMaxMapped) + kPdos * (5 + 1 + kMaxMapped);
+static_assert(std::size(kDefs) + kPdoEntries <= ObjectDictionary::kEntries);
 
 }  // namespace
 
 ObjectDictionary::ObjectDictionary(std::uint8_t node) : node_(node) {
-  for (const Def& d : kDefs) {
+  auto add = [&](const Def& d) {
     OdEntry& e = entries_[count_++];
     e.index = d.index;
     e.sub = d.sub;
@@ -84,14 +87,54 @@ ObjectDictionary::ObjectDictionary(std::uint8_t node) : node_(node) {
     e.pdo_mappable = d.mappable;
     e.default_value = d.value + (d.plus_node ? node : 0u);
     e.name = d.name;
+  };
+  for (const Def& d : kDefs) add(d);
+  for (std::uint16_t k = 0; k < kPdos; ++k) {
+    const std::uint32_t cob = 0x100u * k;
+    const PdoDefault& r = kRpdoDefaults[k];
+    add({static_cast<std::uint16_t>(obj::kRpdoComm + k), 0, 1, false, RO, false, 2, false,
+         "Highest sub-index supported"});
+    add({static_cast<std::uint16_t>(obj::kRpdoComm + k), 1, 4, false, RW, false, 0x200 + cob, true,
+         "COB-ID used by RPDO"});
+    add({static_cast<std::uint16_t>(obj::kRpdoComm + k), 2, 1, false, RW, false, 255, false,
+         "Transmission type"});
+    add({static_cast<std::uint16_t>(obj::kRpdoMap + k), 0, 1, false, RW, false, r.count, false,
+         "Number of mapped objects"});
+    for (std::uint8_t i = 0; i < kMaxMapped; ++i)
+      add({static_cast<std::uint16_t>(obj::kRpdoMap + k), static_cast<std::uint8_t>(i + 1), 4,
+           false, RW, false, r.entries[i], false, kMappedNames[i]});
+    const PdoDefault& t = kTpdoDefaults[k];
+    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 0, 1, false, RO, false, 5, false,
+         "Highest sub-index supported"});
+    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 1, 4, false, RW, false, 0x180 + cob, true,
+         "COB-ID used by TPDO"});
+    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 2, 1, false, RW, false, 255, false,
+         "Transmission type"});
+    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 3, 2, false, RW, false, 0, false,
+         "Inhibit time"});
+    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 5, 2, false, RW, false, 0, false,
+         "Event timer"});
+    add({static_cast<std::uint16_t>(obj::kTpdoMap + k), 0, 1, false, RW, false, t.count, false,
+         "Number of mapped objects"});
+    for (std::uint8_t i = 0; i < kMaxMapped; ++i)
+      add({static_cast<std::uint16_t>(obj::kTpdoMap + k), static_cast<std::uint8_t>(i + 1), 4,
+           false, RW, false, t.entries[i], false, kMappedNames[i]});
   }
+  std::sort(entries_.begin(), entries_.begin() + static_cast<std::ptrdiff_t>(count_),
+            [](const OdEntry& a, const OdEntry& b) {
+              return a.index != b.index ? a.index < b.index : a.sub < b.sub;
+            });
   resetAll();
 }
 
 OdEntry* ObjectDictionary::find(std::uint16_t index, std::uint8_t sub) {
-  for (std::size_t i = 0; i < count_; ++i)
-    if (entries_[i].index == index && entries_[i].sub == sub) return &entries_[i];
-  return nullptr;
+  const auto end = entries_.begin() + static_cast<std::ptrdiff_t>(count_);
+  const auto it =
+      std::lower_bound(entries_.begin(), end, std::pair{index, sub},
+                       [](const OdEntry& e, const std::pair<std::uint16_t, std::uint8_t>& k) {
+                         return e.index != k.first ? e.index < k.first : e.sub < k.second;
+                       });
+  return it != end && it->index == index && it->sub == sub ? &*it : nullptr;
 }
 
 const OdEntry* ObjectDictionary::find(std::uint16_t index, std::uint8_t sub) const {
@@ -99,9 +142,7 @@ const OdEntry* ObjectDictionary::find(std::uint16_t index, std::uint8_t sub) con
 }
 
 bool ObjectDictionary::hasIndex(std::uint16_t index) const {
-  for (std::size_t i = 0; i < count_; ++i)
-    if (entries_[i].index == index) return true;
-  return false;
+  return find(index, 0) != nullptr;  // every object here has a sub-index 0
 }
 
 std::uint32_t ObjectDictionary::get(std::uint16_t index, std::uint8_t sub) const {

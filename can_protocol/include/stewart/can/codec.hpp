@@ -9,6 +9,8 @@ namespace stewart::can {
 
 /// Lower-case names, as in vectors/*.json: "download", "upload", "upload_reply", ...
 const char* toString(SdoKind kind);
+/// CiA 301's text of an SDO abort code ("?" for one this project does not use).
+const char* sdoAbortText(std::uint32_t code);
 /// "nmt", "sync", "emcy", "heartbeat", "tpdo1", "rpdo1", "tpdo2" or "sdo".
 const char* kindName(const Message& m);
 

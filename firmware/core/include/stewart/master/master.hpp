@@ -24,6 +24,9 @@ struct SdoItem {
   std::uint8_t sub = 0;
   std::uint32_t value = 0;
   std::uint8_t size = 0;  ///< bytes: 1, 2 or 4
+  /// A drive may not have this object: its abort 0x06020000 (object does not exist) skips the
+  /// item (e.g. RPDO2-4 / TPDO2-4, which the plan only makes invalid); any other abort fails.
+  bool may_be_absent = false;
 };
 
 struct MasterConfig {
@@ -67,6 +70,7 @@ struct DriveView {
 struct MasterCounters {
   std::uint64_t syncs = 0, tpdos = 0, rpdos = 0, stray_tpdos = 0, sdo_requests = 0;
   std::uint64_t emcys = 0, send_failures = 0, heartbeats = 0;
+  std::uint64_t sdo_absent = 0;  ///< plan items a drive does not have (0x06020000, allowed)
 };
 
 class Master {
@@ -102,9 +106,11 @@ class Master {
   void send(const can::Frame& f);
   void sendSdo(int i, std::int64_t now_ns);
   void onSdo(int i, const can::Sdo& r, std::int64_t now_ns);
+  /// Drive `i`'s next SDO of the plan, or NMT start once every drive is done.
+  void next(int i, std::int64_t now_ns);
   void fail(const char* fmt, ...);
 
-  static constexpr int kPlanMax = 24;
+  static constexpr int kPlanMax = 32;
   MasterConfig cfg_;
   can::Transport& tx_;
   Phase phase_ = Phase::kIdle;

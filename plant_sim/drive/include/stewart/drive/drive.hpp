@@ -105,7 +105,7 @@ class Drive {
   void bootUp(std::int64_t now_ns);
   void onNmt(const can::Nmt& m, std::int64_t now_ns);
   void onSdo(const can::Frame& f, std::int64_t now_ns);
-  void onRpdo(const can::Frame& f);
+  void onRpdo(int k, const can::Frame& f, std::int64_t now_ns);
   void onHeartbeat(const can::Heartbeat& hb, std::int64_t now_ns);
   /// 0 if the SDO download may be done, else the abort code.
   std::uint32_t checkDownload(const OdEntry& e, std::uint32_t value) const;
@@ -113,13 +113,20 @@ class Drive {
   void applyControlword(std::uint16_t cw, std::int64_t now_ns);
   void connectionAbort(std::uint16_t code, std::uint8_t reason, std::int64_t now_ns);
   void sendEmcy(std::uint16_t code, std::uint8_t reason);
-  void sendTpdo(std::uint16_t comm, std::uint16_t map);
+  /// TPDO k's payload from its mapping, into `f` (id and data).
+  void buildTpdo(int k, can::Frame& f) const;
+  void sendTpdo(int k, const can::Frame& f, std::int64_t now_ns);
+  /// Event-driven TPDOs (transmission type 254/255): sent when their data changed since they
+  /// were last sent, or their event timer (sub 5) ran out, never within the inhibit time.
+  void eventTpdos(std::int64_t now_ns);
   void send(const can::Frame& f);
   void updateStatusword();
   /// A mapping entry (index << 16 | sub << 8 | bits) that may go into a PDO (an RPDO: writable).
   bool entryMappable(std::uint32_t entry, bool receive) const;
   /// 0 if the first `count` entries of map record `map` form a valid PDO, else the abort code.
   std::uint32_t checkMapping(std::uint16_t map, bool receive, std::uint32_t count) const;
+  /// 0 if a PDO record (communication or mapping) may take `value`, else the abort code.
+  std::uint32_t checkPdoDownload(const OdEntry& e, std::uint32_t value) const;
   /// Sets 0x603F and 0x1001 (generic + `register_bits`) and sends the EMCY.
   void reportError(std::uint16_t code, std::uint8_t reason, std::uint8_t register_bits);
 
@@ -141,12 +148,21 @@ class Drive {
   std::int64_t quick_stop_sync_ns_ = 0;  ///< SYNC periods elapsed in the quick stop [ns]
   bool reaction_pending_ = false;        ///< fault reaction active: done at the next poll
 
-  // RPDO received in this cycle, applied at the next SYNC.
+  // What synchronous RPDOs brought in this cycle, applied at the next SYNC (each object only
+  // if a PDO mapped it).
   bool rpdo_pending_ = false;
+  bool pending_has_controlword_ = false, pending_has_target_ = false;
   std::uint16_t pending_controlword_ = 0;
   std::uint32_t pending_target_ = 0;
+  bool rpdo_since_sync_ = false;  ///< any RPDO (synchronous or not) since the last SYNC
   int syncs_without_rpdo_ = 0;
-  int tpdo_sync_count_[2] = {0, 0};
+  struct TpdoState {
+    int sync_count = 0;        ///< SYNCs since the last transmission (types 1..240)
+    bool sent = false;         ///< sent since NMT operational was entered
+    std::int64_t last_ns = 0;  ///< when it was last sent
+    can::Frame last{};         ///< what it last sent (types 0, 254, 255 compare with it)
+  };
+  TpdoState tpdo_[kPdos];
 
   bool heartbeat_muted_ = false, tpdo_dropped_ = false;
   DriveCounters counters_;

@@ -27,9 +27,10 @@ namespace obj {
 inline constexpr std::uint16_t kDeviceType = 0x1000, kErrorRegister = 0x1001;
 inline constexpr std::uint16_t kCyclePeriod = 0x1006, kConsumerHeartbeat = 0x1016;
 inline constexpr std::uint16_t kProducerHeartbeat = 0x1017, kSyncOverflow = 0x1019;
-inline constexpr std::uint16_t kRpdo1Comm = 0x1400, kRpdo1Map = 0x1600;
-inline constexpr std::uint16_t kTpdo1Comm = 0x1800, kTpdo2Comm = 0x1801;
-inline constexpr std::uint16_t kTpdo1Map = 0x1A00, kTpdo2Map = 0x1A01;
+// PDO k (0..3) has its records at base + k: 0x1400.. (RPDO communication), 0x1600.. (RPDO
+// mapping), 0x1800.. (TPDO communication), 0x1A00.. (TPDO mapping).
+inline constexpr std::uint16_t kRpdoComm = 0x1400, kRpdoMap = 0x1600;
+inline constexpr std::uint16_t kTpdoComm = 0x1800, kTpdoMap = 0x1A00;
 inline constexpr std::uint16_t kAbortConnection = 0x6007, kErrorCode = 0x603F;
 inline constexpr std::uint16_t kControlword = 0x6040, kStatusword = 0x6041;
 inline constexpr std::uint16_t kMode = 0x6060, kModeDisplay = 0x6061;
@@ -42,14 +43,17 @@ inline constexpr std::uint32_t kDeviceTypeValue = 0x00020192;
 }  // namespace obj
 
 inline constexpr int kMaxMapped = 4;  ///< mapped objects per PDO (sub 1..4 of 0x16xx / 0x1Axx)
+inline constexpr int kPdos = 4;       ///< RPDO1-4 and TPDO1-4 (the predefined connection set)
+/// COB-ID bit 31: the PDO is not valid (CiA 301).
+inline constexpr std::uint32_t kPdoInvalid = 0x80000000u;
 
 class ObjectDictionary {
  public:
-  static constexpr std::size_t kEntries = 48;
+  static constexpr std::size_t kEntries = 96;
 
   explicit ObjectDictionary(std::uint8_t node);
 
-  /// nullptr if the object or subindex does not exist.
+  /// nullptr if the object or subindex does not exist (binary search: entries are sorted).
   OdEntry* find(std::uint16_t index, std::uint8_t sub);
   const OdEntry* find(std::uint16_t index, std::uint8_t sub) const;
   bool hasIndex(std::uint16_t index) const;
