@@ -1,9 +1,10 @@
 """Timing tier (markers `timing` and `hil`, in the HIL environment of `./hil test`): the rig's
 controller with the wall clock against cyclictest measured in the same run, on the same CPU, at
-the same interval and priority (stewart_hil.timing.run_point); and the negative control, a
-higher-priority SCHED_FIFO process on the controller's CPU stalling it for 1.5 periods, that
-makes the same checks fail. Every bound is relative to the same run's baseline or the period;
-docs/timing.md has the measurements behind K_P99 and the rate.
+the same interval and priority, with the rig's traffic on the bus from a lower-priority copy of
+the controller (stewart_hil.timing.run_point); and the negative control, a higher-priority
+SCHED_FIFO process on the controller's CPU stalling it for 1.5 periods, that makes the same
+checks fail. Every bound is relative to the same run's baseline or the period; docs/timing.md
+has the repeated runs behind K_P99 and the measured false-alarm rate.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def test_the_negative_control_makes_the_timing_checks_fail(tmp_path):
     verdicts = {v.check: v for v in timing.evaluate(pt)}
     print(_report(pt, list(verdicts.values())))
     latency = next(v for k, v in verdicts.items() if k.startswith("p99 wake-up latency"))
-    missed = next(v for k, v in verdicts.items() if k.startswith("missed-cycle fraction"))
+    missed = next(v for k, v in verdicts.items() if k.startswith("late wake-up fraction"))
     assert not latency.ok and not missed.ok, _report(pt, list(verdicts.values()))
     # Each stall costs the controller one cycle (woken more than T/2 late, or a skipped period):
     # at least one in STALL_EVERY + 1 periods (the step is STALL_EVERY + 0.37 periods).

@@ -23,6 +23,7 @@ def good_point() -> timing.Point:
         cyc_p99_us=1000.0,
         ctl_p99_us=1000.0,
         cyc_late_fraction=0.01,
+        ctl_wake_late_fraction=0.01,
         missed_fraction=0.01,
         grid_periods=1000,
     )
@@ -72,16 +73,49 @@ def test_each_check_passes_within_and_fails_outside_its_bound():
     assert [v.ok for v in timing.evaluate(pt)] == [False, True, True, True]
     pt = good_point()
     # The margin depends on the controller's own fraction (pooled): find the smallest failing.
-    pt.missed_fraction = 0.01
-    while pt.missed_fraction <= 0.01 + timing.late_margin(pt.missed_fraction, 0.01, 1000):
-        pt.missed_fraction += 1e-4
+    f = 0.01
+    while f <= 0.01 + timing.late_margin(f, 0.01, 1000):
+        f += 1e-4
+    pt.ctl_wake_late_fraction = f - 1e-4
+    assert all(v.ok for v in timing.evaluate(pt)), "just inside"
+    pt.ctl_wake_late_fraction = f
     assert [v.ok for v in timing.evaluate(pt)] == [True, False, True, True]
+    # Skipped periods (missed incl. skipped) are reported, not asserted: the cycle's own work
+    # pushed past the next deadline is not what a wake-up baseline measures.
+    pt = good_point()
+    pt.missed_fraction = 0.5
+    assert all(v.ok for v in timing.evaluate(pt))
     pt = good_point()
     pt.sync_closer_than_half = 1
     assert [v.ok for v in timing.evaluate(pt)] == [True, True, False, True]
     pt = good_point()
     pt.bridge_own_drops = 1
     assert [v.ok for v in timing.evaluate(pt)] == [True, True, True, False]
+
+
+def test_the_false_alarm_bounds_are_prediction_bounds_of_the_runs(tmp_path):
+    # A normal sample's one-sided 1-in-200 prediction bound: mean + t(0.995, N-1) sd
+    # sqrt(1 + 1/N); for N = 20, t = 2.861.
+    x = np.array([-1.0, 1.0] * 10)
+    sd = float(np.std(x, ddof=1))
+    assert timing.prediction_bound(x) == pytest.approx(2.861 * sd * math.sqrt(1.05), rel=1e-3)
+    # The report reads points.json files back and counts each check's failures.
+    pts = []
+    for r, ratio in enumerate([0.8, 1.0, 1.2, 2.0], start=1):
+        pt = good_point()
+        pt.repeat, pt.ctl_p99_us = r, ratio * pt.cyc_p99_us
+        pts.append(timing._public(pt))
+    (tmp_path / "points.json").write_text(__import__("json").dumps(pts))
+    text = timing.false_alarm_report(timing.load_points([tmp_path]), k=1.5)
+    assert "1 x p99 wake-up latency" in text and "0 x late wake-up fraction" in text, text
+    assert "max 2.00" in text, text
+
+
+def test_a_baseline_phase_reads_cpu_time_of_a_live_process():
+    import os
+
+    assert timing._cpu_s(os.getpid()) >= 0.0
+    assert math.isnan(timing._cpu_s(2**22 + 12345))  # no such process: not a number, no error
 
 
 def _sync_train(intervals_us: list[float]) -> canlog.Frames:
@@ -112,6 +146,10 @@ def test_the_timing_rig_file_carries_the_rate(tmp_path):
     # TPDO deadline at T/2: drive response = 2 ms - (SYNC 65 us + 6 x TPDO1 115 us).
     assert cfg["controller"]["drive_response_s"] == pytest.approx(0.002 - 755e-6)
     assert cfg["supervisor"]["missing_tpdo_cycles"] == 100000
+    assert cfg["plant"]["sync_timeout_periods"] == cfg["plant"]["rpdo_timeout_periods"] == 0
+    assert cfg["controller"]["fifo_priority"] == timing.PRIORITY
+    traffic = timing.timing_config(250.0, False, tmp_path / "t", priority=timing.TRAFFIC_PRIORITY)
+    assert tomllib.loads(traffic.read_text())["controller"]["fifo_priority"] == timing.PRIORITY - 1
     fd = tomllib.loads(timing.timing_config(1000.0, True, tmp_path / "fd").read_text())
     assert fd["bus"]["kind"] == "fd" and fd["bus"]["data_bitrate_bps"] == 5_000_000
 

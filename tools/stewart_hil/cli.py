@@ -105,6 +105,19 @@ def _parser() -> argparse.ArgumentParser:
         default=0,
         help="negative control: stewart-stall takes the controller's CPU 1.5 periods every N",
     )
+    tim.add_argument(
+        "--baseline",
+        choices=("traffic", "idle"),
+        default="traffic",
+        help="cyclictest's environment: the rig's traffic from a lower-priority controller "
+        "(default), or no master on the bus (for comparison)",
+    )
+    tst = sub.add_parser(
+        "timing-stats",
+        help="false alarms of the timing checks over repeated `timing` runs (docs/timing.md)",
+    )
+    tst.add_argument("dirs", nargs="+", type=Path, help="output directories of stewart-hil timing")
+    tst.add_argument("--k", type=float, help="the p99 ratio bound to evaluate (default K_P99)")
     b2l = sub.add_parser("bench-can2lcm", help="throughput of the CAN->LCM bridge on vcan")
     b2l.add_argument("--out", type=Path, help="output directory (default results/bench-can2lcm/)")
     model = sub.add_parser("model", help="run stewart-model of the build under test")
@@ -197,6 +210,11 @@ def main(argv: list[str] | None = None) -> int:
             from .bench import run_bench
 
             return run_bench(args.repetitions)
+        if args.command == "timing-stats":
+            from .timing import K_P99, false_alarm_report, load_points
+
+            print(false_alarm_report(load_points(args.dirs), args.k or K_P99))
+            return 0
         if args.command == "timing":
             from .timing import run_timing
 
@@ -215,7 +233,14 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 return 2
             return run_timing(
-                rates, args.load, args.fd, args.duration, args.out, args.repeat, args.stall_every
+                rates,
+                args.load,
+                args.fd,
+                args.duration,
+                args.out,
+                args.repeat,
+                args.stall_every,
+                args.baseline,
             )
         if args.command == "bench-can2lcm":
             from .can2lcm_bench import run_bench_can2lcm

@@ -173,6 +173,14 @@ class TelemetryWriter {
     if (t.notice[0])
       std::fprintf(stderr, "stewart-controller: cycle %lld: %s\n", static_cast<long long>(r.cycle),
                    t.notice);
+    // Each change of the run state, once (e.g. "enabling -> running": the drives hold; a timing
+    // run starts its measurement there). Printed here, never from the tick.
+    if (r.state != last_state_) {
+      std::fprintf(stderr, "stewart-controller: cycle %lld: %s -> %s\n",
+                   static_cast<long long>(r.cycle), controller::toString(last_state_),
+                   controller::toString(r.state));
+      last_state_ = r.state;
+    }
     if (csv_) controller::writeCsvRow(csv_, r);
     if (!lc_) return;
     stewart_lcm::controller_status_t m{};
@@ -215,6 +223,7 @@ class TelemetryWriter {
   std::FILE* csv_;
   std::atomic<bool> done_{false};
   std::int64_t published_ = 0;
+  controller::RunState last_state_ = controller::RunState::kBooting;
   std::thread thread_;
 };
 
