@@ -6,9 +6,11 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from stewart_hil.paths import CONFIG_DIR, MissingBinaryError, binary
+from stewart_hil.paths import CONFIG_DIR, MissingBinaryError, binary, restore_stop_signals
 
 pytest_plugins = ("hil_fixtures",)
+# pytest started from a background job: the processes the tests start must stop on SIGINT.
+restore_stop_signals()
 
 
 def pytest_runtest_setup(item: pytest.Item) -> None:

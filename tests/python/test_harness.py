@@ -23,6 +23,39 @@ def test_process_runner_stops_with_sigint_first(tmp_path):
     assert "KeyboardInterrupt" in m.stderr()
 
 
+def _grandchild_after_sigint(restore: bool) -> str:
+    """A child started with SIGINT ignored (as a shell's background job starts it) starts a
+    sleeper, sends it SIGINT and prints how the sleeper ended."""
+    code = (
+        "import signal, subprocess, sys, time\n"
+        "from stewart_hil.paths import restore_stop_signals\n"
+        f"{'restore_stop_signals()' if restore else 'pass'}\n"
+        "p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'],"
+        " stderr=subprocess.DEVNULL)\n"
+        "time.sleep(1.0)\n"
+        "p.send_signal(signal.SIGINT)\n"
+        "try:\n    print(p.wait(timeout=5))\nexcept subprocess.TimeoutExpired:\n"
+        "    p.kill(); print('ignored')\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip()
+
+
+def test_processes_started_from_a_background_job_still_stop_on_sigint():
+    # Without the reset the sleeper inherits the ignored SIGINT (the failure the reset is for);
+    # with it the sleeper ends on SIGINT (killed by it, or KeyboardInterrupt: exit 1), as it
+    # would started from a terminal.
+    assert _grandchild_after_sigint(restore=False) == "ignored"
+    assert _grandchild_after_sigint(restore=True) in (str(-signal.SIGINT), "1")
+
+
 def test_process_runner_kills_what_ignores_sigint(tmp_path):
     code = (
         "import signal, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "

@@ -127,6 +127,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
+    from .paths import restore_stop_signals
+
+    restore_stop_signals()
     args = _parser().parse_args(argv)
     try:
         if args.command == "demo":

@@ -68,3 +68,15 @@ def write_rig_variant(out_dir: Path, values: dict[str, str]) -> Path:
     path = out_dir / "rig.toml"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def restore_stop_signals() -> None:
+    """SIGINT back to its default where this process inherited it ignored (a shell's background
+    job, nohup): a handler is reset at exec, an ignored signal is not, so every process started
+    from here would otherwise ignore the "SIGINT first" of a safe stop."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGTERM) == signal.SIG_IGN:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
