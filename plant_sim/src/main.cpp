@@ -251,6 +251,7 @@ int run(const Options& o) {
       o.duration_s > 0 ? t0 + static_cast<std::int64_t>(o.duration_s * 1e9) : INT64_MAX;
   constexpr std::int64_t kMaxWaitNs = 1'000'000;  // wake at least every 1 ms (signals)
   constexpr std::int64_t kSpinNs = 300'000;       // busy-wait the last 300 us of a release
+  constexpr int kDrainMax = 64;                   // frames read at most before the timers
   std::int64_t published = 0;
   can::Frame f;
   while (!g_stop) {
@@ -264,7 +265,7 @@ int run(const Options& o) {
     std::int64_t deadline = std::min(p.nextDeadline(), end_ns);
     if (timed) deadline = std::min(deadline, timed->nextRelease() - kSpinNs);
     const std::int64_t wait = std::clamp<std::int64_t>(deadline - now, 0, kMaxWaitNs);
-    const can::ReceiveStatus st = bus.receive(f, std::chrono::nanoseconds(wait));
+    can::ReceiveStatus st = bus.receive(f, std::chrono::nanoseconds(wait));
     now = nowNs();
     if (st == can::ReceiveStatus::kNetworkDown) {
       std::fprintf(stderr, "stewart-plant: error: %s went down\n", iface.c_str());
@@ -273,6 +274,16 @@ int run(const Options& o) {
     }
     if (timed) timed->setNow(now);
     if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now);
+    // Everything already queued before the drives judge their timeouts: a real drive sees a
+    // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while the
+    // plant integrated must count before the consumer and SYNC timeouts are checked (in the TCG
+    // guest the drives otherwise declared the master lost 5-16 times in 12 s while its heartbeat
+    // never had a gap over 150 ms on the bus). Bounded: a babbling bus cannot starve the loop.
+    for (int k = 0; st == can::ReceiveStatus::kFrame && k < kDrainMax; ++k) {
+      st = bus.receive(f, std::chrono::nanoseconds::zero());
+      if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now);
+    }
+    if (st == can::ReceiveStatus::kNetworkDown) continue;  // reported at the next receive
     p.poll(now);
     if (timed) timed->pump(nowNs());
     if (p.takeCycle() && lc) publish(*lc, p, published++);
