@@ -89,36 +89,28 @@ ObjectDictionary::ObjectDictionary(std::uint8_t node) : node_(node) {
     e.name = d.name;
   };
   for (const Def& d : kDefs) add(d);
+  // One PDO's records: communication (COB-ID default cob + $NODEID, type 255; a TPDO also has
+  // the inhibit time :3 and the event timer :5) and mapping.
+  auto addPdo = [&](std::uint16_t comm, std::uint32_t cob, bool transmit, const PdoDefault& m) {
+    add({comm, 0, 1, false, RO, false, transmit ? 5u : 2u, false, "Highest sub-index supported"});
+    add({comm, 1, 4, false, RW, false, cob, true,
+         transmit ? "COB-ID used by TPDO" : "COB-ID used by RPDO"});
+    add({comm, 2, 1, false, RW, false, 255, false, "Transmission type"});
+    if (transmit) {
+      add({comm, 3, 2, false, RW, false, 0, false, "Inhibit time"});
+      add({comm, 5, 2, false, RW, false, 0, false, "Event timer"});
+    }
+    const auto map = static_cast<std::uint16_t>(comm + 0x200);
+    add({map, 0, 1, false, RW, false, m.count, false, "Number of mapped objects"});
+    for (std::uint8_t i = 0; i < kMaxMapped; ++i)
+      add({map, static_cast<std::uint8_t>(i + 1), 4, false, RW, false, m.entries[i], false,
+           kMappedNames[i]});
+  };
   for (std::uint16_t k = 0; k < kPdos; ++k) {
-    const std::uint32_t cob = 0x100u * k;
-    const PdoDefault& r = kRpdoDefaults[k];
-    add({static_cast<std::uint16_t>(obj::kRpdoComm + k), 0, 1, false, RO, false, 2, false,
-         "Highest sub-index supported"});
-    add({static_cast<std::uint16_t>(obj::kRpdoComm + k), 1, 4, false, RW, false, 0x200 + cob, true,
-         "COB-ID used by RPDO"});
-    add({static_cast<std::uint16_t>(obj::kRpdoComm + k), 2, 1, false, RW, false, 255, false,
-         "Transmission type"});
-    add({static_cast<std::uint16_t>(obj::kRpdoMap + k), 0, 1, false, RW, false, r.count, false,
-         "Number of mapped objects"});
-    for (std::uint8_t i = 0; i < kMaxMapped; ++i)
-      add({static_cast<std::uint16_t>(obj::kRpdoMap + k), static_cast<std::uint8_t>(i + 1), 4,
-           false, RW, false, r.entries[i], false, kMappedNames[i]});
-    const PdoDefault& t = kTpdoDefaults[k];
-    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 0, 1, false, RO, false, 5, false,
-         "Highest sub-index supported"});
-    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 1, 4, false, RW, false, 0x180 + cob, true,
-         "COB-ID used by TPDO"});
-    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 2, 1, false, RW, false, 255, false,
-         "Transmission type"});
-    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 3, 2, false, RW, false, 0, false,
-         "Inhibit time"});
-    add({static_cast<std::uint16_t>(obj::kTpdoComm + k), 5, 2, false, RW, false, 0, false,
-         "Event timer"});
-    add({static_cast<std::uint16_t>(obj::kTpdoMap + k), 0, 1, false, RW, false, t.count, false,
-         "Number of mapped objects"});
-    for (std::uint8_t i = 0; i < kMaxMapped; ++i)
-      add({static_cast<std::uint16_t>(obj::kTpdoMap + k), static_cast<std::uint8_t>(i + 1), 4,
-           false, RW, false, t.entries[i], false, kMappedNames[i]});
+    addPdo(static_cast<std::uint16_t>(obj::kRpdoComm + k), 0x200 + 0x100u * k, false,
+           kRpdoDefaults[k]);
+    addPdo(static_cast<std::uint16_t>(obj::kTpdoComm + k), 0x180 + 0x100u * k, true,
+           kTpdoDefaults[k]);
   }
   std::sort(entries_.begin(), entries_.begin() + static_cast<std::ptrdiff_t>(count_),
             [](const OdEntry& a, const OdEntry& b) {
