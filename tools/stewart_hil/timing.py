@@ -38,11 +38,13 @@ from .rig import IFACE, LCM_URL, RigError, _settle, _stop, _wait_for, start_brid
 PRIORITY = 80  # the controller's SCHED_FIFO priority (config controller.fifo_priority)
 STALL_PRIORITY = 90  # the negative control's, above the controller's
 # The latency ratio bound: the controller's p99 wake-up latency over cyclictest's p99, same
-# run, same CPU, interval and priority. In the TCG guest at 50 Hz six runs measured 0.30-0.99
-# (mean 0.65, standard deviation 0.28: a p99 of 1000 heavy-tailed samples moves a lot between
-# runs); mean + 3 sigma = 1.49, so 1.5. The goal of 1.1 is for a real-time machine
-# (docs/timing.md, "K_P99").
-K_P99 = 1.5
+# run, same CPU, interval and priority (the baseline with the rig's traffic). 19 runs of the
+# CI's point in the TCG guest on a quiet host measured 0.52-1.58, log mean -0.014, log sd
+# 0.269 (a p99 of 1000 heavy-tailed samples moves a lot between runs); the one-sided 1-in-200
+# prediction bound of a log-normal fit, exp(m + t(0.995, 18) s sqrt(1 + 1/19)), is 2.19, so
+# 2.2 (5 runs with stress-ng on the host: 0.84-1.04, bound 1.55; `stewart-hil timing-stats`,
+# docs/timing.md "False alarms"). The goal of 1.1 is for a real-time machine.
+K_P99 = 2.2
 # Other frames (SDO, NMT, EMCY) at the worst case of an 8-byte classic frame [bit times]:
 # 8 n + 47 + floor((33 + 8 n) / 4) for n = 8 (can_protocol/spec.md, bus-load section).
 OTHER_FRAME_BITS = 135
@@ -299,6 +301,10 @@ def timing_config(rate_hz: float, fd: bool, out: Path, priority: int = PRIORITY)
         # 12 baseline sessions into a reaction and a safe stop that did not finish in time.
         "sync_timeout_periods": "0",
         "rpdo_timeout_periods": "0",
+        # Enable and safe stop each within 10 s, not 1 s: with stress-ng on the host the guest's
+        # plant once acknowledged the enable sequence later than 50 cycles (1 of 6 points).
+        "enable_timeout_s": "10.0",
+        "stop_timeout_s": "10.0",
         "cpu": "-1",
         "fifo_priority": str(priority),
     }
