@@ -276,9 +276,8 @@ int run(const Options& o) {
     if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now);
     // Everything already queued before the drives judge their timeouts: a real drive sees a
     // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while the
-    // plant integrated must count before the consumer and SYNC timeouts are checked (in the TCG
-    // guest the drives otherwise declared the master lost 5-16 times in 12 s while its heartbeat
-    // never had a gap over 150 ms on the bus). Bounded: a babbling bus cannot starve the loop.
+    // plant integrated counts before the consumer and SYNC timeouts are checked. Bounded: a
+    // babbling bus cannot starve the loop.
     for (int k = 0; st == can::ReceiveStatus::kFrame && k < kDrainMax; ++k) {
       st = bus.receive(f, std::chrono::nanoseconds::zero());
       if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now);
