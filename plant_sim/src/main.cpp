@@ -278,9 +278,15 @@ int run(const Options& o) {
     // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while the
     // plant integrated counts before the consumer and SYNC timeouts are checked. Bounded: a
     // babbling bus cannot starve the loop.
+    // Each frame at the time it was read, never earlier: a frame may have arrived after the
+    // first one's `now` (bus timing releases a drive's answer from its receive time; an early
+    // stamp made a TPDO 26 us earlier than a real bus allows, test_bus_timing_*).
     for (int k = 0; st == can::ReceiveStatus::kFrame && k < kDrainMax; ++k) {
       st = bus.receive(f, std::chrono::nanoseconds::zero());
-      if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now);
+      if (st != can::ReceiveStatus::kFrame) break;
+      now = nowNs();
+      if (timed) timed->setNow(now);
+      if (!f.error) p.onFrame(f, now);
     }
     if (st == can::ReceiveStatus::kNetworkDown) continue;  // reported at the next receive
     p.poll(now);
