@@ -5,6 +5,7 @@ rig file carries the rate's settings."""
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 
@@ -105,7 +106,7 @@ def test_the_false_alarm_bounds_are_prediction_bounds_of_the_runs(tmp_path):
         pt = good_point()
         pt.repeat, pt.ctl_p99_us = r, ratio * pt.cyc_p99_us
         pts.append(timing._public(pt))
-    (tmp_path / "points.json").write_text(__import__("json").dumps(pts))
+    (tmp_path / "points.json").write_text(json.dumps(pts))
     text = timing.false_alarm_report(timing.load_points([tmp_path]), k=1.5)
     assert "1 x p99 wake-up latency" in text and "0 x late wake-up fraction" in text, text
     assert "max 2.00" in text, text
