@@ -36,6 +36,13 @@ RT = {
     "substep_s": "2.0e-3",
     "drive_response_s": "0.012",
     "missing_tpdo_cycles": "3",
+    # The drives' own watchdogs are not what these tests check (test_hil_plant and the C++ tests
+    # do): off, and the master's heartbeat timed out after 2 s, over three times the longest
+    # stall of the guest's plant measured (0.64 s, docs/timing.md). With them on, the drives
+    # reacted to such a stall before the muted heartbeat did (1 of 7 repeated runs: EMCY first).
+    "sync_timeout_periods": "0",
+    "rpdo_timeout_periods": "0",
+    "drive_consumer_time_ms": "2000",
 }
 MISSING_TPDO_CYCLES = int(RT["missing_tpdo_cycles"])
 # Reading the monitor's queue after a run, with every process of the rig stopped (so the
@@ -118,12 +125,12 @@ def home_counts() -> list[int]:
 
 
 def expected_sdo(node: int, period_us: int) -> dict[tuple[int, int], int]:
-    """spec.md "Boot sequence" with config/rig.toml's values."""
+    """spec.md "Boot sequence" with config/rig.toml's values (the consumer time RT_PY's)."""
     return {
         (0x6060, 0): 10,  # cyclic synchronous torque (force)
         (0x1006, 0): period_us,
         (0x1017, 0): 100,
-        (0x1016, 1): (127 << 16) | 200,
+        (0x1016, 1): (127 << 16) | int(RT_PY["drive_consumer_time_ms"]),
         (0x6007, 0): 3,
         (0x6076, 0): 500_000,  # rated force [mN]
         (0x6072, 0): 3000,
