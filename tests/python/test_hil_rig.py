@@ -343,7 +343,7 @@ def test_realtime_rig_tracks_the_circle_next_to_cyclictest(monitor, processes, t
         # A plant a period behind either answers late (missing TPDOs, as many in a row as the
         # tolerance) or with physics caught up on stale forces (implausible position).
         assert js["cause"] in ("implausible position", "missing TPDO"), why
-        # Justified if the plant's physics fell a period behind wall time, or if an independent
+        # Justified if the plant's physics fell behind wall time (bound below), or if an independent
         # observer (the monitor's kernel timestamps) saw the drives' answers late on the bus
         # in the cycles that counted as missing: in a repeated guest run the plant's frames were
         # held while its physics lag stayed at 15.7 ms (docs/timing.md, the plant's stalls).
