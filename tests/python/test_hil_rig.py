@@ -451,7 +451,13 @@ def test_killing_the_plant_quick_stops_after_the_configured_cycles(processes, tm
 
 
 def test_muted_heartbeat_reacts_within_the_configured_cycles(monitor, processes, tmp_path):
-    cfg = rig_file(tmp_path, **RT)
+    # The heartbeat reaction alone: missing TPDOs and implausible positions react only after 50
+    # cycles (1 s), over the longest stall of the guest's plant measured (0.64 s, docs/timing.md),
+    # which once made the missing-TPDO reaction come first (cause 1 where 16 was expected); the
+    # missing-TPDO reaction has its own test (test_killing_the_plant_...).
+    cfg = rig_file(
+        tmp_path, **{**RT, "missing_tpdo_cycles": "50", "implausible_position_cycles": "50"}
+    )
     scen = tmp_path / "mute.toml"
     scen.write_text('[[event]]\nat_s = 1.0\nkind = "mute_heartbeat"\nnode = 2\n')
     p = plant(processes, cfg, "--scenario", str(scen))
