@@ -92,6 +92,7 @@ const char* sdoAbortText(std::uint32_t code) {
     case a::kLengthTooLow: return "data type does not match, length of service parameter too low";
     case a::kNoSubindex: return "sub-index does not exist";
     case a::kValueRange: return "invalid value for parameter";
+    case a::kValueTooLow: return "value of parameter written too low";
     case a::kWrongState: return "data cannot be transferred because of the present device state";
     case 0x06010000: return "unsupported access to an object";
     default: return "?";

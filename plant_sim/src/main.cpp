@@ -134,6 +134,8 @@ void publish(lcm::LCM& lc, plant::Plant& p, std::int64_t seq) {
     m.leg_velocity_m_s[i] = t.Ldot(i);
     m.force_applied_n[i] = t.force_N(i);
     m.drive_state[i] = static_cast<std::int8_t>(t.drive_state[static_cast<std::size_t>(i)]);
+    m.brake_state[i] = static_cast<std::int8_t>(t.brake[static_cast<std::size_t>(i)]);
+    m.brake_force_n[i] = t.brake_force_N(i);
   }
   m.kinetic_j = t.kinetic_J;
   m.potential_j = t.potential_J;
@@ -153,6 +155,9 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
   std::printf("\"cycle_mismatch\": %llu, \"realtime_lag_max_s\": %.6g, \"lcm_published\": %lld, ",
               static_cast<unsigned long long>(s.cycle_mismatch), s.realtime_lag_max_s,
               static_cast<long long>(published));
+  std::printf("\"brake_closings\": %llu, \"brake_slips\": %llu, \"brake_slip_max_m\": %.6g, ",
+              static_cast<unsigned long long>(s.brake_closings),
+              static_cast<unsigned long long>(s.brake_slips), s.brake_slip_max_m);
   std::printf(
       "\"sent\": %llu, \"received\": %llu, \"kernel_drops\": %llu, \"error_frames\": %llu, ",
       static_cast<unsigned long long>(ts.sent), static_cast<unsigned long long>(ts.received),

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -197,8 +198,11 @@ TEST(Controller, ReEnablesOnlyAfterAnExplicitFaultReset) {
 }
 
 TEST(Controller, FaultResetRefusedWhereHoldingNeedsMoreThanTheForceLimit) {
-  // The default pads: the platform falls 0.12 m and tilts; holding that pose needs ~2.6 kN.
-  Rig rg(rig(), "[[event]]\nat_s = 0.1\nkind = \"mute_heartbeat\"\nnode = 2\nduration_s = 0.3\n",
+  // A rig without holding brakes and the default pads: after the quick stop the drives disable,
+  // the platform falls 0.12 m and tilts; holding that pose needs ~2.6 kN.
+  config::RigConfig r = rig();
+  r.plant.brake_holding_force_N = 0.0;
+  Rig rg(r, "[[event]]\nat_s = 0.1\nkind = \"mute_heartbeat\"\nnode = 2\nduration_s = 0.3\n",
          "mute_fall");
   ASSERT_GT(firstFaultCycle(rg, fault::kHeartbeatLost, 1000), 0);
   for (int k = 0; k < 1000; ++k) rg.cycle();
@@ -213,9 +217,15 @@ TEST(Controller, SafeStopQuickStopsEveryDriveThenPreOperational) {
   Rig rg(r);
   for (int k = 0; k < 100; ++k) rg.cycle();
   rg.ctl().requestStop();
-  // The quick stop lasts plant.quick_stop_time_s (0.1 s = 50 SYNCs in lockstep), then the drives
-  // report switch on disabled in the TPDO of the next SYNC.
-  const int bound = static_cast<int>(r.plant.quick_stop_time_s * r.control.rate_hz) + 2;
+  // A drive's quick stop lasts its ramp from the leg's sampled speed at 0x6085, one period and
+  // the brake's closing time (in SYNC periods in lockstep), then the drives report switch on
+  // disabled in the TPDO of the next SYNC: bound - 2 cycles at rest, up to bound moving.
+  const double T = 1.0 / r.control.rate_hz;
+  const double v_max = rg.sim->plant().truth().Ldot.cwiseAbs().maxCoeff();
+  const int at_rest = static_cast<int>(std::ceil((T + r.plant.brake_close_delay_s) / T - 1e-9));
+  const int bound =
+      static_cast<int>(std::ceil(v_max / r.drive.quick_stop_deceleration_m_per_s2 / T)) +
+      at_rest + 2;
   int k = 0;
   while (!rg.ctl().finished() && k < 2 * bound) {
     const CycleRecord& c = rg.cycle();
@@ -224,7 +234,7 @@ TEST(Controller, SafeStopQuickStopsEveryDriveThenPreOperational) {
   }
   EXPECT_EQ(rg.ctl().state(), RunState::kStopped) << rg.ctl().error();
   EXPECT_LE(k, bound);
-  EXPECT_GE(k, bound - 2);
+  EXPECT_GE(k, at_rest);
   rg.sim->idle(1'000'000);
   for (int n = 1; n <= 6; ++n) {
     EXPECT_EQ(rg.sim->plant().drive(n).powerState(), State::kSwitchOnDisabled);

@@ -24,6 +24,10 @@ using can::SdoKind;
 
 constexpr std::int64_t kMs = 1'000'000;
 constexpr std::uint8_t kNode = 3;
+constexpr std::int64_t kBrakeCloseNs = 20 * kMs;
+// A stop on the quick stop ramp from standstill (the fixture's samples have velocity 0): the
+// ramp takes 0, then one 0x1006 period (2 ms) confirms the standstill, then the brake closes.
+constexpr std::int64_t kStopFromRestNs = 2 * kMs + kBrakeCloseNs;
 
 class DriveOnBus : public ::testing::Test {
  protected:
@@ -34,7 +38,7 @@ class DriveOnBus : public ::testing::Test {
     DriveSettings s;
     s.sync_timeout_periods = 3;
     s.rpdo_timeout_periods = 3;
-    s.quick_stop_ns = 100 * kMs;
+    s.brake_close_delay_ns = kBrakeCloseNs;
     return s;
   }
 
@@ -371,8 +375,9 @@ TEST_F(DriveOnBus, MasterHeartbeatLossQuickStopsAtTheConsumerTimeNotBefore) {
   const can::Emcy e = oneEmcy(emcy::kHeartbeat);
   EXPECT_EQ(e.error_register & 0x11, 0x11);
   EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);  // 0x6007 = 3 by default
-  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kDamp);
-  advance(100 * kMs - 1);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kStop);
+  EXPECT_EQ(drive_.force().decel_inc_per_s2, 10'000'000u);  // 0x6085's power-on default
+  advance(kStopFromRestNs - 1);
   EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
   advance(1);
   EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled);
@@ -382,18 +387,25 @@ TEST_F(DriveOnBus, MasterHeartbeatLossQuickStopsAtTheConsumerTimeNotBefore) {
 }
 
 TEST_F(DriveOnBus, AbortConnectionOptionCodes) {
-  const std::pair<std::int16_t, State> cases[] = {{0, State::kOperationEnabled},
-                                                  {1, State::kFault},
-                                                  {2, State::kSwitchOnDisabled},
-                                                  {3, State::kQuickStopActive}};
-  for (const auto& [option, expected] : cases) {
+  // The state at the reaction, and after the stop on the quick stop ramp (0x605E = 0x605A = 2).
+  struct Case {
+    std::int16_t option;
+    State at, after;
+  };
+  const Case cases[] = {{0, State::kOperationEnabled, State::kOperationEnabled},
+                        {1, State::kFaultReactionActive, State::kFault},
+                        {2, State::kSwitchOnDisabled, State::kSwitchOnDisabled},
+                        {3, State::kQuickStopActive, State::kSwitchOnDisabled}};
+  for (const auto& [option, expected, after] : cases) {
     boot();  // power-on: every object at its default
     expectAck(write(0x6007, 0, static_cast<std::uint16_t>(option), 2));
     startAndEnable();
     rpdo(cw::kEnableOperation);
     cycles(101, false);  // 202 ms without the master's heartbeat
-    advance(0);          // a fault reaction ends at the next poll
+    advance(0);
     EXPECT_EQ(drive_.powerState(), expected) << "0x6007 = " << option;
+    cycles(static_cast<int>(kStopFromRestNs / (2 * kMs)), false);  // SYNCs go on
+    EXPECT_EQ(drive_.powerState(), after) << "0x6007 = " << option;
     const auto e = emcys(received());
     ASSERT_GE(e.size(), 1u) << "0x6007 = " << option;
     EXPECT_EQ(e[0].error_code, emcy::kHeartbeat);
@@ -436,9 +448,19 @@ TEST_F(DriveOnBus, StrokeLimitFaultsWithEmcyAndNeedsAnExplicitReset) {
   sync({4'900'001, 0, 0});  // 0x607D:2 = 4 900 000 by default
   oneEmcy(emcy::kPositionLimit);
   EXPECT_EQ(drive_.powerState(), State::kFaultReactionActive);
-  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
-  advance(0);
+  // 0x605E = 2: the fault reaction slows the leg down on the quick stop ramp and holds it while
+  // the brake closes; only then is the power stage off (fault).
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kStop);
+  const std::int64_t t0 = now_;
+  for (int k = 1; k < kStopFromRestNs / (2 * kMs); ++k) {
+    advance(2 * kMs);
+    sync();
+  }
+  advance(t0 + kStopFromRestNs - 1 - now_);
+  EXPECT_EQ(drive_.powerState(), State::kFaultReactionActive);
+  advance(1);
   EXPECT_EQ(drive_.powerState(), State::kFault);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
   rpdo(cw::kEnableOperation);
   sync();
   EXPECT_EQ(drive_.powerState(), State::kFault) << "no way out but a fault reset";
@@ -447,6 +469,54 @@ TEST_F(DriveOnBus, StrokeLimitFaultsWithEmcyAndNeedsAnExplicitReset) {
   EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled);
   const can::Emcy reset = oneEmcy(emcy::kReset);
   EXPECT_EQ(reset.error_register, 0);
+}
+
+TEST_F(DriveOnBus, QuickStopLastsTheRampFromTheSampledVelocityThenAPeriodThenTheBrake) {
+  enable();
+  rpdo(cw::kEnableOperation);
+  // 0x606C = -100 000 increments/s (10 mm/s at 0.1 um) at 0x6085 = 10^7 increments/s^2 (its
+  // default): 10 ms of ramp.
+  sync({2'000'000, -100'000, 0});
+  rpdo(cw::kQuickStop);
+  sync();
+  ASSERT_EQ(drive_.powerState(), State::kQuickStopActive);
+  const std::int64_t stop_ns = 10 * kMs + kStopFromRestNs;
+  advance(stop_ns - 1);
+  EXPECT_EQ(drive_.powerState(), State::kQuickStopActive);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kStop);
+  advance(1);
+  EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled);
+}
+
+TEST_F(DriveOnBus, QuickStopAndFaultReactionOptionCodes) {
+  boot();
+  // This drive implements 0 (disable drive function) and 2 (slow down on the quick stop ramp)
+  // of CiA 402's option codes; the others it refuses, as it refuses a ramp of 0.
+  for (const std::uint16_t index : {std::uint16_t{0x605A}, std::uint16_t{0x605E}}) {
+    EXPECT_EQ(read(index, 0).value, 2u);
+    for (const int v : {1, 3, 5, 6, 7, 8, 0xFFFF})
+      expectAbort(write(index, 0, static_cast<std::uint32_t>(v), 2), can::sdo_abort::kValueRange);
+  }
+  expectAbort(write(0x6085, 0, 0, 4), can::sdo_abort::kValueTooLow);
+  expectAck(write(0x6085, 0, 50'000'000, 4));
+  // 0x605A = 0: a quick stop is a disable at once (the leg is left to its brake).
+  expectAck(write(0x605A, 0, 0, 2));
+  startAndEnable();
+  rpdo(cw::kQuickStop);
+  sync();
+  EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
+  // 0x605E = 0: a fault switches the power stage off at the next poll, no ramp.
+  expectAck(write(0x605E, 0, 0, 2));
+  rpdo(cw::kShutdown);
+  sync();
+  rpdo(cw::kEnableOperation);
+  sync();
+  ASSERT_EQ(drive_.powerState(), State::kOperationEnabled);
+  drive_.raiseFault(0x2310, now_);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
+  advance(0);
+  EXPECT_EQ(drive_.powerState(), State::kFault);
 }
 
 TEST_F(DriveOnBus, RaisedFaultAndShortRpdo) {

@@ -194,8 +194,14 @@ TEST(Plant, ActuatorLagIsFirstOrderWithTheConfiguredTimeConstant) {
 }
 
 TEST(Plant, ZeroForceFallsOntoTheRestPadsAndComesToRest) {
-  const config::RigConfig r = rig();
+  // No brakes, and a fault reaction that switches the power stage off at once (0x605E = 0): a
+  // leg that leaves its soft limit while falling is left free, so the platform falls onto the
+  // pads (with the default 0x605E = 2 the drive would stop it on its ramp).
+  config::RigConfig r = rig();
+  r.plant.brake_holding_force_N = 0.0;
   Rig rg(r);
+  for (std::uint8_t n = 1; n <= 6; ++n)
+    rg.send(can::Sdo{n, true, can::SdoKind::kDownload, 0x605E, 0, 0, 2});
   rg.enable({0, 0, 0, 0, 0, 0});
   const double z0 = rg.plant().state().pose(2);
   for (int k = 0; k < 1000; ++k) rg.cycle(cw::kEnableOperation, {0, 0, 0, 0, 0, 0});  // 2 s

@@ -328,6 +328,17 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     }
     cfg.drive.max_force_per_mille = static_cast<std::uint16_t>(
         t.integer("max_force_per_mille", 1, 65535, "0x6072, per-mille of the rated force"));
+    cfg.drive.quick_stop_deceleration_m_per_s2 =
+        t.number("quick_stop_deceleration_m_per_s2", "0x6085, m/s^2");
+    // 0x6085 is a u32 in increments/s^2, and 0 would never stop.
+    if (const double inc = cfg.drive.quick_stop_deceleration_m_per_s2 /
+                           cfg.drive.encoder_resolution_m;
+        !(inc >= 1.0 && inc <= 4294967295.0)) {
+      t.fail("quick_stop_deceleration_m_per_s2",
+             root["drive"]["quick_stop_deceleration_m_per_s2"].node(),
+             "must be > 0 and fit 0x6085 (u32 in increments/s^2: at least one increment/s^2, "
+             "at most 4294967295)");
+    }
     t.finish();
   }
   {
@@ -529,9 +540,13 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
         t.integer("sync_timeout_periods", 0, 1000, "SYNC loss after this many periods; 0 off"));
     p.rpdo_timeout_periods = static_cast<int>(
         t.integer("rpdo_timeout_periods", 0, 1000, "RPDO loss after this many SYNCs; 0 off"));
-    p.quick_stop_time_s = t.number("quick_stop_time_s", "quick stop duration, s");
-    p.quick_stop_damping_N_s_per_m =
-        t.number("quick_stop_damping_N_s_per_m", "leg damping in a quick stop, N s/m");
+    p.stop_loop_stiffness_N_per_m =
+        t.number("stop_loop_stiffness_N_per_m", "drive's position loop in a quick stop, N/m");
+    p.stop_loop_damping_N_s_per_m =
+        t.number("stop_loop_damping_N_s_per_m", "drive's velocity loop in a quick stop, N s/m");
+    p.brake_holding_force_N = t.number("brake_holding_force_N", "holding brake, N; 0 none");
+    p.brake_close_delay_s = t.number("brake_close_delay_s", "brake closing time, s");
+    p.brake_release_delay_s = t.number("brake_release_delay_s", "brake opening time, s");
     p.end_stop_stiffness_N_per_m =
         t.number("end_stop_stiffness_N_per_m", "mechanical end stop spring, N/m");
     p.end_stop_damping_N_s_per_m =
@@ -543,8 +558,9 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
              "must be in (0, 1/control.rate_hz] s (one cycle holds at least one substep)");
     }
     for (const char* key :
-         {"actuator_time_constant_s", "quick_stop_time_s", "quick_stop_damping_N_s_per_m",
-          "end_stop_stiffness_N_per_m", "end_stop_damping_N_s_per_m"}) {
+         {"actuator_time_constant_s", "stop_loop_stiffness_N_per_m",
+          "stop_loop_damping_N_s_per_m", "brake_holding_force_N", "brake_close_delay_s",
+          "brake_release_delay_s", "end_stop_stiffness_N_per_m", "end_stop_damping_N_s_per_m"}) {
       const double v = *root["plant"][key].value<double>();
       if (!(v >= 0.0)) t.fail(key, root["plant"][key].node(), "must be >= 0");
     }

@@ -3,6 +3,7 @@
 #include "stewart/drive/drive.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 #include "stewart/can/codec.hpp"
@@ -57,6 +58,7 @@ void Drive::powerOn(std::int64_t now_ns) {
   od_.resetAll();
   psm_ = PowerStateMachine();
   reaction_pending_ = false;
+  stopping_ = false;
   bootUp(now_ns);
 }
 
@@ -86,8 +88,10 @@ ForceCommand Drive::force() const {
                           c.max_force_N);
   if (psm_.state() == State::kOperationEnabled)
     c.mode = ForceCommand::Mode::kTarget;
-  else if (psm_.state() == State::kQuickStopActive)
-    c.mode = ForceCommand::Mode::kDamp;
+  else if (stopping_ && (psm_.state() == State::kQuickStopActive ||
+                         psm_.state() == State::kFaultReactionActive))
+    c.mode = ForceCommand::Mode::kStop;
+  c.decel_inc_per_s2 = od_.get(obj::kQuickStopDeceleration);
   return c;
 }
 
@@ -167,11 +171,46 @@ void Drive::reportError(std::uint16_t code, std::uint8_t reason, std::uint8_t re
   sendEmcy(code, reason);
 }
 
+void Drive::startStop(std::int64_t now_ns) {
+  // The ramp from the velocity of the last sample; a standstill then confirmed over one
+  // communication period; then the brake's closing time with the loop still holding.
+  const double v = std::abs(static_cast<double>(od_.getSigned(obj::kVelocity)));  // [inc/s]
+  const double a = static_cast<double>(od_.get(obj::kQuickStopDeceleration));     // [inc/s^2]
+  stop_ns_ = static_cast<std::int64_t>(std::ceil(v / a * 1e9)) + cyclePeriodNs() +
+             settings_.brake_close_delay_ns;
+  stopping_ = true;
+  quick_stop_end_ns_ = now_ns + stop_ns_;
+  quick_stop_sync_ns_ = 0;
+}
+
+void Drive::endStopIfDue(std::int64_t now_ns, bool on_sync) {
+  if (!stopping_) return;
+  if (psm_.state() != State::kQuickStopActive && psm_.state() != State::kFaultReactionActive) {
+    stopping_ = false;  // left by a controlword (disable voltage: transition 12)
+    return;
+  }
+  if (settings_.quick_stop_on_sync != on_sync) return;
+  if (on_sync) quick_stop_sync_ns_ += cyclePeriodNs();
+  if (on_sync ? quick_stop_sync_ns_ < stop_ns_ : now_ns < quick_stop_end_ns_) return;
+  stopping_ = false;
+  psm_.onReactionDone();  // 12: switch on disabled, or 14: fault
+  updateStatusword();
+}
+
 void Drive::raiseFault(std::uint16_t code, std::int64_t now_ns) {
-  (void)now_ns;
   if (psm_.state() == State::kFault || psm_.state() == State::kFaultReactionActive) return;
+  const State before = psm_.state();
   psm_.onFault();
-  reaction_pending_ = true;
+  // 0x605E = 2: an enabled drive slows down on the quick stop ramp and holds while its brake
+  // closes (a quick stop already under way goes on); 0 (or a drive not enabled): the power
+  // stage off at once, the leg left to the brake.
+  const bool moving = before == State::kOperationEnabled || before == State::kQuickStopActive;
+  if (moving && od_.getSigned(obj::kFaultReactionOption) == 2) {
+    if (!stopping_) startStop(now_ns);
+  } else {
+    stopping_ = false;
+    reaction_pending_ = true;
+  }
   updateStatusword();
   const std::uint8_t reg = (code & 0xFF00) == 0x8100   ? kRegCommunication
                            : (code & 0xF000) == 0x8000 ? kRegProfile
@@ -198,9 +237,13 @@ void Drive::applyControlword(std::uint16_t cw, std::int64_t now_ns) {
   od_.set(obj::kControlword, 0, cw);
   const State after = psm_.onControlword(cw);
   if (after == State::kQuickStopActive && before != State::kQuickStopActive) {
-    quick_stop_end_ns_ = now_ns + settings_.quick_stop_ns;
-    quick_stop_sync_ns_ = 0;
+    if (od_.getSigned(obj::kQuickStopOption) == 0)
+      psm_.onReactionDone();  // 0x605A = 0, disable drive function: 12 at once, brake only
+    else
+      startStop(now_ns);  // 2: slow down on the quick stop ramp, then 12
   }
+  if (psm_.state() != State::kQuickStopActive && psm_.state() != State::kFaultReactionActive)
+    stopping_ = false;
   if (reset_edge && od_.get(obj::kErrorRegister) != 0 && after != State::kFault &&
       after != State::kFaultReactionActive) {
     od_.set(obj::kErrorRegister, 0, 0);
@@ -270,14 +313,8 @@ void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
   last_sync_ns_ = now_ns;
   sync_seen_ = true;
   sync_lost_ = false;
-  // 0. On the SYNC clock (lockstep) a quick stop lasts its time in SYNC periods.
-  if (settings_.quick_stop_on_sync && psm_.state() == State::kQuickStopActive) {
-    quick_stop_sync_ns_ += cyclePeriodNs();
-    if (quick_stop_sync_ns_ >= settings_.quick_stop_ns) {
-      psm_.onReactionDone();
-      updateStatusword();
-    }
-  }
+  // 0. On the SYNC clock (lockstep) a stop on the ramp lasts its time in SYNC periods.
+  endStopIfDue(now_ns, true);
   // 1. The synchronous RPDOs of the last cycle take effect now.
   if (rpdo_pending_) {
     rpdo_pending_ = false;
@@ -432,6 +469,14 @@ std::uint32_t Drive::checkDownload(const OdEntry& e, std::uint32_t v) const {
       return o >= 0 && o <= 3 ? 0 : abort::kValueRange;
     }
     case obj::kMode: return v == obj::kModeCst ? 0 : abort::kValueRange;
+    // Of CiA 402's option codes this drive has 0 (disable drive function at once) and 2 (slow
+    // down on the quick stop ramp): a value it does not implement is refused, not ignored.
+    case obj::kQuickStopOption:
+    case obj::kFaultReactionOption: {
+      const auto o = static_cast<std::int16_t>(v);
+      return o == 0 || o == 2 ? 0 : abort::kValueRange;
+    }
+    case obj::kQuickStopDeceleration: return v > 0 ? 0 : abort::kValueTooLow;
     case obj::kRatedForce: return v > 0 ? 0 : abort::kValueRange;
     case obj::kMaxForce: return v <= 32767 ? 0 : abort::kValueRange;
     default: return 0;
@@ -522,11 +567,7 @@ void Drive::poll(std::int64_t now_ns) {
     if (psm_.state() == State::kOperationEnabled)
       applyControlword(can::cia402::controlword::kQuickStop, now_ns);
   }
-  if (!settings_.quick_stop_on_sync && psm_.state() == State::kQuickStopActive &&
-      now_ns >= quick_stop_end_ns_) {
-    psm_.onReactionDone();
-    updateStatusword();
-  }
+  endStopIfDue(now_ns, false);
   if (reaction_pending_) {
     reaction_pending_ = false;
     psm_.onReactionDone();
@@ -546,8 +587,7 @@ std::int64_t Drive::nextDeadline() const {
   if (settings_.sync_timeout_periods > 0 && sync_seen_ && !sync_lost_ &&
       nmt_ == NmtState::kOperational)
     t = std::min(t, last_sync_ns_ + settings_.sync_timeout_periods * cyclePeriodNs() + 1);
-  if (!settings_.quick_stop_on_sync && psm_.state() == State::kQuickStopActive)
-    t = std::min(t, quick_stop_end_ns_);
+  if (!settings_.quick_stop_on_sync && stopping_) t = std::min(t, quick_stop_end_ns_);
   // Event-driven TPDOs: the end of an inhibit time or an event timer.
   if (nmt_ == NmtState::kOperational && !tpdo_dropped_) {
     for (int k = 0; k < kPdos; ++k) {

@@ -37,6 +37,8 @@ constexpr Def kDefs[] = {
     {0x603F, 0, 2, false, RO, false, 0, false, "Error code"},
     {0x6040, 0, 2, false, RWW, true, 0, false, "Controlword"},
     {0x6041, 0, 2, false, RO, true, 0, false, "Statusword"},
+    {0x605A, 0, 2, true, RW, false, 2, false, "Quick stop option code"},
+    {0x605E, 0, 2, true, RW, false, 2, false, "Fault reaction option code"},
     {0x6060, 0, 1, true, RW, false, obj::kModeCst, false, "Modes of operation"},
     {0x6061, 0, 1, true, RO, false, obj::kModeCst, false, "Modes of operation display"},
     {0x6064, 0, 4, true, RO, true, 0, false, "Position actual value"},
@@ -48,6 +50,7 @@ constexpr Def kDefs[] = {
     {0x607D, 0, 1, false, RO, false, 2, false, "Highest sub-index supported"},
     {0x607D, 1, 4, true, RW, false, 100000, false, "Min position limit"},
     {0x607D, 2, 4, true, RW, false, 4900000, false, "Max position limit"},
+    {0x6085, 0, 4, false, RW, false, 10000000, false, "Quick stop deceleration"},
 };
 
 // The PDO records at power-on: the predefined connection set of CiA 301 (RPDOn 0x100 n + 0x100

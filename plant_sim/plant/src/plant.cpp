@@ -20,7 +20,7 @@ drive::DriveSettings settingsOf(const config::PlantConfig& p, bool lockstep, boo
   // In lockstep the master's SYNCs are the plant's clock: no wall-time SYNC loss.
   s.sync_timeout_periods = lockstep ? 0 : p.sync_timeout_periods;
   s.rpdo_timeout_periods = p.rpdo_timeout_periods;
-  s.quick_stop_ns = static_cast<std::int64_t>(std::llround(p.quick_stop_time_s * 1e9));
+  s.brake_close_delay_ns = static_cast<std::int64_t>(std::llround(p.brake_close_delay_s * 1e9));
   s.quick_stop_on_sync = lockstep;  // physics time, as everything else in lockstep
   s.fd = fd;
   return s;
@@ -123,14 +123,40 @@ void Plant::applyEvents(double t_s, std::int64_t now_ns) {
   }
 }
 
-Vec6 Plant::legForces(const model::DynamicsData& d) const {
+void Plant::takeCommands() {
+  for (std::size_t i = 0; i < 6; ++i) {
+    const drive::ForceCommand c = drives_[i].force();
+    if (c.mode == drive::ForceCommand::Mode::kStop && cmd_[i].mode != c.mode) {
+      const int ii = static_cast<int>(i);
+      stop_[i] = LegStop{t_s_, d_.Ldot(ii), d_.kin.L(ii), f_act_(ii),
+                         c.decel_inc_per_s2 * rig_.drive.encoder_resolution_m};
+    }
+    cmd_[i] = c;
+  }
+}
+
+double Plant::actuatorForce(const model::DynamicsData& d, double t_s, int i) const {
+  const auto& c = cmd_[static_cast<std::size_t>(i)];
+  if (c.mode != drive::ForceCommand::Mode::kStop) return f_act_(i);
+  // The drive's own loop: a position and velocity reference that decelerate at 0x6085 from the
+  // leg's state when the stop began to standstill, then hold; the force it had then is the
+  // loop's starting output (bumpless), so a leg held against its load stays held.
+  const config::PlantConfig& pc = rig_.plant;
+  const LegStop& s = stop_[static_cast<std::size_t>(i)];
+  const double dir = s.v0_m_per_s >= 0.0 ? 1.0 : -1.0;
+  const double tau = std::min(std::max(0.0, t_s - s.t0_s), s.rampEnd() - s.t0_s);
+  const double v_ref = s.v0_m_per_s - dir * s.decel_m_per_s2 * tau;
+  const double L_ref = s.L0_m + s.v0_m_per_s * tau - 0.5 * dir * s.decel_m_per_s2 * tau * tau;
+  return std::clamp(s.f0_N + pc.stop_loop_stiffness_N_per_m * (L_ref - d.kin.L(i)) +
+                        pc.stop_loop_damping_N_s_per_m * (v_ref - d.Ldot(i)),
+                    -c.max_force_N, c.max_force_N);
+}
+
+Vec6 Plant::legForces(const model::DynamicsData& d, double t_s) const {
   const config::PlantConfig& pc = rig_.plant;
   Vec6 f;
   for (int i = 0; i < 6; ++i) {
-    const auto& c = cmd_[static_cast<std::size_t>(i)];
-    double fi = f_act_(i);
-    if (c.mode == drive::ForceCommand::Mode::kDamp)
-      fi = std::clamp(-pc.quick_stop_damping_N_s_per_m * d.Ldot(i), -c.max_force_N, c.max_force_N);
+    double fi = actuatorForce(d, t_s, i);
     // Mechanical end stops: spring and damper while beyond either end, pushing only.
     const double lo = rig_.legs.zero_length_m(i), hi = lo + rig_.legs.stroke_m(i);
     const double k = pc.end_stop_stiffness_N_per_m, c_es = pc.end_stop_damping_N_s_per_m;
@@ -139,6 +165,117 @@ Vec6 Plant::legForces(const model::DynamicsData& d) const {
     f(i) = fi;
   }
   return f;
+}
+
+Vec6 Plant::brakeForces(const model::DynamicsData& d, const Vec6& f, const Vec6& w,
+                        std::array<bool, 6>* slips) const {
+  // Joint space: A Lddot + B = f + f_brake + H^-1 w. A holding brake i keeps L_i: its force is
+  // what makes Lddot_i = -2 k Ldot_i - k^2 (L_i - lock_i), which is 0 at the lock (Baumgarte's
+  // stabilisation of the constraint, k = 1 / (2 h): drift from the integrator decays over a few
+  // substeps and RK4 stays stable, h k = 0.5). Solved for all holding brakes at once; a brake
+  // that would need more than its holding force gives exactly that force (it begins to slip)
+  // and the others are solved again. A slipping brake resists the motion with its holding force.
+  const double F = rig_.plant.brake_holding_force_N;
+  Vec6 fb = Vec6::Zero();
+  std::array<bool, 6> hold{};
+  for (std::size_t i = 0; i < 6; ++i) {
+    const Brake& b = brake_[i];
+    if (!b.closed) continue;
+    if (b.slipping)
+      fb(static_cast<int>(i)) = -b.slip_dir * F;
+    else
+      hold[i] = true;
+  }
+  if (slips) slips->fill(false);
+  if (std::none_of(hold.begin(), hold.end(), [](bool x) { return x; })) return fb;
+  const model::Mat6 Ainv = d.A.ldlt().solve(model::Mat6::Identity());
+  const Vec6 free_acc = Ainv * (f + fb + d.H_lu.solve(w) - d.B);
+  const double k = 0.5 / h_s_;
+  for (int pass = 0; pass < 6; ++pass) {
+    model::Mat6 M = Ainv;
+    Vec6 rhs = Vec6::Zero();
+    const Vec6 acc = free_acc + Ainv * fb;  // with the slipping forces found so far
+    for (int i = 0; i < 6; ++i) {
+      if (hold[static_cast<std::size_t>(i)]) {
+        const Brake& b = brake_[static_cast<std::size_t>(i)];
+        rhs(i) = -2.0 * k * d.Ldot(i) - k * k * (d.kin.L(i) - b.lock_m) - acc(i);
+      } else {
+        M.row(i).setZero();
+        M.col(i).setZero();
+        M(i, i) = 1.0;
+      }
+    }
+    const Vec6 lambda = M.ldlt().solve(rhs);
+    bool again = false;
+    for (int i = 0; i < 6; ++i) {
+      const auto ui = static_cast<std::size_t>(i);
+      if (!hold[ui]) continue;
+      if (std::abs(lambda(i)) > F) {
+        hold[ui] = false;
+        fb(i) = lambda(i) > 0.0 ? F : -F;
+        if (slips) (*slips)[ui] = true;
+        again = true;
+      }
+    }
+    if (!again) {
+      for (int i = 0; i < 6; ++i)
+        if (hold[static_cast<std::size_t>(i)]) fb(i) = lambda(i);
+      return fb;
+    }
+  }
+  return fb;
+}
+
+void Plant::switchBrakes() {
+  const config::PlantConfig& pc = rig_.plant;
+  if (!(pc.brake_holding_force_N > 0.0)) return;  // a rig without brakes
+  for (std::size_t i = 0; i < 6; ++i) {
+    Brake& b = brake_[i];
+    // Closed while the power stage is off, and once a stop's ramp has reached standstill (the
+    // drive holds the leg until the brake has closed, drive.hpp DriveSettings).
+    const bool want = cmd_[i].mode == drive::ForceCommand::Mode::kOff ||
+                      (cmd_[i].mode == drive::ForceCommand::Mode::kStop &&
+                       t_s_ + 1e-12 >= stop_[i].rampEnd());
+    if (want != b.commanded) {
+      b.commanded = want;
+      b.switch_at_s = t_s_ + (want ? pc.brake_close_delay_s : pc.brake_release_delay_s);
+    }
+    if (b.commanded != b.closed && t_s_ + 1e-12 >= b.switch_at_s) {
+      b.closed = b.commanded;
+      b.slipping = false;
+      b.force_N = 0.0;
+      if (b.closed) {
+        b.lock_m = d_.kin.L(static_cast<int>(i));
+        ++stats_.brake_closings;
+      }
+    }
+  }
+}
+
+void Plant::updateBrakes(double h_s) {
+  (void)h_s;
+  std::array<bool, 6> slips{};
+  const Vec6 f = legForces(d_, t_s_);
+  const Vec6 fb = brakeForces(d_, f, wrench_ + padWrench(d_), &slips);
+  for (std::size_t i = 0; i < 6; ++i) {
+    Brake& b = brake_[i];
+    const int ii = static_cast<int>(i);
+    if (!b.closed) continue;
+    b.force_N = fb(ii);
+    if (b.slipping) {
+      stats_.brake_slip_max_m =
+          std::max(stats_.brake_slip_max_m, std::abs(d_.kin.L(ii) - b.slip_start_m));
+      if (d_.Ldot(ii) * b.slip_dir <= 0.0) {  // came to rest (or reversed): holds again
+        b.slipping = false;
+        b.lock_m = d_.kin.L(ii);
+      }
+    } else if (slips[i]) {
+      b.slipping = true;
+      b.slip_dir = fb(ii) > 0.0 ? -1.0 : 1.0;  // the brake pushes against the motion
+      b.slip_start_m = b.lock_m;
+      ++stats_.brake_slips;
+    }
+  }
 }
 
 Vec6 Plant::padWrench(const model::DynamicsData& d) const {
@@ -165,6 +302,10 @@ Vec6 Plant::padWrench(const model::DynamicsData& d) const {
 
 void Plant::substep(double h) {
   applyEvents(t_s_, now_ns_);
+  h_s_ = h;
+  switchBrakes();
+  const bool braked =
+      std::any_of(brake_.begin(), brake_.end(), [](const Brake& b) { return b.closed; });
   const double tau = rig_.plant.actuator_time_constant_s;
   for (std::size_t i = 0; i < 6; ++i) {
     if (cmd_[i].mode == drive::ForceCommand::Mode::kOff)
@@ -175,7 +316,12 @@ void Plant::substep(double h) {
   const model::Model& m = models_[model_];
   // The wrench law runs after the force law at each stage, on the same evaluated dynamics d_.
   x_ = model::rk4Step(
-      m, x_, t_s_, h, [&](double, const model::DynamicsData& dd) { return legForces(dd); },
+      m, x_, t_s_, h,
+      [&](double t, const model::DynamicsData& dd) {
+        Vec6 f = legForces(dd, t);
+        if (braked) f += brakeForces(dd, f, wrench_ + padWrench(dd), nullptr);
+        return f;
+      },
       [&](double) { return (wrench_ + padWrench(d_)).eval(); }, d_);
   t_s_ += h;
   ++stats_.substeps;
@@ -184,10 +330,13 @@ void Plant::substep(double h) {
     const int ii = static_cast<int>(i);
     if (cmd_[i].mode == drive::ForceCommand::Mode::kTarget && tau > 0.0)
       f_act_(ii) = cmd_[i].target_N + (f_act_(ii) - cmd_[i].target_N) * std::exp(-h / tau);
-    if (cmd_[i].mode == drive::ForceCommand::Mode::kDamp)
-      f_act_(ii) = std::clamp(-rig_.plant.quick_stop_damping_N_s_per_m * d_.Ldot(ii),
-                              -cmd_[i].max_force_N, cmd_[i].max_force_N);
   }
+  {
+    for (int i = 0; i < 6; ++i)
+      if (cmd_[static_cast<std::size_t>(i)].mode == drive::ForceCommand::Mode::kStop)
+        f_act_(i) = actuatorForce(d_, t_s_, i);
+  }
+  if (braked) updateBrakes(h);
   if (!x_.pose.allFinite() || !x_.twist.allFinite())
     throw std::runtime_error(
         "the plant's state is no longer finite at t = " + std::to_string(t_s_) + " s (diverged)");
@@ -223,8 +372,8 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
     s.force_actual = static_cast<std::int16_t>(
         std::clamp(std::round(f_act_(ii) / rated_N * 1000.0), -32768.0, 32767.0));
     drives_[i].onSync(counter, now_ns, s);
-    cmd_[i] = drives_[i].force();
   }
+  takeCommands();
   if (!released_) {
     bool all = true;
     for (const auto& d : drives_) all = all && d.powerState() == drive::State::kOperationEnabled;
@@ -246,7 +395,7 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
 void Plant::poll(std::int64_t now_ns) {
   now_ns_ = now_ns;
   for (auto& d : drives_) d.poll(now_ns);
-  for (std::size_t i = 0; i < 6; ++i) cmd_[i] = drives_[i].force();
+  takeCommands();
   if (released_ && !lockstep_) {
     const double target = static_cast<double>(now_ns - release_ns_) * 1e-9;
     const double h = rig_.plant.substep_s;
@@ -274,7 +423,14 @@ Truth Plant::truth() {
   o.force_N = f_act_;
   o.kinetic_J = model::kineticEnergy(d_);
   o.potential_J = model::gravitationalEnergy(models_[model_], d_.kin, x_.pose);
-  for (std::size_t i = 0; i < 6; ++i) o.drive_state[i] = drives_[i].powerState();
+  for (std::size_t i = 0; i < 6; ++i) {
+    o.drive_state[i] = drives_[i].powerState();
+    const Brake& b = brake_[i];
+    o.brake[i] = !b.closed ? BrakeState::kOpen
+                 : b.slipping ? BrakeState::kSlipping
+                              : BrakeState::kHolding;
+    o.brake_force_N(static_cast<int>(i)) = b.closed ? b.force_N : 0.0;
+  }
   return o;
 }
 

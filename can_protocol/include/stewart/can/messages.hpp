@@ -118,6 +118,7 @@ inline constexpr std::uint32_t kLengthTooHigh = 0x06070012;  ///< more data than
 inline constexpr std::uint32_t kLengthTooLow = 0x06070013;   ///< less data than the object holds
 inline constexpr std::uint32_t kNoSubindex = 0x06090011;
 inline constexpr std::uint32_t kValueRange = 0x06090030;
+inline constexpr std::uint32_t kValueTooLow = 0x06090032;
 inline constexpr std::uint32_t kWrongState = 0x08000022;
 }  // namespace sdo_abort
 

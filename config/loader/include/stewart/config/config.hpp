@@ -47,6 +47,7 @@ struct DriveConfig {
   double encoder_resolution_m = 1e-7;     ///< one position increment of 0x6064 [m]
   double rated_force_N = 0;               ///< 0x6076 (sent in mN) [N]
   std::uint16_t max_force_per_mille = 0;  ///< 0x6072, per-mille of the rated force
+  double quick_stop_deceleration_m_per_s2 = 5.0;  ///< 0x6085 (sent in increments/s^2) [m/s^2]
   double maxForceN() const { return rated_force_N * max_force_per_mille / 1000.0; }
 };
 
@@ -94,8 +95,12 @@ struct PlantConfig {
   double actuator_time_constant_s = 5e-4;        ///< first-order force lag [s]; 0 = none
   int sync_timeout_periods = 3;                  ///< SYNC loss after this many 0x1006 periods
   int rpdo_timeout_periods = 3;                  ///< RPDO loss after this many SYNCs without one
-  double quick_stop_time_s = 0.1;                ///< quick stop active this long, then disabled [s]
-  double quick_stop_damping_N_s_per_m = 2000.0;  ///< leg damping during a quick stop [N s/m]
+  /// The drive's own position loop while it follows the quick stop ramp and holds [N/m, N s/m].
+  double stop_loop_stiffness_N_per_m = 2e5;
+  double stop_loop_damping_N_s_per_m = 2000.0;
+  double brake_holding_force_N = 1500.0;  ///< holding brake's static force; 0 = no brakes [N]
+  double brake_close_delay_s = 0.02;      ///< from the close command until the brake holds [s]
+  double brake_release_delay_s = 0.03;    ///< from the open command until the brake is open [s]
   double end_stop_stiffness_N_per_m = 1e6;       ///< mechanical end stop spring [N/m]
   double end_stop_damping_N_s_per_m = 5000.0;    ///< mechanical end stop damper [N s/m]
   double rest_pad_z_m =

@@ -37,7 +37,10 @@ inline constexpr std::uint8_t kNmtLeftOperational = 2;
 struct DriveSettings {
   int sync_timeout_periods = 3;  ///< SYNC loss after this many 0x1006 periods (0: off)
   int rpdo_timeout_periods = 3;  ///< RPDO loss after this many SYNCs while enabled (0: off)
-  std::int64_t quick_stop_ns = 100'000'000;  ///< quick stop active this long, then disabled
+  /// After the quick stop ramp (0x6085) has reached standstill and one 0x1006 period confirmed
+  /// it, the drive keeps its loop holding the leg this long while the holding brake closes, and
+  /// only then disables the power stage (its data-sheet brake closing time).
+  std::int64_t brake_close_delay_ns = 20'000'000;
   bool quick_stop_on_sync = false;  ///< count the quick stop in SYNC periods (lockstep), not ns
   bool fd = false;                  ///< send TPDO2 as a CAN FD frame with BRS
 };
@@ -54,9 +57,11 @@ struct ForceCommand {
   enum class Mode : std::uint8_t {
     kOff,     ///< no force (not enabled, fault): the leg is free
     kTarget,  ///< follow the target force
-    kDamp,    ///< quick stop: decelerate the leg (force -c Ldot), limited to max_force_N
+    kStop,    ///< quick stop or fault reaction: the drive's own loop brings the leg to
+              ///< standstill on the 0x6085 ramp and holds it there, limited to max_force_N
   };
   Mode mode = Mode::kOff;
+  std::uint32_t decel_inc_per_s2 = 0;  ///< kStop: 0x6085, the ramp [increments/s^2]
   double target_N = 0;     ///< 0x6071 x 0x6076 / 10^6, clamped to +-max_force_N [N]
   double max_force_N = 0;  ///< 0x6072 x 0x6076 / 10^6 [N]
 };
@@ -112,6 +117,11 @@ class Drive {
   void afterDownload(const OdEntry& e, std::int64_t now_ns);
   void applyControlword(std::uint16_t cw, std::int64_t now_ns);
   void connectionAbort(std::uint16_t code, std::uint8_t reason, std::int64_t now_ns);
+  /// Starts the timer of a stop on the quick stop ramp (quick stop active, or a fault reaction
+  /// with 0x605E = 2): ramp time from 0x606C and 0x6085, one period, the brake closing time.
+  void startStop(std::int64_t now_ns);
+  /// Ends a quick stop or fault reaction whose time is up (transition 12 or 14).
+  void endStopIfDue(std::int64_t now_ns, bool on_sync);
   void sendEmcy(std::uint16_t code, std::uint8_t reason);
   /// TPDO k's payload from its mapping, into `f` (id and data).
   void buildTpdo(int k, can::Frame& f) const;
@@ -144,8 +154,10 @@ class Drive {
   bool sync_seen_ = false;  ///< SYNC timeout armed by the first SYNC in operational
   bool sync_lost_ = false;
   std::int64_t last_sync_ns_ = 0;
+  bool stopping_ = false;                ///< a stop on the quick stop ramp is timed
   std::int64_t quick_stop_end_ns_ = 0;
-  std::int64_t quick_stop_sync_ns_ = 0;  ///< SYNC periods elapsed in the quick stop [ns]
+  std::int64_t stop_ns_ = 0;             ///< its duration [ns]
+  std::int64_t quick_stop_sync_ns_ = 0;  ///< SYNC periods elapsed in the stop [ns]
   bool reaction_pending_ = false;        ///< fault reaction active: done at the next poll
 
   // What synchronous RPDOs brought in this cycle, applied at the next SYNC (each object only

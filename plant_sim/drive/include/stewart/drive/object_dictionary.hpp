@@ -38,6 +38,8 @@ inline constexpr std::uint16_t kPosition = 0x6064, kVelocity = 0x606C;
 inline constexpr std::uint16_t kTargetForce = 0x6071, kMaxForce = 0x6072;
 inline constexpr std::uint16_t kRatedForce = 0x6076, kForceActual = 0x6077;
 inline constexpr std::uint16_t kPositionLimit = 0x607D;
+inline constexpr std::uint16_t kQuickStopOption = 0x605A, kFaultReactionOption = 0x605E;
+inline constexpr std::uint16_t kQuickStopDeceleration = 0x6085;
 inline constexpr std::uint8_t kModeCst = 10;  ///< cyclic synchronous torque (force)
 inline constexpr std::uint32_t kDeviceTypeValue = 0x00020192;
 }  // namespace obj
@@ -49,7 +51,7 @@ inline constexpr std::uint32_t kPdoInvalid = 0x80000000u;
 
 class ObjectDictionary {
  public:
-  static constexpr std::size_t kEntries = 96;
+  static constexpr std::size_t kEntries = 100;
 
   explicit ObjectDictionary(std::uint8_t node);
 

@@ -1,10 +1,11 @@
 // The plant: the platform's true dynamics (RK4, fixed substeps), six emulated drives on one
 // transport, their actuators (per-mille target, force limit, first-order lag), encoders
-// (quantised to the resolution), the mechanical end stops and a scenario of disturbances and
-// faults. Time is passed in (CLOCK_MONOTONIC ns); the process (src/main.cpp) owns the clock.
+// (quantised to the resolution), the drives' quick stop on their 0x6085 ramp, the holding brakes,
+// the mechanical end stops and a scenario of disturbances and faults. Time is passed in (CLOCK_MONOTONIC ns); the process (src/main.cpp) owns the clock.
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -17,6 +18,10 @@ namespace stewart::plant {
 
 using model::Vec6;
 
+/// A leg's holding brake: open, holding (the leg length locked), or slipping (a load above the
+/// holding force: the brake resists with its holding force while the leg moves).
+enum class BrakeState : std::uint8_t { kOpen = 0, kHolding = 1, kSlipping = 2 };
+
 /// The plant's true state, once per SYNC (published on LCM as plant_truth_t).
 struct Truth {
   double t_s = 0;  ///< plant time since release [s]
@@ -25,11 +30,15 @@ struct Truth {
   Vec6 force_N = Vec6::Zero();                 ///< applied by the actuators (no end stops) [N]
   double kinetic_J = 0, potential_J = 0;
   std::array<drive::State, 6> drive_state{};
+  std::array<BrakeState, 6> brake{};
+  Vec6 brake_force_N = Vec6::Zero();  ///< force the brakes apply to the legs [N]
 };
 
 struct PlantStats {
   std::uint64_t syncs = 0, substeps = 0, events_applied = 0;
   std::uint64_t cycle_mismatch = 0;  ///< SYNCs at which the drives' 0x1006 differed
+  std::uint64_t brake_closings = 0, brake_slips = 0;  ///< brakes that began holding / slipping
+  double brake_slip_max_m = 0;       ///< the longest slip of one brake while closed [m]
   double realtime_lag_max_s = 0;     ///< largest wall-time lead over the physics (realtime)
 };
 
@@ -68,7 +77,21 @@ class Plant {
   void onSync(std::uint8_t counter, std::int64_t now_ns);
   void substep(double h_s);
   void applyEvents(double t_s, std::int64_t now_ns);
-  Vec6 legForces(const model::DynamicsData& d) const;
+  /// Takes the drives' commands; a leg entering a stop starts its ramp from its present state.
+  void takeCommands();
+  /// Leg i's actuator: its lagged target force, or the drive's stop loop at plant time t_s [N].
+  double actuatorForce(const model::DynamicsData& d, double t_s, int i) const;
+  /// Actuators and end stops at plant time `t_s` [N].
+  Vec6 legForces(const model::DynamicsData& d, double t_s) const;
+  /// The brakes' forces given the other leg forces `f` and the wrench `w` [N]: holding brakes
+  /// keep their leg length (a constraint, solved in joint space), each up to the holding force;
+  /// one that would need more slips. `slips` gets the legs whose holding force ran out.
+  Vec6 brakeForces(const model::DynamicsData& d, const Vec6& f, const Vec6& w,
+                   std::array<bool, 6>* slips) const;
+  /// Opens and closes the brakes by the drives' states and the data-sheet delays (substep start).
+  void switchBrakes();
+  /// After a substep: holding brakes that ran out of force slip; slipping ones that stopped hold.
+  void updateBrakes(double h_s);
   Vec6 padWrench(const model::DynamicsData& d) const;
 
   config::RigConfig rig_;
@@ -87,6 +110,23 @@ class Plant {
   Vec6 wrench_ = Vec6::Zero();
   Vec6 f_act_ = Vec6::Zero();  ///< actuator forces [N]
   std::array<drive::ForceCommand, 6> cmd_{};
+  struct LegStop {  ///< a stop on the drive's ramp, from its start
+    double t0_s = 0, v0_m_per_s = 0, L0_m = 0, f0_N = 0, decel_m_per_s2 = 0;
+    double rampEnd() const { return t0_s + std::abs(v0_m_per_s) / decel_m_per_s2; }
+  };
+  std::array<LegStop, 6> stop_{};
+  struct Brake {
+    bool commanded = false;   ///< commanded closed
+    bool closed = false;      ///< mechanically closed (holding or slipping)
+    bool slipping = false;
+    double switch_at_s = 0;   ///< when the commanded state takes effect [s]
+    double lock_m = 0;        ///< the leg length a holding brake keeps [m]
+    double slip_dir = 0;      ///< sign of the leg velocity while slipping
+    double slip_start_m = 0;  ///< leg length where the slip began [m]
+    double force_N = 0;       ///< last evaluated brake force [N]
+  };
+  std::array<Brake, 6> brake_{};
+  double h_s_ = 1e-4;  ///< the substep being integrated (the brake constraint's time scale) [s]
   std::array<bool, 6> frozen_{};
   std::array<std::int32_t, 6> frozen_count_{};
   PlantStats stats_;
