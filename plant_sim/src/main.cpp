@@ -155,9 +155,12 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
   std::printf("\"cycle_mismatch\": %llu, \"realtime_lag_max_s\": %.6g, \"lcm_published\": %lld, ",
               static_cast<unsigned long long>(s.cycle_mismatch), s.realtime_lag_max_s,
               static_cast<long long>(published));
-  std::printf("\"brake_closings\": %llu, \"brake_slips\": %llu, \"brake_slip_max_m\": %.6g, ",
-              static_cast<unsigned long long>(s.brake_closings),
-              static_cast<unsigned long long>(s.brake_slips), s.brake_slip_max_m);
+  std::printf(
+      "\"brake_closings\": %llu, \"brake_slips\": %llu, \"brake_slip_max_m\": %.6g, "
+      "\"stop_saturations\": %llu, \"stop_excursion_max_m\": %.6g, ",
+      static_cast<unsigned long long>(s.brake_closings),
+      static_cast<unsigned long long>(s.brake_slips), s.brake_slip_max_m,
+      static_cast<unsigned long long>(s.stop_saturations), s.stop_excursion_max_m);
   std::printf(
       "\"sent\": %llu, \"received\": %llu, \"kernel_drops\": %llu, \"error_frames\": %llu, ",
       static_cast<unsigned long long>(ts.sent), static_cast<unsigned long long>(ts.received),

@@ -212,29 +212,51 @@ TEST(Controller, FaultResetRefusedWhereHoldingNeedsMoreThanTheForceLimit) {
   EXPECT_EQ(rg.ctl().state(), RunState::kReacting);
 }
 
-TEST(Controller, SafeStopQuickStopsEveryDriveThenPreOperational) {
+TEST(Controller, SafeStopSlowsDownUnderTheLawThenQuickStopsDrivesAtRestOntoTheirBrakes) {
   const config::RigConfig r = rig();
   Rig rg(r);
   for (int k = 0; k < 100; ++k) rg.cycle();
+  const model::Vec6 pose0 = rg.sim->plant().state().pose;
   rg.ctl().requestStop();
-  // A drive's quick stop lasts its ramp from the leg's sampled speed at 0x6085, one period and
-  // the brake's closing time (in SYNC periods in lockstep), then the drives report switch on
-  // disabled in the TPDO of the next SYNC: bound - 2 cycles at rest, up to bound moving.
+  // 1. The controlled slowdown: enabled, under the law, for at least stop_slowdown_s, until the
+  // legs are still (at most the stop timeout).
   const double T = 1.0 / r.control.rate_hz;
-  const double v_max = rg.sim->plant().truth().Ldot.cwiseAbs().maxCoeff();
-  const int at_rest = static_cast<int>(std::ceil((T + r.plant.brake_close_delay_s) / T - 1e-9));
-  const int bound =
-      static_cast<int>(std::ceil(v_max / r.drive.quick_stop_deceleration_m_per_s2 / T)) +
-      at_rest + 2;
+  const int slow = static_cast<int>(std::ceil(r.controller.stop_slowdown_s / T));
   int k = 0;
-  while (!rg.ctl().finished() && k < 2 * bound) {
-    const CycleRecord& c = rg.cycle();
-    for (std::uint16_t cw : c.controlword) ASSERT_EQ(cw, can::cia402::controlword::kQuickStop);
+  while (rg.cycle().controlword[0] == can::cia402::controlword::kEnableOperation &&
+         k < 1000) {
+    EXPECT_EQ(rg.ctl().state(), RunState::kStopping);
     ++k;
   }
+  EXPECT_GE(k, slow);
+  EXPECT_LT(k, slow + static_cast<int>(r.controller.stop_timeout_s / T));
+  // The platform came to rest along its path: the circle's speed is still rising at 0.2 s (its
+  // 1 s ramp), so it went on by at most v_max t_s / 2, v_max the circle's full speed.
+  const double v_max = 2 * M_PI * 0.01 / 2.0;  // the default circle: 10 mm radius, 2 s
+  EXPECT_LT((rg.sim->plant().state().pose - pose0).head<3>().norm(),
+            v_max * r.controller.stop_slowdown_s / 2 + 1e-4);
+  // 2. The quick stop of drives at rest: each ramps from (nearly) zero speed, holds while its
+  // brake closes (brake_close_delay_s, in SYNC periods in lockstep), then reports switch on
+  // disabled in the TPDO of the next SYNC.
+  // The first quick stop RPDO takes effect at the next SYNC: the ramps start there.
+  rg.cycle();
+  const model::Vec6 L_at_qs = rg.sim->plant().truth().L;
+  const int at_rest = static_cast<int>(std::ceil((T + r.plant.brake_close_delay_s) / T - 1e-9));
+  const int bound = at_rest + 3;
+  int q = 2;
+  while (!rg.ctl().finished() && q < 2 * bound) {
+    const CycleRecord& c = rg.cycle();
+    for (std::uint16_t cw : c.controlword) ASSERT_EQ(cw, can::cia402::controlword::kQuickStop);
+    ++q;
+  }
   EXPECT_EQ(rg.ctl().state(), RunState::kStopped) << rg.ctl().error();
-  EXPECT_LE(k, bound);
-  EXPECT_GE(k, at_rest);
+  EXPECT_LE(q, bound);
+  EXPECT_GE(q, at_rest);
+  // From the ramps' start on the legs moved by less than one encoder count (they were still:
+  // a ramp from 50 um/s at 5 m/s^2 is 0.25 nm long), and they are held.
+  const plant::Truth t = rg.sim->plant().truth();
+  EXPECT_LT((t.L - L_at_qs).cwiseAbs().maxCoeff(), r.drive.encoder_resolution_m);
+  for (const plant::BrakeState b : t.brake) EXPECT_EQ(b, plant::BrakeState::kHolding);
   rg.sim->idle(1'000'000);
   for (int n = 1; n <= 6; ++n) {
     EXPECT_EQ(rg.sim->plant().drive(n).powerState(), State::kSwitchOnDisabled);

@@ -474,11 +474,11 @@ TEST_F(DriveOnBus, StrokeLimitFaultsWithEmcyAndNeedsAnExplicitReset) {
 TEST_F(DriveOnBus, QuickStopLastsTheRampFromTheSampledVelocityThenAPeriodThenTheBrake) {
   enable();
   rpdo(cw::kEnableOperation);
-  // 0x606C = -100 000 increments/s (10 mm/s at 0.1 um) at 0x6085 = 10^7 increments/s^2 (its
-  // default): 10 ms of ramp.
-  sync({2'000'000, -100'000, 0});
-  rpdo(cw::kQuickStop);
+  // 0x606C = -100 000 increments/s (10 mm/s at 0.1 um) sampled at the SYNC the quick stop
+  // takes effect at, 0x6085 = 10^7 increments/s^2 (its default): 10 ms of ramp.
   sync();
+  rpdo(cw::kQuickStop);
+  sync({2'000'000, -100'000, 0});
   ASSERT_EQ(drive_.powerState(), State::kQuickStopActive);
   const std::int64_t stop_ns = 10 * kMs + kStopFromRestNs;
   advance(stop_ns - 1);

@@ -225,6 +225,192 @@ TEST(Plant, ZeroForceFallsOntoTheRestPadsAndComesToRest) {
   EXPECT_LT(lowest, r.plant.rest_pad_z_m) << "resting on the pads";
 }
 
+/// A quick stop of all six drives while the platform rises: `rise` cycles with `extra`
+/// per-mille more than holding on every leg, then quick stop until all six are disabled.
+struct QuickStopRun {
+  Truth t0, stopped;            ///< at the SYNC the stop began; when all were disabled
+  model::Vec6 excursion;        ///< max |L - L(t0)| per leg during the stop [m]
+  double decel_m_per_s2 = 0;    ///< 0x6085
+  int cycles = 0, bound = 0;    ///< cycles until all disabled, and their bound
+  bool disabled = false;
+};
+
+QuickStopRun quickStopWhileRising(Rig& rg, const config::RigConfig& r, int rise, int extra) {
+  // The rig's quick stop deceleration, as the master writes it.
+  const auto decel = static_cast<std::uint32_t>(
+      std::lround(r.drive.quick_stop_deceleration_m_per_s2 / r.drive.encoder_resolution_m));
+  for (std::uint8_t n = 1; n <= 6; ++n)
+    rg.send(can::Sdo{n, true, can::SdoKind::kDownload, 0x6085, 0, decel, 4});
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  auto up = pm;
+  for (auto& x : up) x = static_cast<std::int16_t>(x + extra);
+  for (int k = 0; k < rise; ++k) rg.cycle(cw::kEnableOperation, up);
+  QuickStopRun q;
+  // The quick stop takes effect at the next SYNC (synchronous RPDO); the legs' state there is
+  // where the drives' ramps begin, from the velocity sampled at that SYNC.
+  rg.cycle(cw::kQuickStop, up);
+  q.t0 = rg.plant().truth();
+  for (int n = 1; n <= 6; ++n)
+    EXPECT_EQ(rg.plant().drive(n).powerState(), drive::State::kQuickStopActive);
+  q.decel_m_per_s2 = rg.plant().drive(1).od().get(drive::obj::kQuickStopDeceleration) *
+                     r.drive.encoder_resolution_m;
+  // The drives disable when their brake reports closed: the ramp, then standstill (at most
+  // one period to see it), then the closing time; their TPDO says so at the next SYNC.
+  const double T = 2e-3, v_max = q.t0.Ldot.cwiseAbs().maxCoeff();
+  q.bound = static_cast<int>(std::ceil((v_max / q.decel_m_per_s2 + T + r.plant.brake_close_delay_s) / T)) + 2;
+  q.excursion.setZero();
+  auto disabled = [&] {
+    for (int n = 1; n <= 6; ++n)
+      if (rg.plant().drive(n).powerState() != drive::State::kSwitchOnDisabled) return false;
+    return true;
+  };
+  while (!disabled() && q.cycles < 10 * q.bound) {
+    rg.cycle(cw::kQuickStop, up);  // what the controller sends while it stops
+    q.excursion = q.excursion.cwiseMax((rg.plant().truth().L - q.t0.L).cwiseAbs());
+    ++q.cycles;
+  }
+  q.disabled = disabled();
+  q.stopped = rg.plant().truth();
+  return q;
+}
+
+/// Disabled, on the brakes: 1 s later every leg is where its brake closed (the constraint's
+/// stabilisation leaves the integrator's round-off; 10 nm is a tenth of one encoder count), the
+/// brakes carry the static leg forces, none slipped.
+void expectHeldOnTheBrakes(Rig& rg, const config::RigConfig& r, const Truth& stopped) {
+  for (int j = 0; j < 500; ++j) rg.cycle(cw::kDisableVoltage, rg.holding());
+  const Truth later = rg.plant().truth();
+  EXPECT_LT((later.L - stopped.L).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_EQ(later.force_N, model::Vec6::Zero()) << "the power stages are off";
+  for (const BrakeState b : later.brake) EXPECT_EQ(b, BrakeState::kHolding);
+  model::DynamicsData d;
+  const model::Vec6 f_static = model::staticForces(model::Model(r.truth), later.pose, d);
+  EXPECT_LT((later.brake_force_N - f_static).cwiseAbs().maxCoeff(), 1e-3);
+  EXPECT_EQ(rg.plant().stats().brake_slips, 0u);
+  EXPECT_EQ(rg.plant().stats().brake_closings, 6u);
+}
+
+TEST(Plant, AQuickStoppedLegFollowsItsRampExactlyThenItsBrakeHolds) {
+  const config::RigConfig r = rig();
+  Rig rg(r);
+  const auto decel = static_cast<std::uint32_t>(
+      std::lround(r.drive.quick_stop_deceleration_m_per_s2 / r.drive.encoder_resolution_m));
+  rg.send(can::Sdo{1, true, can::SdoKind::kDownload, 0x6085, 0, decel, 4});
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  auto up = pm;
+  for (auto& x : up) x = static_cast<std::int16_t>(x + 40);
+  for (int k = 0; k < 3; ++k) rg.cycle(cw::kEnableOperation, up);
+  // Node 1 quick stops, the others go on holding with forces: the ramp of one leg among legs
+  // that follow forces needs only its own effective mass 1 / (A^-1)_11 times 0x6085, far below
+  // 0x6072, so the drive follows it exactly.
+  const std::array<std::uint16_t, 6> qs1 = {cw::kQuickStop, 0x0F, 0x0F, 0x0F, 0x0F, 0x0F};
+  rg.cycle(qs1, pm);
+  const Truth t0 = rg.plant().truth();
+  ASSERT_EQ(rg.plant().drive(1).powerState(), drive::State::kQuickStopActive);
+  const double a = r.drive.quick_stop_deceleration_m_per_s2, v0 = std::abs(t0.Ldot(0));
+  ASSERT_GT(v0, 1e-3);
+  const double T = 2e-3;
+  const int bound = static_cast<int>(std::ceil((v0 / a + T + r.plant.brake_close_delay_s) / T)) + 2;
+  int k = 0;
+  double excursion = 0;
+  while (rg.plant().drive(1).powerState() != drive::State::kSwitchOnDisabled && k < 10 * bound) {
+    rg.cycle(qs1, pm);
+    excursion = std::max(excursion, std::abs(rg.plant().truth().L(0) - t0.L(0)));
+    ++k;
+  }
+  EXPECT_EQ(rg.plant().drive(1).powerState(), drive::State::kSwitchOnDisabled);
+  EXPECT_LE(k, bound);
+  EXPECT_EQ(rg.plant().stats().stop_saturations, 0u);
+  // It stops at its ramp's distance v0^2 / (2 a) from where the stop began (the drive tracks
+  // its velocity ramp): to within the integrator's error, taken as one encoder count; then the
+  // brake holds it there, carrying the leg's force, while the others hold the platform.
+  EXPECT_NEAR(excursion, v0 * v0 / (2 * a), r.drive.encoder_resolution_m) << "v0 " << v0;
+  const Truth stopped = rg.plant().truth();
+  EXPECT_EQ(stopped.brake[0], BrakeState::kHolding);
+  for (int j = 0; j < 250; ++j) rg.cycle({cw::kDisableVoltage, 0x0F, 0x0F, 0x0F, 0x0F, 0x0F}, pm);
+  EXPECT_LT(std::abs(rg.plant().truth().L(0) - stopped.L(0)), 1e-8);
+  EXPECT_EQ(rg.plant().stats().brake_slips, 0u);
+}
+
+TEST(Plant, RampsThePlatformCannotFollowSaturateTheDrivesAndTheBrakesStillHold) {
+  const config::RigConfig r = rig();
+  Rig rg(r);
+  // 10 ms with 20 N more than holding: the legs move at 15-30 mm/s, so their ramps end up to
+  // 3 ms apart. Independent per-leg decelerations then ask for platform accelerations in the
+  // direction of its largest joint-space mass (about 5300 kg at home, docs/plant.md), which
+  // legs 1 and 6 (1.2 kN static of 1.5 kN) cannot give: the drives saturate, fall behind their
+  // ramps and catch up; the legs overshoot their ramp distance; the brakes still close at
+  // standstill and hold.
+  const QuickStopRun q = quickStopWhileRising(rg, r, 5, 40);
+  EXPECT_TRUE(q.disabled);
+  EXPECT_GT(rg.plant().stats().stop_saturations, 0u);
+  double overshoot = 0;
+  for (int i = 0; i < 6; ++i) {
+    const double v0 = std::abs(q.t0.Ldot(i));
+    overshoot = std::max(overshoot, q.excursion(i) - v0 * v0 / (2 * q.decel_m_per_s2));
+  }
+  EXPECT_GT(overshoot, r.drive.encoder_resolution_m);
+  expectHeldOnTheBrakes(rg, r, q.stopped);
+}
+
+TEST(Plant, ADisableAtOnceLeavesTheLegsFreeForTheBrakesClosingTimeThenTheyHold) {
+  const config::RigConfig r = rig();
+  Rig rg(r);
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  for (int k = 0; k < 5; ++k) rg.cycle(cw::kEnableOperation, pm);
+  const Truth t0 = rg.plant().truth();
+  const int closing = static_cast<int>(std::lround(r.plant.brake_close_delay_s / 2e-3));
+  // Disabled at this SYNC; the brakes are told to close at the first substep after it (the next
+  // cycle's physics) and hold from the first substep at or after their closing time.
+  rg.cycle(cw::kDisableVoltage, pm);
+  for (int k = 0; k <= closing; ++k) {
+    rg.cycle(cw::kDisableVoltage, pm);
+    if (k < closing) {
+      for (const BrakeState b : rg.plant().truth().brake)
+        ASSERT_EQ(b, BrakeState::kOpen) << "cycle " << k;
+    }
+  }
+  // The brakes close on falling legs: they slip (resisting with their holding force) until the
+  // legs stop, then hold.
+  const Truth closed = rg.plant().truth();
+  for (const BrakeState b : closed.brake) EXPECT_NE(b, BrakeState::kOpen);
+  const double t_c = r.plant.brake_close_delay_s;
+  EXPECT_GT(t0.pose(2) - closed.pose(2), 0.1 * 9.81 * t_c * t_c / 2) << "it fell meanwhile";
+  for (int k = 0; k < 250; ++k) rg.cycle(cw::kDisableVoltage, pm);
+  const Truth held = rg.plant().truth();
+  for (const BrakeState b : held.brake) EXPECT_EQ(b, BrakeState::kHolding);
+  for (int k = 0; k < 500; ++k) rg.cycle(cw::kDisableVoltage, pm);
+  EXPECT_LT((rg.plant().truth().L - held.L).cwiseAbs().maxCoeff(), 1e-8);
+}
+
+TEST(Plant, AnOverloadedBrakeSlipsAndSaysSo) {
+  config::RigConfig r = rig();
+  Rig probe(r);
+  const auto pm = probe.holding();
+  // A holding force below the smallest static leg load: every brake slips once the power stages
+  // are off, and the platform goes down through them.
+  double f_min = 1e9;
+  for (std::int16_t x : pm) f_min = std::min(f_min, std::abs(x * 0.5));
+  r.plant.brake_holding_force_N = 0.5 * f_min;
+  Rig rg(r);
+  rg.enable(pm);
+  for (int k = 0; k < 5; ++k) rg.cycle(cw::kEnableOperation, pm);
+  const double z0 = rg.plant().truth().pose(2);
+  bool slipping_seen = false;
+  for (int k = 0; k < 500; ++k) {
+    rg.cycle(cw::kDisableVoltage, pm);
+    for (const BrakeState b : rg.plant().truth().brake)
+      slipping_seen = slipping_seen || b == BrakeState::kSlipping;
+  }
+  EXPECT_TRUE(slipping_seen);
+  EXPECT_GE(rg.plant().stats().brake_slips, 1u);
+  EXPECT_GT(rg.plant().stats().brake_slip_max_m, 1e-3);
+  EXPECT_LT(rg.plant().truth().pose(2), z0 - 0.01) << "it went down";
+}
+
 TEST(Plant, DisabledDriveAppliesNoForce) {
   const config::RigConfig r = rig();
   Rig rg(r);

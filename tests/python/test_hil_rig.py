@@ -132,6 +132,9 @@ def expected_sdo(node: int, period_us: int) -> dict[tuple[int, int], int]:
         (0x1017, 0): 100,
         (0x1016, 1): (127 << 16) | int(RT_PY["drive_consumer_time_ms"]),
         (0x6007, 0): 3,
+        (0x605A, 0): 2,  # quick stop: slow down on the quick stop ramp
+        (0x605E, 0): 2,  # fault reaction: the same
+        (0x6085, 0): round(5.0 / RES_M),  # quick stop deceleration 5 m/s^2 in increments/s^2
         (0x6076, 0): 500_000,  # rated force [mN]
         (0x6072, 0): 3000,
         (0x607D, 1): round((0.36 - ZERO_M) / RES_M),

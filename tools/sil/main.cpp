@@ -117,6 +117,10 @@ int run(const Options& o) {
   double sum_e2 = 0, max_e = 0, peak_f = 0;
   long n_e = 0, cycles = 0, saturated = 0;
   bool stop_sent = false;
+  // The platform from the cycle the stop was asked for (or the reaction began) to the end:
+  // how far its origin [m] and orientation [rad] moved (plant truth).
+  model::Vec6 pose_at_stop = model::Vec6::Zero();
+  double stop_move_m = 0, stop_turn_rad = 0;
   while (!ctl.finished()) {
     const controller::CycleRecord& r = sim.cycle();
     ++cycles;
@@ -132,9 +136,15 @@ int run(const Options& o) {
       peak_f = std::max(peak_f, r.force_N.cwiseAbs().maxCoeff());
       saturated += r.saturated;
     }
+    if (stop_sent) {
+      const model::Vec6 dp = sim.plant().state().pose - pose_at_stop;
+      stop_move_m = std::max(stop_move_m, dp.head<3>().norm());
+      stop_turn_rad = std::max(stop_turn_rad, dp.tail<3>().cwiseAbs().maxCoeff());
+    }
     if (!stop_sent && (r.t_s >= o.duration_s || r.state == controller::RunState::kReacting)) {
       ctl.requestStop();
       stop_sent = true;
+      pose_at_stop = sim.plant().state().pose;
     }
   }
   if (csv) std::fclose(csv);
@@ -146,13 +156,19 @@ int run(const Options& o) {
       "\"rate_hz\": %.10g, \"state\": \"%s\", \"error\": \"%s\", \"cycles\": %ld, "
       "\"run_start_cycle\": %lld, \"rms_error_m\": %.10g, \"max_error_m\": %.10g, "
       "\"peak_force_N\": %.10g, \"saturated_cycles\": %ld, \"reaction\": %s, \"cause\": \"%s\", "
-      "\"latched_cycle\": %lld, \"released\": %s, \"wall_s\": %.6g}\n",
+      "\"latched_cycle\": %lld, \"released\": %s, \"stop_move_m\": %.6g, "
+      "\"stop_turn_rad\": %.6g, \"stop_excursion_max_m\": %.6g, \"stop_saturations\": %llu, "
+      "\"brake_closings\": %llu, \"brake_slips\": %llu, \"wall_s\": %.6g}\n",
       traj->describe().c_str(), config::toString(rig.control.outer_loop), settings.ctc.gains.kp,
       settings.ctc.gains.kd, rig.control.rate_hz, controller::toString(ctl.state()), ctl.error(),
       cycles, static_cast<long long>(ctl.runStartCycle()),
       n_e ? std::sqrt(sum_e2 / static_cast<double>(n_e)) : 0.0, max_e, peak_f, saturated,
       sv.cause ? "true" : "false", sv.cause ? control::faultName(sv.cause) : "",
-      static_cast<long long>(sv.latched_cycle), sim.plant().released() ? "true" : "false", wall);
+      static_cast<long long>(sv.latched_cycle), sim.plant().released() ? "true" : "false",
+      stop_move_m, stop_turn_rad, sim.plant().stats().stop_excursion_max_m,
+      static_cast<unsigned long long>(sim.plant().stats().stop_saturations),
+      static_cast<unsigned long long>(sim.plant().stats().brake_closings),
+      static_cast<unsigned long long>(sim.plant().stats().brake_slips), wall);
   return ctl.state() == controller::RunState::kFailed ? 1 : 0;
 }
 

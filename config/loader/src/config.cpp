@@ -481,6 +481,7 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     c.drive_response_s = positive("drive_response_s", "drive's SYNC-to-TPDO allowance, s");
     c.enable_timeout_s = positive("enable_timeout_s", "enable sequence limit, s");
     c.stop_timeout_s = positive("stop_timeout_s", "safe stop limit, s");
+    c.stop_slowdown_s = positive("stop_slowdown_s", "requested stop's slowdown to rest, s");
     c.fifo_priority =
         static_cast<int>(t.integer("fifo_priority", 0, 99, "SCHED_FIFO priority; 0 none"));
     c.cpu = static_cast<int>(t.integer("cpu", -1, 1023, "CPU of the control thread; -1 none"));
@@ -540,10 +541,6 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
         t.integer("sync_timeout_periods", 0, 1000, "SYNC loss after this many periods; 0 off"));
     p.rpdo_timeout_periods = static_cast<int>(
         t.integer("rpdo_timeout_periods", 0, 1000, "RPDO loss after this many SYNCs; 0 off"));
-    p.stop_loop_stiffness_N_per_m =
-        t.number("stop_loop_stiffness_N_per_m", "drive's position loop in a quick stop, N/m");
-    p.stop_loop_damping_N_s_per_m =
-        t.number("stop_loop_damping_N_s_per_m", "drive's velocity loop in a quick stop, N s/m");
     p.brake_holding_force_N = t.number("brake_holding_force_N", "holding brake, N; 0 none");
     p.brake_close_delay_s = t.number("brake_close_delay_s", "brake closing time, s");
     p.brake_release_delay_s = t.number("brake_release_delay_s", "brake opening time, s");
@@ -558,8 +555,7 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
              "must be in (0, 1/control.rate_hz] s (one cycle holds at least one substep)");
     }
     for (const char* key :
-         {"actuator_time_constant_s", "stop_loop_stiffness_N_per_m",
-          "stop_loop_damping_N_s_per_m", "brake_holding_force_N", "brake_close_delay_s",
+         {"actuator_time_constant_s", "brake_holding_force_N", "brake_close_delay_s",
           "brake_release_delay_s", "end_stop_stiffness_N_per_m", "end_stop_damping_N_s_per_m"}) {
       const double v = *root["plant"][key].value<double>();
       if (!(v >= 0.0)) t.fail(key, root["plant"][key].node(), "must be >= 0");

@@ -62,6 +62,8 @@ Settings settingsFor(const config::RigConfig& rig) {
   m.boot_timeout_ns = std::llround(c.boot_timeout_s * 1e9);
   m.sdo_timeout_ns = std::llround(c.sdo_timeout_s * 1e9);
   const double res = rig.drive.encoder_resolution_m;
+  m.quick_stop_deceleration =
+      static_cast<std::uint32_t>(std::llround(rig.drive.quick_stop_deceleration_m_per_s2 / res));
   for (std::size_t i = 0; i < master::kDrives; ++i) {
     const int k = static_cast<int>(i);
     m.limit_min[i] = counts(rig.legs.min_length_m(k), rig.legs.zero_length_m(k), res);
@@ -103,6 +105,7 @@ Settings settingsFor(const config::RigConfig& rig) {
   s.max_force_per_mille =
       static_cast<std::int16_t>(std::min<int>(rig.drive.max_force_per_mille, 32767));
   s.home = rig.nominal.home;
+  s.stop_slowdown_s = c.stop_slowdown_s;
   // The TPDO deadline from the bus budget: SYNC and the six TPDO1 at their worst-case frame
   // times (spec.md "Bus budget", classic or FD), serialized, plus the drive's response.
   const can::BusLoad bl = can::busLoad(busLoadInputFor(rig));
@@ -316,6 +319,21 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
       break;
     }
     case RunState::kStopping: {
+      if (slowing_) {
+        // The controlled slowdown: the law and the supervisor as in running (a reaction there:
+        // kReacting, quick stop from here on), until the reference is at rest and every leg's
+        // estimated speed is under one count per period, at most the stop timeout.
+        running(cwd, f);
+        if (state_ != RunState::kStopping) break;
+        const double still_m_per_s = s_.encoder_resolution_m / s_.ctc.period_s;
+        const bool at_rest = --slowdown_cycles_ <= 0 &&
+                             r.Ldot_est_m_s.cwiseAbs().maxCoeff() <= still_m_per_s;
+        if (at_rest || ++phase_cycles_ > s_.stop_timeout_cycles) {
+          slowing_ = false;
+          phase_cycles_ = 0;
+        }
+        break;
+      }
       cwd.fill(cw::kQuickStop);
       const bool all_off =
           r.tpdo_missing == 0 &&
@@ -348,7 +366,9 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
     r.force_N(i) = pm * s_.rated_force_N / 1000.0;
   }
   r.controlword = cwd;
-  if (state_ == RunState::kRunning || state_ == RunState::kEnabling) f_last_ = r.force_N;
+  if (state_ == RunState::kRunning || state_ == RunState::kEnabling ||
+      (state_ == RunState::kStopping && slowing_))
+    f_last_ = r.force_N;
   // The prediction keeps the unquantised command (docs/controller.md): predicting with the
   // quantised one tracks the circle better (rms 3.0 instead of 4.1 um at 500 Hz,
   // docs/controller.md) but the law then answers its own rounding error and the command dithers by
@@ -362,6 +382,19 @@ void Controller::requestStop() {
   if (state_ == RunState::kBooting) {
     state_ = RunState::kStopped;
     return;
+  }
+  if (state_ == RunState::kRunning) {
+    // A controlled stop (stop category 1): bring the reference to rest along its path under
+    // the law, hold it, then quick stop drives that are at rest. Independent per-drive ramps
+    // from speed would ask the platform for accelerations the legs cannot give (docs/plant.md).
+    const double T = s_.ctc.period_s;
+    const double t_traj = static_cast<double>(grid_index_ - traj_origin_grid_) * T;
+    const double stop_s = std::max(T, s_.stop_slowdown_s);
+    slowdown_ = control::SlowdownTrajectory(*active_, t_traj, stop_s);
+    active_ = &slowdown_;
+    traj_origin_grid_ = grid_index_;
+    slowing_ = true;
+    slowdown_cycles_ = static_cast<int>(std::ceil(stop_s / T));
   }
   state_ = RunState::kStopping;
   phase_cycles_ = 0;

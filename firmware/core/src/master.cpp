@@ -35,6 +35,11 @@ Master::Master(const MasterConfig& config, can::Transport& tx) : cfg_(config), t
         {0x1017, 0, cfg_.drive_heartbeat_ms, 2},
         {0x1016, 1, (std::uint32_t{can::kMasterNode} << 16) | cfg_.consumer_time_ms, 4},
         {0x6007, 0, static_cast<std::uint16_t>(cfg_.abort_option), 2},
+        // A quick stop and a fault reaction slow down on the quick stop ramp and hold while the
+        // brake closes (CiA 402 option code 2 for both), at the rig's deceleration.
+        {0x605A, 0, 2, 2},
+        {0x605E, 0, 2, 2},
+        {0x6085, 0, cfg_.quick_stop_deceleration, 4},
         {0x6076, 0, cfg_.rated_force_mN, 4},
         {0x6072, 0, cfg_.max_force_per_mille, 2},
         {0x607D, 1, static_cast<std::uint32_t>(cfg_.limit_min[static_cast<std::size_t>(i)]), 4},

@@ -178,6 +178,7 @@ void Drive::startStop(std::int64_t now_ns) {
   const double a = static_cast<double>(od_.get(obj::kQuickStopDeceleration));     // [inc/s^2]
   stop_ns_ = static_cast<std::int64_t>(std::ceil(v / a * 1e9)) + cyclePeriodNs() +
              settings_.brake_close_delay_ns;
+  if (settings_.brake) stop_ns_ += settings_.standstill_timeout_ns;  // the brake's feedback first
   stopping_ = true;
   quick_stop_end_ns_ = now_ns + stop_ns_;
   quick_stop_sync_ns_ = 0;
@@ -191,7 +192,8 @@ void Drive::endStopIfDue(std::int64_t now_ns, bool on_sync) {
   }
   if (settings_.quick_stop_on_sync != on_sync) return;
   if (on_sync) quick_stop_sync_ns_ += cyclePeriodNs();
-  if (on_sync ? quick_stop_sync_ns_ < stop_ns_ : now_ns < quick_stop_end_ns_) return;
+  const bool timed_out = on_sync ? quick_stop_sync_ns_ >= stop_ns_ : now_ns >= quick_stop_end_ns_;
+  if (!timed_out && !(settings_.brake && brake_closed_)) return;
   stopping_ = false;
   psm_.onReactionDone();  // 12: switch on disabled, or 14: fault
   updateStatusword();
@@ -315,7 +317,11 @@ void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
   sync_lost_ = false;
   // 0. On the SYNC clock (lockstep) a stop on the ramp lasts its time in SYNC periods.
   endStopIfDue(now_ns, true);
-  // 1. The synchronous RPDOs of the last cycle take effect now.
+  // 1. Sample (first: a quick stop the RPDOs start now ramps from this SYNC's velocity).
+  od_.set(obj::kPosition, 0, static_cast<std::uint32_t>(s.position));
+  od_.set(obj::kVelocity, 0, static_cast<std::uint32_t>(s.velocity));
+  od_.set(obj::kForceActual, 0, static_cast<std::uint16_t>(s.force_actual));
+  // 2. The synchronous RPDOs of the last cycle take effect now.
   if (rpdo_pending_) {
     rpdo_pending_ = false;
     if (pending_has_target_) od_.set(obj::kTargetForce, 0, pending_target_);
@@ -332,17 +338,14 @@ void Drive::onSync(std::uint8_t counter, std::int64_t now_ns, const Sample& s) {
     reportError(emcy::kRpdoTimeout, 0, kRegCommunication);
     applyControlword(can::cia402::controlword::kQuickStop, now_ns);
   }
-  // 2. Sample.
-  od_.set(obj::kPosition, 0, static_cast<std::uint32_t>(s.position));
-  od_.set(obj::kVelocity, 0, static_cast<std::uint32_t>(s.velocity));
-  od_.set(obj::kForceActual, 0, static_cast<std::uint16_t>(s.force_actual));
+  // 3. The software limits, on this sample.
   if (psm_.state() == State::kOperationEnabled &&
       (s.position < od_.getSigned(obj::kPositionLimit, 1) ||
        s.position > od_.getSigned(obj::kPositionLimit, 2))) {
     raiseFault(emcy::kPositionLimit, now_ns);
   }
   updateStatusword();
-  // 3. The synchronous TPDOs due at this SYNC: type 0 when its data changed, 1..240 every
+  // 4. The synchronous TPDOs due at this SYNC: type 0 when its data changed, 1..240 every
   // that many SYNCs; then the event-driven ones whose data the sample changed.
   for (int k = 0; k < kPdos; ++k) {
     const std::uint16_t comm = at(obj::kTpdoComm, k);

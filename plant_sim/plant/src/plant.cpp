@@ -21,6 +21,7 @@ drive::DriveSettings settingsOf(const config::PlantConfig& p, bool lockstep, boo
   s.sync_timeout_periods = lockstep ? 0 : p.sync_timeout_periods;
   s.rpdo_timeout_periods = p.rpdo_timeout_periods;
   s.brake_close_delay_ns = static_cast<std::int64_t>(std::llround(p.brake_close_delay_s * 1e9));
+  s.brake = p.brake_holding_force_N > 0.0;
   s.quick_stop_on_sync = lockstep;  // physics time, as everything else in lockstep
   s.fd = fd;
   return s;
@@ -135,28 +136,30 @@ void Plant::takeCommands() {
   }
 }
 
-double Plant::actuatorForce(const model::DynamicsData& d, double t_s, int i) const {
-  const auto& c = cmd_[static_cast<std::size_t>(i)];
-  if (c.mode != drive::ForceCommand::Mode::kStop) return f_act_(i);
-  // The drive's own loop: a position and velocity reference that decelerate at 0x6085 from the
-  // leg's state when the stop began to standstill, then hold; the force it had then is the
-  // loop's starting output (bumpless), so a leg held against its load stays held.
-  const config::PlantConfig& pc = rig_.plant;
-  const LegStop& s = stop_[static_cast<std::size_t>(i)];
-  const double dir = s.v0_m_per_s >= 0.0 ? 1.0 : -1.0;
-  const double tau = std::min(std::max(0.0, t_s - s.t0_s), s.rampEnd() - s.t0_s);
-  const double v_ref = s.v0_m_per_s - dir * s.decel_m_per_s2 * tau;
-  const double L_ref = s.L0_m + s.v0_m_per_s * tau - 0.5 * dir * s.decel_m_per_s2 * tau * tau;
-  return std::clamp(s.f0_N + pc.stop_loop_stiffness_N_per_m * (L_ref - d.kin.L(i)) +
-                        pc.stop_loop_damping_N_s_per_m * (v_ref - d.Ldot(i)),
-                    -c.max_force_N, c.max_force_N);
+bool Plant::followsRamp(std::size_t i) const {
+  return cmd_[i].mode == drive::ForceCommand::Mode::kStop && !brake_[i].closed;
 }
 
-Vec6 Plant::legForces(const model::DynamicsData& d, double t_s) const {
+double Plant::actuatorForce(int i) const {
+  const auto ui = static_cast<std::size_t>(i);
+  switch (cmd_[ui].mode) {
+    case drive::ForceCommand::Mode::kOff: return 0.0;
+    case drive::ForceCommand::Mode::kTarget: return f_act_(i);
+    case drive::ForceCommand::Mode::kStop:
+      // On its ramp the constraint gives the force (constraintForces); on a closed brake the
+      // drive keeps what it held when the brake closed, until it switches the power stage off.
+      return brake_[ui].closed ? stop_[ui].f0_N : 0.0;
+  }
+  return 0.0;
+}
+
+Vec6 Plant::legForces(const model::DynamicsData& d) const {
   const config::PlantConfig& pc = rig_.plant;
   Vec6 f;
   for (int i = 0; i < 6; ++i) {
-    double fi = actuatorForce(d, t_s, i);
+    const Brake& b = brake_[static_cast<std::size_t>(i)];
+    double fi = actuatorForce(i);
+    if (b.closed && b.slipping) fi -= b.slip_dir * pc.brake_holding_force_N;
     // Mechanical end stops: spring and damper while beyond either end, pushing only.
     const double lo = rig_.legs.zero_length_m(i), hi = lo + rig_.legs.stroke_m(i);
     const double k = pc.end_stop_stiffness_N_per_m, c_es = pc.end_stop_damping_N_s_per_m;
@@ -167,63 +170,81 @@ Vec6 Plant::legForces(const model::DynamicsData& d, double t_s) const {
   return f;
 }
 
-Vec6 Plant::brakeForces(const model::DynamicsData& d, const Vec6& f, const Vec6& w,
-                        std::array<bool, 6>* slips) const {
-  // Joint space: A Lddot + B = f + f_brake + H^-1 w. A holding brake i keeps L_i: its force is
-  // what makes Lddot_i = -2 k Ldot_i - k^2 (L_i - lock_i), which is 0 at the lock (Baumgarte's
-  // stabilisation of the constraint, k = 1 / (2 h): drift from the integrator decays over a few
-  // substeps and RK4 stays stable, h k = 0.5). Solved for all holding brakes at once; a brake
-  // that would need more than its holding force gives exactly that force (it begins to slip)
-  // and the others are solved again. A slipping brake resists the motion with its holding force.
-  const double F = rig_.plant.brake_holding_force_N;
-  Vec6 fb = Vec6::Zero();
-  std::array<bool, 6> hold{};
-  for (std::size_t i = 0; i < 6; ++i) {
-    const Brake& b = brake_[i];
-    if (!b.closed) continue;
-    if (b.slipping)
-      fb(static_cast<int>(i)) = -b.slip_dir * F;
-    else
-      hold[i] = true;
-  }
-  if (slips) slips->fill(false);
-  if (std::none_of(hold.begin(), hold.end(), [](bool x) { return x; })) return fb;
-  const model::Mat6 Ainv = d.A.ldlt().solve(model::Mat6::Identity());
-  const Vec6 free_acc = Ainv * (f + fb + d.H_lu.solve(w) - d.B);
+Vec6 Plant::constraintForces(const model::DynamicsData& d, double t_s, const Vec6& f,
+                             const Vec6& w, std::array<bool, 6>* saturated) const {
+  // Joint space: A Lddot + B = f + lambda + H^-1 w. A constrained leg i follows a reference
+  // (L_r, v_r, a_r): a leg on its drive's quick stop ramp (the drive's loop, idealised as much
+  // faster than the platform: exact tracking up to its force limit 0x6072), or a holding brake
+  // (its lock length, at rest, up to the holding force). lambda makes
+  // Lddot_i = a_r - 2 k (Ldot_i - v_r) - k^2 (L_i - L_r): exactly the reference when on it, and
+  // drift from the integrator decays over a few substeps (Baumgarte's stabilisation, k = 1/(2h):
+  // RK4 stays stable, h k = 0.5, at any substep). All constrained legs are solved at once; a leg
+  // that would need more than its limit gets exactly its limit (a brake then slips, a drive
+  // saturates) and the others are solved again.
+  const config::PlantConfig& pc = rig_.plant;
+  std::array<bool, 6> on{};
+  Vec6 a_des = Vec6::Zero(), limit = Vec6::Zero();
   const double k = 0.5 / h_s_;
+  for (std::size_t u = 0; u < 6; ++u) {
+    const int i = static_cast<int>(u);
+    double L_r = 0, v_r = 0, a_r = 0;
+    if (followsRamp(u)) {
+      const LegStop& s = stop_[u];
+      const double dir = s.v0_m_per_s >= 0.0 ? 1.0 : -1.0;
+      const double tau = std::max(0.0, t_s - s.t0_s);
+      const double tau_r = std::min(tau, s.rampEnd() - s.t0_s);
+      v_r = s.v0_m_per_s - dir * s.decel_m_per_s2 * tau_r;
+      a_r = tau < s.rampEnd() - s.t0_s ? -dir * s.decel_m_per_s2 : 0.0;
+      limit(i) = cmd_[u].max_force_N;
+    } else if (brake_[u].closed && !brake_[u].slipping) {
+      L_r = brake_[u].lock_m;
+      limit(i) = pc.brake_holding_force_N;
+    } else {
+      continue;
+    }
+    on[u] = true;
+    // The ramp is a velocity profile (CiA 402's "slow down on the quick stop ramp"): its leg
+    // tracks the velocity, so a drive at its force limit falls behind in velocity and catches
+    // up, it winds up no position error. The brake holds a position.
+    a_des(i) = followsRamp(u) ? a_r - 2.0 * k * (d.Ldot(i) - v_r)
+                              : -2.0 * k * d.Ldot(i) - k * k * (d.kin.L(i) - L_r);
+  }
+  if (saturated) saturated->fill(false);
+  Vec6 lambda = Vec6::Zero();
+  if (std::none_of(on.begin(), on.end(), [](bool x) { return x; })) return lambda;
+  const model::Mat6 Ainv = d.A.ldlt().solve(model::Mat6::Identity());
+  const Vec6 free_acc = Ainv * (f + d.H_lu.solve(w) - d.B);
+  Vec6 clamped = Vec6::Zero();  // forces of the legs at their limit
   for (int pass = 0; pass < 6; ++pass) {
     model::Mat6 M = Ainv;
     Vec6 rhs = Vec6::Zero();
-    const Vec6 acc = free_acc + Ainv * fb;  // with the slipping forces found so far
+    const Vec6 acc = free_acc + Ainv * clamped;
     for (int i = 0; i < 6; ++i) {
-      if (hold[static_cast<std::size_t>(i)]) {
-        const Brake& b = brake_[static_cast<std::size_t>(i)];
-        rhs(i) = -2.0 * k * d.Ldot(i) - k * k * (d.kin.L(i) - b.lock_m) - acc(i);
+      if (on[static_cast<std::size_t>(i)]) {
+        rhs(i) = a_des(i) - acc(i);
       } else {
         M.row(i).setZero();
         M.col(i).setZero();
         M(i, i) = 1.0;
       }
     }
-    const Vec6 lambda = M.ldlt().solve(rhs);
+    const Vec6 x = M.ldlt().solve(rhs);
     bool again = false;
     for (int i = 0; i < 6; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      if (!hold[ui]) continue;
-      if (std::abs(lambda(i)) > F) {
-        hold[ui] = false;
-        fb(i) = lambda(i) > 0.0 ? F : -F;
-        if (slips) (*slips)[ui] = true;
+      const auto u = static_cast<std::size_t>(i);
+      if (on[u] && std::abs(x(i)) > limit(i)) {
+        on[u] = false;
+        clamped(i) = x(i) > 0.0 ? limit(i) : -limit(i);
+        if (saturated) (*saturated)[u] = true;
         again = true;
       }
     }
     if (!again) {
-      for (int i = 0; i < 6; ++i)
-        if (hold[static_cast<std::size_t>(i)]) fb(i) = lambda(i);
-      return fb;
+      for (int i = 0; i < 6; ++i) lambda(i) = on[static_cast<std::size_t>(i)] ? x(i) : clamped(i);
+      return lambda;
     }
   }
-  return fb;
+  return clamped;
 }
 
 void Plant::switchBrakes() {
@@ -231,11 +252,16 @@ void Plant::switchBrakes() {
   if (!(pc.brake_holding_force_N > 0.0)) return;  // a rig without brakes
   for (std::size_t i = 0; i < 6; ++i) {
     Brake& b = brake_[i];
-    // Closed while the power stage is off, and once a stop's ramp has reached standstill (the
-    // drive holds the leg until the brake has closed, drive.hpp DriveSettings).
+    // Closed while the power stage is off, and once a stop's ramp has ended and the leg is at
+    // standstill: moving less than one encoder count per communication period (the drive holds
+    // the leg until its brake reports closed, drive.hpp DriveSettings).
+    const int ii = static_cast<int>(i);
+    const double still_m_per_s = rig_.drive.encoder_resolution_m /
+                                 (static_cast<double>(drives_[i].cyclePeriodNs()) * 1e-9);
     const bool want = cmd_[i].mode == drive::ForceCommand::Mode::kOff ||
                       (cmd_[i].mode == drive::ForceCommand::Mode::kStop &&
-                       t_s_ + 1e-12 >= stop_[i].rampEnd());
+                       t_s_ + 1e-12 >= stop_[i].rampEnd() &&
+                       std::abs(d_.Ldot(ii)) <= still_m_per_s);
     if (want != b.commanded) {
       b.commanded = want;
       b.switch_at_s = t_s_ + (want ? pc.brake_close_delay_s : pc.brake_release_delay_s);
@@ -245,33 +271,46 @@ void Plant::switchBrakes() {
       b.slipping = false;
       b.force_N = 0.0;
       if (b.closed) {
-        b.lock_m = d_.kin.L(static_cast<int>(i));
+        b.lock_m = d_.kin.L(ii);
+        stop_[i].f0_N = f_act_(ii);  // what the drive holds on the closed brake until it is off
         ++stats_.brake_closings;
       }
+      drives_[i].setBrakeClosed(b.closed);
     }
   }
 }
 
-void Plant::updateBrakes(double h_s) {
-  (void)h_s;
-  std::array<bool, 6> slips{};
-  const Vec6 f = legForces(d_, t_s_);
-  const Vec6 fb = brakeForces(d_, f, wrench_ + padWrench(d_), &slips);
+void Plant::afterSubstep() {
+  // The constraint forces at the new state: the actuators' forces on their ramps, the brakes'.
+  std::array<bool, 6> saturated{};
+  const Vec6 f = legForces(d_);
+  const Vec6 lambda = constraintForces(d_, t_s_, f, wrench_ + padWrench(d_), &saturated);
   for (std::size_t i = 0; i < 6; ++i) {
     Brake& b = brake_[i];
     const int ii = static_cast<int>(i);
+    if (followsRamp(i)) {
+      f_act_(ii) = lambda(ii);
+      if (saturated[i]) ++stats_.stop_saturations;
+    }
+    if (cmd_[i].mode == drive::ForceCommand::Mode::kStop) {
+      stats_.stop_excursion_max_m =
+          std::max(stats_.stop_excursion_max_m, std::abs(d_.kin.L(ii) - stop_[i].L0_m));
+    }
     if (!b.closed) continue;
-    b.force_N = fb(ii);
     if (b.slipping) {
+      b.force_N = -b.slip_dir * rig_.plant.brake_holding_force_N;
       stats_.brake_slip_max_m =
           std::max(stats_.brake_slip_max_m, std::abs(d_.kin.L(ii) - b.slip_start_m));
       if (d_.Ldot(ii) * b.slip_dir <= 0.0) {  // came to rest (or reversed): holds again
         b.slipping = false;
         b.lock_m = d_.kin.L(ii);
       }
-    } else if (slips[i]) {
+      continue;
+    }
+    b.force_N = lambda(ii);
+    if (saturated[i]) {
       b.slipping = true;
-      b.slip_dir = fb(ii) > 0.0 ? -1.0 : 1.0;  // the brake pushes against the motion
+      b.slip_dir = lambda(ii) > 0.0 ? -1.0 : 1.0;  // the brake pushes against the motion
       b.slip_start_m = b.lock_m;
       ++stats_.brake_slips;
     }
@@ -304,8 +343,11 @@ void Plant::substep(double h) {
   applyEvents(t_s_, now_ns_);
   h_s_ = h;
   switchBrakes();
-  const bool braked =
-      std::any_of(brake_.begin(), brake_.end(), [](const Brake& b) { return b.closed; });
+  const bool constrained = std::any_of(brake_.begin(), brake_.end(),
+                                       [](const Brake& b) { return b.closed; }) ||
+                           std::any_of(cmd_.begin(), cmd_.end(), [](const drive::ForceCommand& c) {
+                             return c.mode == drive::ForceCommand::Mode::kStop;
+                           });
   const double tau = rig_.plant.actuator_time_constant_s;
   for (std::size_t i = 0; i < 6; ++i) {
     if (cmd_[i].mode == drive::ForceCommand::Mode::kOff)
@@ -318,8 +360,8 @@ void Plant::substep(double h) {
   x_ = model::rk4Step(
       m, x_, t_s_, h,
       [&](double t, const model::DynamicsData& dd) {
-        Vec6 f = legForces(dd, t);
-        if (braked) f += brakeForces(dd, f, wrench_ + padWrench(dd), nullptr);
+        Vec6 f = legForces(dd);
+        if (constrained) f += constraintForces(dd, t, f, wrench_ + padWrench(dd), nullptr);
         return f;
       },
       [&](double) { return (wrench_ + padWrench(d_)).eval(); }, d_);
@@ -331,12 +373,7 @@ void Plant::substep(double h) {
     if (cmd_[i].mode == drive::ForceCommand::Mode::kTarget && tau > 0.0)
       f_act_(ii) = cmd_[i].target_N + (f_act_(ii) - cmd_[i].target_N) * std::exp(-h / tau);
   }
-  {
-    for (int i = 0; i < 6; ++i)
-      if (cmd_[static_cast<std::size_t>(i)].mode == drive::ForceCommand::Mode::kStop)
-        f_act_(i) = actuatorForce(d_, t_s_, i);
-  }
-  if (braked) updateBrakes(h);
+  if (constrained) afterSubstep();
   if (!x_.pose.allFinite() || !x_.twist.allFinite())
     throw std::runtime_error(
         "the plant's state is no longer finite at t = " + std::to_string(t_s_) + " s (diverged)");

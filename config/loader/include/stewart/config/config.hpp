@@ -95,9 +95,6 @@ struct PlantConfig {
   double actuator_time_constant_s = 5e-4;        ///< first-order force lag [s]; 0 = none
   int sync_timeout_periods = 3;                  ///< SYNC loss after this many 0x1006 periods
   int rpdo_timeout_periods = 3;                  ///< RPDO loss after this many SYNCs without one
-  /// The drive's own position loop while it follows the quick stop ramp and holds [N/m, N s/m].
-  double stop_loop_stiffness_N_per_m = 2e5;
-  double stop_loop_damping_N_s_per_m = 2000.0;
   double brake_holding_force_N = 1500.0;  ///< holding brake's static force; 0 = no brakes [N]
   double brake_close_delay_s = 0.02;      ///< from the close command until the brake holds [s]
   double brake_release_delay_s = 0.03;    ///< from the open command until the brake is open [s]
@@ -119,6 +116,7 @@ struct ControllerConfig {
   double drive_response_s = 250e-6;      ///< a drive's SYNC-to-TPDO response allowance [s]
   double enable_timeout_s = 1.0;         ///< all six enabled within this after NMT start [s]
   double stop_timeout_s = 1.0;           ///< safe stop: all six disabled within this [s]
+  double stop_slowdown_s = 0.1;          ///< a requested stop slows the reference over this [s]
   int fifo_priority = 80;                ///< SCHED_FIFO priority when permitted; 0: none
   int cpu = -1;                          ///< pin the control thread to this CPU; -1: no
 };

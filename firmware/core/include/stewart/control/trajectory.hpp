@@ -80,6 +80,25 @@ class FileTrajectory final : public Trajectory {
   std::vector<Vec6> x_, v_;
 };
 
+/// Another trajectory slowed down to rest along its own path: from its time `s0_s` on, its clock
+/// runs at a rate r falling from 1 to 0 over `stop_s` as 1 - (3 x^2 - 2 x^3), x = t / stop_s
+/// (no step in acceleration at either end), then holds where that ends (s0 + stop_s / 2). Pose,
+/// twist and twist rate are the inner ones at the scaled time, times r and its derivative, so the
+/// reference stays consistent: at constant path speed v the platform decelerates at up to
+/// 1.5 v / stop_s and comes to rest v stop_s / 2 further along its path.
+class SlowdownTrajectory final : public Trajectory {
+ public:
+  SlowdownTrajectory() = default;
+  SlowdownTrajectory(const Trajectory& inner, double s0_s, double stop_s)
+      : inner_(&inner), s0_(s0_s), stop_(stop_s) {}
+  Reference at(double t_s) const override;
+  std::string describe() const override;
+
+ private:
+  const Trajectory* inner_ = nullptr;
+  double s0_ = 0, stop_ = 1;
+};
+
 struct TrajectoryLimits {
   Vec6 min_length_m = Vec6::Zero();
   Vec6 max_length_m = Vec6::Constant(1e9);

@@ -35,6 +35,10 @@ struct Settings {
   std::int64_t tpdo_deadline_ns = 1'005'000;
   int enable_timeout_cycles = 500;  ///< all six drives enabled within this many cycles
   int stop_timeout_cycles = 500;    ///< safe stop: all six disabled within this many cycles
+  /// A requested stop first slows the reference down to rest along its path over this time,
+  /// waits until every leg's estimated speed is below one encoder count per period, and only
+  /// then quick stops the drives, which then ramp from rest and close their brakes [s].
+  double stop_slowdown_s = 0.1;
 };
 
 /// Settings from a loaded rig file: gains from the design values, master objects from the legs
@@ -130,6 +134,9 @@ class Controller {
   Settings s_;
   const control::Trajectory& trajectory_;
   control::HoldTrajectory hold_;
+  control::SlowdownTrajectory slowdown_;
+  bool slowing_ = false;     ///< in the controlled slowdown of a requested stop
+  int slowdown_cycles_ = 0;  ///< its cycles (the reference's slowdown) still to go
   const control::Trajectory* active_;
   master::Master master_;
   control::CtcController ctc_;

@@ -40,6 +40,8 @@ struct MasterConfig {
   std::array<std::int32_t, kDrives> limit_min{};   ///< 0x607D:1 [increments]
   std::array<std::int32_t, kDrives> limit_max{};   ///< 0x607D:2 [increments]
   std::int16_t abort_option = 3;                   ///< 0x6007: quick stop on master loss
+  /// 0x6085 [increments/s^2]; 0x605A and 0x605E are written 2 (slow down on the quick stop ramp)
+  std::uint32_t quick_stop_deceleration = 50'000'000;
   std::int64_t boot_timeout_ns = 3'000'000'000;    ///< all boot-ups within this
   std::int64_t sdo_timeout_ns = 500'000'000;       ///< each SDO answer within this
 };
@@ -110,7 +112,7 @@ class Master {
   void next(int i, std::int64_t now_ns);
   void fail(const char* fmt, ...);
 
-  static constexpr int kPlanMax = 32;
+  static constexpr int kPlanMax = 40;
   MasterConfig cfg_;
   can::Transport& tx_;
   Phase phase_ = Phase::kIdle;

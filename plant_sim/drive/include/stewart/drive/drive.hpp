@@ -37,10 +37,15 @@ inline constexpr std::uint8_t kNmtLeftOperational = 2;
 struct DriveSettings {
   int sync_timeout_periods = 3;  ///< SYNC loss after this many 0x1006 periods (0: off)
   int rpdo_timeout_periods = 3;  ///< RPDO loss after this many SYNCs while enabled (0: off)
-  /// After the quick stop ramp (0x6085) has reached standstill and one 0x1006 period confirmed
-  /// it, the drive keeps its loop holding the leg this long while the holding brake closes, and
-  /// only then disables the power stage (its data-sheet brake closing time).
+  /// After the quick stop ramp (0x6085) has reached standstill the drive keeps its loop holding
+  /// the leg while the holding brake closes, and only then disables the power stage. Without a
+  /// brake: the ramp time, one 0x1006 period and this delay (its data-sheet closing time).
   std::int64_t brake_close_delay_ns = 20'000'000;
+  /// With a brake the stop ends when the brake reports closed (brakeClosed()), at the latest
+  /// this long after the time above (a leg that never comes to standstill: the power stage goes
+  /// off and the brake closes on a moving leg).
+  bool brake = false;
+  std::int64_t standstill_timeout_ns = 500'000'000;
   bool quick_stop_on_sync = false;  ///< count the quick stop in SYNC periods (lockstep), not ns
   bool fd = false;                  ///< send TPDO2 as a CAN FD frame with BRS
 };
@@ -93,6 +98,9 @@ class Drive {
 
   /// A drive fault (the scenario's "drive_fault", or the drive's own): EMCY, fault reaction.
   void raiseFault(std::uint16_t code, std::int64_t now_ns);
+  /// The holding brake's feedback: closed (holding) or open. A stop on the ramp ends when it has
+  /// closed.
+  void setBrakeClosed(bool closed) { brake_closed_ = closed; }
   /// Fault hooks of the scenario: stop producing heartbeats; stop sending TPDOs.
   void setHeartbeatMuted(bool muted) { heartbeat_muted_ = muted; }
   void setTpdoDropped(bool dropped) { tpdo_dropped_ = dropped; }
@@ -155,6 +163,7 @@ class Drive {
   bool sync_lost_ = false;
   std::int64_t last_sync_ns_ = 0;
   bool stopping_ = false;                ///< a stop on the quick stop ramp is timed
+  bool brake_closed_ = false;            ///< the brake's feedback
   std::int64_t quick_stop_end_ns_ = 0;
   std::int64_t stop_ns_ = 0;             ///< its duration [ns]
   std::int64_t quick_stop_sync_ns_ = 0;  ///< SYNC periods elapsed in the stop [ns]

@@ -38,6 +38,8 @@ struct PlantStats {
   std::uint64_t syncs = 0, substeps = 0, events_applied = 0;
   std::uint64_t cycle_mismatch = 0;  ///< SYNCs at which the drives' 0x1006 differed
   std::uint64_t brake_closings = 0, brake_slips = 0;  ///< brakes that began holding / slipping
+  std::uint64_t stop_saturations = 0;  ///< substeps a leg on its ramp was at its force limit
+  double stop_excursion_max_m = 0;     ///< largest |L - L at the stop's start| in a stop [m]
   double brake_slip_max_m = 0;       ///< the longest slip of one brake while closed [m]
   double realtime_lag_max_s = 0;     ///< largest wall-time lead over the physics (realtime)
 };
@@ -79,19 +81,24 @@ class Plant {
   void applyEvents(double t_s, std::int64_t now_ns);
   /// Takes the drives' commands; a leg entering a stop starts its ramp from its present state.
   void takeCommands();
-  /// Leg i's actuator: its lagged target force, or the drive's stop loop at plant time t_s [N].
-  double actuatorForce(const model::DynamicsData& d, double t_s, int i) const;
-  /// Actuators and end stops at plant time `t_s` [N].
-  Vec6 legForces(const model::DynamicsData& d, double t_s) const;
-  /// The brakes' forces given the other leg forces `f` and the wrench `w` [N]: holding brakes
-  /// keep their leg length (a constraint, solved in joint space), each up to the holding force;
-  /// one that would need more slips. `slips` gets the legs whose holding force ran out.
-  Vec6 brakeForces(const model::DynamicsData& d, const Vec6& f, const Vec6& w,
-                   std::array<bool, 6>* slips) const;
+  /// True while leg i follows its drive's quick stop ramp (a stop, the brake not yet closed).
+  bool followsRamp(std::size_t i) const;
+  /// Leg i's actuator force outside the ramp: its lagged target, none, or on a closed brake
+  /// what it held when the brake closed [N].
+  double actuatorForce(int i) const;
+  /// Actuators (outside the ramps), slipping brakes and end stops [N].
+  Vec6 legForces(const model::DynamicsData& d) const;
+  /// The forces of the constrained legs given the other leg forces `f` and the wrench `w` [N]:
+  /// legs on their quick stop ramp follow it up to the drive's force limit, holding brakes keep
+  /// their leg length up to the holding force (solved together in joint space). `saturated`
+  /// gets the legs that needed more than their limit.
+  Vec6 constraintForces(const model::DynamicsData& d, double t_s, const Vec6& f, const Vec6& w,
+                        std::array<bool, 6>* saturated) const;
   /// Opens and closes the brakes by the drives' states and the data-sheet delays (substep start).
   void switchBrakes();
-  /// After a substep: holding brakes that ran out of force slip; slipping ones that stopped hold.
-  void updateBrakes(double h_s);
+  /// After a substep: the actuators' forces on their ramps; holding brakes that ran out of force
+  /// slip; slipping ones that stopped hold again.
+  void afterSubstep();
   Vec6 padWrench(const model::DynamicsData& d) const;
 
   config::RigConfig rig_;
@@ -111,7 +118,9 @@ class Plant {
   Vec6 f_act_ = Vec6::Zero();  ///< actuator forces [N]
   std::array<drive::ForceCommand, 6> cmd_{};
   struct LegStop {  ///< a stop on the drive's ramp, from its start
-    double t0_s = 0, v0_m_per_s = 0, L0_m = 0, f0_N = 0, decel_m_per_s2 = 0;
+    double t0_s = 0, v0_m_per_s = 0, L0_m = 0;
+    double f0_N = 0;  ///< the actuator's force when the brake closed [N]
+    double decel_m_per_s2 = 0;
     double rampEnd() const { return t0_s + std::abs(v0_m_per_s) / decel_m_per_s2; }
   };
   std::array<LegStop, 6> stop_{};
