@@ -218,18 +218,18 @@ TEST(Controller, SafeStopSlowsDownUnderTheLawThenQuickStopsDrivesAtRestOntoTheir
   for (int k = 0; k < 100; ++k) rg.cycle();
   const model::Vec6 pose0 = rg.sim->plant().state().pose;
   rg.ctl().requestStop();
-  // 1. The controlled slowdown: enabled, under the law, for at least stop_slowdown_s, until the
-  // legs are still (at most the stop timeout).
+  // 1. The controlled slowdown: enabled, under the law, for stop_slowdown_s and the outer loop's
+  // settling time 4 / sqrt(K_P).
   const double T = 1.0 / r.control.rate_hz;
-  const int slow = static_cast<int>(std::ceil(r.controller.stop_slowdown_s / T));
+  const double settle_s = 4.0 / std::sqrt(rg.ctl().settings().ctc.gains.kp);
+  const int slow = static_cast<int>(std::ceil((r.controller.stop_slowdown_s + settle_s) / T));
   int k = 0;
   while (rg.cycle().controlword[0] == can::cia402::controlword::kEnableOperation &&
          k < 1000) {
     EXPECT_EQ(rg.ctl().state(), RunState::kStopping);
     ++k;
   }
-  EXPECT_GE(k, slow);
-  EXPECT_LT(k, slow + static_cast<int>(r.controller.stop_timeout_s / T));
+  EXPECT_EQ(k, slow);
   // The platform came to rest along its path: the circle's speed is still rising at 0.2 s (its
   // 1 s ramp), so it went on by at most v_max t_s / 2, v_max the circle's full speed.
   const double v_max = 2 * M_PI * 0.01 / 2.0;  // the default circle: 10 mm radius, 2 s

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import signal
 import subprocess
 import time
@@ -134,7 +135,7 @@ def expected_sdo(node: int, period_us: int) -> dict[tuple[int, int], int]:
         (0x6007, 0): 3,
         (0x605A, 0): 2,  # quick stop: slow down on the quick stop ramp
         (0x605E, 0): 2,  # fault reaction: the same
-        (0x6085, 0): round(5.0 / RES_M),  # quick stop deceleration 5 m/s^2 in increments/s^2
+        (0x6085, 0): round(20.0 / RES_M),  # quick stop deceleration 20 m/s^2 in increments/s^2
         (0x6076, 0): 500_000,  # rated force [mN]
         (0x6072, 0): 3000,
         (0x607D, 1): round((0.36 - ZERO_M) / RES_M),
@@ -498,7 +499,13 @@ def test_sigint_brings_the_drives_to_a_safe_stop_first(monitor, processes, tmp_p
     assert js["state"] == "stopped" and js["error"] == "", js
     rpdo = [f for f in frames if 0x201 <= f.arbitration_id <= 0x206]
     first_qs = next(i for i, f in enumerate(rpdo) if f.data[0] == 0x02)
-    assert first_qs <= 12, rpdo[:14]  # the signal acts at the next cycle start (<= 2 cycles)
+    # The controlled stop (docs/controller.md "Safe stop"): enabled under the law for
+    # controller.stop_slowdown_s (0.1 s) and the outer loop's settling time 4 / sqrt(K_P), K_P =
+    # sqrt(q / r) of config/rig.toml's LQR (1264.9 1/s^2, a double integrator per leg); the
+    # signal acts at the next cycle start (up to 2 cycles after it).
+    n_slow = math.ceil((0.1 + 4.0 / math.sqrt(math.sqrt(160000.0 / 0.1))) / T_RT)
+    assert 6 * n_slow <= first_qs <= 6 * (n_slow + 2), (first_qs, n_slow)
+    assert all(f.data[0] == 0x0F for f in rpdo[:first_qs]), rpdo[:first_qs]
     assert len(rpdo) - first_qs >= 6
     assert all(f.data[0] == 0x02 and f.data[1] == 0 for f in rpdo[first_qs:])
     nmt = [i for i, f in enumerate(frames) if f.arbitration_id == 0x000]

@@ -321,14 +321,11 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
     case RunState::kStopping: {
       if (slowing_) {
         // The controlled slowdown: the law and the supervisor as in running (a reaction there:
-        // kReacting, quick stop from here on), until the reference is at rest and every leg's
-        // estimated speed is under one count per period, at most the stop timeout.
+        // kReacting, quick stop from here on), for the reference's slowdown and the settling
+        // time of the outer loop after it.
         running(cwd, f);
         if (state_ != RunState::kStopping) break;
-        const double still_m_per_s = s_.encoder_resolution_m / s_.ctc.period_s;
-        const bool at_rest = --slowdown_cycles_ <= 0 &&
-                             r.Ldot_est_m_s.cwiseAbs().maxCoeff() <= still_m_per_s;
-        if (at_rest || ++phase_cycles_ > s_.stop_timeout_cycles) {
+        if (--slowdown_cycles_ <= 0) {
           slowing_ = false;
           phase_cycles_ = 0;
         }
@@ -394,7 +391,11 @@ void Controller::requestStop() {
     active_ = &slowdown_;
     traj_origin_grid_ = grid_index_;
     slowing_ = true;
-    slowdown_cycles_ = static_cast<int>(std::ceil(stop_s / T));
+    // Then the outer loop settles: the error the slowdown left decays as exp(-omega t),
+    // omega = sqrt(K_P) (critically damped PD; the LQR's poles are close to it), to 2 % after
+    // 4 / omega.
+    const double settle_s = 4.0 / std::sqrt(std::max(s_.ctc.gains.kp, 1e-9));
+    slowdown_cycles_ = static_cast<int>(std::ceil((stop_s + settle_s) / T));
   }
   state_ = RunState::kStopping;
   phase_cycles_ = 0;

@@ -47,7 +47,7 @@ struct DriveConfig {
   double encoder_resolution_m = 1e-7;     ///< one position increment of 0x6064 [m]
   double rated_force_N = 0;               ///< 0x6076 (sent in mN) [N]
   std::uint16_t max_force_per_mille = 0;  ///< 0x6072, per-mille of the rated force
-  double quick_stop_deceleration_m_per_s2 = 5.0;  ///< 0x6085 (sent in increments/s^2) [m/s^2]
+  double quick_stop_deceleration_m_per_s2 = 20.0; ///< 0x6085 (sent in increments/s^2) [m/s^2]
   double maxForceN() const { return rated_force_N * max_force_per_mille / 1000.0; }
 };
 

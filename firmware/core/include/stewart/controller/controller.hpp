@@ -36,8 +36,8 @@ struct Settings {
   int enable_timeout_cycles = 500;  ///< all six drives enabled within this many cycles
   int stop_timeout_cycles = 500;    ///< safe stop: all six disabled within this many cycles
   /// A requested stop first slows the reference down to rest along its path over this time,
-  /// waits until every leg's estimated speed is below one encoder count per period, and only
-  /// then quick stops the drives, which then ramp from rest and close their brakes [s].
+  /// lets the outer loop settle (4 / sqrt(K_P)), and only then quick stops the drives, which
+  /// then ramp from (nearly) rest and close their brakes [s].
   double stop_slowdown_s = 0.1;
 };
 
@@ -136,7 +136,7 @@ class Controller {
   control::HoldTrajectory hold_;
   control::SlowdownTrajectory slowdown_;
   bool slowing_ = false;     ///< in the controlled slowdown of a requested stop
-  int slowdown_cycles_ = 0;  ///< its cycles (the reference's slowdown) still to go
+  int slowdown_cycles_ = 0;  ///< its cycles (slowdown and settling) still to go
   const control::Trajectory* active_;
   master::Master master_;
   control::CtcController ctc_;

@@ -41,7 +41,7 @@ struct MasterConfig {
   std::array<std::int32_t, kDrives> limit_max{};   ///< 0x607D:2 [increments]
   std::int16_t abort_option = 3;                   ///< 0x6007: quick stop on master loss
   /// 0x6085 [increments/s^2]; 0x605A and 0x605E are written 2 (slow down on the quick stop ramp)
-  std::uint32_t quick_stop_deceleration = 50'000'000;
+  std::uint32_t quick_stop_deceleration = 200'000'000;
   std::int64_t boot_timeout_ns = 3'000'000'000;    ///< all boot-ups within this
   std::int64_t sdo_timeout_ns = 500'000'000;       ///< each SDO answer within this
 };
