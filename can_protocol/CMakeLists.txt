@@ -28,7 +28,7 @@ file(GLOB _lcm_wheel_dirs ${CMAKE_SOURCE_DIR}/.venv/lib/python3*/site-packages/l
 find_package(lcm 1.5 CONFIG REQUIRED HINTS ${_lcm_wheel_dirs})
 include(${LCM_USE_FILE})
 set(_lcm_types lcm/can_frame_t.lcm lcm/can_batch_t.lcm lcm/controller_status_t.lcm
-               lcm/plant_truth_t.lcm)
+               lcm/plant_truth_t.lcm lcm/fault_injection_t.lcm)
 lcm_wrap_types(CPP_HEADERS stewart_lcm_cpp PYTHON_SOURCES stewart_lcm_py
                DESTINATION ${CMAKE_BINARY_DIR}/lcm_gen ${_lcm_types})
 lcm_add_library(stewart_lcm_types CPP ${stewart_lcm_cpp})

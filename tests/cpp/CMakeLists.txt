@@ -67,3 +67,8 @@ gtest_discover_tests(controller_test DISCOVERY_TIMEOUT 60)
 add_executable(can2lcm_test can2lcm_test.cpp)
 target_link_libraries(can2lcm_test PRIVATE stewart::can2lcm GTest::gtest_main stewart::warnings)
 gtest_discover_tests(can2lcm_test DISCOVERY_TIMEOUT 60)
+
+add_executable(faultbridge_test faultbridge_test.cpp)
+target_link_libraries(faultbridge_test PRIVATE stewart::faultbridge stewart::can_transport
+                                               GTest::gtest_main stewart::warnings)
+gtest_discover_tests(faultbridge_test DISCOVERY_TIMEOUT 60)

@@ -224,8 +224,7 @@ TEST(Controller, SafeStopSlowsDownUnderTheLawThenQuickStopsDrivesAtRestOntoTheir
   const double settle_s = 4.0 / std::sqrt(rg.ctl().settings().ctc.gains.kp);
   const int slow = static_cast<int>(std::ceil((r.controller.stop_slowdown_s + settle_s) / T));
   int k = 0;
-  while (rg.cycle().controlword[0] == can::cia402::controlword::kEnableOperation &&
-         k < 1000) {
+  while (rg.cycle().controlword[0] == can::cia402::controlword::kEnableOperation && k < 1000) {
     EXPECT_EQ(rg.ctl().state(), RunState::kStopping);
     ++k;
   }

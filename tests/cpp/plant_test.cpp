@@ -228,10 +228,10 @@ TEST(Plant, ZeroForceFallsOntoTheRestPadsAndComesToRest) {
 /// A quick stop of all six drives while the platform rises: `rise` cycles with `extra`
 /// per-mille more than holding on every leg, then quick stop until all six are disabled.
 struct QuickStopRun {
-  Truth t0, stopped;            ///< at the SYNC the stop began; when all were disabled
-  model::Vec6 excursion;        ///< max |L - L(t0)| per leg during the stop [m]
-  double decel_m_per_s2 = 0;    ///< 0x6085
-  int cycles = 0, bound = 0;    ///< cycles until all disabled, and their bound
+  Truth t0, stopped;          ///< at the SYNC the stop began; when all were disabled
+  model::Vec6 excursion;      ///< max |L - L(t0)| per leg during the stop [m]
+  double decel_m_per_s2 = 0;  ///< 0x6085
+  int cycles = 0, bound = 0;  ///< cycles until all disabled, and their bound
   bool disabled = false;
 };
 
@@ -258,7 +258,9 @@ QuickStopRun quickStopWhileRising(Rig& rg, const config::RigConfig& r, int rise,
   // The drives disable when their brake reports closed: the ramp, then standstill (at most
   // one period to see it), then the closing time; their TPDO says so at the next SYNC.
   const double T = 2e-3, v_max = q.t0.Ldot.cwiseAbs().maxCoeff();
-  q.bound = static_cast<int>(std::ceil((v_max / q.decel_m_per_s2 + T + r.plant.brake_close_delay_s) / T)) + 2;
+  q.bound = static_cast<int>(
+                std::ceil((v_max / q.decel_m_per_s2 + T + r.plant.brake_close_delay_s) / T)) +
+            2;
   q.excursion.setZero();
   auto disabled = [&] {
     for (int n = 1; n <= 6; ++n)

@@ -136,12 +136,16 @@ struct DriveTarget {
         break;
       }
       case 3: {  // a well-formed SDO download to a random object of the dictionary
-        can::Sdo q{kNode, true, can::SdoKind::kDownload, 0, 0, static_cast<std::uint32_t>(g_rng()),
+        can::Sdo q{kNode,
+                   true,
+                   can::SdoKind::kDownload,
+                   0,
+                   0,
+                   static_cast<std::uint32_t>(g_rng()),
                    static_cast<std::uint8_t>(1 + rnd(4))};
-        static const std::uint16_t kIdx[] = {0x1006, 0x1016, 0x1017, 0x1019, 0x1400, 0x1600,
-                                             0x1800, 0x1A00, 0x1401, 0x1801, 0x6007, 0x6040,
-                                             0x605A, 0x605E, 0x6060, 0x6071, 0x6072, 0x6076,
-                                             0x607D, 0x6085};
+        static const std::uint16_t kIdx[] = {0x1006, 0x1016, 0x1017, 0x1019, 0x1400, 0x1600, 0x1800,
+                                             0x1A00, 0x1401, 0x1801, 0x6007, 0x6040, 0x605A, 0x605E,
+                                             0x6060, 0x6071, 0x6072, 0x6076, 0x607D, 0x6085};
         q.index = kIdx[rnd(std::size(kIdx))];
         q.subindex = static_cast<std::uint8_t>(rnd(6));
         deliver(q);
@@ -163,9 +167,7 @@ struct DriveTarget {
       case 6:
         d.onSync(counter = static_cast<std::uint8_t>(counter % 240 + 1), now, sample());
         break;
-      case 7:
-        deliver(can::Heartbeat{can::kMasterNode, can::NmtState::kOperational});
-        break;
+      case 7: deliver(can::Heartbeat{can::kMasterNode, can::NmtState::kOperational}); break;
       case 8:
         now += static_cast<std::int64_t>(rnd(5'000'000));
         d.poll(now);
@@ -177,14 +179,14 @@ struct DriveTarget {
         break;
     }
     if (!enableAllowed(before, d.powerState()))
-      violation("operation enabled entered from state " +
-                std::to_string(static_cast<int>(before)));
+      violation("operation enabled entered from state " + std::to_string(static_cast<int>(before)));
     checkForce(d);
     drain();
   }
 
   drive::Sample sample() {
-    return {static_cast<std::int32_t>(g_rng()), static_cast<std::int32_t>(rnd(2'000'001)) - 1'000'000,
+    return {static_cast<std::int32_t>(g_rng()),
+            static_cast<std::int32_t>(rnd(2'000'001)) - 1'000'000,
             static_cast<std::int16_t>(g_rng())};
   }
 };
@@ -211,7 +213,8 @@ struct ControllerTarget {
   void fresh() {
     sim = std::make_unique<sil::SilRig>(rig, config::Scenario{}, settings, nominal, circle);
     if (!sim->boot()) violation(std::string("rig did not boot: ") + sim->controller().error());
-    for (int n = 1; n <= 6; ++n) last[static_cast<std::size_t>(n - 1)] = sim->plant().drive(n).powerState();
+    for (int n = 1; n <= 6; ++n)
+      last[static_cast<std::size_t>(n - 1)] = sim->plant().drive(n).powerState();
     cycles = 0;
   }
 
@@ -220,15 +223,16 @@ struct ControllerTarget {
     static const std::uint32_t kIds[] = {0x000, 0x080, 0x081, 0x083, 0x181, 0x182, 0x183, 0x184,
                                          0x185, 0x186, 0x281, 0x581, 0x584, 0x701, 0x706, 0x77F};
     // What a third node would send to the drives: NMT, SYNC, RPDOs, SDO requests, heartbeats.
-    static const std::uint32_t kPlantIds[] = {0x000, 0x080, 0x201, 0x203, 0x206, 0x301,
-                                              0x601, 0x604, 0x606, 0x77F};
+    static const std::uint32_t kPlantIds[] = {0x000, 0x080, 0x201, 0x203, 0x206,
+                                              0x301, 0x601, 0x604, 0x606, 0x77F};
     long n = 0;
-    const std::uint32_t k = rnd(4);
+    const std::uint32_t k = rnd(32);  // 0..31 frames between two cycles
     for (std::uint32_t j = 0; j < k; ++j, ++n) {
       const Frame f = randomFrame(kIds, std::size(kIds));
       sim->controller().onFrame(f, sim->now());
       if (rnd(4) == 0) sim->plant().onFrame(f, sim->now());  // the drives see it too
-      if (rnd(8) == 0) sim->plant().onFrame(randomFrame(kPlantIds, std::size(kPlantIds)), sim->now());
+      if (rnd(8) == 0)
+        sim->plant().onFrame(randomFrame(kPlantIds, std::size(kPlantIds)), sim->now());
     }
     const controller::CycleRecord& r = sim->cycle();
     ++n;
@@ -275,11 +279,16 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (i + 1 >= argc) return usage(("missing value for " + a).c_str());
     const char* v = argv[++i];
-    if (a == "--target") target = v;
-    else if (a == "--seconds") seconds = std::atof(v);
-    else if (a == "--min-executions") min_exec = std::atol(v);
-    else if (a == "--seed") g_seed = std::strtoull(v, nullptr, 10);
-    else return usage(("unknown flag " + a).c_str());
+    if (a == "--target")
+      target = v;
+    else if (a == "--seconds")
+      seconds = std::atof(v);
+    else if (a == "--min-executions")
+      min_exec = std::atol(v);
+    else if (a == "--seed")
+      g_seed = std::strtoull(v, nullptr, 10);
+    else
+      return usage(("unknown flag " + a).c_str());
   }
   if (target != "drive" && target != "controller") return usage("--target drive|controller");
   g_rng.seed(g_seed);

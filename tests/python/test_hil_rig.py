@@ -78,8 +78,8 @@ def controller(processes, cfg: Path, tmp: Path, *args: str, name: str = "control
     return processes.start(name, [*argv, *args])
 
 
-def plant(processes, cfg: Path, *args: str):
-    argv = [str(project_binary("stewart-plant")), "--can", IFACE, "--config", str(cfg), *args]
+def plant(processes, cfg: Path, *args: str, iface: str = IFACE):
+    argv = [str(project_binary("stewart-plant")), "--can", iface, "--config", str(cfg), *args]
     p = processes.start("plant", argv)
     deadline = time.monotonic() + 20
     while "6 drives on" not in p.stderr():

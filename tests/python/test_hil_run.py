@@ -40,3 +40,34 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
     with (out / "controller.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert sum(r["state"] == "running" for r in rows) >= 250 and not ctl["reaction"]
+
+
+def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(tmp_path, lcm_url):
+    # stewart-hil run --faults: the plant on vcan1, stewart-faultbridge between it and the
+    # controller on vcan0. A rule that delays node 1's TPDO1 by 200 us from SYNC 100 on: in
+    # lockstep the controller waits for the cycle's TPDOs, so the run is unchanged, and every
+    # application is a FAULT_INJECTION message in the run's log.
+    import lcm
+
+    rules = tmp_path / "rules.toml"
+    rules.write_text(
+        '[[rule]]\nname = "node 1 TPDO1 late"\ndirection = "to_controller"\ncob_id = 0x181\n'
+        'from_sync = 100\naction = "delay"\ndelay_us = 200\n'
+    )
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "stewart_hil.cli", "run", "--clock", "lockstep"]
+    cmd += ["--duration", "0.5", "--faults", str(rules), "--out", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    assert r.returncode == 0, r.stdout + r.stderr
+    fb = json.loads((out / "faultbridge.json").read_text())
+    applied = fb["rules"][0]["applied"]
+    ctl = json.loads((out / "controller.json").read_text())
+    # From SYNC 100 to the last TPDO1 of node 1 the plant sent (it stops with the controller).
+    assert ctl["state"] == "stopped" and not ctl["reaction"]
+    assert 0 < applied <= ctl["cycles"] - 99
+    assert f"fault bridge: node 1 TPDO1 late x{applied}" in r.stdout
+    log = lcm.EventLog(str(out / "rig.lcmlog"), "r")
+    injections = [ev for ev in log if ev.channel == "FAULT_INJECTION"]
+    assert len(injections) == applied
+    assert fb["send_failures"] == fb["kernel_drops"] == 0
+    assert fb["to_plant"]["forwarded"] == fb["to_plant"]["received"]

@@ -47,6 +47,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--rate", type=float, help="SYNC rate [Hz] (default: the config's)")
     run.add_argument("--config", type=Path, help="rig file (default: config/rig.toml)")
     run.add_argument("--scenario", type=Path, help="plant scenario (config/scenarios/*.toml)")
+    run.add_argument(
+        "--faults",
+        type=Path,
+        help="fault rules (docs/reliability.md): the plant on vcan1, stewart-faultbridge between",
+    )
     run.add_argument("--out", type=Path, help="output directory (default: results/run/<time>)")
     rep = sub.add_parser("report", help="summary, plots and table of a rig run's LCM log")
     rep.add_argument("log", type=Path)
@@ -153,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
                     rate_hz=args.rate,
                     config=args.config,
                     scenario=args.scenario,
+                    faults=args.faults,
                     out=args.out,
                 )
             )

@@ -23,6 +23,7 @@ from . import report
 from .paths import RESULTS_DIR, ROOT, bin_dir, binary
 
 IFACE = "vcan0"
+PLANT_IFACE = "vcan1"  # the plant's bus when stewart-faultbridge sits between (--faults)
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 # The logger's receive buffer [bytes]: a lockstep run publishes bursts faster than the logger
 # writes; 16 MiB holds seconds of the rig's traffic (net.core.rmem_max caps it: hil-env.sh
@@ -44,6 +45,7 @@ class RunOptions:
     rate_hz: float | None = None
     config: Path | None = None
     scenario: Path | None = None
+    faults: Path | None = None
     out: Path | None = None
 
 
@@ -61,6 +63,8 @@ def _args(o: RunOptions) -> list[str]:
         a += ["--config", str(Path(o.config).resolve())]
     if o.scenario:
         a += ["--scenario", str(Path(o.scenario).resolve())]
+    if o.faults:
+        a += ["--faults", str(Path(o.faults).resolve())]
     if o.out:
         a += ["--out", str(Path(o.out).resolve())]
     return a
@@ -113,14 +117,7 @@ def start_bridge(out: Path, url: str, iface: str = IFACE) -> subprocess.Popen:
     cmd = [str(binary("stewart-can2lcm")), "--can", iface, "--lcm", url]
     cmd += ["--ready-file", str(ready)]
     p = subprocess.Popen(cmd, stdout=(out / "can2lcm.json").open("w"), stderr=err.open("w"))
-    deadline = time.monotonic() + 20.0
-    while not ready.exists():
-        if p.poll() is not None:
-            raise RigError(f"stewart-can2lcm exited ({p.returncode}): {err.read_text().strip()}")
-        if time.monotonic() > deadline:
-            _stop(p)
-            raise RigError(f"stewart-can2lcm did not open {iface} within 20 s: {err.read_text()}")
-        time.sleep(0.05)
+    _wait_for_file(ready, p, "stewart-can2lcm", err)
     return p
 
 
@@ -188,6 +185,32 @@ def _settle(log: Path, quiet_s: float = 0.6, timeout_s: float = 15.0) -> None:
         time.sleep(0.1)
 
 
+def start_faultbridge(out: Path, url: str, rules: Path) -> subprocess.Popen:
+    """Starts stewart-faultbridge between vcan0 (the controller) and vcan1 (the plant) with
+    `rules`, publishing its injections on `url`; returns once both sockets are open."""
+    if not Path(f"/sys/class/net/{PLANT_IFACE}").exists():
+        raise RigError(f"--faults needs a second interface {PLANT_IFACE} (tools/vm/hil-env.sh)")
+    ready = out / "faultbridge.ready"
+    ready.unlink(missing_ok=True)
+    err = out / "faultbridge.log"
+    cmd = [str(binary("stewart-faultbridge")), "--controller", IFACE, "--plant", PLANT_IFACE]
+    cmd += ["--rules", str(rules), "--lcm", url, "--ready-file", str(ready)]
+    p = subprocess.Popen(cmd, stdout=(out / "faultbridge.json").open("w"), stderr=err.open("w"))
+    _wait_for_file(ready, p, "stewart-faultbridge", err)
+    return p
+
+
+def _wait_for_file(ready: Path, p: subprocess.Popen, name: str, err: Path) -> None:
+    deadline = time.monotonic() + 20.0
+    while not ready.exists():
+        if p.poll() is not None:
+            raise RigError(f"{name} exited ({p.returncode}): {err.read_text().strip()}")
+        if time.monotonic() > deadline:
+            _stop(p)
+            raise RigError(f"{name} did not start within 20 s: {err.read_text()}")
+        time.sleep(0.05)
+
+
 def _run_here(o: RunOptions) -> int:
     clock = "realtime" if o.clock == "auto" else o.clock
     out = Path(o.out).resolve()
@@ -203,8 +226,13 @@ def _run_here(o: RunOptions) -> int:
         procs.append(start_logger(log, url))
         bridge = start_bridge(out, url)
         procs.append(bridge)
+        faults = start_faultbridge(out, url, Path(o.faults)) if o.faults else None
+        if faults:
+            procs.append(faults)
+        plant_iface = PLANT_IFACE if faults else IFACE
         plant_err = out / "plant.log"
-        plant_cmd = [str(binary("stewart-plant")), "--can", IFACE, "--mode", clock, "--lcm", url]
+        plant_cmd = [str(binary("stewart-plant")), "--can", plant_iface, "--mode", clock]
+        plant_cmd += ["--lcm", url]
         plant_cmd += config + (["--scenario", str(o.scenario)] if o.scenario else [])
         plant = subprocess.Popen(
             plant_cmd, stdout=(out / "plant.json").open("w"), stderr=plant_err.open("w")
@@ -231,6 +259,8 @@ def _run_here(o: RunOptions) -> int:
                 ) from e
         # The plant, then the bridge (it publishes what it holds on SIGINT), then the logger.
         _stop(plant)
+        if faults:
+            _stop(faults)
         _stop(bridge)
         _settle(log, quiet_s=1.5)
     finally:
@@ -265,6 +295,16 @@ def _run_here(o: RunOptions) -> int:
         f"(stewart-can2lcm: kernel drops {bridged['kernel_drops']}, own drops "
         f"{bridged['own_drops']})"
     )
+    if o.faults:
+        fb = json.loads((out / "faultbridge.json").read_text() or "{}")
+        applied = ", ".join(
+            f"{r['name'] or r['action']} x{r['applied']}" for r in fb.get("rules", [])
+        )
+        lat = fb.get("latency_us", {})
+        print(
+            f"fault bridge: {applied or 'no rules'}; forwarding latency p50 {lat.get('p50')} us, "
+            f"p99 {lat.get('p99')} us; send failures {fb.get('send_failures')}"
+        )
     where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
     print(f"log, CSV, summary and plots: {where}")
     return 0

@@ -10,6 +10,10 @@ ip link add dev vcan0 type vcan 2>/dev/null \
   || fail "cannot create vcan0: this kernel has no vcan (CONFIG_CAN_VCAN) or the rights are missing"
 ip link set vcan0 mtu 72 || fail "cannot set the CAN FD MTU (72) on vcan0"
 ip link set vcan0 up || fail "cannot bring up vcan0"
+# A second bus for the fault bridge (stewart-faultbridge): the controller on vcan0, the plant on
+# vcan1, the bridge between them.
+ip link add dev vcan1 type vcan 2>/dev/null || fail "cannot create vcan1"
+ip link set vcan1 mtu 72 && ip link set vcan1 up || fail "cannot bring up vcan1"
 ip link set lo multicast on || fail "cannot enable multicast on lo"
 ip route add 224.0.0.0/4 dev lo 2>/dev/null || ip route replace 224.0.0.0/4 dev lo \
   || fail "cannot add the multicast route on lo"
@@ -20,5 +24,5 @@ if [[ "${STEWART_HIL_GUEST:-}" == 1 ]]; then
 fi
 export STEWART_HIL_ENV=ready
 export LCM_DEFAULT_URL="udpm://239.255.76.67:7667?ttl=0"
-echo "stewart-hil-env: ready (vcan0 mtu 72, lo multicast 224.0.0.0/4)"
+echo "stewart-hil-env: ready (vcan0, vcan1 mtu 72, lo multicast 224.0.0.0/4)"
 exec "$@"

@@ -331,8 +331,8 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     cfg.drive.quick_stop_deceleration_m_per_s2 =
         t.number("quick_stop_deceleration_m_per_s2", "0x6085, m/s^2");
     // 0x6085 is a u32 in increments/s^2, and 0 would never stop.
-    if (const double inc = cfg.drive.quick_stop_deceleration_m_per_s2 /
-                           cfg.drive.encoder_resolution_m;
+    if (const double inc =
+            cfg.drive.quick_stop_deceleration_m_per_s2 / cfg.drive.encoder_resolution_m;
         !(inc >= 1.0 && inc <= 4294967295.0)) {
       t.fail("quick_stop_deceleration_m_per_s2",
              root["drive"]["quick_stop_deceleration_m_per_s2"].node(),
@@ -598,62 +598,189 @@ const char* toString(ScenarioEvent::Kind kind) {
   return "?";
 }
 
+namespace {
+/// Calls fn(reader, table, index) for each table of the array of tables `key` (if present); each
+/// reader refuses unknown keys when fn returns.
+template <class Fn>
+void eachTable(TableReader& top, const char* key, const std::string& file, Fn&& fn) {
+  if (!top.has(key)) return;
+  const std::string tables = std::string("[[") + key + "]] tables";
+  const toml::node& n = top.require(key, tables.c_str());
+  const toml::array* arr = n.as_array();
+  if (!arr || !arr->is_array_of_tables()) top.fail(key, &n, "expected " + tables);
+  for (std::size_t k = 0; k < arr->size(); ++k) {
+    const toml::table& tt = *arr->get(k)->as_table();
+    TableReader t(tt, std::string(key) + "[" + std::to_string(k) + "]", file);
+    fn(t, tt);
+    t.finish();
+  }
+}
+}  // namespace
+
 Scenario loadScenario(const std::filesystem::path& file) {
   const toml::table root = parseFile(file);
   TableReader top(root, "", file.string());
   Scenario sc;
   sc.file = file;
-  if (top.has("event")) {
-    const toml::node& n = top.require("event", "[[event]] tables");
-    const toml::array* arr = n.as_array();
-    if (!arr || !arr->is_array_of_tables()) top.fail("event", &n, "expected [[event]] tables");
-    for (std::size_t k = 0; k < arr->size(); ++k) {
-      const toml::table& tt = *arr->get(k)->as_table();
-      TableReader t(tt, "event[" + std::to_string(k) + "]", file.string());
-      ScenarioEvent e;
-      e.line = lineOf(tt);
-      e.at_s = t.number("at_s", "plant time of the event since release, s");
-      if (e.at_s < 0.0) t.fail("at_s", tt.get("at_s"), "must be >= 0 s");
-      const std::string kind = t.string(
-          "kind",
-          {"wrench", "payload", "mute_heartbeat", "freeze_encoder", "drop_tpdo", "drive_fault"},
-          "what happens");
-      for (const auto& [kk, name] : kEventKinds)
-        if (kind == name) e.kind = kk;
-      e.duration_s = t.number("duration_s", -1.0, "how long it lasts, s; absent: to the end");
-      if (t.has("duration_s") && !(e.duration_s > 0.0))
-        t.fail("duration_s", tt.get("duration_s"), "must be > 0 s (omit it for 'until the end')");
-      using K = ScenarioEvent::Kind;
-      if (e.kind == K::kWrench) {
-        e.wrench.head<3>() = t.vector<3>("force_N", "force on the platform, base frame, N");
-        if (t.has("moment_N_m"))
-          e.wrench.tail<3>() =
-              t.vector<3>("moment_N_m", "moment about the platform origin, base frame, N m");
-      } else if (e.kind == K::kPayload) {
-        e.mass_kg = t.number("mass_kg", "added point mass, kg");
-        if (!(e.mass_kg > 0.0)) t.fail("mass_kg", tt.get("mass_kg"), "must be > 0 kg");
-        if (t.has("offset_m"))
-          e.offset_m = t.vector<3>("offset_m", "position of the mass, platform frame, m");
+  eachTable(top, "event", file.string(), [&](TableReader& t, const toml::table& tt) {
+    ScenarioEvent e;
+    e.line = lineOf(tt);
+    e.at_s = t.number("at_s", "plant time of the event since release, s");
+    if (e.at_s < 0.0) t.fail("at_s", tt.get("at_s"), "must be >= 0 s");
+    const std::string kind = t.string(
+        "kind",
+        {"wrench", "payload", "mute_heartbeat", "freeze_encoder", "drop_tpdo", "drive_fault"},
+        "what happens");
+    for (const auto& [kk, name] : kEventKinds)
+      if (kind == name) e.kind = kk;
+    e.duration_s = t.number("duration_s", -1.0, "how long it lasts, s; absent: to the end");
+    if (t.has("duration_s") && !(e.duration_s > 0.0))
+      t.fail("duration_s", tt.get("duration_s"), "must be > 0 s (omit it for 'until the end')");
+    using K = ScenarioEvent::Kind;
+    if (e.kind == K::kWrench) {
+      e.wrench.head<3>() = t.vector<3>("force_N", "force on the platform, base frame, N");
+      if (t.has("moment_N_m"))
+        e.wrench.tail<3>() =
+            t.vector<3>("moment_N_m", "moment about the platform origin, base frame, N m");
+    } else if (e.kind == K::kPayload) {
+      e.mass_kg = t.number("mass_kg", "added point mass, kg");
+      if (!(e.mass_kg > 0.0)) t.fail("mass_kg", tt.get("mass_kg"), "must be > 0 kg");
+      if (t.has("offset_m"))
+        e.offset_m = t.vector<3>("offset_m", "position of the mass, platform frame, m");
+      if (t.has("duration_s"))
+        t.fail("duration_s", tt.get("duration_s"), "a payload stays on: no duration_s");
+    } else {
+      e.node = static_cast<int>(t.integer("node", 1, 6, "drive node id"));
+      if (e.kind == K::kDriveFault) {
+        if (t.has("code"))
+          e.code = static_cast<std::uint16_t>(t.integer("code", 1, 0xFFFF, "EMCY error code"));
         if (t.has("duration_s"))
-          t.fail("duration_s", tt.get("duration_s"), "a payload stays on: no duration_s");
-      } else {
-        e.node = static_cast<int>(t.integer("node", 1, 6, "drive node id"));
-        if (e.kind == K::kDriveFault) {
-          if (t.has("code"))
-            e.code = static_cast<std::uint16_t>(t.integer("code", 1, 0xFFFF, "EMCY error code"));
-          if (t.has("duration_s"))
-            t.fail("duration_s", tt.get("duration_s"),
-                   "a fault stays until the master resets it: no duration_s");
-        }
+          t.fail("duration_s", tt.get("duration_s"),
+                 "a fault stays until the master resets it: no duration_s");
       }
-      t.finish();
-      sc.events.push_back(e);
     }
-  }
+    sc.events.push_back(e);
+  });
   top.finish();
   std::stable_sort(sc.events.begin(), sc.events.end(),
                    [](const ScenarioEvent& a, const ScenarioEvent& b) { return a.at_s < b.at_s; });
   return sc;
+}
+
+namespace {
+constexpr std::pair<FaultRule::Action, const char*> kActions[] = {
+    {FaultRule::Action::kDrop, "drop"},           {FaultRule::Action::kDelay, "delay"},
+    {FaultRule::Action::kDuplicate, "duplicate"}, {FaultRule::Action::kHold, "hold"},
+    {FaultRule::Action::kCorrupt, "corrupt"},     {FaultRule::Action::kTruncate, "truncate"},
+    {FaultRule::Action::kFlags, "flags"},         {FaultRule::Action::kInject, "inject"}};
+
+/// An array of integers in [lo, hi] of at most `max_len` entries.
+std::vector<int> intList(TableReader& t, const toml::table& tt, std::string_view key, int lo,
+                         int hi, std::size_t max_len, const char* what) {
+  const toml::node& n = t.require(key, what);
+  const toml::array* arr = n.as_array();
+  if (!arr || arr->size() > max_len)
+    t.fail(key, &n, "expected an array of at most " + std::to_string(max_len) + " integers");
+  std::vector<int> out;
+  for (const auto& e : *arr) {
+    const auto v = e.value_exact<std::int64_t>();
+    if (!v || *v < lo || *v > hi)
+      t.fail(key, tt.get(key),
+             "every entry must be an integer in [" + std::to_string(lo) + ", " +
+                 std::to_string(hi) + "]");
+    out.push_back(static_cast<int>(*v));
+  }
+  return out;
+}
+}  // namespace
+
+FaultRules loadFaultRules(const std::filesystem::path& file) {
+  const toml::table root = parseFile(file);
+  TableReader top(root, "", file.string());
+  FaultRules fr;
+  fr.file = file;
+  if (top.has("seed"))
+    fr.seed = static_cast<std::uint64_t>(top.integer("seed", 0, INT64_MAX, "random seed"));
+  eachTable(top, "rule", file.string(), [&](TableReader& t, const toml::table& tt) {
+    FaultRule r;
+    r.line = lineOf(tt);
+    if (t.has("name")) r.name = t.string("name", {}, "a label for the report");
+    const std::string dir = t.string("direction", {"to_plant", "to_controller", "both"},
+                                     "which way the matched frames travel");
+    r.direction = dir == "to_plant"        ? FaultRule::Direction::kToPlant
+                  : dir == "to_controller" ? FaultRule::Direction::kToController
+                                           : FaultRule::Direction::kBoth;
+    const std::string action = t.string(
+        "action", {"drop", "delay", "duplicate", "hold", "corrupt", "truncate", "flags", "inject"},
+        "what is done");
+    for (const auto& [a, nm] : kActions)
+      if (action == nm) r.action = a;
+    using A = FaultRule::Action;
+    if (r.action != A::kInject) {
+      if (t.has("cob_id") == t.has("cob_ids"))
+        t.fail(t.has("cob_id") ? "cob_ids" : "cob_id", nullptr,
+               "give exactly one of cob_id (one COB-ID) or cob_ids ([first, last])");
+      if (t.has("cob_id")) {
+        r.id_lo = r.id_hi = static_cast<std::uint32_t>(t.integer("cob_id", 0, 0x7FF, "COB-ID"));
+      } else {
+        const auto ids = intList(t, tt, "cob_ids", 0, 0x7FF, 2, "[first, last] COB-IDs");
+        if (ids.size() != 2 || ids[0] > ids[1])
+          t.fail("cob_ids", tt.get("cob_ids"), "expected [first, last] with first <= last");
+        r.id_lo = static_cast<std::uint32_t>(ids[0]);
+        r.id_hi = static_cast<std::uint32_t>(ids[1]);
+      }
+    }
+    if (t.has("from_sync"))
+      r.from_sync = t.integer("from_sync", 0, INT64_MAX, "first SYNC (counted by the bridge)");
+    if (t.has("until_sync")) {
+      r.until_sync = t.integer("until_sync", 1, INT64_MAX, "end SYNC (excluded)");
+      if (r.until_sync <= r.from_sync)
+        t.fail("until_sync", tt.get("until_sync"), "must be after from_sync");
+    }
+    r.probability = t.number("probability", 1.0, "chance per matching frame");
+    if (!(r.probability > 0.0 && r.probability <= 1.0))
+      t.fail("probability", tt.get("probability"), "must be in (0, 1]");
+    switch (r.action) {
+      case A::kDelay: r.delay_us = t.integer("delay_us", 1, 10'000'000, "added latency, us"); break;
+      case A::kCorrupt:
+        r.bytes = intList(t, tt, "bytes", 0, 63, 64, "byte offsets to corrupt");
+        r.xor_mask = intList(t, tt, "xor", 0, 255, 64, "xor masks, one per byte");
+        if (r.bytes.empty() || r.bytes.size() != r.xor_mask.size())
+          t.fail("xor", tt.get("xor"), "one mask per entry of bytes (and at least one)");
+        break;
+      case A::kTruncate:
+        r.dlc = static_cast<int>(t.integer("dlc", 0, 63, "the new length, bytes"));
+        break;
+      case A::kFlags: {
+        const std::string f = t.string("flags", {"rtr", "extended", "fd"}, "the flag to set");
+        r.rtr = f == "rtr";
+        r.extended = f == "extended";
+        r.fd = f == "fd";
+        break;
+      }
+      case A::kInject:
+        r.inject_id = static_cast<std::uint32_t>(t.integer("id", 0, 0x7FF, "the frame's COB-ID"));
+        r.inject_data = intList(t, tt, "data", 0, 255, 8, "the frame's bytes");
+        r.rate_hz = t.number("rate_hz", "frames per second");
+        if (!(r.rate_hz > 0.0 && r.rate_hz <= 20000.0))
+          t.fail("rate_hz", tt.get("rate_hz"), "must be in (0, 20000] Hz");
+        if (r.direction == FaultRule::Direction::kBoth)
+          t.fail("direction", tt.get("direction"),
+                 "an injection goes one way: to_plant or "
+                 "to_controller");
+        break;
+      default: break;
+    }
+    fr.rules.push_back(r);
+  });
+  top.finish();
+  return fr;
+}
+
+const char* toString(FaultRule::Action action) {
+  for (const auto& [a, n] : kActions)
+    if (a == action) return n;
+  return "?";
 }
 
 const char* toString(BusKind kind) {

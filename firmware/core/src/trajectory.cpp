@@ -195,8 +195,8 @@ std::string checkTrajectory(const model::Model& model, const Trajectory& traj, d
 
 Reference SlowdownTrajectory::at(double t_s) const {
   const double x = std::clamp(t_s / stop_, 0.0, 1.0);
-  const double rate = 1.0 - x * x * (3.0 - 2.0 * x);         // ds/dt
-  const double rate_dot = -6.0 * x * (1.0 - x) / stop_;      // d2s/dt2
+  const double rate = 1.0 - x * x * (3.0 - 2.0 * x);                     // ds/dt
+  const double rate_dot = -6.0 * x * (1.0 - x) / stop_;                  // d2s/dt2
   const double s = s0_ + stop_ * (x - x * x * x + 0.5 * x * x * x * x);  // s0 + integral of rate
   const Reference in = inner_->at(s);
   Reference r;

@@ -88,8 +88,8 @@ ForceCommand Drive::force() const {
                           c.max_force_N);
   if (psm_.state() == State::kOperationEnabled)
     c.mode = ForceCommand::Mode::kTarget;
-  else if (stopping_ && (psm_.state() == State::kQuickStopActive ||
-                         psm_.state() == State::kFaultReactionActive))
+  else if (stopping_ &&
+           (psm_.state() == State::kQuickStopActive || psm_.state() == State::kFaultReactionActive))
     c.mode = ForceCommand::Mode::kStop;
   c.decel_inc_per_s2 = od_.get(obj::kQuickStopDeceleration);
   return c;

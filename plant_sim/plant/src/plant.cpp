@@ -170,8 +170,8 @@ Vec6 Plant::legForces(const model::DynamicsData& d) const {
   return f;
 }
 
-Vec6 Plant::constraintForces(const model::DynamicsData& d, double t_s, const Vec6& f,
-                             const Vec6& w, std::array<bool, 6>* saturated) const {
+Vec6 Plant::constraintForces(const model::DynamicsData& d, double t_s, const Vec6& f, const Vec6& w,
+                             std::array<bool, 6>* saturated) const {
   // Joint space: A Lddot + B = f + lambda + H^-1 w. A constrained leg i follows a reference
   // (L_r, v_r, a_r): a leg on its drive's quick stop ramp (the drive's loop, idealised as much
   // faster than the platform: exact tracking up to its force limit 0x6072), or a holding brake
@@ -256,12 +256,12 @@ void Plant::switchBrakes() {
     // standstill: moving less than one encoder count per communication period (the drive holds
     // the leg until its brake reports closed, drive.hpp DriveSettings).
     const int ii = static_cast<int>(i);
-    const double still_m_per_s = rig_.drive.encoder_resolution_m /
-                                 (static_cast<double>(drives_[i].cyclePeriodNs()) * 1e-9);
-    const bool want = cmd_[i].mode == drive::ForceCommand::Mode::kOff ||
-                      (cmd_[i].mode == drive::ForceCommand::Mode::kStop &&
-                       t_s_ + 1e-12 >= stop_[i].rampEnd() &&
-                       std::abs(d_.Ldot(ii)) <= still_m_per_s);
+    const double still_m_per_s =
+        rig_.drive.encoder_resolution_m / (static_cast<double>(drives_[i].cyclePeriodNs()) * 1e-9);
+    const bool want =
+        cmd_[i].mode == drive::ForceCommand::Mode::kOff ||
+        (cmd_[i].mode == drive::ForceCommand::Mode::kStop && t_s_ + 1e-12 >= stop_[i].rampEnd() &&
+         std::abs(d_.Ldot(ii)) <= still_m_per_s);
     if (want != b.commanded) {
       b.commanded = want;
       b.switch_at_s = t_s_ + (want ? pc.brake_close_delay_s : pc.brake_release_delay_s);
@@ -343,11 +343,11 @@ void Plant::substep(double h) {
   applyEvents(t_s_, now_ns_);
   h_s_ = h;
   switchBrakes();
-  const bool constrained = std::any_of(brake_.begin(), brake_.end(),
-                                       [](const Brake& b) { return b.closed; }) ||
-                           std::any_of(cmd_.begin(), cmd_.end(), [](const drive::ForceCommand& c) {
-                             return c.mode == drive::ForceCommand::Mode::kStop;
-                           });
+  const bool constrained =
+      std::any_of(brake_.begin(), brake_.end(), [](const Brake& b) { return b.closed; }) ||
+      std::any_of(cmd_.begin(), cmd_.end(), [](const drive::ForceCommand& c) {
+        return c.mode == drive::ForceCommand::Mode::kStop;
+      });
   const double tau = rig_.plant.actuator_time_constant_s;
   for (std::size_t i = 0; i < 6; ++i) {
     if (cmd_[i].mode == drive::ForceCommand::Mode::kOff)
@@ -463,7 +463,7 @@ Truth Plant::truth() {
   for (std::size_t i = 0; i < 6; ++i) {
     o.drive_state[i] = drives_[i].powerState();
     const Brake& b = brake_[i];
-    o.brake[i] = !b.closed ? BrakeState::kOpen
+    o.brake[i] = !b.closed    ? BrakeState::kOpen
                  : b.slipping ? BrakeState::kSlipping
                               : BrakeState::kHolding;
     o.brake_force_N(static_cast<int>(i)) = b.closed ? b.force_N : 0.0;

@@ -185,6 +185,38 @@ struct Scenario {
 Scenario loadScenario(const std::filesystem::path& file);
 const char* toString(ScenarioEvent::Kind kind);
 
+/// One rule of stewart-faultbridge (docs/reliability.md): which frames, when, and what is done.
+struct FaultRule {
+  enum class Direction { kToPlant, kToController, kBoth };
+  enum class Action { kDrop, kDelay, kDuplicate, kHold, kCorrupt, kTruncate, kFlags, kInject };
+  std::string name;
+  Direction direction = Direction::kBoth;
+  std::uint32_t id_lo = 0, id_hi = 0x7FF;  ///< COB-ID range matched (inclusive)
+  std::int64_t from_sync = 0;              ///< active from this SYNC seen by the bridge on
+  std::int64_t until_sync = -1;            ///< up to (excluding) this one; < 0: to the end
+  Action action = Action::kDrop;
+  double probability = 1.0;                ///< each matching frame (seeded)
+  std::int64_t delay_us = 0;               ///< kDelay [us]
+  std::vector<int> bytes;                  ///< kCorrupt: the byte offsets
+  std::vector<int> xor_mask;               ///< kCorrupt: xor each with (same length as bytes)
+  int dlc = 0;                             ///< kTruncate: the new length [bytes]
+  bool rtr = false, extended = false, fd = false;  ///< kFlags
+  std::uint32_t inject_id = 0;             ///< kInject: the frame
+  std::vector<int> inject_data;
+  double rate_hz = 0;                      ///< kInject: how often [Hz]
+  int line = 0;                            ///< line in the rules file
+};
+
+struct FaultRules {
+  std::filesystem::path file;
+  std::uint64_t seed = 1;
+  std::vector<FaultRule> rules;
+};
+
+/// Loads a fault rules file (TOML, `seed` and [[rule]] tables). Throws ConfigError.
+FaultRules loadFaultRules(const std::filesystem::path& file);
+const char* toString(FaultRule::Action action);
+
 const char* toString(BusKind kind);
 const char* toString(OuterLoop loop);
 const char* toString(PlantMode mode);

@@ -1,0 +1,239 @@
+// stewart-faultbridge's core between two in-memory buses (the controller's, the plant's): it
+// forwards everything unchanged without rules, each action does what docs/reliability.md says
+// inside its SYNC window and nowhere else, seeded randomness repeats, injections keep their rate,
+// and a broken rules file is refused with its line and key.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "stewart/can/codec.hpp"
+#include "stewart/can/memory_bus.hpp"
+#include "stewart/faultbridge/bridge.hpp"
+
+namespace stewart::faultbridge {
+namespace {
+
+using can::Frame;
+
+config::FaultRules rulesFrom(const std::string& text, const std::string& name) {
+  const std::string path = ::testing::TempDir() + "/" + name + ".toml";
+  std::ofstream(path) << text;
+  return config::loadFaultRules(path);
+}
+
+Frame frame(std::uint32_t id, std::initializer_list<std::uint8_t> data) {
+  Frame f;
+  f.id = id;
+  f.len = static_cast<std::uint8_t>(data.size());
+  std::size_t i = 0;
+  for (auto b : data) f.data[i++] = b;
+  return f;
+}
+
+/// controller node -- bus A -- bridge -- bus B -- plant node.
+class Rig {
+ public:
+  explicit Rig(const config::FaultRules& rules)
+      : ctrl_(a_.attach(4096, true)),
+        side_a_(a_.attach(4096, true)),
+        side_b_(b_.attach(4096, true)),
+        plant_(b_.attach(4096, true)),
+        bridge_(rules, side_a_, side_b_, [this](const Injection& in) { log.push_back(in); }) {}
+  void fromController(const Frame& f) {
+    ctrl_.send(f);
+    pump();
+  }
+  void fromPlant(const Frame& f) {
+    plant_.send(f);
+    pump();
+  }
+  void sync() { fromController(frame(0x080, {})); }
+  void advance(std::int64_t dt_ns) {
+    now += dt_ns;
+    bridge_.poll(now);
+  }
+  std::vector<Frame> atPlant() { return drain(plant_); }
+  std::vector<Frame> atController() { return drain(ctrl_); }
+  Bridge& bridge() { return bridge_; }
+  std::vector<Injection> log;
+  std::int64_t now = 1'000'000'000;
+
+ private:
+  void pump() {
+    Frame f;
+    while (side_a_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      bridge_.onFrame(Side::kController, f, now);
+    while (side_b_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      bridge_.onFrame(Side::kPlant, f, now);
+  }
+  static std::vector<Frame> drain(can::MemoryEndpoint& ep) {
+    std::vector<Frame> out;
+    Frame f;
+    while (ep.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
+      out.push_back(f);
+    return out;
+  }
+  can::MemoryBus a_, b_;
+  can::MemoryEndpoint &ctrl_, &side_a_, &side_b_, &plant_;
+  Bridge bridge_;
+};
+
+TEST(FaultBridge, WithoutRulesEveryFrameCrossesUnchangedBothWays) {
+  Rig rg(config::FaultRules{});
+  rg.sync();
+  rg.fromController(frame(0x201, {0x0F, 0, 0x10, 0x20}));
+  rg.fromPlant(frame(0x181, {0x27, 0x06, 1, 2, 3, 4}));
+  Frame fd = frame(0x281, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12});
+  fd.fd = fd.brs = true;
+  rg.fromPlant(fd);
+  const auto p = rg.atPlant();
+  const auto c = rg.atController();
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_EQ(p[0], frame(0x080, {}));
+  EXPECT_EQ(p[1], frame(0x201, {0x0F, 0, 0x10, 0x20}));
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(c[0], frame(0x181, {0x27, 0x06, 1, 2, 3, 4}));
+  EXPECT_EQ(c[1], fd);
+  EXPECT_EQ(rg.bridge().stats().syncs, 1);
+  EXPECT_TRUE(rg.log.empty());
+}
+
+TEST(FaultBridge, DropActsOnItsIdDirectionAndSyncWindowOnly) {
+  Rig rg(rulesFrom(
+      "[[rule]]\nname = \"node 2 TPDO1 lost\"\ndirection = \"to_controller\"\ncob_id = 0x182\n"
+      "from_sync = 2\nuntil_sync = 4\naction = \"drop\"\n",
+      "drop"));
+  int got = 0;
+  for (int k = 1; k <= 5; ++k) {
+    rg.sync();  // SYNC k
+    rg.fromPlant(frame(0x181, {0x27, 0}));
+    rg.fromPlant(frame(0x182, {0x27, 0}));
+    rg.fromController(frame(0x182, {0}));  // the other direction: never matched
+    for (const Frame& f : rg.atController()) got += f.id == 0x182;
+    EXPECT_EQ(rg.atPlant().size(), 2u) << "SYNC and the frame to the plant, cycle " << k;
+  }
+  EXPECT_EQ(got, 3) << "SYNCs 2 and 3 lose node 2's TPDO1";
+  ASSERT_EQ(rg.log.size(), 2u);
+  EXPECT_EQ(rg.log[0].sync, 2);
+  EXPECT_EQ(rg.log[1].sync, 3);
+  EXPECT_EQ(rg.bridge().stats().applied[0], 2u);
+}
+
+TEST(FaultBridge, DelayHoldsAFrameBackByItsTime) {
+  Rig rg(
+      rulesFrom("[[rule]]\ndirection = \"to_controller\"\ncob_ids = [0x181, 0x186]\n"
+                "action = \"delay\"\ndelay_us = 3000\n",
+                "delay"));
+  rg.fromPlant(frame(0x183, {1}));
+  EXPECT_TRUE(rg.atController().empty());
+  EXPECT_EQ(rg.bridge().nextDeadline(), rg.now + 3'000'000);
+  rg.advance(2'999'999);
+  EXPECT_TRUE(rg.atController().empty());
+  rg.advance(1);
+  EXPECT_EQ(rg.atController().size(), 1u);
+}
+
+TEST(FaultBridge, DuplicateHoldCorruptTruncateAndFlags) {
+  Rig rg(rulesFrom(
+      "[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x181\naction = \"duplicate\"\n"
+      "[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x182\naction = \"hold\"\nfrom_sync = 1\n"
+      "[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x183\naction = \"corrupt\"\n"
+      "bytes = [2, 5]\nxor = [0x80, 0x01]\n"
+      "[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x184\naction = \"truncate\"\ndlc = 3\n"
+      "[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"flags\"\nflags = \"rtr\"\n",
+      "actions"));
+  rg.fromPlant(frame(0x182, {1}));  // before SYNC 1: the hold rule is not active: forwarded
+  rg.sync();
+  rg.fromPlant(frame(0x181, {9}));
+  rg.fromPlant(frame(0x182, {2}));  // stale: the last one (1) again
+  rg.fromPlant(frame(0x183, {0, 1, 2, 3, 4, 5}));
+  rg.fromPlant(frame(0x184, {0, 1, 2, 3, 4, 5}));
+  rg.fromController(frame(0x201, {0x0F, 0, 0, 0}));
+  const auto c = rg.atController();
+  ASSERT_EQ(c.size(), 6u);
+  EXPECT_EQ(c[0], frame(0x182, {1}));
+  EXPECT_EQ(c[1], frame(0x181, {9}));
+  EXPECT_EQ(c[2], frame(0x181, {9}));
+  EXPECT_EQ(c[3], frame(0x182, {1})) << "held: a stale copy";
+  EXPECT_EQ(c[4], frame(0x183, {0, 1, 2 ^ 0x80, 3, 4, 5 ^ 0x01}));
+  EXPECT_EQ(c[5], frame(0x184, {0, 1, 2}));
+  const auto p = rg.atPlant();
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_TRUE(p[1].rtr);
+  EXPECT_EQ(rg.log.size(), 5u);
+}
+
+TEST(FaultBridge, InjectionKeepsItsRateInsideItsWindow) {
+  Rig rg(
+      rulesFrom("[[rule]]\nname = \"babbling idiot\"\ndirection = \"to_plant\"\n"
+                "action = \"inject\"\nid = 0x001\ndata = [0xFF]\nrate_hz = 1000\n"
+                "from_sync = 1\nuntil_sync = 2\n",
+                "inject"));
+  rg.advance(10'000'000);
+  EXPECT_TRUE(rg.atPlant().empty()) << "not before SYNC 1";
+  rg.sync();
+  (void)rg.atPlant();
+  for (int k = 0; k < 100; ++k) rg.advance(1'000'000);  // 100 ms at 1 kHz
+  const auto p = rg.atPlant();
+  EXPECT_GE(p.size(), 100u);
+  EXPECT_LE(p.size(), 101u);
+  EXPECT_EQ(p[0], frame(0x001, {0xFF}));
+  rg.sync();  // SYNC 2 closes the window
+  (void)rg.atPlant();
+  for (int k = 0; k < 10; ++k) rg.advance(1'000'000);
+  for (const Frame& f : rg.atPlant()) EXPECT_NE(f.id, 0x001u);
+}
+
+TEST(FaultBridge, SeededProbabilityRepeatsAndHasItsRate) {
+  auto pattern = [](std::uint64_t seed) {
+    Rig rg(rulesFrom("seed = " + std::to_string(seed) +
+                         "\n[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x181\n"
+                         "action = \"drop\"\nprobability = 0.25\n",
+                     "p" + std::to_string(seed)));
+    std::string s;
+    for (int k = 0; k < 4000; ++k) {
+      rg.fromPlant(frame(0x181, {1}));
+      s += rg.atController().empty() ? 'x' : '.';
+    }
+    return s;
+  };
+  const std::string a = pattern(7), b = pattern(7), c = pattern(8);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, c);
+  // 4000 Bernoulli(0.25) draws: 1000 expected, sigma = sqrt(4000 * 0.25 * 0.75) = 27.4; 5 sigma.
+  const auto drops = std::count(a.begin(), a.end(), 'x');
+  EXPECT_NEAR(static_cast<double>(drops), 1000.0, 5 * 27.4);
+}
+
+TEST(FaultBridge, ABrokenRulesFileIsRefusedWithItsLineAndKey) {
+  const std::pair<std::string, std::string> cases[] = {
+      {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"explode\"\n", "action"},
+      {"[[rule]]\ndirection = \"to_plant\"\naction = \"drop\"\n", "cob_id"},
+      {"[[rule]]\ndirection = \"both\"\naction = \"inject\"\nid = 1\ndata = [0]\nrate_hz = 10\n",
+       "direction"},
+      {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"corrupt\"\nbytes = [1]\n"
+       "xor = [1, 2]\n",
+       "xor"},
+      {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"drop\"\nfrom_sync = 5\n"
+       "until_sync = 5\n",
+       "until_sync"},
+      {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"drop\"\nprobabilty = 0.5\n",
+       "probabilty"},
+  };
+  int k = 0;
+  for (const auto& [text, key] : cases) {
+    try {
+      rulesFrom(text, "bad" + std::to_string(k++));
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const config::ConfigError& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find(".toml:"), std::string::npos) << m;
+      EXPECT_NE(m.find(key), std::string::npos) << m;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace stewart::faultbridge

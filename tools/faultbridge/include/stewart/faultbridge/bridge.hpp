@@ -1,0 +1,74 @@
+// stewart-faultbridge's core: joins the controller's and the plant's CAN interfaces, forwards
+// every frame both ways, and applies the rules of a fault file (drop, delay, duplicate, hold,
+// corrupt, truncate, flags, inject) in a SYNC-counted window. Written against can::Transport;
+// time is passed in (CLOCK_MONOTONIC ns). docs/reliability.md describes the rules.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <random>
+#include <vector>
+
+#include "stewart/can/transport.hpp"
+#include "stewart/config/config.hpp"
+
+namespace stewart::faultbridge {
+
+enum class Side : std::uint8_t { kController, kPlant };  ///< where a frame came in
+
+/// One application of a rule (published on LCM as fault_injection_t).
+struct Injection {
+  std::int64_t t_ns = 0;  ///< CLOCK_MONOTONIC [ns]
+  int rule = 0;           ///< index in the rules file
+  bool to_plant = false;  ///< the direction of the affected frame
+  std::uint32_t cob_id = 0;
+  std::int64_t sync = 0;  ///< SYNCs the bridge had seen
+};
+
+struct BridgeStats {
+  std::uint64_t received[2] = {0, 0};   ///< by Side
+  std::uint64_t forwarded[2] = {0, 0};  ///< by Side the frame came from
+  std::uint64_t send_failures = 0, delay_overflow = 0;
+  std::int64_t syncs = 0;              ///< SYNCs from the controller side
+  std::vector<std::uint64_t> applied;  ///< per rule
+};
+
+class Bridge {
+ public:
+  /// `controller` and `plant` are the two interfaces; `on_injection` is called for each rule
+  /// application (may be empty).
+  Bridge(const config::FaultRules& rules, can::Transport& controller, can::Transport& plant,
+         std::function<void(const Injection&)> on_injection = {});
+
+  /// A frame received on `from`: the rules, then forwarded to the other side (or held back).
+  void onFrame(Side from, const can::Frame& f, std::int64_t now_ns);
+  /// Delayed frames and injections that are due.
+  void poll(std::int64_t now_ns);
+  /// The earliest time poll() has something to do [ns] (INT64_MAX: nothing).
+  std::int64_t nextDeadline() const;
+  const BridgeStats& stats() const { return stats_; }
+
+ private:
+  bool active(const config::FaultRule& r) const;
+  bool matches(const config::FaultRule& r, bool to_plant, const can::Frame& f) const;
+  void send(bool to_plant, const can::Frame& f);
+  void applied(int rule, bool to_plant, std::uint32_t id, std::int64_t now_ns);
+
+  config::FaultRules rules_;
+  can::Transport& ctrl_;
+  can::Transport& plant_;
+  std::function<void(const Injection&)> on_injection_;
+  std::mt19937_64 rng_;
+  struct Pending {
+    std::int64_t due_ns;
+    bool to_plant;
+    can::Frame f;
+  };
+  std::vector<Pending> delayed_;     ///< capacity fixed at construction
+  std::vector<can::Frame> last_[2];  ///< last forwarded frame per COB-ID, by direction
+  std::vector<bool> have_last_[2];
+  std::vector<std::int64_t> next_inject_;  ///< per rule; < 0: not started
+  BridgeStats stats_;
+};
+
+}  // namespace stewart::faultbridge

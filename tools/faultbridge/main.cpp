@@ -1,0 +1,239 @@
+// stewart-faultbridge: the controller on one CAN interface, the plant on another, this process
+// between them forwarding every frame both ways and applying a fault rules file. Prints a JSON
+// summary at the end: frames each way, each rule's applications, the forwarding latency.
+#include <poll.h>
+#include <time.h>
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <lcm/lcm-cpp.hpp>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "stewart/can/socketcan.hpp"
+#include "stewart/config/config.hpp"
+#include "stewart/faultbridge/bridge.hpp"
+#include "stewart_lcm/fault_injection_t.hpp"
+
+namespace {
+
+using namespace stewart;
+
+constexpr const char* kUsage =
+    R"(usage: stewart-faultbridge --controller IFACE --plant IFACE [--rules RULES.toml] [--lcm URL]
+                           [--duration S] [--ready-file FILE]
+Forwards every CAN frame between the controller's interface and the plant's, both ways, with the
+faults of RULES.toml (docs/reliability.md) applied; each application is published on LCM channel
+FAULT_INJECTION (--lcm, which must carry ttl=0). Without --rules it only forwards. Runs until
+SIGINT/SIGTERM or --duration seconds, then prints a JSON summary.
+example: stewart-faultbridge --controller vcan0 --plant vcan1 --rules faults.toml --lcm 'udpm://239.255.76.67:7667?ttl=0'
+)";
+
+std::atomic<int> g_signal{0};
+void onSignal(int sig) {
+  g_signal.store(sig);
+}
+
+[[noreturn]] void usage(const std::string& m) {
+  std::fprintf(stderr, "stewart-faultbridge: error: %s\n%s", m.c_str(), kUsage);
+  std::exit(2);
+}
+
+struct Options {
+  std::string ctrl, plant, rules, url, ready_file;
+  double duration_s = 0;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::fputs(kUsage, stdout);
+      std::exit(0);
+    }
+    if (i + 1 >= argc) usage(a + " expects a value");
+    const std::string v = argv[++i];
+    if (a == "--controller")
+      o.ctrl = v;
+    else if (a == "--plant")
+      o.plant = v;
+    else if (a == "--rules")
+      o.rules = v;
+    else if (a == "--lcm")
+      o.url = v;
+    else if (a == "--ready-file")
+      o.ready_file = v;
+    else if (a == "--duration") {
+      char* end = nullptr;
+      o.duration_s = std::strtod(v.c_str(), &end);
+      if (end == v.c_str() || *end || !(o.duration_s > 0)) usage("--duration expects seconds > 0");
+    } else {
+      usage("unknown argument '" + a + "'");
+    }
+  }
+  if (o.ctrl.empty() || o.plant.empty()) usage("--controller IFACE and --plant IFACE are required");
+  if (o.ctrl == o.plant) usage("--controller and --plant must be two interfaces");
+  if (!o.url.empty() && o.url.find("ttl=0") == std::string::npos)
+    usage("--lcm " + o.url + " must carry ttl=0 (nothing may leave this machine)");
+  return o;
+}
+
+std::int64_t clockNs(clockid_t c) {
+  timespec ts{};
+  clock_gettime(c, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+/// Forwarding latency histogram: 1 us bins up to 100 ms, one overflow bin.
+struct Latency {
+  std::vector<std::uint64_t> bins = std::vector<std::uint64_t>(100'001, 0);
+  std::uint64_t n = 0;
+  double max_us = 0;
+  void add(double us) {
+    if (!(us >= 0)) us = 0;
+    ++bins[static_cast<std::size_t>(std::min(us, 100'000.0))];
+    ++n;
+    max_us = std::max(max_us, us);
+  }
+  double quantile(double q) const {
+    if (n == 0) return 0;
+    const auto target = static_cast<std::uint64_t>(q * static_cast<double>(n - 1)) + 1;
+    std::uint64_t c = 0;
+    for (std::size_t i = 0; i < bins.size(); ++i)
+      if ((c += bins[i]) >= target) return static_cast<double>(i);
+    return max_us;
+  }
+};
+
+std::string jsonString(const std::string& s) {
+  std::string o = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') o += '\\';
+    if (static_cast<unsigned char>(c) >= 0x20) o += c;
+  }
+  return o + "\"";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Options o = parse(argc, argv);
+  std::signal(SIGINT, onSignal);
+  std::signal(SIGTERM, onSignal);
+  config::FaultRules rules;
+  if (!o.rules.empty()) {
+    try {
+      rules = config::loadFaultRules(o.rules);
+    } catch (const config::ConfigError& e) {
+      std::fprintf(stderr, "stewart-faultbridge: error: %s\n", e.what());
+      return 2;
+    }
+  }
+  std::unique_ptr<can::SocketCanTransport> ctrl, plant;
+  for (auto [iface, out] : {std::pair{o.ctrl, &ctrl}, std::pair{o.plant, &plant}}) {
+    try {
+      can::SocketCanOptions so;
+      so.fd = true;
+      so.rcvbuf_bytes = 4 << 20;
+      so.error_frames = true;
+      so.enobufs_wait = std::chrono::milliseconds(5);
+      *out = std::make_unique<can::SocketCanTransport>(iface, so);
+    } catch (const can::TransportError& e) {
+      std::fprintf(stderr, "stewart-faultbridge: error: cannot open CAN interface '%s': %s\n",
+                   iface.c_str(), e.what());
+      return 2;
+    }
+  }
+  std::unique_ptr<lcm::LCM> lc;
+  if (!o.url.empty()) {
+    lc = std::make_unique<lcm::LCM>(o.url);
+    if (!lc->good()) {
+      std::fprintf(stderr, "stewart-faultbridge: error: cannot open LCM at '%s'\n", o.url.c_str());
+      return 2;
+    }
+  }
+  std::int64_t seq = 0;
+  faultbridge::Bridge bridge(rules, *ctrl, *plant, [&](const faultbridge::Injection& in) {
+    if (!lc) return;
+    const config::FaultRule& r = rules.rules[static_cast<std::size_t>(in.rule)];
+    stewart_lcm::fault_injection_t m{};
+    m.utime = in.t_ns / 1000;
+    m.seq = seq++;
+    m.rule = in.rule;
+    m.name = r.name;
+    m.action = config::toString(r.action);
+    m.to_plant = in.to_plant ? 1 : 0;
+    m.cob_id = static_cast<std::int32_t>(in.cob_id);
+    m.sync = in.sync;
+    lc->publish("FAULT_INJECTION", &m);
+  });
+  if (!o.ready_file.empty()) {
+    if (std::FILE* f = std::fopen(o.ready_file.c_str(), "w")) {
+      std::fprintf(f, "%s %s\n", o.ctrl.c_str(), o.plant.c_str());
+      std::fclose(f);
+    }
+  }
+  std::fprintf(stderr, "stewart-faultbridge: %s <-> %s, %zu rule(s)%s\n", o.ctrl.c_str(),
+               o.plant.c_str(), rules.rules.size(),
+               o.rules.empty() ? "" : (" from " + o.rules).c_str());
+  Latency lat;
+  const std::int64_t t_end =
+      o.duration_s > 0 ? clockNs(CLOCK_MONOTONIC) + static_cast<std::int64_t>(o.duration_s * 1e9)
+                       : std::numeric_limits<std::int64_t>::max();
+  std::array<pollfd, 2> fds{pollfd{ctrl->fd(), POLLIN, 0}, pollfd{plant->fd(), POLLIN, 0}};
+  can::Frame f;
+  while (g_signal.load() == 0) {
+    const std::int64_t now = clockNs(CLOCK_MONOTONIC);
+    if (now >= t_end) break;
+    const std::int64_t next = std::min(bridge.nextDeadline(), t_end);
+    const int timeout_ms =
+        static_cast<int>(std::clamp<std::int64_t>((next - now) / 1'000'000, 0, 100));
+    const int rc = ::poll(fds.data(), fds.size(), timeout_ms);
+    if (rc < 0 && errno != EINTR) {
+      std::perror("stewart-faultbridge: error: poll");
+      return 1;
+    }
+    for (int s = 0; s < 2; ++s) {
+      can::Transport& in = s == 0 ? static_cast<can::Transport&>(*ctrl) : *plant;
+      while (in.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
+        bridge.onFrame(s == 0 ? faultbridge::Side::kController : faultbridge::Side::kPlant, f,
+                       clockNs(CLOCK_MONOTONIC));
+        if (f.timestamp_ns > 0)
+          lat.add(static_cast<double>(clockNs(CLOCK_REALTIME) - f.timestamp_ns) / 1e3);
+      }
+    }
+    bridge.poll(clockNs(CLOCK_MONOTONIC));
+  }
+  const faultbridge::BridgeStats& st = bridge.stats();
+  const auto cs = ctrl->stats(), ps = plant->stats();
+  std::printf("{\"controller\": %s, \"plant\": %s, \"syncs\": %lld, ", jsonString(o.ctrl).c_str(),
+              jsonString(o.plant).c_str(), static_cast<long long>(st.syncs));
+  std::printf("\"to_plant\": {\"received\": %llu, \"forwarded\": %llu}, ",
+              static_cast<unsigned long long>(st.received[0]),
+              static_cast<unsigned long long>(st.forwarded[0]));
+  std::printf("\"to_controller\": {\"received\": %llu, \"forwarded\": %llu}, ",
+              static_cast<unsigned long long>(st.received[1]),
+              static_cast<unsigned long long>(st.forwarded[1]));
+  std::printf("\"send_failures\": %llu, \"delay_overflow\": %llu, \"kernel_drops\": %llu, ",
+              static_cast<unsigned long long>(st.send_failures),
+              static_cast<unsigned long long>(st.delay_overflow),
+              static_cast<unsigned long long>(cs.kernel_drops + ps.kernel_drops));
+  std::printf("\"latency_us\": {\"n\": %llu, \"p50\": %.0f, \"p99\": %.0f, \"max\": %.1f}, ",
+              static_cast<unsigned long long>(lat.n), lat.quantile(0.5), lat.quantile(0.99),
+              lat.max_us);
+  std::printf("\"rules\": [");
+  for (std::size_t k = 0; k < rules.rules.size(); ++k) {
+    const config::FaultRule& r = rules.rules[k];
+    std::printf("%s{\"name\": %s, \"action\": \"%s\", \"line\": %d, \"applied\": %llu}",
+                k ? ", " : "", jsonString(r.name).c_str(), config::toString(r.action), r.line,
+                static_cast<unsigned long long>(st.applied[k]));
+  }
+  std::printf("]}\n");
+  return 0;
+}

@@ -1,0 +1,165 @@
+// The rules applied to each frame in file order: the first matching rule whose window is open
+// and whose coin (probability, seeded) comes up acts; the others see nothing of that frame.
+#include "stewart/faultbridge/bridge.hpp"
+
+#include <algorithm>
+#include <limits>
+
+#include "stewart/can/codec.hpp"
+
+namespace stewart::faultbridge {
+namespace {
+constexpr std::size_t kDelayCapacity = 8192;
+constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
+using A = config::FaultRule::Action;
+using D = config::FaultRule::Direction;
+}  // namespace
+
+Bridge::Bridge(const config::FaultRules& rules, can::Transport& controller, can::Transport& plant,
+               std::function<void(const Injection&)> on_injection)
+    : rules_(rules),
+      ctrl_(controller),
+      plant_(plant),
+      on_injection_(std::move(on_injection)),
+      rng_(rules.seed) {
+  delayed_.reserve(kDelayCapacity);
+  for (int d = 0; d < 2; ++d) {
+    last_[d].assign(0x800, can::Frame{});
+    have_last_[d].assign(0x800, false);
+  }
+  next_inject_.assign(rules_.rules.size(), -1);
+  stats_.applied.assign(rules_.rules.size(), 0);
+}
+
+bool Bridge::active(const config::FaultRule& r) const {
+  return stats_.syncs >= r.from_sync && (r.until_sync < 0 || stats_.syncs < r.until_sync);
+}
+
+bool Bridge::matches(const config::FaultRule& r, bool to_plant, const can::Frame& f) const {
+  if (r.action == A::kInject || f.error) return false;
+  if (r.direction == D::kToPlant && !to_plant) return false;
+  if (r.direction == D::kToController && to_plant) return false;
+  return f.id >= r.id_lo && f.id <= r.id_hi && !f.extended && active(r);
+}
+
+void Bridge::send(bool to_plant, const can::Frame& f) {
+  can::Transport& out = to_plant ? plant_ : ctrl_;
+  if (out.send(f) == can::SendStatus::kOk) {
+    ++stats_.forwarded[to_plant ? 0 : 1];
+    if (!f.extended && f.id < 0x800) {
+      last_[to_plant][f.id] = f;
+      have_last_[to_plant][f.id] = true;
+    }
+  } else {
+    ++stats_.send_failures;
+  }
+}
+
+void Bridge::applied(int rule, bool to_plant, std::uint32_t id, std::int64_t now_ns) {
+  ++stats_.applied[static_cast<std::size_t>(rule)];
+  if (on_injection_) on_injection_(Injection{now_ns, rule, to_plant, id, stats_.syncs});
+}
+
+void Bridge::onFrame(Side from, const can::Frame& in, std::int64_t now_ns) {
+  const bool to_plant = from == Side::kController;
+  ++stats_.received[to_plant ? 0 : 1];
+  if (to_plant && !in.error && !in.rtr && !in.extended && in.id == can::cob::kSync) ++stats_.syncs;
+  if (in.error) return;  // the kernel's error reports of one side are not frames of the other
+  can::Frame f = in;
+  for (std::size_t k = 0; k < rules_.rules.size(); ++k) {
+    const config::FaultRule& r = rules_.rules[k];
+    if (!matches(r, to_plant, f)) continue;
+    if (r.probability < 1.0 &&
+        std::uniform_real_distribution<double>(0.0, 1.0)(rng_) >= r.probability)
+      continue;
+    const int rule = static_cast<int>(k);
+    switch (r.action) {
+      case A::kDrop: applied(rule, to_plant, f.id, now_ns); return;
+      case A::kDelay:
+        applied(rule, to_plant, f.id, now_ns);
+        if (delayed_.size() < kDelayCapacity) {
+          delayed_.push_back({now_ns + r.delay_us * 1000, to_plant, f});
+          return;
+        }
+        ++stats_.delay_overflow;  // forwarded at once, and counted
+        break;
+      case A::kDuplicate:
+        applied(rule, to_plant, f.id, now_ns);
+        send(to_plant, f);
+        break;
+      case A::kHold:
+        // A stale frame: the last one of this COB-ID goes out again instead of the new one.
+        if (have_last_[to_plant][f.id]) {
+          applied(rule, to_plant, f.id, now_ns);
+          send(to_plant, last_[to_plant][f.id]);
+          return;
+        }
+        break;
+      case A::kCorrupt:
+        applied(rule, to_plant, f.id, now_ns);
+        for (std::size_t j = 0; j < r.bytes.size(); ++j) {
+          const auto b = static_cast<std::size_t>(r.bytes[j]);
+          if (b < f.len) f.data[b] = static_cast<std::uint8_t>(f.data[b] ^ r.xor_mask[j]);
+        }
+        break;
+      case A::kTruncate:
+        applied(rule, to_plant, f.id, now_ns);
+        f.len = static_cast<std::uint8_t>(std::min<int>(r.dlc, f.fd ? 64 : 8));
+        break;
+      case A::kFlags:
+        applied(rule, to_plant, f.id, now_ns);
+        if (r.rtr) f.rtr = true;
+        if (r.extended) f.extended = true;
+        if (r.fd) f.fd = true;
+        break;
+      case A::kInject: break;
+    }
+    break;  // one rule per frame
+  }
+  send(to_plant, f);
+}
+
+void Bridge::poll(std::int64_t now_ns) {
+  // Delayed frames in the order they fall due (stable for equal times: their arrival order).
+  std::stable_sort(delayed_.begin(), delayed_.end(),
+                   [](const Pending& a, const Pending& b) { return a.due_ns < b.due_ns; });
+  std::size_t n = 0;
+  while (n < delayed_.size() && delayed_[n].due_ns <= now_ns) {
+    send(delayed_[n].to_plant, delayed_[n].f);
+    ++n;
+  }
+  delayed_.erase(delayed_.begin(), delayed_.begin() + static_cast<std::ptrdiff_t>(n));
+  for (std::size_t k = 0; k < rules_.rules.size(); ++k) {
+    const config::FaultRule& r = rules_.rules[k];
+    if (r.action != A::kInject) continue;
+    if (!active(r)) {
+      next_inject_[k] = -1;
+      continue;
+    }
+    const auto period_ns = static_cast<std::int64_t>(1e9 / r.rate_hz);
+    if (next_inject_[k] < 0) next_inject_[k] = now_ns;
+    if (now_ns - next_inject_[k] > 10 * period_ns) next_inject_[k] = now_ns;  // no bursts
+    while (next_inject_[k] <= now_ns) {
+      can::Frame f;
+      f.id = r.inject_id;
+      f.len = static_cast<std::uint8_t>(r.inject_data.size());
+      for (std::size_t j = 0; j < r.inject_data.size(); ++j)
+        f.data[j] = static_cast<std::uint8_t>(r.inject_data[j]);
+      const bool to_plant = r.direction == D::kToPlant;
+      applied(static_cast<int>(k), to_plant, f.id, now_ns);
+      send(to_plant, f);
+      next_inject_[k] += period_ns;
+    }
+  }
+}
+
+std::int64_t Bridge::nextDeadline() const {
+  std::int64_t t = kNever;
+  for (const Pending& p : delayed_) t = std::min(t, p.due_ns);
+  for (std::size_t k = 0; k < rules_.rules.size(); ++k)
+    if (rules_.rules[k].action == A::kInject && next_inject_[k] >= 0)
+      t = std::min(t, next_inject_[k]);
+  return t;
+}
+
+}  // namespace stewart::faultbridge
