@@ -157,10 +157,12 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
               static_cast<long long>(published));
   std::printf(
       "\"brake_closings\": %llu, \"brake_slips\": %llu, \"brake_slip_max_m\": %.6g, "
-      "\"stop_saturations\": %llu, \"stop_excursion_max_m\": %.6g, ",
+      "\"stop_saturations\": %llu, \"stop_excursion_max_m\": %.6g, "
+      "\"brake_hold_drift_max_m\": %.6g, ",
       static_cast<unsigned long long>(s.brake_closings),
       static_cast<unsigned long long>(s.brake_slips), s.brake_slip_max_m,
-      static_cast<unsigned long long>(s.stop_saturations), s.stop_excursion_max_m);
+      static_cast<unsigned long long>(s.stop_saturations), s.stop_excursion_max_m,
+      s.brake_hold_drift_max_m);
   std::printf(
       "\"sent\": %llu, \"received\": %llu, \"kernel_drops\": %llu, \"error_frames\": %llu, ",
       static_cast<unsigned long long>(ts.sent), static_cast<unsigned long long>(ts.received),

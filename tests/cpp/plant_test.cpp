@@ -291,6 +291,7 @@ void expectHeldOnTheBrakes(Rig& rg, const config::RigConfig& r, const Truth& sto
   EXPECT_LT((later.brake_force_N - f_static).cwiseAbs().maxCoeff(), 1e-3);
   EXPECT_EQ(rg.plant().stats().brake_slips, 0u);
   EXPECT_EQ(rg.plant().stats().brake_closings, 6u);
+  EXPECT_LT(rg.plant().stats().brake_hold_drift_max_m, 1e-8);
 }
 
 TEST(Plant, AQuickStoppedLegFollowsItsRampExactlyThenItsBrakeHolds) {

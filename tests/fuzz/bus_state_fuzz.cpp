@@ -11,7 +11,8 @@
 //   controller: every commanded force within +-0x6072; no enable command (shutdown, switch on,
 //   enable operation) once it reacted or stopped; no drive of the plant enabled except through
 //   the sequence; no exception (a diverging plant throws).
-//   bus_state_fuzz --target drive|controller [--seconds S] [--min-executions N] [--seed N]
+//   bus_state_fuzz --target drive|controller [--seconds S] [--executions N] [--min-executions N]
+//                  [--seed N]   (runs S seconds, or until N executions if given first)
 // Prints "executions: N"; exits 1 on a violation or below the minimum execution count, 2 on usage.
 #include <chrono>
 #include <cstdio>
@@ -264,7 +265,7 @@ struct ControllerTarget {
 int usage(const char* msg) {
   std::fprintf(stderr,
                "bus_state_fuzz: %s\nusage: bus_state_fuzz --target drive|controller [--seconds S] "
-               "[--min-executions N] [--seed N]\n",
+               "[--executions N] [--min-executions N] [--seed N]\n",
                msg);
   return 2;
 }
@@ -274,7 +275,7 @@ int usage(const char* msg) {
 int main(int argc, char** argv) {
   std::string target;
   double seconds = 10;
-  long min_exec = 0;
+  long min_exec = 0, max_exec = -1;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (i + 1 >= argc) return usage(("missing value for " + a).c_str());
@@ -285,6 +286,8 @@ int main(int argc, char** argv) {
       seconds = std::atof(v);
     else if (a == "--min-executions")
       min_exec = std::atol(v);
+    else if (a == "--executions")
+      max_exec = std::atol(v);
     else if (a == "--seed")
       g_seed = std::strtoull(v, nullptr, 10);
     else
@@ -297,14 +300,14 @@ int main(int argc, char** argv) {
   try {
     if (target == "drive") {
       DriveTarget t;
-      while (std::chrono::steady_clock::now() < end) {
+      while (std::chrono::steady_clock::now() < end && (max_exec < 0 || executions < max_exec)) {
         for (int j = 0; j < 1000; ++j, ++g_step, ++executions) t.step();
       }
     } else {
       const config::RigConfig rig =
           config::loadRigConfig(std::string(STEWART_CONFIG_DIR) + "/rig.toml");
       ControllerTarget t(rig);
-      while (std::chrono::steady_clock::now() < end) {
+      while (std::chrono::steady_clock::now() < end && (max_exec < 0 || executions < max_exec)) {
         for (int j = 0; j < 100; ++j, ++g_step) executions += t.step();
       }
     }

@@ -10,8 +10,8 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import project_binary
 from hil_fixtures import rig_file
-from stewart_hil.paths import project_binary
 from test_hil_rig import RT, assert_equal_runs, controller, finish, plant, rows, sil, stop
 
 pytestmark = pytest.mark.hil
@@ -109,3 +109,26 @@ def test_one_lost_tpdo1_within_the_tolerance_causes_no_reaction(processes, tmp_p
     assert sum(1 for r in rs if int(r["tpdo_missing"]) & 0x08) >= 1
     assert js["state"] == "stopped" and js["cause"] == "", js
     assert not any(r["state"] == "reacting" for r in rs)
+
+
+def test_a_killed_controller_ends_with_every_leg_on_its_brake(processes, tmp_path):
+    # Case 6 (docs/reliability.md): the controller SIGKILLed while it holds the platform. The
+    # drives' consumer of its heartbeat (0x1016:1 = RT's drive_consumer_time_ms, 2 s; SYNC and
+    # RPDO watchdogs off in RT) runs out, 0x6007 = 3 quick stops each drive, which ramps its leg
+    # down from the speed it has then, holds it while the brake closes, and disables. The plant
+    # follows the wall clock throughout (realtime): legs at hold speed (below 1 mm/s) stop within
+    # v^2 / 2a < 0.03 um of where their stop began; 1 um is ten counts.
+    cfg = rig_file(tmp_path, **RT)
+    p = plant(processes, cfg)
+    ctl = controller(processes, cfg, tmp_path, "--trajectory", "hold")
+    time.sleep(4.0)  # boot, enable, hold
+    ctl.proc.kill()
+    ctl.proc.wait()
+    consumer_s = int(RT["drive_consumer_time_ms"]) / 1000.0
+    brake_s = 0.02 + 0.02  # the brake's closing time and a period at 50 Hz (config/rig.toml)
+    time.sleep(consumer_s + brake_s + 2.0)  # and 2 s of the guest's stalls
+    pj = json.loads(stop(processes, p))
+    assert {d["state"] for d in pj["drives"]} == {"switch on disabled"}, pj["drives"]
+    assert all(d["heartbeat_timeouts"] == 1 for d in pj["drives"]), pj["drives"]
+    assert pj["brake_closings"] == 6 and pj["brake_slips"] == 0, pj
+    assert pj["stop_excursion_max_m"] < 1e-6, pj["stop_excursion_max_m"]

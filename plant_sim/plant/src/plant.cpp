@@ -308,6 +308,8 @@ void Plant::afterSubstep() {
       continue;
     }
     b.force_N = lambda(ii);
+    stats_.brake_hold_drift_max_m =
+        std::max(stats_.brake_hold_drift_max_m, std::abs(d_.kin.L(ii) - b.lock_m));
     if (saturated[i]) {
       b.slipping = true;
       b.slip_dir = lambda(ii) > 0.0 ? -1.0 : 1.0;  // the brake pushes against the motion

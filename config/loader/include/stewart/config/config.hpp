@@ -44,10 +44,10 @@ struct LegConfig {
 };
 
 struct DriveConfig {
-  double encoder_resolution_m = 1e-7;     ///< one position increment of 0x6064 [m]
-  double rated_force_N = 0;               ///< 0x6076 (sent in mN) [N]
-  std::uint16_t max_force_per_mille = 0;  ///< 0x6072, per-mille of the rated force
-  double quick_stop_deceleration_m_per_s2 = 20.0; ///< 0x6085 (sent in increments/s^2) [m/s^2]
+  double encoder_resolution_m = 1e-7;              ///< one position increment of 0x6064 [m]
+  double rated_force_N = 0;                        ///< 0x6076 (sent in mN) [N]
+  std::uint16_t max_force_per_mille = 0;           ///< 0x6072, per-mille of the rated force
+  double quick_stop_deceleration_m_per_s2 = 20.0;  ///< 0x6085 (sent in increments/s^2) [m/s^2]
   double maxForceN() const { return rated_force_N * max_force_per_mille / 1000.0; }
 };
 
@@ -90,16 +90,16 @@ enum class PlantMode { kRealtime, kLockstep };
 /// emulated drives' timeouts and quick stop.
 struct PlantConfig {
   PlantMode mode = PlantMode::kRealtime;
-  bool bus_timing = false;                       ///< delay drive frames by their bit times
-  double substep_s = 1e-4;                       ///< RK4 substep [s]
-  double actuator_time_constant_s = 5e-4;        ///< first-order force lag [s]; 0 = none
-  int sync_timeout_periods = 3;                  ///< SYNC loss after this many 0x1006 periods
-  int rpdo_timeout_periods = 3;                  ///< RPDO loss after this many SYNCs without one
-  double brake_holding_force_N = 1500.0;  ///< holding brake's static force; 0 = no brakes [N]
-  double brake_close_delay_s = 0.02;      ///< from the close command until the brake holds [s]
-  double brake_release_delay_s = 0.03;    ///< from the open command until the brake is open [s]
-  double end_stop_stiffness_N_per_m = 1e6;       ///< mechanical end stop spring [N/m]
-  double end_stop_damping_N_s_per_m = 5000.0;    ///< mechanical end stop damper [N s/m]
+  bool bus_timing = false;                  ///< delay drive frames by their bit times
+  double substep_s = 1e-4;                  ///< RK4 substep [s]
+  double actuator_time_constant_s = 5e-4;   ///< first-order force lag [s]; 0 = none
+  int sync_timeout_periods = 3;             ///< SYNC loss after this many 0x1006 periods
+  int rpdo_timeout_periods = 3;             ///< RPDO loss after this many SYNCs without one
+  double brake_holding_force_N = 1500.0;    ///< holding brake's static force; 0 = no brakes [N]
+  double brake_close_delay_s = 0.02;        ///< from the close command until the brake holds [s]
+  double brake_release_delay_s = 0.03;      ///< from the open command until the brake is open [s]
+  double end_stop_stiffness_N_per_m = 1e6;  ///< mechanical end stop spring [N/m]
+  double end_stop_damping_N_s_per_m = 5000.0;  ///< mechanical end stop damper [N s/m]
   double rest_pad_z_m =
       0.2;  ///< height of the base's rest pads: platform joints A_i stop there [m]
 };
@@ -195,16 +195,16 @@ struct FaultRule {
   std::int64_t from_sync = 0;              ///< active from this SYNC seen by the bridge on
   std::int64_t until_sync = -1;            ///< up to (excluding) this one; < 0: to the end
   Action action = Action::kDrop;
-  double probability = 1.0;                ///< each matching frame (seeded)
-  std::int64_t delay_us = 0;               ///< kDelay [us]
-  std::vector<int> bytes;                  ///< kCorrupt: the byte offsets
-  std::vector<int> xor_mask;               ///< kCorrupt: xor each with (same length as bytes)
-  int dlc = 0;                             ///< kTruncate: the new length [bytes]
+  double probability = 1.0;   ///< each matching frame (seeded)
+  std::int64_t delay_us = 0;  ///< kDelay [us]
+  std::vector<int> bytes;     ///< kCorrupt: the byte offsets
+  std::vector<int> xor_mask;  ///< kCorrupt: xor each with (same length as bytes)
+  int dlc = 0;                ///< kTruncate: the new length [bytes]
   bool rtr = false, extended = false, fd = false;  ///< kFlags
-  std::uint32_t inject_id = 0;             ///< kInject: the frame
+  std::uint32_t inject_id = 0;                     ///< kInject: the frame
   std::vector<int> inject_data;
-  double rate_hz = 0;                      ///< kInject: how often [Hz]
-  int line = 0;                            ///< line in the rules file
+  double rate_hz = 0;  ///< kInject: how often [Hz]
+  int line = 0;        ///< line in the rules file
 };
 
 struct FaultRules {

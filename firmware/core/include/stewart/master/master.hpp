@@ -42,8 +42,8 @@ struct MasterConfig {
   std::int16_t abort_option = 3;                   ///< 0x6007: quick stop on master loss
   /// 0x6085 [increments/s^2]; 0x605A and 0x605E are written 2 (slow down on the quick stop ramp)
   std::uint32_t quick_stop_deceleration = 200'000'000;
-  std::int64_t boot_timeout_ns = 3'000'000'000;    ///< all boot-ups within this
-  std::int64_t sdo_timeout_ns = 500'000'000;       ///< each SDO answer within this
+  std::int64_t boot_timeout_ns = 3'000'000'000;  ///< all boot-ups within this
+  std::int64_t sdo_timeout_ns = 500'000'000;     ///< each SDO answer within this
 };
 
 enum class Phase : std::uint8_t {

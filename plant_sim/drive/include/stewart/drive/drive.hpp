@@ -67,8 +67,8 @@ struct ForceCommand {
   };
   Mode mode = Mode::kOff;
   std::uint32_t decel_inc_per_s2 = 0;  ///< kStop: 0x6085, the ramp [increments/s^2]
-  double target_N = 0;     ///< 0x6071 x 0x6076 / 10^6, clamped to +-max_force_N [N]
-  double max_force_N = 0;  ///< 0x6072 x 0x6076 / 10^6 [N]
+  double target_N = 0;                 ///< 0x6071 x 0x6076 / 10^6, clamped to +-max_force_N [N]
+  double max_force_N = 0;              ///< 0x6072 x 0x6076 / 10^6 [N]
 };
 
 struct DriveCounters {
@@ -162,8 +162,8 @@ class Drive {
   bool sync_seen_ = false;  ///< SYNC timeout armed by the first SYNC in operational
   bool sync_lost_ = false;
   std::int64_t last_sync_ns_ = 0;
-  bool stopping_ = false;                ///< a stop on the quick stop ramp is timed
-  bool brake_closed_ = false;            ///< the brake's feedback
+  bool stopping_ = false;      ///< a stop on the quick stop ramp is timed
+  bool brake_closed_ = false;  ///< the brake's feedback
   std::int64_t quick_stop_end_ns_ = 0;
   std::int64_t stop_ns_ = 0;             ///< its duration [ns]
   std::int64_t quick_stop_sync_ns_ = 0;  ///< SYNC periods elapsed in the stop [ns]

@@ -1,7 +1,8 @@
 // The plant: the platform's true dynamics (RK4, fixed substeps), six emulated drives on one
 // transport, their actuators (per-mille target, force limit, first-order lag), encoders
 // (quantised to the resolution), the drives' quick stop on their 0x6085 ramp, the holding brakes,
-// the mechanical end stops and a scenario of disturbances and faults. Time is passed in (CLOCK_MONOTONIC ns); the process (src/main.cpp) owns the clock.
+// the mechanical end stops and a scenario of disturbances and faults. Time is passed in
+// (CLOCK_MONOTONIC ns); the process (src/main.cpp) owns the clock.
 #pragma once
 
 #include <array>
@@ -40,8 +41,9 @@ struct PlantStats {
   std::uint64_t brake_closings = 0, brake_slips = 0;  ///< brakes that began holding / slipping
   std::uint64_t stop_saturations = 0;  ///< substeps a leg on its ramp was at its force limit
   double stop_excursion_max_m = 0;     ///< largest |L - L at the stop's start| in a stop [m]
-  double brake_slip_max_m = 0;       ///< the longest slip of one brake while closed [m]
-  double realtime_lag_max_s = 0;     ///< largest wall-time lead over the physics (realtime)
+  double brake_slip_max_m = 0;         ///< the longest slip of one brake while closed [m]
+  double brake_hold_drift_max_m = 0;   ///< largest |L - lock| of a holding brake [m]
+  double realtime_lag_max_s = 0;       ///< largest wall-time lead over the physics (realtime)
 };
 
 class Plant {
@@ -125,8 +127,8 @@ class Plant {
   };
   std::array<LegStop, 6> stop_{};
   struct Brake {
-    bool commanded = false;   ///< commanded closed
-    bool closed = false;      ///< mechanically closed (holding or slipping)
+    bool commanded = false;  ///< commanded closed
+    bool closed = false;     ///< mechanically closed (holding or slipping)
     bool slipping = false;
     double switch_at_s = 0;   ///< when the commanded state takes effect [s]
     double lock_m = 0;        ///< the leg length a holding brake keeps [m]
