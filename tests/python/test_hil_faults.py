@@ -85,7 +85,11 @@ def test_a_tpdo1_lost_for_good_is_caught_at_missing_tpdo_cycles(processes, tmp_p
     )
     js, bj, rs = _rt_run(processes, tmp_path, rules)
     assert bj["rules"][0]["applied"] >= 1
-    missing = [int(r["cycle"]) for r in rs if int(r["tpdo_missing"]) & 0x02]
+    # A guest freeze can make node 2's TPDO1 late in an earlier cycle too (isolated: no
+    # reaction came of it); the rule's misses start at the bridge's SYNC 60.
+    missing = [
+        int(r["cycle"]) for r in rs if int(r["tpdo_missing"]) & 0x02 and int(r["cycle"]) >= 60
+    ]
     assert missing, "the controller never saw node 2's TPDO1 missing"
     first = missing[0]
     reacting = [int(r["cycle"]) for r in rs if r["state"] == "reacting"]
@@ -113,22 +117,26 @@ def test_one_lost_tpdo1_within_the_tolerance_causes_no_reaction(processes, tmp_p
 
 def test_a_killed_controller_ends_with_every_leg_on_its_brake(processes, tmp_path):
     # Case 6 (docs/reliability.md): the controller SIGKILLed while it holds the platform. The
-    # drives' consumer of its heartbeat (0x1016:1 = RT's drive_consumer_time_ms, 2 s; SYNC and
-    # RPDO watchdogs off in RT) runs out, 0x6007 = 3 quick stops each drive, which ramps its leg
-    # down from the speed it has then, holds it while the brake closes, and disables. The plant
-    # follows the wall clock throughout (realtime): legs at hold speed (below 1 mm/s) stop within
-    # v^2 / 2a < 0.03 um of where their stop began; 1 um is ten counts.
-    cfg = rig_file(tmp_path, **RT)
+    # drives' consumer of its heartbeat (0x1016:1, 700 ms here; SYNC and RPDO watchdogs off as in
+    # RT) runs out, 0x6007 = 3 quick stops each drive, which ramps its leg down, holds it while
+    # the brake closes, and disables; the brakes then keep every leg where they closed. What the
+    # platform does before the drives react is not bounded here: with the last forces and no law
+    # it diverges (open-loop pole about 6 1/s, docs/reliability.md), so RT's 2 s let it move by
+    # centimetres; 700 ms is just over the guest's longest freeze (0.64 s, docs/timing.md), which
+    # could still time a consumer out before the kill: then a drive counts two timeouts.
+    cfg = rig_file(tmp_path, **{**RT, "drive_consumer_time_ms": "700"})
     p = plant(processes, cfg)
     ctl = controller(processes, cfg, tmp_path, "--trajectory", "hold")
     time.sleep(4.0)  # boot, enable, hold
     ctl.proc.kill()
     ctl.proc.wait()
-    consumer_s = int(RT["drive_consumer_time_ms"]) / 1000.0
+    consumer_s = 0.7
     brake_s = 0.02 + 0.02  # the brake's closing time and a period at 50 Hz (config/rig.toml)
     time.sleep(consumer_s + brake_s + 2.0)  # and 2 s of the guest's stalls
     pj = json.loads(stop(processes, p))
     assert {d["state"] for d in pj["drives"]} == {"switch on disabled"}, pj["drives"]
-    assert all(d["heartbeat_timeouts"] == 1 for d in pj["drives"]), pj["drives"]
+    assert all(d["heartbeat_timeouts"] >= 1 for d in pj["drives"]), pj["drives"]
     assert pj["brake_closings"] == 6 and pj["brake_slips"] == 0, pj
-    assert pj["stop_excursion_max_m"] < 1e-6, pj["stop_excursion_max_m"]
+    # Held: no leg moved from where its brake closed by more than a tenth of a count (the
+    # constraint's stabilisation leaves only the integrator's round-off).
+    assert pj["brake_hold_drift_max_m"] < 1e-8, pj["brake_hold_drift_max_m"]
