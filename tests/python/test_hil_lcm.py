@@ -132,8 +132,11 @@ def test_logplayer_reproduces_the_logged_telemetry(logged_run, tmp_path):
     copy = tmp_path / "replayed.lcmlog"
     logger = start_logger(copy, LCM_URL)  # publishes probes until it is subscribed
     try:
+        # At the recorded pace (-s 1): at 4x the replay lost runs of consecutive messages in the
+        # guest (6 cycles once in 6 full runs, one message once before), a burst the logger's
+        # socket did not take while the guest froze; the check below stays exact.
         r = subprocess.run(
-            [str(lcm_tool("lcm-logplayer")), "-s", "4", f"--lcm-url={LCM_URL}", str(original)],
+            [str(lcm_tool("lcm-logplayer")), "-s", "1", f"--lcm-url={LCM_URL}", str(original)],
             capture_output=True,
             text=True,
             timeout=300,
