@@ -259,7 +259,10 @@ def test_a_directory_instead_of_a_file_is_refused(tmp_path: Path) -> None:
     assert str(tmp_path) in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.hil
 def test_an_interface_that_does_not_exist_is_refused(tmp_path: Path) -> None:
+    # A HIL test: it opens a CAN socket, so it runs only inside the guest or namespace the HIL
+    # tier prepares (there is no vcan9 there), never on the host's interfaces.
     path = tmp_path / "rig.toml"
     path.write_text(RIG.replace('interface = "vcan0"', 'interface = "vcan9"'))
     shutil.copy(CONFIG_DIR / "paper.toml", tmp_path / "paper.toml")
