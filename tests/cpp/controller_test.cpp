@@ -13,6 +13,7 @@
 #include <string>
 
 #include "stewart/can/cia402.hpp"
+#include "stewart/can/codec.hpp"
 #include "stewart/sil/sil_rig.hpp"
 
 namespace stewart::controller {
@@ -153,6 +154,44 @@ TEST(Controller, MissingTpdosWithinTheToleranceAreBridgedBeyondItReacted) {
     EXPECT_EQ(c.state, RunState::kReacting);
     EXPECT_EQ(c.cause, fault::kMissingTpdo);
   }
+}
+
+/// Enables (four SYNCs), then runs `cycles` cycles that must all be running and fault-free.
+void runClean(Rig& rg, int cycles) {
+  for (int k = 0; k < 4; ++k) rg.cycle();
+  for (int k = 0; k < cycles; ++k) {
+    const CycleRecord& c = rg.cycle();
+    ASSERT_EQ(c.state, RunState::kRunning) << c.cycle;
+    ASSERT_EQ(c.faults, 0) << c.cycle;
+  }
+}
+
+TEST(Controller, ABootUpFromARunningDriveReactsAtOnceAndNoFaultResetBringsItBack) {
+  // A foreign NMT reset (or a drive rebooting) shows as its boot-up: the drive is back at its
+  // power-on defaults (PDO mapping, 0x6007, limits), so the rig must not go on with it.
+  Rig rg(rig());
+  runClean(rg, 50);
+  rg.ctl().onFrame(*can::encode(can::Heartbeat{3, can::NmtState::kBootUp}), rg.sim->now());
+  const CycleRecord& c = rg.cycle();  // drive_nmt_cycles = 1: this cycle
+  EXPECT_EQ(c.state, RunState::kReacting);
+  EXPECT_EQ(c.cause, fault::kDriveNmt);
+  EXPECT_EQ(c.nmt_lost, 0x04);
+  EXPECT_EQ(rg.ctl().master().counters().unexpected_nmt, 1u);
+  for (int k = 0; k < 100; ++k) rg.cycle();
+  EXPECT_FALSE(rg.ctl().resetFaults());
+  EXPECT_NE(std::string(rg.ctl().resetRefusal()).find("left operational"), std::string::npos)
+      << rg.ctl().resetRefusal();
+}
+
+TEST(Controller, ASecondSyncProducerReactsInTheCycleItIsSeen) {
+  Rig rg(rig());
+  runClean(rg, 50);
+  rg.ctl().onFrame(*can::encode(can::Sync{9}), rg.sim->now());
+  const CycleRecord& c = rg.cycle();  // foreign_sync_cycles = 1
+  EXPECT_EQ(c.foreign_syncs, 1);
+  EXPECT_EQ(c.state, RunState::kReacting);
+  EXPECT_EQ(c.cause, fault::kForeignSync);
+  EXPECT_EQ(rg.ctl().master().counters().foreign_syncs, 1u);
 }
 
 /// Rest pads `below_m` under the lowest platform joint at home, so a quick stop ends close to home.

@@ -128,7 +128,8 @@ TEST_F(Bus, EnableSequenceOverRpdoAndTheSyncCounter) {
   EXPECT_TRUE(master_.allTpdosIn());
   for (int k = 0; k < 240; ++k) cycle();
   EXPECT_EQ(master_.syncCounter(), 5) << "245 SYNCs: the counter wrapped from 240 to 1";
-  EXPECT_EQ(master_.counters().stray_tpdos, 0u);
+  EXPECT_EQ(master_.counters().duplicate_tpdos, 0u);
+  EXPECT_EQ(master_.counters().conflicting_tpdos, 0u);
   // The drives consumed the master's heartbeat all along: no connection abort.
   for (auto& d : drives_) EXPECT_EQ(d->counters().heartbeat_timeouts, 0u);
 }
@@ -285,6 +286,76 @@ TEST_F(Bus, ALostDriveHeartbeatIsSeenAfterTheConsumerTimeNotBefore) {
   while (now_ - muted_at < 360 * kMs) cycle();
   EXPECT_TRUE(master_.drive(3).heartbeat_lost);
   EXPECT_FALSE(master_.drive(2).heartbeat_lost);
+}
+
+// What a third node on the bus can do to the master (issue: a fault bridge's catalog): every
+// anomaly is counted, and the ones that are faults are flagged for the supervisor.
+TEST_F(Bus, ASecondTpdo1InACycleIsCountedAsDuplicateOrConflictTheNewestCounts) {
+  bootToStarted();
+  for (int k = 0; k < 5; ++k) cycle();
+  const DriveView& d2 = master_.drive(2);
+  const can::Tpdo1 same{2, d2.statusword, d2.position};
+  master_.onFrame(*can::encode(same), now_);
+  EXPECT_EQ(master_.counters().duplicate_tpdos, 1u);
+  EXPECT_FALSE(d2.tpdo_conflict);
+  master_.onFrame(*can::encode(can::Tpdo1{2, same.statusword, same.position + 1000}), now_);
+  EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
+  EXPECT_TRUE(d2.tpdo_conflict);
+  EXPECT_EQ(d2.position, same.position + 1000) << "newest wins";
+  cycle();  // the next SYNC starts a clean cycle
+  EXPECT_FALSE(d2.tpdo_conflict);
+  EXPECT_EQ(d2.position, 2'000'000);
+  EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
+}
+
+TEST_F(Bus, ForeignSyncsMalformedFramesAndAnUnexpectedNmtStateAreCounted) {
+  bootToStarted();
+  for (int k = 0; k < 3; ++k) cycle();
+  // A SYNC on the bus is another producer's: this master never receives its own.
+  master_.onFrame(*can::encode(can::Sync{7}), now_);
+  EXPECT_EQ(master_.counters().foreign_syncs, 1u);
+  cycle();
+  EXPECT_EQ(master_.counters().foreign_syncs, 1u) << "the master's own SYNC is not counted";
+  // The rig's identifiers as a remote frame, a 29-bit frame, a 3-byte TPDO1, an empty
+  // heartbeat: four malformed frames, none taken as data.
+  const std::int32_t before = master_.drive(1).position;
+  can::Frame f = *can::encode(can::Tpdo1{1, 0x0637, 42});
+  can::Frame rtr = f, ext = f, short_f = f, hb{};
+  rtr.rtr = true;
+  rtr.len = 0;
+  ext.extended = true;
+  short_f.len = 3;
+  hb.id = 0x701;
+  hb.len = 0;
+  for (const can::Frame& g : {rtr, ext, short_f, hb}) master_.onFrame(g, now_);
+  EXPECT_EQ(master_.counters().malformed_frames, 4u);
+  EXPECT_EQ(master_.drive(1).position, before);
+  // Another node's traffic on other identifiers is not ours to count.
+  can::Frame other{};
+  other.id = 0x321;
+  other.len = 2;
+  master_.onFrame(other, now_);
+  EXPECT_EQ(master_.counters().malformed_frames, 4u);
+  // A boot-up from a started drive: it reset and lost its configuration.
+  EXPECT_FALSE(master_.drive(3).nmt_lost);
+  master_.onFrame(*can::encode(can::Heartbeat{3, can::NmtState::kBootUp}), now_);
+  EXPECT_TRUE(master_.drive(3).nmt_lost);
+  // A pre-operational heartbeat from a drive that had been operational: its PDOs stopped.
+  master_.onFrame(*can::encode(can::Heartbeat{4, can::NmtState::kPreOperational}), now_);
+  EXPECT_TRUE(master_.drive(4).nmt_lost);
+  EXPECT_EQ(master_.counters().unexpected_nmt, 2u);
+  // Latched: an operational heartbeat afterwards does not bring the configuration back.
+  master_.onFrame(*can::encode(can::Heartbeat{3, can::NmtState::kOperational}), now_);
+  EXPECT_TRUE(master_.drive(3).nmt_lost);
+}
+
+TEST_F(Bus, APreOperationalHeartbeatSentBeforeTheNmtStartIsNotALoss) {
+  bootToStarted();
+  // Started, but node 5 has not been seen operational yet: its heartbeat may have left before
+  // it took the NMT start (the frames crossed on the bus).
+  master_.onFrame(*can::encode(can::Heartbeat{5, can::NmtState::kPreOperational}), now_);
+  EXPECT_FALSE(master_.drive(5).nmt_lost);
+  EXPECT_EQ(master_.counters().unexpected_nmt, 0u);
 }
 
 TEST(BusBudget, TheDefaultCycleFitsAKilohertzOnClassicCanIsRefusedWithTheNumbers) {

@@ -39,6 +39,9 @@ void inject(int k, SupervisorInput& in) {
       in.L_predicted_m(0) = 0.85;
       break;
     case fault::kForceLimit: in.force_saturated = true; break;
+    case fault::kDriveNmt: in.nmt_lost = 0x04; break;
+    case fault::kForeignSync: in.foreign_sync = true; break;
+    case fault::kConflictingTpdo: in.tpdo_conflict = 0x02; break;
     default: break;
   }
 }
@@ -66,7 +69,7 @@ TEST_P(EveryKind, ReactsAtItsCycleCountAndNotBefore) {
 }
 
 // Every kind but the stale position (bit 2), which needs predicted motion: its own test below.
-INSTANTIATE_TEST_SUITE_P(Supervisor, EveryKind, ::testing::Values(0, 1, 3, 4, 5, 6, 7));
+INSTANTIATE_TEST_SUITE_P(Supervisor, EveryKind, ::testing::Values(0, 1, 3, 4, 5, 6, 7, 8, 9, 10));
 
 TEST(Supervisor, IntermittentFaultsDoNotAddUp) {
   SupervisorConfig cfg;

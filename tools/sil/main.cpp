@@ -158,7 +158,7 @@ int run(const Options& o) {
       "\"peak_force_N\": %.10g, \"saturated_cycles\": %ld, \"reaction\": %s, \"cause\": \"%s\", "
       "\"latched_cycle\": %lld, \"released\": %s, \"stop_move_m\": %.6g, "
       "\"stop_turn_rad\": %.6g, \"stop_excursion_max_m\": %.6g, \"stop_saturations\": %llu, "
-      "\"brake_closings\": %llu, \"brake_slips\": %llu, \"wall_s\": %.6g}\n",
+      "\"brake_closings\": %llu, \"brake_slips\": %llu, %s\"wall_s\": %.6g}\n",
       traj->describe().c_str(), config::toString(rig.control.outer_loop), settings.ctc.gains.kp,
       settings.ctc.gains.kd, rig.control.rate_hz, controller::toString(ctl.state()), ctl.error(),
       cycles, static_cast<long long>(ctl.runStartCycle()),
@@ -168,7 +168,8 @@ int run(const Options& o) {
       stop_move_m, stop_turn_rad, sim.plant().stats().stop_excursion_max_m,
       static_cast<unsigned long long>(sim.plant().stats().stop_saturations),
       static_cast<unsigned long long>(sim.plant().stats().brake_closings),
-      static_cast<unsigned long long>(sim.plant().stats().brake_slips), wall);
+      static_cast<unsigned long long>(sim.plant().stats().brake_slips),
+      controller::anomaliesJson(ctl.master().counters()).c_str(), wall);
   return ctl.state() == controller::RunState::kFailed ? 1 : 0;
 }
 

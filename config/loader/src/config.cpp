@@ -515,6 +515,9 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     s.emcy_cycles = cycles("emcy_cycles");
     s.stroke_limit_cycles = cycles("stroke_limit_cycles");
     s.force_limit_cycles = cycles("force_limit_cycles");
+    s.drive_nmt_cycles = cycles("drive_nmt_cycles");
+    s.foreign_sync_cycles = cycles("foreign_sync_cycles");
+    s.conflicting_tpdo_cycles = cycles("conflicting_tpdo_cycles");
     s.max_prediction_error_m = t.number("max_prediction_error_m", "implausibility bound, m");
     s.stale_motion_m = t.number("stale_motion_m", "predicted motion a frozen count contradicts, m");
     for (const char* key : {"max_prediction_error_m", "stale_motion_m"}) {

@@ -92,7 +92,8 @@ Settings settingsFor(const config::RigConfig& rig) {
   const int cycles[control::fault::kKinds] = {
       sv.missing_tpdo_cycles, sv.implausible_position_cycles, sv.stale_position_cycles,
       sv.fk_failure_cycles,   sv.heartbeat_lost_cycles,       sv.emcy_cycles,
-      sv.stroke_limit_cycles, sv.force_limit_cycles};
+      sv.stroke_limit_cycles, sv.force_limit_cycles,          sv.drive_nmt_cycles,
+      sv.foreign_sync_cycles, sv.conflicting_tpdo_cycles};
   std::copy(std::begin(cycles), std::end(cycles), std::begin(sc.cycles));
   sc.max_prediction_error_m = sv.max_prediction_error_m;
   sc.stale_motion_m = sv.stale_motion_m;
@@ -171,6 +172,15 @@ void Controller::measure() {
   CycleRecord& r = record_;
   r.tpdo_missing = 0;
   r.heartbeat_lost = 0;
+  r.nmt_lost = 0;
+  r.tpdo_conflict = 0;
+  const std::uint64_t syncs = master_.counters().foreign_syncs;
+  r.foreign_syncs =
+      static_cast<std::uint8_t>(std::min<std::uint64_t>(syncs - foreign_syncs_seen_, 255));
+  foreign_syncs_seen_ = syncs;
+  const master::MasterCounters& mc = master_.counters();
+  r.bus_anomalies = {mc.duplicate_tpdos, mc.conflicting_tpdos, mc.foreign_syncs,
+                     mc.malformed_frames, mc.unexpected_nmt};
   r.tpdo_last_after_sync_ns = -1;
   std::uint8_t emcy = 0;
   for (int n = 1; n <= master::kDrives; ++n) {
@@ -187,12 +197,26 @@ void Controller::measure() {
       if (prediction_valid_) r.L_m(n - 1) = L_pred_(n - 1);
     }
     if (d.heartbeat_lost) r.heartbeat_lost |= bit;
+    if (d.nmt_lost) r.nmt_lost |= bit;
+    if (d.tpdo_conflict) r.tpdo_conflict |= bit;
     if (d.emcys != emcys_seen_[i]) {
       emcys_seen_[i] = d.emcys;
       if (d.last_emcy != 0) emcy |= bit;
     }
   }
   emcy_ = emcy;
+}
+
+control::SupervisorInput Controller::supervisorInput() const {
+  control::SupervisorInput in;
+  in.tpdo_missing = record_.tpdo_missing;
+  in.heartbeat_lost = record_.heartbeat_lost;
+  in.emcy = emcy_;
+  in.nmt_lost = record_.nmt_lost;
+  in.tpdo_conflict = record_.tpdo_conflict;
+  in.foreign_sync = record_.foreign_syncs != 0;
+  in.L_m = record_.L_m;
+  return in;
 }
 
 bool Controller::allInState(int state) const {
@@ -252,13 +276,9 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
     r.Ldot_est_m_s = out.Ldot_est_m_s;
     r.pose = out.pose;
   }
-  control::SupervisorInput in;
-  in.tpdo_missing = r.tpdo_missing;
-  in.heartbeat_lost = r.heartbeat_lost;
-  in.emcy = emcy_;
+  control::SupervisorInput in = supervisorInput();
   in.fk_ok = ok;
   in.force_saturated = ok && out.saturated;
-  in.L_m = r.L_m;
   in.L_predicted_m = L_pred_;
   in.prediction_valid = prediction_valid_;
   const control::SupervisorVerdict v = supervisor_.step(r.cycle, in);
@@ -310,12 +330,7 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
     case RunState::kReacting: {
       // The supervisor keeps watching (a fault reset needs a fault-free last cycle).
       cwd.fill(cw::kQuickStop);
-      control::SupervisorInput in;
-      in.tpdo_missing = r.tpdo_missing;
-      in.heartbeat_lost = r.heartbeat_lost;
-      in.emcy = emcy_;
-      in.L_m = r.L_m;
-      r.faults = supervisor_.step(r.cycle, in).faults;
+      r.faults = supervisor_.step(r.cycle, supervisorInput()).faults;
       break;
     }
     case RunState::kStopping: {
@@ -411,6 +426,13 @@ bool Controller::resetFaults() {
   if (record_.tpdo_missing != 0) {
     std::snprintf(refusal_, sizeof refusal_, "fault reset refused: TPDOs missing (0x%02X)",
                   record_.tpdo_missing);
+    return false;
+  }
+  if (record_.nmt_lost != 0) {
+    std::snprintf(refusal_, sizeof refusal_,
+                  "fault reset refused: drive(s) 0x%02X left operational since the start (lost "
+                  "their configuration): restart the rig",
+                  record_.nmt_lost);
     return false;
   }
   // Re-enable (fault reset where needed) and hold the pose measured now (FK of the last

@@ -177,25 +177,63 @@ void Master::next(int i, std::int64_t now_ns) {
   for (auto& d : drives_) d.last_heartbeat_ns = now_ns;
 }
 
+namespace {
+
+/// One of the identifiers the rig's protocol uses (SYNC, EMCY, TPDO1, SDO answer, heartbeat of
+/// nodes 1..6), whatever the frame's format.
+bool rigId(std::uint32_t id) {
+  const auto node_of = [id](std::uint32_t base) { return id > base && id <= base + kDrives; };
+  return id == can::cob::kSync || node_of(can::cob::kEmcy) || node_of(can::cob::kTpdo1) ||
+         node_of(can::cob::kSdoResponse) || node_of(can::cob::kHeartbeat);
+}
+
+}  // namespace
+
 void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
-  if (f.error || f.extended || f.rtr) return;
+  if (f.error) return;
   const std::uint32_t id = f.id;
-  if (id > can::cob::kTpdo1 && id <= can::cob::kTpdo1 + kDrives) {
+  if (f.extended || f.rtr || f.fd) {
+    // Nothing the drives send looks like this; with a rig identifier it is counted (a third
+    // node, a misconfigured drive), otherwise it is somebody else's traffic.
+    if (rigId(id)) ++counters_.malformed_frames;
+    return;
+  }
+  bool decoded = true;
+  if (id == can::cob::kSync) {
+    // This master is the SYNC producer and does not receive its own frames: any SYNC on the
+    // bus is another producer's.
+    ++counters_.foreign_syncs;
+  } else if (id > can::cob::kTpdo1 && id <= can::cob::kTpdo1 + kDrives) {
     const auto t = can::decodeTpdo1(f);
-    if (!t) return;
-    DriveView& d = drives_[t->node - 1u];
-    if (d.tpdo_in) ++counters_.stray_tpdos;
-    d.tpdo_in = true;
-    d.tpdo_ns = now_ns;
-    d.statusword = t->statusword;
-    d.position = t->position;
-    ++counters_.tpdos;
+    if (!t) {
+      decoded = false;
+    } else {
+      DriveView& d = drives_[t->node - 1u];
+      if (d.tpdo_in) {
+        // A second TPDO1 in the cycle: the same data is a duplicate (harmless); other data
+        // means two producers or a frame from another cycle. The newest counts.
+        if (t->statusword == d.statusword && t->position == d.position) {
+          ++counters_.duplicate_tpdos;
+        } else {
+          ++counters_.conflicting_tpdos;
+          d.tpdo_conflict = true;
+        }
+      }
+      d.tpdo_in = true;
+      d.tpdo_ns = now_ns;
+      d.statusword = t->statusword;
+      d.position = t->position;
+      if (phase_ == Phase::kStarted) d.operational_seen = true;
+      ++counters_.tpdos;
+    }
   } else if (id > can::cob::kEmcy && id <= can::cob::kEmcy + kDrives) {
     if (const auto e = can::decodeEmcy(f)) {
       DriveView& d = drives_[e->node - 1u];
       d.last_emcy = e->error_code;
       ++d.emcys;
       ++counters_.emcys;
+    } else {
+      decoded = false;
     }
   } else if (id > can::cob::kHeartbeat && id <= can::cob::kHeartbeat + kDrives) {
     if (const auto hb = can::decodeHeartbeat(f)) {
@@ -204,11 +242,28 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
       d.last_heartbeat_ns = now_ns;
       d.heartbeat_lost = false;  // the supervisor latches the loss, not the view
       if (hb->state == can::NmtState::kBootUp && phase_ == Phase::kWaitBootUp) d.booted = true;
+      if (phase_ == Phase::kStarted) {
+        // Started drives are operational. A boot-up means it reset (its PDO mapping is the
+        // default again); another state once it was operational means its PDOs stopped. A
+        // pre-operational heartbeat sent before it took the NMT start is not yet a loss.
+        const bool operational = hb->state == can::NmtState::kOperational;
+        if (operational) {
+          d.operational_seen = true;
+        } else if (hb->state == can::NmtState::kBootUp || d.operational_seen) {
+          d.nmt_lost = true;
+          ++counters_.unexpected_nmt;
+        }
+      }
+    } else {
+      decoded = false;
     }
   } else if (id > can::cob::kSdoResponse && id <= can::cob::kSdoResponse + kDrives) {
     if (const auto r = can::decodeSdo(f))
       onSdo(static_cast<int>(id - can::cob::kSdoResponse) - 1, *r, now_ns);
+    else
+      decoded = false;
   }
+  if (!decoded) ++counters_.malformed_frames;
 }
 
 void Master::poll(std::int64_t now_ns) {
@@ -261,7 +316,10 @@ void Master::poll(std::int64_t now_ns) {
 void Master::sendSync(std::int64_t now_ns) {
   (void)now_ns;
   counter_ = static_cast<std::uint8_t>(counter_ % can::kSyncCounterMax + 1);
-  for (auto& d : drives_) d.tpdo_in = false;
+  for (auto& d : drives_) {
+    d.tpdo_in = false;
+    d.tpdo_conflict = false;
+  }
   send(*can::encode(can::Sync{counter_}));
   ++counters_.syncs;
 }

@@ -18,7 +18,9 @@ std::unique_ptr<control::Trajectory> makeTrajectory(const std::string& name, con
 }
 
 void writeCsvHeader(std::FILE* f) {
-  std::fprintf(f, "cycle,t_s,state,sync_counter,faults,cause,tpdo_missing,heartbeat_lost");
+  std::fprintf(f,
+               "cycle,t_s,state,sync_counter,faults,cause,tpdo_missing,heartbeat_lost,nmt_lost,"
+               "tpdo_conflict,foreign_syncs");
   for (const char* k :
        {"L", "L_ref", "L_pred", "Ldot_est", "f_cmd", "f_pm", "statusword", "controlword"})
     for (int i = 1; i <= 6; ++i) std::fprintf(f, ",%s%d", k, i);
@@ -28,9 +30,9 @@ void writeCsvHeader(std::FILE* f) {
 }
 
 void writeCsvRow(std::FILE* f, const CycleRecord& r) {
-  std::fprintf(f, "%lld,%.17g,%s,%u,%u,%u,%u,%u", static_cast<long long>(r.cycle), r.t_s,
+  std::fprintf(f, "%lld,%.17g,%s,%u,%u,%u,%u,%u,%u,%u,%u", static_cast<long long>(r.cycle), r.t_s,
                toString(r.state), r.sync_counter, r.faults, r.cause, r.tpdo_missing,
-               r.heartbeat_lost);
+               r.heartbeat_lost, r.nmt_lost, r.tpdo_conflict, r.foreign_syncs);
   for (const Vec6* v : {&r.L_m, &r.L_ref_m, &r.L_pred_m, &r.Ldot_est_m_s, &r.force_N})
     for (int i = 0; i < 6; ++i) std::fprintf(f, ",%.17g", (*v)(i));
   for (int i = 0; i < 6; ++i)
@@ -42,6 +44,19 @@ void writeCsvRow(std::FILE* f, const CycleRecord& r) {
                static_cast<long long>(r.sync_ns), static_cast<long long>(r.tpdo_last_after_sync_ns),
                static_cast<long long>(r.wakeup_latency_ns), static_cast<long long>(r.compute_ns),
                static_cast<unsigned long long>(r.overruns));
+}
+
+std::string anomaliesJson(const master::MasterCounters& c) {
+  char buf[320];
+  std::snprintf(buf, sizeof buf,
+                "\"duplicate_tpdos\": %llu, \"conflicting_tpdos\": %llu, \"foreign_syncs\": %llu, "
+                "\"malformed_frames\": %llu, \"unexpected_nmt\": %llu, ",
+                static_cast<unsigned long long>(c.duplicate_tpdos),
+                static_cast<unsigned long long>(c.conflicting_tpdos),
+                static_cast<unsigned long long>(c.foreign_syncs),
+                static_cast<unsigned long long>(c.malformed_frames),
+                static_cast<unsigned long long>(c.unexpected_nmt));
+  return buf;
 }
 
 }  // namespace stewart::controller

@@ -15,6 +15,9 @@ const char* faultName(std::uint16_t bit) {
     case fault::kEmcy: return "EMCY";
     case fault::kStrokeLimit: return "stroke limit";
     case fault::kForceLimit: return "force limit";
+    case fault::kDriveNmt: return "drive left operational";
+    case fault::kForeignSync: return "foreign SYNC";
+    case fault::kConflictingTpdo: return "conflicting TPDO";
     default: return "?";
   }
 }
@@ -31,6 +34,9 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
   if (in.tpdo_missing) f |= fault::kMissingTpdo;
   if (in.heartbeat_lost) f |= fault::kHeartbeatLost;
   if (in.emcy) f |= fault::kEmcy;
+  if (in.nmt_lost) f |= fault::kDriveNmt;
+  if (in.foreign_sync) f |= fault::kForeignSync;
+  if (in.tpdo_conflict) f |= fault::kConflictingTpdo;
   if (!in.fk_ok) f |= fault::kFkFailed;
   if (in.force_saturated) f |= fault::kForceLimit;
   if (positions) {

@@ -215,6 +215,12 @@ class TelemetryWriter {
     m.wakeup_latency_ns = r.wakeup_latency_ns;
     m.tpdo_last_after_sync_ns = r.tpdo_last_after_sync_ns;
     m.compute_ns = r.compute_ns;
+    m.heartbeat_lost = r.heartbeat_lost;
+    m.nmt_lost = r.nmt_lost;
+    m.tpdo_conflict = r.tpdo_conflict;
+    m.foreign_syncs = r.foreign_syncs;
+    for (std::size_t i = 0; i < r.bus_anomalies.size(); ++i)
+      m.bus_anomalies[i] = static_cast<std::int64_t>(r.bus_anomalies[i]);
     lc_->publish("CONTROLLER_STATUS", &m);
   }
 
@@ -518,7 +524,7 @@ int run(const Options& o) {
       "\"reaction\": %s, \"cause\": \"%s\", \"latched_cycle\": %lld, \"fault_record\": \"%s\", "
       "\"syncs\": %llu, \"tpdos\": %llu, \"rpdos\": %llu, \"emcys\": %llu, \"sent\": %llu, "
       "\"received\": %llu, \"kernel_drops\": %llu, \"send_failures\": %llu, "
-      "\"telemetry_dropped\": %llu, \"lcm_published\": %lld, \"realtime\": {\"fifo\": %s, "
+      "\"telemetry_dropped\": %llu, \"lcm_published\": %lld, %s\"realtime\": {\"fifo\": %s, "
       "\"priority\": %d, \"memory_locked\": %s, \"pinned\": %s}}\n",
       sv.cause ? "true" : "false", sv.cause ? control::faultName(sv.cause) : "",
       static_cast<long long>(sv.latched_cycle), o.fault_record.c_str(),
@@ -528,8 +534,8 @@ int run(const Options& o) {
       static_cast<unsigned long long>(ts.kernel_drops),
       static_cast<unsigned long long>(mc.send_failures),
       static_cast<unsigned long long>(ring->dropped()), static_cast<long long>(writer.published()),
-      rt.fifo ? "true" : "false", rt.priority, rt.memory_locked ? "true" : "false",
-      rt.pinned ? "true" : "false");
+      controller::anomaliesJson(mc).c_str(), rt.fifo ? "true" : "false", rt.priority,
+      rt.memory_locked ? "true" : "false", rt.pinned ? "true" : "false");
   std::fflush(stdout);
   if (net_down || ctl.state() == controller::RunState::kFailed) return 1;
   return allocations == 0 ? 0 : 3;

@@ -127,6 +127,7 @@ struct SupervisorSettings {
   int missing_tpdo_cycles = 2, implausible_position_cycles = 2, stale_position_cycles = 10;
   int fk_failure_cycles = 1, heartbeat_lost_cycles = 1, emcy_cycles = 1;
   int stroke_limit_cycles = 1, force_limit_cycles = 25;
+  int drive_nmt_cycles = 1, foreign_sync_cycles = 1, conflicting_tpdo_cycles = 2;
   double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible [m]
   double stale_motion_m = 1e-6;          ///< predicted motion a frozen count contradicts [m]
   int record_cycles = 500;               ///< fault record length [cycles]

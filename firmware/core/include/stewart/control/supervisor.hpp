@@ -25,7 +25,13 @@ inline constexpr std::uint16_t kHeartbeatLost = 1 << 4;  ///< a drive's heartbea
 inline constexpr std::uint16_t kEmcy = 1 << 5;           ///< a drive sent an EMCY (not a reset)
 inline constexpr std::uint16_t kStrokeLimit = 1 << 6;    ///< a leg outside [min, max] length
 inline constexpr std::uint16_t kForceLimit = 1 << 7;     ///< a command at the force limit
-inline constexpr int kKinds = 8;
+/// A started drive sent a boot-up or left operational: it lost its configuration (a reset, a
+/// foreign NMT command) and must be booted again; no fault reset brings it back.
+inline constexpr std::uint16_t kDriveNmt = 1 << 8;
+inline constexpr std::uint16_t kForeignSync = 1 << 9;  ///< a second SYNC producer on the bus
+/// A second TPDO1 of a node with other data in the same cycle (two producers of one COB-ID)
+inline constexpr std::uint16_t kConflictingTpdo = 1 << 10;
+inline constexpr int kKinds = 11;
 }  // namespace fault
 const char* faultName(std::uint16_t single_fault_bit);
 
@@ -36,7 +42,7 @@ enum class Reaction : std::uint8_t {
 
 struct SupervisorConfig {
   /// Consecutive faulty cycles after which each kind leads to the reaction (index = bit number).
-  int cycles[fault::kKinds] = {2, 2, 10, 1, 1, 1, 1, 25};
+  int cycles[fault::kKinds] = {2, 2, 10, 1, 1, 1, 1, 25, 1, 1, 2};
   double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible
   double stale_motion_m = 1e-6;  ///< predicted motion per cycle that a frozen count contradicts
   Reaction reaction = Reaction::kQuickStop;
@@ -47,6 +53,9 @@ struct SupervisorInput {
   std::uint8_t tpdo_missing = 0;    ///< bit n-1: node n's TPDO1 missing this cycle
   std::uint8_t heartbeat_lost = 0;  ///< bit n-1
   std::uint8_t emcy = 0;            ///< bit n-1: node n sent an EMCY (error code != 0) this cycle
+  std::uint8_t nmt_lost = 0;        ///< bit n-1: node n left operational since NMT start
+  std::uint8_t tpdo_conflict = 0;   ///< bit n-1: two different TPDO1 of node n this cycle
+  bool foreign_sync = false;        ///< a SYNC this master did not send came this cycle
   bool fk_ok = true;
   bool force_saturated = false;       ///< the law hit the force limit this cycle
   Vec6 L_m = Vec6::Zero();            ///< measured leg lengths [m]

@@ -67,6 +67,9 @@ struct CycleRecord {
   std::uint8_t sync_counter = 0;
   std::uint8_t tpdo_missing = 0;    ///< bit n-1: node n's TPDO1 not in at the deadline
   std::uint8_t heartbeat_lost = 0;  ///< bit n-1
+  std::uint8_t nmt_lost = 0;        ///< bit n-1: node n left operational since NMT start
+  std::uint8_t tpdo_conflict = 0;   ///< bit n-1: two different TPDO1 of node n this cycle
+  std::uint8_t foreign_syncs = 0;   ///< SYNCs of another producer since the last cycle (sat.)
   std::uint16_t faults = 0;         ///< supervisor fault bits this cycle
   std::uint16_t cause = 0;          ///< the fault that latched the reaction (0: none)
   int fk_iterations = 0;
@@ -81,6 +84,9 @@ struct CycleRecord {
   std::array<std::uint16_t, 6> controlword{};
   std::array<std::int16_t, 6> force_per_mille{};
   std::int64_t tpdo_last_after_sync_ns = -1;  ///< latest TPDO1 arrival after SYNC [ns]
+  /// The master's anomaly counters since the start: duplicate TPDO1, conflicting TPDO1,
+  /// foreign SYNC, malformed frames, unexpected NMT states (master::MasterCounters).
+  std::array<std::uint64_t, 5> bus_anomalies{};
   // Filled by the process (its clock), not by the core:
   std::int64_t wakeup_latency_ns = 0;  ///< cycle start - deadline [ns]
   std::int64_t compute_ns = 0;         ///< endCycle() execution time [ns]
@@ -126,6 +132,8 @@ class Controller {
 
  private:
   void measure();
+  /// What this cycle's measurements tell the supervisor (the law's part filled by running()).
+  control::SupervisorInput supervisorInput() const;
   void enabling(std::array<std::uint16_t, 6>& cw, Vec6& f);
   void running(std::array<std::uint16_t, 6>& cw, Vec6& f);
   bool allInState(int state) const;
@@ -149,6 +157,7 @@ class Controller {
   Vec6 f_hold_ = Vec6::Zero(), f_last_ = Vec6::Zero(), L_pred_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
   std::array<std::uint32_t, 6> emcys_seen_{};
+  std::uint64_t foreign_syncs_seen_ = 0;
   std::uint8_t emcy_ = 0;  ///< bit n-1: a new EMCY (not an error reset) from node n this cycle
   char error_[320] = "";
   char refusal_[160] = "";

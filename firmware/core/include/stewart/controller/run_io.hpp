@@ -27,5 +27,8 @@ std::unique_ptr<control::Trajectory> makeTrajectory(const std::string& name, con
 void writeCsvHeader(std::FILE* f);
 /// All doubles with 17 significant digits (exact round trip).
 void writeCsvRow(std::FILE* f, const CycleRecord& r);
+/// The master's bus-anomaly counters as JSON members, each followed by ", " (for the
+/// summaries of stewart-controller and stewart-sil).
+std::string anomaliesJson(const master::MasterCounters& c);
 
 }  // namespace stewart::controller

@@ -67,12 +67,28 @@ struct DriveView {
   std::int64_t tpdo_ns = 0;   ///< its arrival time
   std::uint16_t last_emcy = 0;
   std::uint32_t emcys = 0;
+  /// Seen operational since NMT start (an operational heartbeat or a TPDO1, which only an
+  /// operational drive sends): from then on any other NMT state is a loss (nmt_lost).
+  bool operational_seen = false;
+  /// Latched: the started drive sent a boot-up, or a heartbeat other than operational once it
+  /// had been operational. It lost its PDO configuration (a reset) or stopped its PDOs.
+  bool nmt_lost = false;
+  /// This cycle a second TPDO1 with other data than the first came (the newest counts).
+  bool tpdo_conflict = false;
 };
 
 struct MasterCounters {
-  std::uint64_t syncs = 0, tpdos = 0, rpdos = 0, stray_tpdos = 0, sdo_requests = 0;
+  std::uint64_t syncs = 0, tpdos = 0, rpdos = 0, sdo_requests = 0;
   std::uint64_t emcys = 0, send_failures = 0, heartbeats = 0;
   std::uint64_t sdo_absent = 0;  ///< plan items a drive does not have (0x06020000, allowed)
+  // Anomalies on the bus (docs/reliability.md says which of them are faults):
+  std::uint64_t duplicate_tpdos = 0;    ///< a second TPDO1 of a node in a cycle, same data
+  std::uint64_t conflicting_tpdos = 0;  ///< a second TPDO1 of a node in a cycle, other data
+  std::uint64_t foreign_syncs = 0;      ///< a SYNC this master did not send (0x080 received)
+  /// A frame with one of the rig's 11-bit identifiers that is not what the protocol sends
+  /// there: a remote frame, a 29-bit or FD frame with that number, or a wrong length.
+  std::uint64_t malformed_frames = 0;
+  std::uint64_t unexpected_nmt = 0;  ///< boot-ups / non-operational heartbeats after start
 };
 
 class Master {
