@@ -297,13 +297,13 @@ TEST_F(Bus, ASecondTpdo1InACycleIsCountedAsDuplicateOrConflictTheNewestCounts) {
   const can::Tpdo1 same{2, d2.statusword, d2.position};
   master_.onFrame(*can::encode(same), now_);
   EXPECT_EQ(master_.counters().duplicate_tpdos, 1u);
-  EXPECT_FALSE(d2.tpdo_conflict);
+  EXPECT_EQ(d2.tpdo_conflicts, 0u);
   master_.onFrame(*can::encode(can::Tpdo1{2, same.statusword, same.position + 1000}), now_);
   EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
-  EXPECT_TRUE(d2.tpdo_conflict);
+  EXPECT_EQ(d2.tpdo_conflicts, 1u);
   EXPECT_EQ(d2.position, same.position + 1000) << "newest wins";
   cycle();  // the next SYNC starts a clean cycle
-  EXPECT_FALSE(d2.tpdo_conflict);
+  EXPECT_EQ(d2.tpdo_conflicts, 1u);
   EXPECT_EQ(d2.position, 2'000'000);
   EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
 }

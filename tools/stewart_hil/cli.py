@@ -53,6 +53,14 @@ def _parser() -> argparse.ArgumentParser:
         help="fault rules (docs/reliability.md): the plant on vcan1, stewart-faultbridge between",
     )
     run.add_argument("--out", type=Path, help="output directory (default: results/run/<time>)")
+    flt = sub.add_parser(
+        "faults", help="the fault catalog: each case injected, measured, one table and plots"
+    )
+    flt.add_argument("--cases", help="comma-separated case numbers (default: all)")
+    flt.add_argument("--out", type=Path, help="output directory (default: results/faults/<time>)")
+    flt.add_argument(
+        "--write-docs", action="store_true", help="replace docs/reliability.md's catalog table"
+    )
     rep = sub.add_parser("report", help="summary, plots and table of a rig run's LCM log")
     rep.add_argument("log", type=Path)
     rep.add_argument("--out", type=Path, help="output directory (default: the log's)")
@@ -162,6 +170,10 @@ def main(argv: list[str] | None = None) -> int:
                     out=args.out,
                 )
             )
+        if args.command == "faults":
+            from .faults import main as faults_main
+
+            return faults_main(args.cases, args.out, args.write_docs)
         if args.command == "report":
             from .report import report, summary_text
 

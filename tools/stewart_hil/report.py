@@ -29,6 +29,9 @@ FAULTS = (
     "EMCY",
     "stroke limit",
     "force limit",
+    "drive left operational",
+    "foreign SYNC",
+    "conflicting TPDO",
 )
 
 

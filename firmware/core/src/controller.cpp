@@ -198,7 +198,10 @@ void Controller::measure() {
     }
     if (d.heartbeat_lost) r.heartbeat_lost |= bit;
     if (d.nmt_lost) r.nmt_lost |= bit;
-    if (d.tpdo_conflict) r.tpdo_conflict |= bit;
+    if (d.tpdo_conflicts != conflicts_seen_[i]) {
+      conflicts_seen_[i] = d.tpdo_conflicts;
+      r.tpdo_conflict |= bit;
+    }
     if (d.emcys != emcys_seen_[i]) {
       emcys_seen_[i] = d.emcys;
       if (d.last_emcy != 0) emcy |= bit;
@@ -266,7 +269,16 @@ void Controller::enabling(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
 void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   CycleRecord& r = record_;
   const double t_traj = static_cast<double>(grid_index_ - traj_origin_grid_) * s_.ctc.period_s;
-  const control::CtcOutput out = ctc_.step(r.L_m, t_traj, *active_);
+  // An implausible length (further from the one-cycle prediction than the supervisor accepts)
+  // is not given to the law: within the supervisor's tolerance it runs on the prediction, as
+  // for a missing TPDO. Fed to the law, one corrupted 6.6 mm jump made it command the force
+  // limit, and the platform moved by centimetres before the second implausible cycle latched.
+  Vec6 L_law = r.L_m;
+  if (prediction_valid_)
+    for (int i = 0; i < 6; ++i)
+      if (std::abs(r.L_m(i) - L_pred_(i)) > s_.supervisor.max_prediction_error_m)
+        L_law(i) = L_pred_(i);
+  const control::CtcOutput out = ctc_.step(L_law, t_traj, *active_);
   r.fk_iterations = out.fk_iterations;
   r.saturated = out.saturated;
   const bool ok = out.status == control::CtcStatus::kOk;

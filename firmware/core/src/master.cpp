@@ -216,7 +216,7 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
           ++counters_.duplicate_tpdos;
         } else {
           ++counters_.conflicting_tpdos;
-          d.tpdo_conflict = true;
+          ++d.tpdo_conflicts;
         }
       }
       d.tpdo_in = true;
@@ -316,10 +316,7 @@ void Master::poll(std::int64_t now_ns) {
 void Master::sendSync(std::int64_t now_ns) {
   (void)now_ns;
   counter_ = static_cast<std::uint8_t>(counter_ % can::kSyncCounterMax + 1);
-  for (auto& d : drives_) {
-    d.tpdo_in = false;
-    d.tpdo_conflict = false;
-  }
+  for (auto& d : drives_) d.tpdo_in = false;
   send(*can::encode(can::Sync{counter_}));
   ++counters_.syncs;
 }

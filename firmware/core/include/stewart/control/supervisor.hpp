@@ -54,7 +54,7 @@ struct SupervisorInput {
   std::uint8_t heartbeat_lost = 0;  ///< bit n-1
   std::uint8_t emcy = 0;            ///< bit n-1: node n sent an EMCY (error code != 0) this cycle
   std::uint8_t nmt_lost = 0;        ///< bit n-1: node n left operational since NMT start
-  std::uint8_t tpdo_conflict = 0;   ///< bit n-1: two different TPDO1 of node n this cycle
+  std::uint8_t tpdo_conflict = 0;   ///< bit n-1: two different TPDO1 of node n since last cycle
   bool foreign_sync = false;        ///< a SYNC this master did not send came this cycle
   bool fk_ok = true;
   bool force_saturated = false;       ///< the law hit the force limit this cycle

@@ -73,8 +73,10 @@ struct DriveView {
   /// Latched: the started drive sent a boot-up, or a heartbeat other than operational once it
   /// had been operational. It lost its PDO configuration (a reset) or stopped its PDOs.
   bool nmt_lost = false;
-  /// This cycle a second TPDO1 with other data than the first came (the newest counts).
-  bool tpdo_conflict = false;
+  /// Second TPDO1s in a cycle with other data than the first (the newest counts), since the
+  /// start: the controller looks at what came since its last cycle, so one arriving after the
+  /// deadline is not lost.
+  std::uint32_t tpdo_conflicts = 0;
 };
 
 struct MasterCounters {

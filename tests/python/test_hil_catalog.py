@@ -1,0 +1,39 @@
+"""The fault catalog (docs/reliability.md, tools/stewart_hil/faults.py), each case a HIL test in
+the guest: the fault injected during a realtime run at 50 Hz (a stewart-faultbridge rule between
+the controller on vcan0 and the plant on vcan1, or a signal to a process), and the expectation
+the case derives from the configuration asserted: which reaction, how many cycles after the
+first affected frame (the bound and its derivation are in the case's `Expect.why`), or that no
+reaction came where the fault is within a tolerance; the counters it must leave; the drives'
+own reaction where the controller is gone; the fault reset where recovery is meant to work."""
+
+from __future__ import annotations
+
+import signal
+
+import pytest
+from stewart_hil import faults
+
+pytestmark = pytest.mark.hil
+
+
+@pytest.mark.parametrize("number", [c.number for c in faults.CASES])
+def test_catalog_case(number: str, tmp_path) -> None:
+    c = faults.case(number)
+    r = faults.run_case(c, tmp_path / f"case-{number}")
+    summary = {k: r.controller.get(k) for k in ("state", "cause", "latched_cycle", "overruns")}
+    assert r.ok, (
+        f"case {number} ({c.name}): {'; '.join(r.problems)}; expected: {c.expect.why}; "
+        f"first affected cycle {r.first_cycle}, controller {summary}, "
+        f"bridge rules {r.bridge.get('rules')}"
+    )
+    if c.expect.cause and c.expect.latency:
+        assert r.latency is not None
+    plant_killed = c.signal is not None and c.signal[:2] == ("plant", signal.SIGKILL)
+    if r.cause and not plant_killed:  # a killed plant publishes no truth any more
+        # Every reaction ends held: the drives disabled or on their brakes, and no brake slipped
+        # in the cases the controller stays alive for (the platform was held under the law up to
+        # the reaction, so each leg's static load is the home pose's, below the 1.5 kN holding
+        # force: config/rig.toml plant.brake_holding_force_N).
+        assert r.safe_cycles is not None, "the drives never reached a held state"
+        if c.signal is None or c.signal[0] != "plant":
+            assert r.brake_slips == 0, r.plant

@@ -1,0 +1,915 @@
+"""`stewart-hil faults`: the fault catalog, each case injected into a realtime rig run, measured
+and written as one table (docs/reliability.md) with one plot per case.
+
+Each case runs the rig as the guest's realtime tests do (50 Hz, controller on vcan0, plant on
+vcan1, stewart-faultbridge between them, lcm-logger recording the telemetry, the plant's truth
+and every injection) and injects its fault on the wire (a bridge rule) or in a process (a
+signal). From the controller's CSV, the processes' JSON summaries and the log it measures the
+cycle of the first affected frame, the cycle the supervisor latched its reaction, the reaction,
+the cycles until every drive was held or disabled, how far the platform moved from where the
+reaction began (plant truth), whether a fault reset brought the rig back, and what was lost.
+Each case states its expectation, derived from the configuration (`Case.expect`); the table
+shows the measurement next to it and the HIL test (tests/python/test_hil_catalog.py) asserts it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .paths import (
+    RESULTS_DIR,
+    ROOT,
+    binary,
+    import_lcm_types,
+    restore_stop_signals,
+    write_rig_variant,
+)
+from .report import FAULTS
+
+IFACE, PLANT_IFACE = "vcan0", "vcan1"
+LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+# The guest's realtime configuration (tests/python/test_hil_rig.py RT, docs/timing.md): 50 Hz,
+# five missing cycles tolerated, the drives' own SYNC and RPDO watchdogs off and a 2 s consumer
+# time for the master's heartbeat (the guest freezes for up to 0.64 s). A case that needs a
+# watchdog turns it on in its own `rig`. Through the bridge a TPDO crosses it twice (SYNC out,
+# TPDO back; p50 1.6 ms, p99 12.5 ms each in the guest, docs/benchmarks.md), so the drives get
+# 16 ms to answer (deadline 16.75 ms of the 20 ms period) and five late cycles in a row are
+# tolerated, as for the guest's Python peers (test_hil_rig.py RT_PY): with three, a healthy run
+# reacted before its injection in 1 of 20 cases (late TPDOs in cycles 45-47 of case 10).
+RT = {
+    "rate_hz": "50.0",
+    "observer_omega_rad_s": "50.0",
+    "substep_s": "2.0e-3",
+    "drive_response_s": "0.016",
+    "missing_tpdo_cycles": "5",
+    "sync_timeout_periods": "0",
+    "rpdo_timeout_periods": "0",
+    "drive_consumer_time_ms": "2000",
+}
+T_S = 1.0 / float(RT["rate_hz"])  # the cycle [s]
+N_MISSING = int(RT["missing_tpdo_cycles"])
+AT_SYNC = 60  # bridge rules start at the bridge's 60th SYNC: 1.1 s after the law took over
+DRIVE_HB_TIMEOUT_S = 0.250  # controller.drive_heartbeat_timeout_ms (config/rig.toml)
+DRIVE_HB_PERIOD_S = 0.100  # controller.drive_heartbeat_ms
+STALE_CYCLES = 10  # supervisor.stale_position_cycles
+IMPLAUSIBLE_CYCLES = 2  # supervisor.implausible_position_cycles
+CONFLICT_CYCLES = 2  # supervisor.conflicting_tpdo_cycles
+
+# plant_truth_t.drive_state (stewart::can::cia402::State) and brake_state
+OPERATION_ENABLED, QUICK_STOP_ACTIVE = 4, 5
+BRAKE_HOLDING = 1
+
+
+def _rule(name: str, direction: str, action: str, **keys: object) -> str:
+    lines = ["[[rule]]", f'name = "{name}"', f'direction = "{direction}"', f'action = "{action}"']
+    for k, v in keys.items():
+        if isinstance(v, str):
+            lines.append(f'{k} = "{v}"')
+        elif isinstance(v, list):
+            lines.append(f"{k} = [{', '.join(hex(x) if k != 'bytes' else str(x) for x in v)}]")
+        elif isinstance(v, int) and k in ("cob_id", "id"):
+            lines.append(f"{k} = {hex(v)}")
+        else:
+            lines.append(f"{k} = {v}")
+    return "\n".join(lines) + "\n"
+
+
+@dataclass
+class Expect:
+    """What the case must show. `cause`: the supervisor's latched fault ("" = no reaction,
+    "any" = a reaction, whichever fault the first cycle shows);
+    `latency`: (lo, hi) cycles from the first affected cycle to the latch, inclusive."""
+
+    cause: str = ""
+    latency: tuple[int, int] | None = None
+    why: str = ""  # the derivation of the bound, for the table and the test
+    counters: dict[str, int] = field(default_factory=dict)  # controller summary key >= value
+    recover: bool = False  # a fault reset after the injection ended brings the rig back
+    # The drives react on their own (their consumer of the master's heartbeat, 0x6007): each
+    # times out once, quick stops, closes its brake and disables.
+    drives_react: bool = False
+
+
+@dataclass
+class Case:
+    number: str
+    name: str
+    injection: str
+    expect: Expect
+    rules: str = ""
+    trajectory: str = "hold"
+    duration_s: float = 3.0
+    rig: dict[str, str] = field(default_factory=dict)
+    scenario: str = ""
+    signal: tuple[str, int, float, float] | None = None  # (process, signal, at_s, resume_after_s)
+    settle_s: float = 0.0  # the plant runs on this long after the controller ended
+
+
+def _cases() -> list[Case]:
+    tpdo = 0x180
+    n2 = f"{N_MISSING - 1}"
+    return [
+        Case(
+            "1",
+            "one TPDO1 lost (within tolerance)",
+            "drop node 4's TPDO1 at SYNC 60 only",
+            Expect(why=f"1 missing cycle < missing_tpdo_cycles = {N_MISSING}"),
+            _rule(
+                "one TPDO1 of node 4",
+                "to_controller",
+                "drop",
+                cob_id=tpdo + 4,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 1,
+            ),
+        ),
+        Case(
+            "2",
+            "TPDO1 of one drive lost for good",
+            "drop node 2's TPDO1 from SYNC 60 on",
+            Expect(
+                "missing TPDO",
+                (N_MISSING - 1, N_MISSING - 1),
+                f"missing from the first cycle, reaction after {N_MISSING} in a row: +{n2}",
+            ),
+            _rule("node 2 TPDO1 lost", "to_controller", "drop", cob_id=tpdo + 2, from_sync=AT_SYNC),
+        ),
+        Case(
+            "3",
+            "all TPDOs lost (plant frozen)",
+            "SIGSTOP the plant 1.2 s into the run, SIGCONT 0.2 s later",
+            Expect(
+                "missing TPDO",
+                (N_MISSING - 1, N_MISSING),
+                f"all six missing from the first SYNC after the stop: +{n2}; +1 where the "
+                "signal fell between a SYNC and its TPDOs. Drives and physics freeze "
+                "together: on SIGCONT the plant integrates the 0.2 s with the last forces "
+                "(a hung drive does the same), then takes the quick stop",
+            ),
+            signal=("plant", signal.SIGSTOP, 1.2, 0.2),
+        ),
+        Case(
+            "4",
+            "plant killed",
+            "SIGKILL the plant 1.2 s into the run",
+            Expect("missing TPDO", (N_MISSING - 1, N_MISSING), f"as case 3: +{n2} (+1)"),
+            signal=("plant", signal.SIGKILL, 1.2, 0.0),
+        ),
+        Case(
+            "5",
+            "drive heartbeat lost",
+            "drop node 5's heartbeat from SYNC 60 on",
+            Expect(
+                "drive heartbeat lost",
+                (
+                    math.floor((DRIVE_HB_TIMEOUT_S - DRIVE_HB_PERIOD_S) / T_S),
+                    math.ceil(DRIVE_HB_TIMEOUT_S / T_S) + 1,
+                ),
+                "the last heartbeat 0-100 ms before the drop, lost 250 ms after it "
+                "(drive_heartbeat_timeout_ms), seen at the next cycle: 7..14",
+            ),
+            _rule(
+                "node 5 heartbeat lost", "to_controller", "drop", cob_id=0x705, from_sync=AT_SYNC
+            ),
+        ),
+        Case(
+            "6",
+            "controller killed",
+            "SIGKILL the controller 1.2 s into the run",
+            Expect(
+                why="each drive's consumer of the master's heartbeat (0x1016:1 = 2 s) times "
+                "out once; 0x6007 = 3: quick stop, brake, disable",
+                drives_react=True,
+            ),
+            signal=("controller", signal.SIGKILL, 1.2, 0.0),
+            settle_s=2.0 + 0.5,
+        ),
+        Case(
+            "7",
+            "controller frozen",
+            "SIGSTOP the controller 1.2 s into the run, SIGCONT 2.5 s later",
+            Expect(
+                "any",
+                None,
+                "the drives' consumer heartbeat (2 s) times out, each quick stops and sends "
+                "EMCY 0x8130; the resumed controller reacts (not re-enabling), to the EMCY or "
+                "to what the platform's drift did meanwhile (FK failure, implausible position: "
+                "all react at once)",
+                drives_react=True,
+            ),
+            duration_s=5.0,
+            signal=("controller", signal.SIGSTOP, 1.2, 2.5),
+        ),
+        Case(
+            "8",
+            "RPDO of one drive lost",
+            "drop node 3's RPDO1 from SYNC 60 on; the drive's RPDO timeout on (3 SYNCs)",
+            Expect(
+                "EMCY",
+                (3, 3),
+                "the drive quick stops and sends EMCY 0x8250 at the 3rd SYNC without "
+                "RPDO (rpdo_timeout_periods = 3); the controller reacts to the EMCY in that "
+                "cycle (emcy_cycles = 1): +3",
+            ),
+            _rule("node 3 RPDO1 lost", "to_plant", "drop", cob_id=0x203, from_sync=AT_SYNC),
+            rig={"rpdo_timeout_periods": "3"},
+        ),
+        Case(
+            "9",
+            "stale TPDO (held twice)",
+            "node 3's TPDO1 replaced by its previous one at SYNCs 60 and 61, circle",
+            Expect(
+                why=f"2 frozen cycles < stale_position_cycles = {STALE_CYCLES}; the replayed "
+                "value is 0.3 mm from the prediction at most, < max_prediction_error_m"
+            ),
+            _rule(
+                "node 3 TPDO1 held",
+                "to_controller",
+                "hold",
+                cob_id=tpdo + 3,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 2,
+            ),
+            trajectory="circle",
+        ),
+        Case(
+            "10",
+            "duplicated frames",
+            "every TPDO1 forwarded twice from SYNC 60 on",
+            Expect(
+                why="a duplicate carries the same data: counted, not a fault",
+                counters={"duplicate_tpdos": 6 * 50},
+            ),
+            _rule(
+                "TPDO1 twice",
+                "to_controller",
+                "duplicate",
+                cob_ids=[tpdo + 1, tpdo + 6],
+                from_sync=AT_SYNC,
+            ),
+        ),
+        Case(
+            "11",
+            "one TPDO late beyond the deadline",
+            "node 4's TPDO1 of SYNC 60 delayed 17 ms (deadline 16.75 ms, period 20 ms)",
+            Expect(
+                why=f"missing in cycle 60 (1 < {N_MISSING}), or, arriving after SYNC 61, taken "
+                "as cycle 61's with node 4's own TPDO1 then a conflict in one cycle "
+                f"(1 < {CONFLICT_CYCLES})"
+            ),
+            _rule(
+                "node 4 TPDO1 late",
+                "to_controller",
+                "delay",
+                cob_id=tpdo + 4,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 1,
+                delay_us=17000,
+            ),
+        ),
+        Case(
+            "12",
+            "wrong DLC on a TPDO",
+            "node 5's TPDO1 truncated to 3 bytes from SYNC 60 on",
+            Expect(
+                "missing TPDO",
+                (N_MISSING - 1, N_MISSING - 1),
+                f"a 3-byte TPDO1 is refused (counted malformed), so missing: +{n2}",
+                counters={"malformed_frames": 40},
+            ),
+            _rule(
+                "node 5 TPDO1 3 bytes",
+                "to_controller",
+                "truncate",
+                cob_id=tpdo + 5,
+                from_sync=AT_SYNC,
+                dlc=3,
+            ),
+        ),
+        Case(
+            "13",
+            "RTR / extended-ID / FD frames with the rig's IDs",
+            "node 1's TPDO1 as a remote frame at SYNC 60, as a 29-bit frame at SYNC 70, as "
+            "an FD frame at SYNC 80",
+            Expect(
+                why=f"each is one missing TPDO1 (1 < {N_MISSING}); RTR and 29-bit are counted "
+                "malformed; an FD frame cannot be sent on the classic vcan0 (the bridge's "
+                "send fails)",
+                counters={"malformed_frames": 2},
+            ),
+            _rule(
+                "RTR",
+                "to_controller",
+                "flags",
+                cob_id=tpdo + 1,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 1,
+                flags="rtr",
+            )
+            + _rule(
+                "29-bit",
+                "to_controller",
+                "flags",
+                cob_id=tpdo + 1,
+                from_sync=AT_SYNC + 10,
+                until_sync=AT_SYNC + 11,
+                flags="extended",
+            )
+            + _rule(
+                "FD",
+                "to_controller",
+                "flags",
+                cob_id=tpdo + 1,
+                from_sync=AT_SYNC + 20,
+                until_sync=AT_SYNC + 21,
+                flags="fd",
+            ),
+        ),
+        Case(
+            "14",
+            "position jump (corrupted 0x6064)",
+            "node 6's position xor 0x10000 counts (6.6 mm) at SYNCs 60 and 61",
+            Expect(
+                "implausible position",
+                (IMPLAUSIBLE_CYCLES - 1, IMPLAUSIBLE_CYCLES - 1),
+                "6.6 mm from the prediction > 1 mm, two cycles in a row "
+                f"(implausible_position_cycles = {IMPLAUSIBLE_CYCLES}): +1",
+            ),
+            _rule(
+                "node 6 position jump",
+                "to_controller",
+                "corrupt",
+                cob_id=tpdo + 6,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 2,
+                bytes=[4],
+                xor=[0x01],
+            ),
+        ),
+        Case(
+            "15",
+            "frozen encoder while moving",
+            "node 3's TPDO1 held from SYNC 60 on, circle",
+            Expect(
+                "stale position|implausible position",
+                (1, STALE_CYCLES - 1),
+                f"frozen while the prediction moves, {STALE_CYCLES} cycles in a row: "
+                f"+{STALE_CYCLES - 1}; earlier where the frozen value falls behind the "
+                "prediction by more than 1 mm twice in a row first (implausible position)",
+            ),
+            _rule(
+                "node 3 encoder frozen", "to_controller", "hold", cob_id=tpdo + 3, from_sync=AT_SYNC
+            ),
+            trajectory="circle",
+        ),
+        Case(
+            "17",
+            "drive fault with EMCY",
+            "drive 2 faults 1.2 s after release (scenario drive_fault, EMCY 0x2310)",
+            Expect("EMCY", (0, 0), "EMCY in the cycle the fault is first seen (emcy_cycles = 1)"),
+            scenario='[[event]]\nat_s = 1.2\nkind = "drive_fault"\nnode = 2\ncode = 0x2310\n',
+        ),
+        Case(
+            "22",
+            "foreign NMT reset of a drive",
+            "NMT reset node (0x81) to node 3 from a third node at SYNC 60",
+            Expect(
+                "drive left operational",
+                (0, 1),
+                "its boot-up (or its next heartbeat) is seen in that cycle or the next: "
+                "drive_nmt_cycles = 1",
+            ),
+            _rule(
+                "NMT reset node 3",
+                "to_plant",
+                "inject",
+                id=0x000,
+                data=[0x81, 0x03],
+                rate_hz=1,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 1,
+            ),
+        ),
+        Case(
+            "25",
+            "controller overrun",
+            "SIGSTOP the controller for 0.1 s (5 periods) 1.2 s into the run",
+            Expect(
+                why="the clock skips the missed periods (counted overruns), the prediction "
+                "is not judged across the gap; the drives' watchdogs (2 s) do not expire",
+                counters={"overruns": 3},
+            ),
+            signal=("controller", signal.SIGSTOP, 1.2, 0.1),
+        ),
+        Case(
+            "27",
+            "second SYNC producer",
+            "a SYNC from a third node every 20 ms from SYNC 60 to 65, on both sides",
+            Expect(
+                "foreign SYNC",
+                (0, 1),
+                "the master sees every SYNC it did not send: in that cycle or the next "
+                "(foreign_sync_cycles = 1)",
+                recover=True,
+            ),
+            _rule(
+                "SYNC to controller",
+                "to_controller",
+                "inject",
+                id=0x080,
+                data=[],
+                rate_hz=50,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 5,
+            )
+            + _rule(
+                "SYNC to plant",
+                "to_plant",
+                "inject",
+                id=0x080,
+                data=[],
+                rate_hz=50,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 5,
+            ),
+        ),
+        Case(
+            "28",
+            "a second, different TPDO1 of one node within a cycle",
+            "a TPDO1 of node 2 with another position from a third node every 20 ms from SYNC 60 on",
+            Expect(
+                "conflicting TPDO",
+                (CONFLICT_CYCLES - 1, CONFLICT_CYCLES),
+                f"two different TPDO1 in {CONFLICT_CYCLES} cycles in a row "
+                f"(conflicting_tpdo_cycles = {CONFLICT_CYCLES}): +1; +2 where the first "
+                "forged frame came after the deadline",
+            ),
+            _rule(
+                "forged TPDO1 of node 2",
+                "to_controller",
+                "inject",
+                id=tpdo + 2,
+                data=[0x37, 0x06, 0x00, 0x00, 0x10, 0x00],
+                rate_hz=50,
+                from_sync=AT_SYNC,
+            ),
+        ),
+    ]
+
+
+CASES = _cases()
+
+
+def case(number: str) -> Case:
+    for c in CASES:
+        if c.number == number:
+            return c
+    raise KeyError(f"no fault case {number!r} (cases: {', '.join(c.number for c in CASES)})")
+
+
+@dataclass
+class Result:
+    case: Case
+    first_cycle: int | None = None  # the cycle of the first affected frame
+    latched_cycle: int | None = None
+    cause: str = ""
+    latency: int | None = None  # latched - first
+    safe_cycles: float | None = None  # from the latch until every drive held or disabled
+    excursion_um: float | None = None  # platform origin from where the reaction began
+    excursion_mrad: float | None = None
+    brake_slips: int = 0
+    recovered: bool | None = None
+    kernel_drops: int = 0
+    applied: int = 0  # bridge rule applications
+    controller: dict = field(default_factory=dict)
+    plant: dict = field(default_factory=dict)
+    bridge: dict = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)  # expectation not met
+    out: Path | None = None
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+class _Proc:
+    def __init__(self, name: str, argv: list[str], out: Path) -> None:
+        self.name = name
+        self.stdout_path, self.stderr_path = out / f"{name}.json", out / f"{name}.log"
+        self.p = subprocess.Popen(
+            argv,
+            stdout=self.stdout_path.open("w"),
+            stderr=self.stderr_path.open("w"),
+            preexec_fn=restore_stop_signals,
+        )
+
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors="replace")
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGCONT)
+            self.p.send_signal(signal.SIGINT)
+        try:
+            self.p.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            self.p.wait()
+
+    def summary(self) -> dict:
+        text = self.stdout_path.read_text().strip()
+        return json.loads(text.splitlines()[-1]) if text else {}
+
+
+def _wait(cond: Callable[[], bool], proc: _Proc, what: str, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if proc.p.poll() is not None:
+            raise RuntimeError(f"{proc.name} exited ({proc.p.returncode}): {proc.stderr()[-800:]}")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"{proc.name}: {what} not within {timeout_s} s")
+        time.sleep(0.02)
+
+
+def run_case(c: Case, out: Path) -> Result:
+    """Runs case `c` here (vcan0 and vcan1 must exist: the guest or hil-env.sh's namespace)."""
+    from .rig import _settle, start_logger
+
+    out.mkdir(parents=True, exist_ok=True)
+    for iface in (IFACE, PLANT_IFACE):
+        if not Path(f"/sys/class/net/{iface}").exists():
+            raise RuntimeError(f"the fault catalog needs {iface} (tools/vm/hil-env.sh)")
+    cfg = write_rig_variant(out, {**RT, **c.rig})
+    (out / "rules.toml").write_text("seed = 1\n" + c.rules)
+    url = os.environ.get("LCM_DEFAULT_URL", LCM_URL)
+    log = out / "case.lcmlog"
+    procs: list[_Proc] = []
+    logger = start_logger(log, url)
+    res = Result(c, out=out)
+    sig_ns: int | None = None
+    try:
+        bridge = _Proc(
+            "bridge",
+            [
+                str(binary("stewart-faultbridge")),
+                "--controller",
+                IFACE,
+                "--plant",
+                PLANT_IFACE,
+                "--rules",
+                str(out / "rules.toml"),
+                "--lcm",
+                url,
+                "--ready-file",
+                str(out / "bridge.ready"),
+            ],
+            out,
+        )
+        procs.append(bridge)
+        _wait(lambda: (out / "bridge.ready").exists(), bridge, "ready")
+        plant_cmd = [str(binary("stewart-plant")), "--can", PLANT_IFACE, "--config", str(cfg)]
+        plant_cmd += ["--lcm", url]
+        if c.scenario:
+            (out / "scenario.toml").write_text(c.scenario)
+            plant_cmd += ["--scenario", str(out / "scenario.toml")]
+        plant = _Proc("plant", plant_cmd, out)
+        procs.append(plant)
+        _wait(lambda: "6 drives on" in plant.stderr(), plant, "6 drives on")
+        ctl = _Proc(
+            "controller",
+            [
+                str(binary("stewart-controller")),
+                "--can",
+                IFACE,
+                "--config",
+                str(cfg),
+                "--trajectory",
+                c.trajectory,
+                "--duration",
+                repr(c.duration_s),
+                "--csv",
+                str(out / "controller.csv"),
+                "--fault-record",
+                str(out / "fault-record.csv"),
+            ],
+            out,
+        )
+        procs.append(ctl)
+        _wait(lambda: "-> running" in ctl.stderr(), ctl, "running", 120.0)
+        if c.signal:
+            who, sig, at_s, resume_s = c.signal
+            target = plant if who == "plant" else ctl
+            time.sleep(at_s)
+            sig_ns = time.monotonic_ns()
+            target.p.send_signal(sig)
+            if sig == signal.SIGSTOP:
+                time.sleep(resume_s)
+                target.p.send_signal(signal.SIGCONT)
+        if c.expect.recover:
+            # The fault reset (SIGUSR1) at 3/4 of the run, well after the injection's window.
+            elapsed_s = c.signal[2] + c.signal[3] if c.signal else 0.0
+            delay_s = max(0.0, 0.75 * c.duration_s - elapsed_s)
+            threading.Timer(delay_s, lambda: ctl.p.send_signal(signal.SIGUSR1)).start()
+        try:
+            ctl.p.wait(timeout=120 + 60 * c.duration_s)
+        except subprocess.TimeoutExpired:
+            res.problems.append("the controller did not finish")
+        time.sleep(c.settle_s)
+        for p in (plant, bridge):
+            p.stop()
+        _settle(log, quiet_s=1.0)
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        logger.send_signal(signal.SIGINT)
+        try:
+            logger.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            logger.kill()
+    res.controller, res.plant, res.bridge = ctl.summary(), plant.summary(), bridge.summary()
+    _measure(res, out, sig_ns)
+    return res
+
+
+def _truth(log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list]:
+    import lcm
+
+    types = import_lcm_types()
+    t, pose, legs, force, drive, brake, inj = [], [], [], [], [], [], []
+    ev_log = lcm.EventLog(str(log), "r")
+    try:
+        for ev in ev_log:
+            if ev.channel == "PLANT_TRUTH":
+                m = types.plant_truth_t.decode(ev.data)
+                t.append(m.utime * 1e3)
+                pose.append(m.pose_m_rad)
+                legs.append(m.leg_length_m)
+                force.append(m.force_applied_n)
+                drive.append(list(m.drive_state))
+                brake.append(list(m.brake_state))
+            elif ev.channel == "FAULT_INJECTION":
+                inj.append(types.fault_injection_t.decode(ev.data))
+    finally:
+        ev_log.close()
+    a = (np.array(x, dtype=float).reshape(-1, 6) for x in (pose, legs, force, drive, brake))
+    return (np.array(t), *a, inj)  # type: ignore[return-value]
+
+
+def _measure(r: Result, out: Path, sig_ns: int | None) -> None:
+    c, e = r.case, r.case.expect
+    with (out / "controller.csv").open() as fh:
+        # A SIGKILLed controller may leave its last row cut short.
+        rows = [x for x in csv.DictReader(fh) if None not in x.values() and x["overruns"]]
+    cyc = np.array([int(x["cycle"]) for x in rows])
+    sync_ns = np.array([int(x["sync_ns"]) for x in rows])
+    states = [x["state"] for x in rows]
+    t_ns, pose, legs, force, drive, brake, inj = _truth(out / "case.lcmlog")
+    np.savez(out / "truth.npz", t_ns=t_ns, pose=pose, legs=legs, force=force)
+    if inj:
+        r.first_cycle = int(min(m.sync for m in inj))
+    elif sig_ns is not None:
+        after = cyc[sync_ns > sig_ns]
+        r.first_cycle = int(after[0]) if len(after) else None
+    elif c.scenario and c.expect.cause in FAULTS:
+        # The first cycle that shows the expected fault (a late TPDO earlier is not it).
+        bit = 1 << FAULTS.index(c.expect.cause)
+        faulty = [int(x["cycle"]) for x in rows if int(x["faults"]) & bit]
+        r.first_cycle = faulty[0] if faulty else None
+    r.applied = sum(int(x.get("applied", 0)) for x in r.bridge.get("rules", []))
+    js = r.controller
+    # The reaction from the CSV: a successful fault reset clears the summary's latch.
+    latched = [x for x in rows if x["state"] == "reacting"]
+    if latched:
+        r.latched_cycle = int(latched[0]["cycle"])
+        bits = int(latched[0]["cause"])
+        r.cause = next((FAULTS[k] for k in range(len(FAULTS)) if bits == 1 << k), f"0x{bits:x}")
+    if r.latched_cycle is not None and r.first_cycle is not None:
+        r.latency = r.latched_cycle - r.first_cycle
+    r.kernel_drops = sum(int(x.get("kernel_drops", 0)) for x in (js, r.plant, r.bridge))
+    r.brake_slips = int(r.plant.get("brake_slips", 0))
+    if r.latched_cycle is not None and len(t_ns):
+        t0 = sync_ns[cyc == r.latched_cycle]
+        if len(t0):
+            k0 = max(0, int(np.searchsorted(t_ns, t0[0])) - 1)
+            held = (drive != OPERATION_ENABLED) & ((brake == BRAKE_HOLDING) | (drive < 4))
+            safe = np.nonzero(held.all(axis=1) & (np.arange(len(t_ns)) >= k0))[0]
+            if len(safe):
+                r.safe_cycles = (t_ns[safe[0]] - t0[0]) * 1e-9 / T_S
+            d = pose[k0:] - pose[k0]
+            r.excursion_um = float(np.linalg.norm(d[:, :3], axis=1).max() * 1e6)
+            r.excursion_mrad = float(np.abs(d[:, 3:]).max() * 1e3)
+    if e.drives_react and r.excursion_um is None and "stop_excursion_max_m" in r.plant:
+        # No SYNC, no plant truth on LCM: the plant's own figure (from where the first drive's
+        # stop began, the largest leg excursion while stopping) stands in.
+        r.excursion_um = float(r.plant["stop_excursion_max_m"]) * 1e6
+    if e.recover and "reacting" in states:
+        # Back to running after the reaction: the reset was taken and the drives re-enabled.
+        r.recovered = "running" in states[states.index("reacting") :]
+    _check(r, states)
+    try:
+        _plot(r, out, t_ns, legs, force, sync_ns, cyc)
+    except Exception as ex:  # a plot must not hide the measurement
+        r.problems.append(f"plot failed: {ex}")
+
+
+def _check(r: Result, states: list[str]) -> None:
+    e, js = r.case.expect, r.controller
+    if e.drives_react:
+        drives = r.plant.get("drives", [])
+        if len(drives) != 6 or any(d.get("heartbeat_timeouts") != 1 for d in drives):
+            r.problems.append(f"not every drive timed the master out once: {drives}")
+        if r.plant.get("brake_closings", 0) < 6:
+            r.problems.append(f"brakes closed {r.plant.get('brake_closings')} times, expected 6")
+        # Held: no leg moved from where its brake closed by more than a tenth of a count (the
+        # constraint's stabilisation leaves only the integrator's round-off).
+        if r.plant.get("brake_hold_drift_max_m", 1.0) >= 1e-8:
+            r.problems.append(f"brake hold drift {r.plant.get('brake_hold_drift_max_m')} m")
+    if not js:
+        if not (r.case.signal and r.case.signal[:2] == ("controller", signal.SIGKILL)):
+            r.problems.append("the controller printed no summary")
+        return
+    if r.case.rules and r.applied == 0:
+        r.problems.append("no rule was ever applied")
+    if e.cause:
+        if r.cause not in e.cause.split("|") and not (e.cause == "any" and r.cause):
+            r.problems.append(f"reaction {r.cause or 'none'}, expected {e.cause}")
+        elif e.latency and (r.latency is None or not e.latency[0] <= r.latency <= e.latency[1]):
+            r.problems.append(
+                f"latency {r.latency} cycles, expected {e.latency[0]}..{e.latency[1]}"
+            )
+        if r.first_cycle is not None and r.latched_cycle is not None:
+            early = [s for s in states[: max(0, r.first_cycle - 1)] if s == "reacting"]
+            if early:
+                r.problems.append("reacted before the injection")
+    elif r.cause:
+        r.problems.append(f"reacted ({r.cause}) where no reaction is expected")
+    for k, v in e.counters.items():
+        if int(js.get(k, 0)) < v:
+            r.problems.append(f"{k} = {js.get(k)}, expected >= {v}")
+    if e.recover and not r.recovered:
+        r.problems.append("the fault reset did not bring the rig back")
+
+
+def _plot(
+    r: Result,
+    out: Path,
+    t_ns: np.ndarray,
+    legs: np.ndarray,
+    force: np.ndarray,
+    sync_ns: np.ndarray,
+    cyc: np.ndarray,
+) -> None:
+    os.environ.setdefault("MPLCONFIGDIR", tempfile.mkdtemp(prefix="mpl-"))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not len(t_ns):
+        return
+    t0 = sync_ns[cyc == r.first_cycle][0] if r.first_cycle in set(cyc.tolist()) else t_ns[0]
+    t = (t_ns - t0) * 1e-9
+    win = (t > -0.5) & (t < 1.5)
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5.5))
+    k0 = int(np.searchsorted(t_ns, t0))
+    ref = legs[min(k0, len(legs) - 1)]
+    for i in range(6):
+        a1.plot(t[win], (legs[win, i] - ref[i]) * 1e6, label=f"leg {i + 1}")
+        a2.plot(t[win], force[win, i])
+    for a in (a1, a2):
+        a.axvline(0, color="k", ls="--", lw=0.8)
+        if r.latched_cycle is not None and r.latched_cycle in set(cyc.tolist()):
+            a.axvline((sync_ns[cyc == r.latched_cycle][0] - t0) * 1e-9, color="r", lw=0.8)
+    a1.set_ylabel("leg length - at injection [µm]")
+    a2.set_ylabel("force applied [N]")
+    a2.set_xlabel("time from the first affected cycle [s] (dashed: injection, red: reaction)")
+    a1.legend(ncol=6, fontsize=7)
+    a1.set_title(f"case {r.case.number}: {r.case.name} (plant truth)")
+    fig.tight_layout()
+    fig.savefig(out / f"case-{r.case.number}.png", dpi=90)
+    plt.close(fig)
+
+
+def _fmt(x: float | None, spec: str = ".0f") -> str:
+    return "—" if x is None else format(x, spec)
+
+
+def table(results: list[Result]) -> str:
+    head = (
+        "| case | injection | detected by | latency cycles (bound) | reaction | cycles to safe "
+        "state | max excursion µm / mrad | recovered | frames lost | as expected |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in results:
+        e = r.case.expect
+        bound = f"{e.latency[0]}..{e.latency[1]}" if e.latency else "no reaction"
+        if e.latency and e.latency[0] == e.latency[1]:
+            bound = str(e.latency[0])
+        lat = f"{_fmt(r.latency, 'd') if r.latency is not None else '—'} ({bound})"
+        counted = ", ".join(f"{k} {r.controller.get(k)}" for k in e.counters)
+        detected = r.cause or (f"— (counted: {counted})" if counted else "—")
+        exc = "—"
+        if r.excursion_um is not None and r.excursion_mrad is None:
+            exc = f"{r.excursion_um:.1f} (a leg, plant summary)"
+        elif r.excursion_um is not None:
+            exc = f"{r.excursion_um:.1f} / {r.excursion_mrad:.3f}"
+            if r.brake_slips:
+                exc += f" ({r.brake_slips} brake slips)"
+        rec = "—" if r.recovered is None else ("yes" if r.recovered else "no")
+        ok = "yes" if r.ok else "**no**: " + "; ".join(r.problems)
+        lines.append(
+            f"| {r.case.number} {r.case.name} | {r.case.injection} | {detected} | {lat} | "
+            f"{'quick stop' if r.cause else 'none'} | {_fmt(r.safe_cycles, '.0f')} | {exc} | "
+            f"{rec} | {r.kernel_drops} | {ok} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+BEGIN, END = "<!-- fault catalog: begin (stewart-hil faults) -->", "<!-- fault catalog: end -->"
+
+
+def write_doc(table_md: str, doc: Path, out: Path) -> None:
+    """Replaces the catalog block of `doc` (between BEGIN and END) with `table_md`."""
+    text = doc.read_text()
+    where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
+    block = (
+        f"{BEGIN}\nMade by `./hil faults --write-docs` on {time.strftime('%Y-%m-%d')} (the test "
+        f"guest, realtime 50 Hz; plots in {where}/).\n\n{table_md}{END}"
+    )
+    if BEGIN in text and END in text:
+        a, b = text.index(BEGIN), text.index(END) + len(END)
+        text = text[:a] + block + text[b:]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    doc.write_text(text)
+
+
+def run_catalog(numbers: list[str] | None, out: Path) -> list[Result]:
+    chosen = [case(n) for n in numbers] if numbers else CASES
+    results = []
+    for c in chosen:
+        t0 = time.monotonic()
+        try:
+            r = run_case(c, out / f"case-{c.number}")
+        except RuntimeError as ex:
+            r = Result(c, problems=[str(ex)])
+        results.append(r)
+        print(
+            f"case {c.number:>3} {c.name}: {'ok' if r.ok else 'NOT AS EXPECTED'} "
+            f"(reaction {r.cause or 'none'}, latency {r.latency}, {time.monotonic() - t0:.0f} s)"
+            + ("" if r.ok else ": " + "; ".join(r.problems)),
+            flush=True,
+        )
+    return results
+
+
+def main(cases: str | None, out: Path | None, write_docs: bool) -> int:
+    """`stewart-hil faults`: here where vcan0 and vcan1 exist, else in the test guest; writes
+    out/table.md and the plots, and with `write_docs` the table into docs/reliability.md.
+    Returns 0 if every case met its expectation, 1 otherwise, 2 for an unknown case."""
+    numbers = [n.strip() for n in cases.split(",")] if cases else None
+    try:
+        for n in numbers or []:
+            case(n)
+    except KeyError as e:
+        print(f"stewart-hil faults: error: {e.args[0]}")
+        return 2
+    out = Path(out or RESULTS_DIR / "faults" / time.strftime("%Y%m%d-%H%M%S")).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    if Path(f"/sys/class/net/{IFACE}").exists():
+        results = run_catalog(numbers, out)
+        (out / "table.md").write_text(table(results))
+        for r in results:
+            if r.out and (r.out / f"case-{r.case.number}.png").exists():
+                (r.out / f"case-{r.case.number}.png").replace(out / f"case-{r.case.number}.png")
+        rc = 0 if all(r.ok for r in results) else 1
+    else:
+        import sys
+
+        from .paths import bin_dir
+        from .vm import run_in_vm
+
+        print("stewart-hil faults: no vcan0 here; running the catalog in the test guest (TCG)")
+        cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]
+        cmd += ["faults", "--out", str(out)] + (["--cases", cases] if cases else [])
+        rc = run_in_vm(cmd, rwdirs=[RESULTS_DIR.resolve(), out])
+    if write_docs and (out / "table.md").exists():
+        write_doc((out / "table.md").read_text(), ROOT / "docs" / "reliability.md", out)
+    print((out / "table.md").read_text() if (out / "table.md").exists() else "no table written")
+    print(f"table and plots: {out}")
+    return rc
