@@ -194,6 +194,41 @@ TEST(Controller, ASecondSyncProducerReactsInTheCycleItIsSeen) {
   EXPECT_EQ(rg.ctl().master().counters().foreign_syncs, 1u);
 }
 
+TEST(Controller, MoreTpdo1sThanSyncsFromANodeReactAfterTheConfiguredCycles) {
+  // A third node forges node 2's TPDO1 once per cycle (conflicting_tpdo_cycles = 2).
+  Rig rg(rig());
+  runClean(rg, 50);
+  const auto forge = [&rg] {
+    const master::DriveView& d = rg.ctl().master().drive(2);
+    rg.ctl().onFrame(*can::encode(can::Tpdo1{2, d.statusword, d.position + 5000}), rg.sim->now());
+  };
+  forge();
+  const CycleRecord& c1 = rg.cycle();
+  EXPECT_EQ(c1.tpdo_conflict, 0x02);
+  EXPECT_EQ(c1.state, RunState::kRunning) << "1 of 2";
+  forge();
+  const CycleRecord& c2 = rg.cycle();
+  EXPECT_EQ(c2.state, RunState::kReacting);
+  EXPECT_EQ(c2.cause, fault::kConflictingTpdo);
+}
+
+TEST(Controller, ALateTpdo1MakesUpForItsMissAndIsNoConflict) {
+  // Node 4's TPDO1 of one cycle does not come in time and arrives after the deadline: the next
+  // cycle's look at the counts sees two frames after none, one per SYNC overall.
+  Rig rg(rig(), "[[event]]\nat_s = 0.2\nkind = \"drop_tpdo\"\nnode = 4\nduration_s = 0.002\n",
+         "late1");
+  for (int k = 0; k < 300; ++k) {
+    const CycleRecord& c = rg.cycle();
+    if (c.tpdo_missing & 0x08) {
+      const master::DriveView& d = rg.ctl().master().drive(4);
+      rg.ctl().onFrame(*can::encode(can::Tpdo1{4, d.statusword, d.position}), rg.sim->now());
+    }
+    ASSERT_EQ(c.tpdo_conflict, 0) << c.cycle;
+    ASSERT_NE(c.state, RunState::kReacting) << c.cycle;
+  }
+  EXPECT_EQ(rg.ctl().master().drive(4).tpdo_frames, rg.ctl().master().drive(3).tpdo_frames);
+}
+
 /// Rest pads `below_m` under the lowest platform joint at home, so a quick stop ends close to home.
 config::RigConfig padsJustBelowHome(double below_m) {
   config::RigConfig r = rig();

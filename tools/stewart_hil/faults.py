@@ -267,9 +267,8 @@ def _cases() -> list[Case]:
             "one TPDO late beyond the deadline",
             "node 4's TPDO1 of SYNC 60 delayed 17 ms (deadline 16.75 ms, period 20 ms)",
             Expect(
-                why=f"missing in cycle 60 (1 < {N_MISSING}), or, arriving after SYNC 61, taken "
-                "as cycle 61's with node 4's own TPDO1 then a conflict in one cycle "
-                f"(1 < {CONFLICT_CYCLES})"
+                why=f"missing in cycle 60 (1 < {N_MISSING}); arriving after SYNC 61 it makes up "
+                "for that miss (no surplus of TPDO1s over SYNCs)"
             ),
             _rule(
                 "node 4 TPDO1 late",

@@ -198,9 +198,17 @@ void Controller::measure() {
     }
     if (d.heartbeat_lost) r.heartbeat_lost |= bit;
     if (d.nmt_lost) r.nmt_lost |= bit;
-    if (d.tpdo_conflicts != conflicts_seen_[i]) {
-      conflicts_seen_[i] = d.tpdo_conflicts;
-      r.tpdo_conflict |= bit;
+    // One TPDO1 per SYNC: a frame that missed its deadline arrives by the next one and makes
+    // up for the miss; more than that is a second producer of the node's COB-ID.
+    if (cyclic()) {
+      const auto received = static_cast<int>(d.tpdo_frames - tpdo_frames_seen_[i]);
+      tpdo_frames_seen_[i] = d.tpdo_frames;
+      const int floor = -s_.supervisor.cycles[0];  // missing_tpdo_cycles
+      tpdo_surplus_[i] = std::max(floor, tpdo_surplus_[i] + received - 1);
+      if (tpdo_surplus_[i] > 0) {
+        r.tpdo_conflict |= bit;
+        tpdo_surplus_[i] = 0;  // counted: the next cycle starts even
+      }
     }
     if (d.emcys != emcys_seen_[i]) {
       emcys_seen_[i] = d.emcys;

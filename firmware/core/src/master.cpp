@@ -217,7 +217,10 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
         } else {
           ++counters_.conflicting_tpdos;
           ++d.tpdo_conflicts;
+          ++d.tpdo_frames;
         }
+      } else {
+        ++d.tpdo_frames;
       }
       d.tpdo_in = true;
       d.tpdo_ns = now_ns;

@@ -68,10 +68,12 @@ struct CycleRecord {
   std::uint8_t tpdo_missing = 0;    ///< bit n-1: node n's TPDO1 not in at the deadline
   std::uint8_t heartbeat_lost = 0;  ///< bit n-1
   std::uint8_t nmt_lost = 0;        ///< bit n-1: node n left operational since NMT start
-  std::uint8_t tpdo_conflict = 0;   ///< bit n-1: two different TPDO1 of node n since last cycle
-  std::uint8_t foreign_syncs = 0;   ///< SYNCs of another producer since the last cycle (sat.)
-  std::uint16_t faults = 0;         ///< supervisor fault bits this cycle
-  std::uint16_t cause = 0;          ///< the fault that latched the reaction (0: none)
+  /// bit n-1: node n sent more TPDO1s than there were SYNCs, after crediting the cycles it
+  /// missed (a second producer of its COB-ID; late frames never do this)
+  std::uint8_t tpdo_conflict = 0;
+  std::uint8_t foreign_syncs = 0;  ///< SYNCs of another producer since the last cycle (sat.)
+  std::uint16_t faults = 0;        ///< supervisor fault bits this cycle
+  std::uint16_t cause = 0;         ///< the fault that latched the reaction (0: none)
   int fk_iterations = 0;
   bool saturated = false;
   Vec6 L_m = Vec6::Zero();           ///< measured leg lengths [m]
@@ -157,7 +159,10 @@ class Controller {
   Vec6 f_hold_ = Vec6::Zero(), f_last_ = Vec6::Zero(), L_pred_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
   std::array<std::uint32_t, 6> emcys_seen_{};
-  std::array<std::uint32_t, 6> conflicts_seen_{};
+  std::array<std::uint32_t, 6> tpdo_frames_seen_{};
+  /// Per node: TPDO1s received minus cycles, floored at -missing_tpdo_cycles (the cycles a late
+  /// frame can make up for); > 0 means more frames than one per SYNC.
+  std::array<int, 6> tpdo_surplus_{};
   std::uint64_t foreign_syncs_seen_ = 0;
   std::uint8_t emcy_ = 0;  ///< bit n-1: a new EMCY (not an error reset) from node n this cycle
   char error_[320] = "";

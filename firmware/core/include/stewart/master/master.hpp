@@ -77,6 +77,8 @@ struct DriveView {
   /// start: the controller looks at what came since its last cycle, so one arriving after the
   /// deadline is not lost.
   std::uint32_t tpdo_conflicts = 0;
+  /// TPDO1s received since the start, not counting same-data duplicates within a cycle.
+  std::uint32_t tpdo_frames = 0;
 };
 
 struct MasterCounters {
