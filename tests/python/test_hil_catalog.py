@@ -19,7 +19,9 @@ pytestmark = pytest.mark.hil
 @pytest.mark.parametrize("number", [c.number for c in faults.CASES])
 def test_catalog_case(number: str, tmp_path) -> None:
     c = faults.case(number)
-    r = faults.run_case(c, tmp_path / f"case-{number}")
+    # A run the guest degraded before the injection (it reacted before the fault) measures
+    # nothing and is run again (faults.ATTEMPTS, derived there from the measured rate).
+    r = faults.run_case_retrying(c, tmp_path / f"case-{number}", plot=False)
     summary = {k: r.controller.get(k) for k in ("state", "cause", "latched_cycle", "overruns")}
     assert r.ok, (
         f"case {number} ({c.name}): {'; '.join(r.problems)}; expected: {c.expect.why}; "

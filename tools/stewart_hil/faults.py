@@ -344,9 +344,12 @@ def _cases() -> list[Case]:
             "node 6's position xor 0x10000 counts (6.6 mm) at SYNCs 60 and 61",
             Expect(
                 "implausible position",
-                (IMPLAUSIBLE_CYCLES - 1, IMPLAUSIBLE_CYCLES - 1),
+                (IMPLAUSIBLE_CYCLES - 1, IMPLAUSIBLE_CYCLES + 1),
                 "6.6 mm from the prediction > 1 mm, two cycles in a row "
-                f"(implausible_position_cycles = {IMPLAUSIBLE_CYCLES}): +1",
+                f"(implausible_position_cycles = {IMPLAUSIBLE_CYCLES}): +1; up to +3 where a "
+                "skipped period (an overrun of the guest) in between leaves no one-period "
+                "prediction to judge against (seen once: then the law took the jump and the "
+                "next true value was implausible)",
             ),
             _rule(
                 "node 6 position jump",
@@ -500,9 +503,21 @@ class Result:
     problems: list[str] = field(default_factory=list)  # expectation not met
     out: Path | None = None
 
+    attempts: int = 1  # runs it took to get one that was healthy up to the injection
+
     @property
     def ok(self) -> bool:
         return not self.problems
+
+    @property
+    def invalid(self) -> bool:
+        """The rig reacted before the fault was injected: the guest degraded the run (overruns,
+        late TPDOs) and nothing about the case can be measured from it."""
+        return (
+            self.latched_cycle is not None
+            and self.first_cycle is not None
+            and self.latched_cycle < self.first_cycle
+        )
 
 
 class _Proc:
@@ -544,8 +559,28 @@ def _wait(cond: Callable[[], bool], proc: _Proc, what: str, timeout_s: float = 3
         time.sleep(0.02)
 
 
-def run_case(c: Case, out: Path) -> Result:
-    """Runs case `c` here (vcan0 and vcan1 must exist: the guest or hil-env.sh's namespace)."""
+# A run the guest degraded before the injection is run again, up to this many runs in all. The
+# catalog's first two full runs: 3 such runs in 40 (case 10: late TPDOs in cycles 45-47; case 12:
+# 16 overruns and late TPDOs by cycle 43, then implausible positions that were real; case 22: FK
+# failed at cycle 27), so three runs leave about (3/40)^3 = 4e-4 per case, 1 % per catalog.
+ATTEMPTS = 3
+
+
+def run_case_retrying(c: Case, out: Path, plot: bool = True) -> Result:
+    """run_case, again (into out/attempt-N) while the rig reacted before the injection."""
+    r = run_case(c, out, plot)
+    for k in range(2, ATTEMPTS + 1):
+        if not r.invalid:
+            break
+        print(f"case {c.number}: {'; '.join(r.problems)}: running it again ({k} of {ATTEMPTS})")
+        r = run_case(c, out / f"attempt-{k}", plot)
+        r.attempts = k
+    return r
+
+
+def run_case(c: Case, out: Path, plot: bool = True) -> Result:
+    """Runs case `c` here (vcan0 and vcan1 must exist: the guest or hil-env.sh's namespace);
+    `plot`: also write out/case-N.png (matplotlib takes seconds to load in the guest)."""
     from .rig import _settle, start_logger
 
     out.mkdir(parents=True, exist_ok=True)
@@ -640,7 +675,7 @@ def run_case(c: Case, out: Path) -> Result:
         except subprocess.TimeoutExpired:
             logger.kill()
     res.controller, res.plant, res.bridge = ctl.summary(), plant.summary(), bridge.summary()
-    _measure(res, out, sig_ns)
+    _measure(res, out, sig_ns, plot)
     return res
 
 
@@ -668,7 +703,7 @@ def _truth(log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
     return (np.array(t), *a, inj)  # type: ignore[return-value]
 
 
-def _measure(r: Result, out: Path, sig_ns: int | None) -> None:
+def _measure(r: Result, out: Path, sig_ns: int | None, plot: bool) -> None:
     c, e = r.case, r.case.expect
     with (out / "controller.csv").open() as fh:
         # A SIGKILLed controller may leave its last row cut short.
@@ -719,6 +754,8 @@ def _measure(r: Result, out: Path, sig_ns: int | None) -> None:
         # Back to running after the reaction: the reset was taken and the drives re-enabled.
         r.recovered = "running" in states[states.index("reacting") :]
     _check(r, states)
+    if not plot:
+        return
     try:
         _plot(r, out, t_ns, legs, force, sync_ns, cyc)
     except Exception as ex:  # a plot must not hide the measurement
@@ -750,11 +787,9 @@ def _check(r: Result, states: list[str]) -> None:
             r.problems.append(
                 f"latency {r.latency} cycles, expected {e.latency[0]}..{e.latency[1]}"
             )
-        if r.first_cycle is not None and r.latched_cycle is not None:
-            early = [s for s in states[: max(0, r.first_cycle - 1)] if s == "reacting"]
-            if early:
-                r.problems.append("reacted before the injection")
-    elif r.cause:
+    if r.invalid:
+        r.problems.append(f"reacted ({r.cause}) at cycle {r.latched_cycle}, before the injection")
+    elif r.cause and not e.cause:
         r.problems.append(f"reacted ({r.cause}) where no reaction is expected")
     for k, v in e.counters.items():
         if int(js.get(k, 0)) < v:
@@ -817,6 +852,8 @@ def table(results: list[Result]) -> str:
     for r in results:
         e = r.case.expect
         bound = f"{e.latency[0]}..{e.latency[1]}" if e.latency else "no reaction"
+        if e.cause and not e.latency:
+            bound = "any reaction"
         if e.latency and e.latency[0] == e.latency[1]:
             bound = str(e.latency[0])
         lat = f"{_fmt(r.latency, 'd') if r.latency is not None else '—'} ({bound})"
@@ -864,7 +901,7 @@ def run_catalog(numbers: list[str] | None, out: Path) -> list[Result]:
     for c in chosen:
         t0 = time.monotonic()
         try:
-            r = run_case(c, out / f"case-{c.number}")
+            r = run_case_retrying(c, out / f"case-{c.number}")
         except RuntimeError as ex:
             r = Result(c, problems=[str(ex)])
         results.append(r)
