@@ -295,15 +295,16 @@ TEST_F(Bus, ASecondTpdo1InACycleIsCountedAsDuplicateOrConflictTheNewestCounts) {
   for (int k = 0; k < 5; ++k) cycle();
   const DriveView& d2 = master_.drive(2);
   const can::Tpdo1 same{2, d2.statusword, d2.position};
+  const std::uint32_t frames = d2.tpdo_frames;  // one per cycle so far
   master_.onFrame(*can::encode(same), now_);
   EXPECT_EQ(master_.counters().duplicate_tpdos, 1u);
-  EXPECT_EQ(d2.tpdo_conflicts, 0u);
+  EXPECT_EQ(d2.tpdo_frames, frames) << "a same-data duplicate is not another frame";
   master_.onFrame(*can::encode(can::Tpdo1{2, same.statusword, same.position + 1000}), now_);
   EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
-  EXPECT_EQ(d2.tpdo_conflicts, 1u);
+  EXPECT_EQ(d2.tpdo_frames, frames + 1);
   EXPECT_EQ(d2.position, same.position + 1000) << "newest wins";
   cycle();  // the next SYNC starts a clean cycle
-  EXPECT_EQ(d2.tpdo_conflicts, 1u);
+  EXPECT_EQ(d2.tpdo_frames, frames + 2);
   EXPECT_EQ(d2.position, 2'000'000);
   EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
 }

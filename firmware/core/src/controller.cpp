@@ -174,11 +174,10 @@ void Controller::measure() {
   r.heartbeat_lost = 0;
   r.nmt_lost = 0;
   r.tpdo_conflict = 0;
-  const std::uint64_t syncs = master_.counters().foreign_syncs;
-  r.foreign_syncs =
-      static_cast<std::uint8_t>(std::min<std::uint64_t>(syncs - foreign_syncs_seen_, 255));
-  foreign_syncs_seen_ = syncs;
   const master::MasterCounters& mc = master_.counters();
+  r.foreign_syncs = static_cast<std::uint8_t>(
+      std::min<std::uint64_t>(mc.foreign_syncs - foreign_syncs_seen_, 255));
+  foreign_syncs_seen_ = mc.foreign_syncs;
   r.bus_anomalies = {mc.duplicate_tpdos, mc.conflicting_tpdos, mc.foreign_syncs,
                      mc.malformed_frames, mc.unexpected_nmt};
   r.tpdo_last_after_sync_ns = -1;
@@ -203,7 +202,7 @@ void Controller::measure() {
     if (cyclic()) {
       const auto received = static_cast<int>(d.tpdo_frames - tpdo_frames_seen_[i]);
       tpdo_frames_seen_[i] = d.tpdo_frames;
-      const int floor = -s_.supervisor.cycles[0];  // missing_tpdo_cycles
+      const int floor = -s_.supervisor.cycles[control::kindIndex(control::fault::kMissingTpdo)];
       tpdo_surplus_[i] = std::max(floor, tpdo_surplus_[i] + received - 1);
       if (tpdo_surplus_[i] > 0) {
         r.tpdo_conflict |= bit;
@@ -282,10 +281,12 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   // for a missing TPDO. Fed to the law, one corrupted 6.6 mm jump made it command the force
   // limit, and the platform moved by centimetres before the second implausible cycle latched.
   Vec6 L_law = r.L_m;
-  if (prediction_valid_)
+  if (prediction_valid_) {
+    const std::uint8_t bad =
+        control::implausibleLegs(r.L_m, L_pred_, s_.supervisor.max_prediction_error_m);
     for (int i = 0; i < 6; ++i)
-      if (std::abs(r.L_m(i) - L_pred_(i)) > s_.supervisor.max_prediction_error_m)
-        L_law(i) = L_pred_(i);
+      if (bad & (1u << i)) L_law(i) = L_pred_(i);
+  }
   const control::CtcOutput out = ctc_.step(L_law, t_traj, *active_);
   r.fk_iterations = out.fk_iterations;
   r.saturated = out.saturated;

@@ -179,12 +179,16 @@ void Master::next(int i, std::int64_t now_ns) {
 
 namespace {
 
+/// `id` is the COB-ID `base` + node of one of the six drives.
+bool ofDrive(std::uint32_t id, std::uint32_t base) {
+  return id > base && id <= base + kDrives;
+}
+
 /// One of the identifiers the rig's protocol uses (SYNC, EMCY, TPDO1, SDO answer, heartbeat of
 /// nodes 1..6), whatever the frame's format.
 bool rigId(std::uint32_t id) {
-  const auto node_of = [id](std::uint32_t base) { return id > base && id <= base + kDrives; };
-  return id == can::cob::kSync || node_of(can::cob::kEmcy) || node_of(can::cob::kTpdo1) ||
-         node_of(can::cob::kSdoResponse) || node_of(can::cob::kHeartbeat);
+  return id == can::cob::kSync || ofDrive(id, can::cob::kEmcy) || ofDrive(id, can::cob::kTpdo1) ||
+         ofDrive(id, can::cob::kSdoResponse) || ofDrive(id, can::cob::kHeartbeat);
 }
 
 }  // namespace
@@ -203,24 +207,20 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
     // This master is the SYNC producer and does not receive its own frames: any SYNC on the
     // bus is another producer's.
     ++counters_.foreign_syncs;
-  } else if (id > can::cob::kTpdo1 && id <= can::cob::kTpdo1 + kDrives) {
+  } else if (ofDrive(id, can::cob::kTpdo1)) {
     const auto t = can::decodeTpdo1(f);
     if (!t) {
       decoded = false;
     } else {
       DriveView& d = drives_[t->node - 1u];
-      if (d.tpdo_in) {
-        // A second TPDO1 in the cycle: the same data is a duplicate (harmless); other data
-        // means two producers or a frame from another cycle. The newest counts.
-        if (t->statusword == d.statusword && t->position == d.position) {
-          ++counters_.duplicate_tpdos;
-        } else {
-          ++counters_.conflicting_tpdos;
-          ++d.tpdo_conflicts;
-          ++d.tpdo_frames;
-        }
+      // A second TPDO1 in the cycle: the same data is a duplicate (harmless); other data means
+      // two producers or a frame from another cycle. The newest counts.
+      const bool same = t->statusword == d.statusword && t->position == d.position;
+      if (d.tpdo_in && same) {
+        ++counters_.duplicate_tpdos;
       } else {
         ++d.tpdo_frames;
+        if (d.tpdo_in) ++counters_.conflicting_tpdos;
       }
       d.tpdo_in = true;
       d.tpdo_ns = now_ns;
@@ -229,7 +229,7 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
       if (phase_ == Phase::kStarted) d.operational_seen = true;
       ++counters_.tpdos;
     }
-  } else if (id > can::cob::kEmcy && id <= can::cob::kEmcy + kDrives) {
+  } else if (ofDrive(id, can::cob::kEmcy)) {
     if (const auto e = can::decodeEmcy(f)) {
       DriveView& d = drives_[e->node - 1u];
       d.last_emcy = e->error_code;
@@ -238,7 +238,7 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
     } else {
       decoded = false;
     }
-  } else if (id > can::cob::kHeartbeat && id <= can::cob::kHeartbeat + kDrives) {
+  } else if (ofDrive(id, can::cob::kHeartbeat)) {
     if (const auto hb = can::decodeHeartbeat(f)) {
       DriveView& d = drives_[hb->node - 1u];
       d.nmt = hb->state;
@@ -260,7 +260,7 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
     } else {
       decoded = false;
     }
-  } else if (id > can::cob::kSdoResponse && id <= can::cob::kSdoResponse + kDrives) {
+  } else if (ofDrive(id, can::cob::kSdoResponse)) {
     if (const auto r = can::decodeSdo(f))
       onSdo(static_cast<int>(id - can::cob::kSdoResponse) - 1, *r, now_ns);
     else

@@ -34,6 +34,16 @@ inline constexpr std::uint16_t kConflictingTpdo = 1 << 10;
 inline constexpr int kKinds = 11;
 }  // namespace fault
 const char* faultName(std::uint16_t single_fault_bit);
+/// The index of a fault kind in SupervisorConfig::cycles: its bit number.
+constexpr int kindIndex(std::uint16_t single_fault_bit) {
+  int k = 0;
+  while (k < fault::kKinds && single_fault_bit != (1u << k)) ++k;
+  return k;
+}
+
+/// Bit i: leg i+1's measured length is further than `max_error_m` from its one-cycle
+/// prediction (the implausible-position check; the law does not take such a length either).
+std::uint8_t implausibleLegs(const Vec6& L_m, const Vec6& L_predicted_m, double max_error_m);
 
 enum class Reaction : std::uint8_t {
   kQuickStop,  ///< every drive to quick stop (controlword 0x0002)

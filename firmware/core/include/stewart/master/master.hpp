@@ -73,11 +73,8 @@ struct DriveView {
   /// Latched: the started drive sent a boot-up, or a heartbeat other than operational once it
   /// had been operational. It lost its PDO configuration (a reset) or stopped its PDOs.
   bool nmt_lost = false;
-  /// Second TPDO1s in a cycle with other data than the first (the newest counts), since the
-  /// start: the controller looks at what came since its last cycle, so one arriving after the
-  /// deadline is not lost.
-  std::uint32_t tpdo_conflicts = 0;
-  /// TPDO1s received since the start, not counting same-data duplicates within a cycle.
+  /// TPDO1s received since the start, not counting same-data duplicates within a cycle (the
+  /// controller compares them with the SYNCs sent: one per SYNC, more is a second producer).
   std::uint32_t tpdo_frames = 0;
 };
 
