@@ -19,32 +19,16 @@ from conftest import project_binary
 from hil_fixtures import IFACE, measure_cyclictest, read_all, rig_file
 from mini_drives import MiniDrives
 from stewart_hil import model
+from stewart_hil.rig import GUEST_RT, GUEST_RT_SLOW_PEER
 
 pytestmark = pytest.mark.hil
 
 ZERO_M, RES_M, RATED_N = 0.35, 1e-7, 500.0  # config/rig.toml
 LEGS = range(1, 7)
-# 50 Hz in the guest: the controller's tick takes up to ~7 ms there and the plant's physics
-# catch-up delays its TPDOs by up to ~8 ms (docs/controller.md); at 100 Hz cycles overran.
-# The observer's poles follow the rate (omega T = 1), the plant steps 2 ms, and the drive's
-# response allowance is 12 ms of the 20 ms period (the worst TPDO seen was 8.2 ms after SYNC).
-# The TCG guest at times freezes both processes for 20-40 ms (a run's cycle 144: no TPDO within
-# 12.7 ms, the next cycle 40 ms later, wake-up latency normal): two cycles in a row can miss, so
-# the supervisor's tolerance here is 3 (docs/controller.md); the default config keeps 2.
-RT = {
-    "rate_hz": "50.0",
-    "observer_omega_rad_s": "50.0",
-    "substep_s": "2.0e-3",
-    "drive_response_s": "0.012",
-    "missing_tpdo_cycles": "3",
-    # The drives' own watchdogs are not what these tests check (test_hil_plant and the C++ tests
-    # do): off, and the master's heartbeat timed out after 2 s, over three times the longest
-    # stall of the guest's plant measured (0.64 s, docs/timing.md). With them on, the drives
-    # reacted to such a stall before the muted heartbeat did (1 of 7 repeated runs: EMCY first).
-    "sync_timeout_periods": "0",
-    "rpdo_timeout_periods": "0",
-    "drive_consumer_time_ms": "2000",
-}
+# The guest's realtime settings (50 Hz, tolerances, watchdogs) and their reasons:
+# stewart_hil.rig.GUEST_RT; for a peer slower to answer (a Python master): GUEST_RT_SLOW_PEER.
+RT = GUEST_RT
+RT_PY = GUEST_RT_SLOW_PEER
 MISSING_TPDO_CYCLES = int(RT["missing_tpdo_cycles"])
 # Reading the monitor's queue after a run, with every process of the rig stopped (so the
 # 0.2 s of quiet ends the read): a 4 s run at 50 Hz leaves about 4,000 frames, which python-can
@@ -53,13 +37,6 @@ MISSING_TPDO_CYCLES = int(RT["missing_tpdo_cycles"])
 # reading time and ends no read early; a read cannot hang, the quiet ends it.
 DRAIN_S = 60.0
 T_RT = 0.02
-# A Python peer in the guest answers a SYNC 12-15 ms late (its six TPDOs take one interpreter
-# pass): at 50 Hz it gets 16 ms to answer (the tick computes in ~1 ms, the RPDOs take 0.6 ms of
-# bus) and a tolerance of 4 late cycles in a row. A lower rate is no way out: at 25 Hz
-# (omega_r T = 1.4) the controller's prediction diverges even against fixed positions.
-# If the peer is late more often than that, the supervisor's quick stop is the right answer: the
-# test then checks that it was justified and does the rest of its checks on the cycles before.
-RT_PY = {**RT, "drive_response_s": "0.016", "missing_tpdo_cycles": "5"}
 T_PY = T_RT
 
 

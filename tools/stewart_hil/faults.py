@@ -23,54 +23,36 @@ import subprocess
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .paths import (
-    RESULTS_DIR,
-    ROOT,
-    binary,
-    import_lcm_types,
-    restore_stop_signals,
-    write_rig_variant,
-)
+from .paths import CONFIG_DIR, RESULTS_DIR, ROOT, binary, import_lcm_types, write_rig_variant
 from .report import FAULTS
+from .rig import GUEST_RT_SLOW_PEER, _settle, _stop, _wait_for, start_faultbridge, start_logger
 
 IFACE, PLANT_IFACE = "vcan0", "vcan1"
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 
-# The guest's realtime configuration (tests/python/test_hil_rig.py RT, docs/timing.md): 50 Hz,
-# five missing cycles tolerated, the drives' own SYNC and RPDO watchdogs off and a 2 s consumer
-# time for the master's heartbeat (the guest freezes for up to 0.64 s). A case that needs a
-# watchdog turns it on in its own `rig`. Through the bridge a TPDO crosses it twice (SYNC out,
-# TPDO back; p50 1.6 ms, p99 12.5 ms each in the guest, docs/benchmarks.md), so the drives get
-# 16 ms to answer (deadline 16.75 ms of the 20 ms period) and five late cycles in a row are
-# tolerated, as for the guest's Python peers (test_hil_rig.py RT_PY): with three, a healthy run
-# reacted before its injection in 1 of 20 cases (late TPDOs in cycles 45-47 of case 10).
-RT = {
-    "rate_hz": "50.0",
-    "observer_omega_rad_s": "50.0",
-    "substep_s": "2.0e-3",
-    "drive_response_s": "0.016",
-    "missing_tpdo_cycles": "5",
-    "sync_timeout_periods": "0",
-    "rpdo_timeout_periods": "0",
-    "drive_consumer_time_ms": "2000",
-}
+# The guest's realtime settings for a peer slow to answer: every TPDO crosses the bridge twice
+# (stewart_hil.rig.GUEST_RT_SLOW_PEER says why: 16 ms to answer, five late cycles tolerated). A
+# case that needs one of the drives' watchdogs (off there) turns it on in its own `rig`.
+RT = GUEST_RT_SLOW_PEER
+_RIG = tomllib.loads((CONFIG_DIR / "rig.toml").read_text())  # the keys RT does not change
 T_S = 1.0 / float(RT["rate_hz"])  # the cycle [s]
 N_MISSING = int(RT["missing_tpdo_cycles"])
 AT_SYNC = 60  # bridge rules start at the bridge's 60th SYNC: 1.1 s after the law took over
-DRIVE_HB_TIMEOUT_S = 0.250  # controller.drive_heartbeat_timeout_ms (config/rig.toml)
-DRIVE_HB_PERIOD_S = 0.100  # controller.drive_heartbeat_ms
-STALE_CYCLES = 10  # supervisor.stale_position_cycles
-IMPLAUSIBLE_CYCLES = 2  # supervisor.implausible_position_cycles
-CONFLICT_CYCLES = 2  # supervisor.conflicting_tpdo_cycles
+DRIVE_HB_TIMEOUT_S = _RIG["controller"]["drive_heartbeat_timeout_ms"] / 1000.0
+DRIVE_HB_PERIOD_S = _RIG["controller"]["drive_heartbeat_ms"] / 1000.0
+STALE_CYCLES = _RIG["supervisor"]["stale_position_cycles"]
+IMPLAUSIBLE_CYCLES = _RIG["supervisor"]["implausible_position_cycles"]
+CONFLICT_CYCLES = _RIG["supervisor"]["conflicting_tpdo_cycles"]
 
-# plant_truth_t.drive_state (stewart::can::cia402::State) and brake_state
-OPERATION_ENABLED, QUICK_STOP_ACTIVE = 4, 5
+# plant_truth_t.drive_state (stewart::can::cia402::State: below 4 the power stage is off) and
+# brake_state
+OPERATION_ENABLED = 4
 BRAKE_HOLDING = 1
 
 
@@ -179,8 +161,9 @@ def _cases() -> list[Case]:
                     math.floor((DRIVE_HB_TIMEOUT_S - DRIVE_HB_PERIOD_S) / T_S),
                     math.ceil(DRIVE_HB_TIMEOUT_S / T_S) + 1,
                 ),
-                "the last heartbeat 0-100 ms before the drop, lost 250 ms after it "
-                "(drive_heartbeat_timeout_ms), seen at the next cycle: 7..14",
+                f"the last heartbeat 0-{DRIVE_HB_PERIOD_S * 1e3:.0f} ms before the drop, lost "
+                f"{DRIVE_HB_TIMEOUT_S * 1e3:.0f} ms after it (drive_heartbeat_timeout_ms), seen "
+                "at the next cycle",
             ),
             _rule(
                 "node 5 heartbeat lost", "to_controller", "drop", cob_id=0x705, from_sync=AT_SYNC
@@ -520,43 +503,16 @@ class Result:
         )
 
 
-class _Proc:
-    def __init__(self, name: str, argv: list[str], out: Path) -> None:
-        self.name = name
-        self.stdout_path, self.stderr_path = out / f"{name}.json", out / f"{name}.log"
-        self.p = subprocess.Popen(
-            argv,
-            stdout=self.stdout_path.open("w"),
-            stderr=self.stderr_path.open("w"),
-            preexec_fn=restore_stop_signals,
-        )
-
-    def stderr(self) -> str:
-        return self.stderr_path.read_text(errors="replace")
-
-    def stop(self, timeout_s: float = 10.0) -> None:
-        if self.p.poll() is None:
-            self.p.send_signal(signal.SIGCONT)
-            self.p.send_signal(signal.SIGINT)
-        try:
-            self.p.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.p.kill()
-            self.p.wait()
-
-    def summary(self) -> dict:
-        text = self.stdout_path.read_text().strip()
-        return json.loads(text.splitlines()[-1]) if text else {}
+def _summary(path: Path) -> dict:
+    """The JSON summary a process printed last on stdout ({} if none: it was killed)."""
+    text = path.read_text().strip() if path.exists() else ""
+    return json.loads(text.splitlines()[-1]) if text else {}
 
 
-def _wait(cond: Callable[[], bool], proc: _Proc, what: str, timeout_s: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if proc.p.poll() is not None:
-            raise RuntimeError(f"{proc.name} exited ({proc.p.returncode}): {proc.stderr()[-800:]}")
-        if time.monotonic() > deadline:
-            raise RuntimeError(f"{proc.name}: {what} not within {timeout_s} s")
-        time.sleep(0.02)
+def _start(name: str, argv: list[str], out: Path) -> subprocess.Popen:
+    """`argv` with stdout to out/NAME.json and stderr to out/NAME.log."""
+    with (out / f"{name}.json").open("w") as js, (out / f"{name}.log").open("w") as err:
+        return subprocess.Popen(argv, stdout=js, stderr=err)
 
 
 # A run the guest degraded before the injection is run again, up to this many runs in all. The
@@ -581,100 +537,64 @@ def run_case_retrying(c: Case, out: Path, plot: bool = True) -> Result:
 def run_case(c: Case, out: Path, plot: bool = True) -> Result:
     """Runs case `c` here (vcan0 and vcan1 must exist: the guest or hil-env.sh's namespace);
     `plot`: also write out/case-N.png (matplotlib takes seconds to load in the guest)."""
-    from .rig import _settle, start_logger
-
     out.mkdir(parents=True, exist_ok=True)
     for iface in (IFACE, PLANT_IFACE):
         if not Path(f"/sys/class/net/{iface}").exists():
             raise RuntimeError(f"the fault catalog needs {iface} (tools/vm/hil-env.sh)")
     cfg = write_rig_variant(out, {**RT, **c.rig})
-    (out / "rules.toml").write_text("seed = 1\n" + c.rules)
+    rules = out / "rules.toml"
+    rules.write_text("seed = 1\n" + c.rules)
     url = os.environ.get("LCM_DEFAULT_URL", LCM_URL)
     log = out / "case.lcmlog"
-    procs: list[_Proc] = []
-    logger = start_logger(log, url)
+    procs: list[subprocess.Popen] = [start_logger(log, url)]
     res = Result(c, out=out)
     sig_ns: int | None = None
     try:
-        bridge = _Proc(
-            "bridge",
-            [
-                str(binary("stewart-faultbridge")),
-                "--controller",
-                IFACE,
-                "--plant",
-                PLANT_IFACE,
-                "--rules",
-                str(out / "rules.toml"),
-                "--lcm",
-                url,
-                "--ready-file",
-                str(out / "bridge.ready"),
-            ],
-            out,
-        )
+        bridge = start_faultbridge(out, url, rules)
         procs.append(bridge)
-        _wait(lambda: (out / "bridge.ready").exists(), bridge, "ready")
         plant_cmd = [str(binary("stewart-plant")), "--can", PLANT_IFACE, "--config", str(cfg)]
         plant_cmd += ["--lcm", url]
         if c.scenario:
             (out / "scenario.toml").write_text(c.scenario)
             plant_cmd += ["--scenario", str(out / "scenario.toml")]
-        plant = _Proc("plant", plant_cmd, out)
+        plant = _start("plant", plant_cmd, out)
         procs.append(plant)
-        _wait(lambda: "6 drives on" in plant.stderr(), plant, "6 drives on")
-        ctl = _Proc(
-            "controller",
-            [
-                str(binary("stewart-controller")),
-                "--can",
-                IFACE,
-                "--config",
-                str(cfg),
-                "--trajectory",
-                c.trajectory,
-                "--duration",
-                repr(c.duration_s),
-                "--csv",
-                str(out / "controller.csv"),
-                "--fault-record",
-                str(out / "fault-record.csv"),
-            ],
-            out,
-        )
+        _wait_for(out / "plant.log", "6 drives on", plant, "stewart-plant", 30.0)
+        ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
+        ctl_cmd += ["--trajectory", c.trajectory, "--duration", repr(c.duration_s)]
+        ctl_cmd += ["--csv", str(out / "controller.csv")]
+        ctl_cmd += ["--fault-record", str(out / "fault-record.csv")]
+        ctl = _start("controller", ctl_cmd, out)
         procs.append(ctl)
-        _wait(lambda: "-> running" in ctl.stderr(), ctl, "running", 120.0)
+        _wait_for(out / "controller.log", "-> running", ctl, "stewart-controller", 120.0)
         if c.signal:
             who, sig, at_s, resume_s = c.signal
             target = plant if who == "plant" else ctl
             time.sleep(at_s)
             sig_ns = time.monotonic_ns()
-            target.p.send_signal(sig)
+            target.send_signal(sig)
             if sig == signal.SIGSTOP:
                 time.sleep(resume_s)
-                target.p.send_signal(signal.SIGCONT)
+                target.send_signal(signal.SIGCONT)
         if c.expect.recover:
             # The fault reset (SIGUSR1) at 3/4 of the run, well after the injection's window.
             elapsed_s = c.signal[2] + c.signal[3] if c.signal else 0.0
             delay_s = max(0.0, 0.75 * c.duration_s - elapsed_s)
-            threading.Timer(delay_s, lambda: ctl.p.send_signal(signal.SIGUSR1)).start()
+            threading.Timer(delay_s, lambda: ctl.send_signal(signal.SIGUSR1)).start()
         try:
-            ctl.p.wait(timeout=120 + 60 * c.duration_s)
+            ctl.wait(timeout=120 + 60 * c.duration_s)
         except subprocess.TimeoutExpired:
             res.problems.append("the controller did not finish")
         time.sleep(c.settle_s)
         for p in (plant, bridge):
-            p.stop()
+            _stop(p)
         _settle(log, quiet_s=1.0)
     finally:
         for p in reversed(procs):
-            p.stop()
-        logger.send_signal(signal.SIGINT)
-        try:
-            logger.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            logger.kill()
-    res.controller, res.plant, res.bridge = ctl.summary(), plant.summary(), bridge.summary()
+            _stop(p)
+    res.controller = _summary(out / "controller.json")
+    res.plant = _summary(out / "plant.json")
+    res.bridge = _summary(out / "faultbridge.json")
     _measure(res, out, sig_ns, plot)
     return res
 
@@ -739,7 +659,9 @@ def _measure(r: Result, out: Path, sig_ns: int | None, plot: bool) -> None:
         t0 = sync_ns[cyc == r.latched_cycle]
         if len(t0):
             k0 = max(0, int(np.searchsorted(t_ns, t0[0])) - 1)
-            held = (drive != OPERATION_ENABLED) & ((brake == BRAKE_HOLDING) | (drive < 4))
+            held = (drive != OPERATION_ENABLED) & (
+                (brake == BRAKE_HOLDING) | (drive < OPERATION_ENABLED)
+            )
             safe = np.nonzero(held.all(axis=1) & (np.arange(len(t_ns)) >= k0))[0]
             if len(safe):
                 r.safe_cycles = (t_ns[safe[0]] - t0[0]) * 1e-9 / T_S
@@ -753,7 +675,7 @@ def _measure(r: Result, out: Path, sig_ns: int | None, plot: bool) -> None:
     if e.recover and "reacting" in states:
         # Back to running after the reaction: the reset was taken and the drives re-enabled.
         r.recovered = "running" in states[states.index("reacting") :]
-    _check(r, states)
+    _check(r)
     if not plot:
         return
     try:
@@ -762,7 +684,7 @@ def _measure(r: Result, out: Path, sig_ns: int | None, plot: bool) -> None:
         r.problems.append(f"plot failed: {ex}")
 
 
-def _check(r: Result, states: list[str]) -> None:
+def _check(r: Result) -> None:
     e, js = r.case.expect, r.controller
     if e.drives_react:
         drives = r.plant.get("drives", [])

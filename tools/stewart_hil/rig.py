@@ -32,6 +32,41 @@ LOGGER_RCVBUF = 16 << 20
 LOGGER_PROBE = "STEWART_LOGGER_PROBE"  # published until the logger has written it
 
 
+# The realtime settings of the test guest (rig-file keys; tests/python/test_hil_*.py, the fault
+# catalog). 50 Hz in the guest: the controller's tick takes up to ~7 ms there and the plant's
+# physics catch-up delays its TPDOs by up to ~8 ms (docs/controller.md); at 100 Hz cycles overran.
+# The observer's poles follow the rate (omega T = 1), the plant steps 2 ms, and the drive's
+# response allowance is 12 ms of the 20 ms period (the worst TPDO seen was 8.2 ms after SYNC).
+# The TCG guest at times freezes both processes for 20-40 ms (a run's cycle 144: no TPDO within
+# 12.7 ms, the next cycle 40 ms later, wake-up latency normal): two cycles in a row can miss, so
+# the supervisor's tolerance here is 3 (docs/controller.md); the default config keeps 2.
+GUEST_RT = {
+    "rate_hz": "50.0",
+    "observer_omega_rad_s": "50.0",
+    "substep_s": "2.0e-3",
+    "drive_response_s": "0.012",
+    "missing_tpdo_cycles": "3",
+    # The drives' own watchdogs are not what the rig's realtime tests check (test_hil_plant and
+    # the C++ tests do): off, and the master's heartbeat timed out after 2 s, over three times
+    # the longest stall of the guest's plant measured (0.64 s, docs/timing.md). With them on, the
+    # drives reacted to such a stall before the muted heartbeat did (1 of 7 repeated runs: EMCY
+    # first).
+    "sync_timeout_periods": "0",
+    "rpdo_timeout_periods": "0",
+    "drive_consumer_time_ms": "2000",
+}
+# A peer slower to answer: a Python master in the guest answers a SYNC 12-15 ms late (its six
+# TPDOs take one interpreter pass): at 50 Hz it gets 16 ms to answer (the tick computes in ~1 ms,
+# the RPDOs take 0.6 ms of bus) and a tolerance of 4 late cycles in a row. A lower rate is no way
+# out: at 25 Hz (omega_r T = 1.4) the controller's prediction diverges even against fixed
+# positions. If the peer is late more often than that, the supervisor's quick stop is the right
+# answer: a test then checks that it was justified and does its other checks on the cycles before.
+GUEST_RT_SLOW_PEER = {**GUEST_RT, "drive_response_s": "0.016", "missing_tpdo_cycles": "5"}
+# The same holds for the rig behind stewart-faultbridge, which every TPDO crosses twice (SYNC out,
+# TPDO back; p50 1.6 ms, p99 12.5 ms each in the guest, docs/benchmarks.md): the fault catalog
+# runs with it (with GUEST_RT a healthy catalog case reacted to late TPDOs in 1 of 20 runs).
+
+
 class RigError(RuntimeError):
     """A rig run that could not start or did not finish; says which process and why."""
 
@@ -100,7 +135,9 @@ def _wait_for(path: Path, text: str, proc: subprocess.Popen, name: str, timeout_
 
 
 def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    """SIGINT (the safe stop), SIGKILL after `timeout_s`; a SIGSTOPped process is continued."""
     if proc.poll() is None:
+        proc.send_signal(signal.SIGCONT)
         proc.send_signal(signal.SIGINT)
     try:
         proc.wait(timeout=timeout_s)
