@@ -212,6 +212,28 @@ TEST(Controller, MoreTpdo1sThanSyncsFromANodeReactAfterTheConfiguredCycles) {
   EXPECT_EQ(c2.cause, fault::kConflictingTpdo);
 }
 
+TEST(Controller, AnOldMissDoesNotHideAForgedTpdo1) {
+  // Node 2's TPDO1 lost once at 0.2 s (a miss no late frame made up for); forged frames long
+  // after it (the credit lasts missing_tpdo_cycles + 1 = 3 cycles) are caught as soon as ever.
+  Rig rg(rig(), "[[event]]\nat_s = 0.2\nkind = \"drop_tpdo\"\nnode = 2\nduration_s = 0.002\n",
+         "lost1");
+  int missed = 0;
+  for (int k = 0; k < 4 + 200; ++k) {
+    const CycleRecord& c = rg.cycle();
+    ASSERT_NE(c.state, RunState::kReacting);
+    missed += (c.tpdo_missing & 0x02) != 0;
+  }
+  ASSERT_EQ(missed, 1);
+  const auto forge = [&rg] {
+    const master::DriveView& d = rg.ctl().master().drive(2);
+    rg.ctl().onFrame(*can::encode(can::Tpdo1{2, d.statusword, d.position + 5000}), rg.sim->now());
+  };
+  forge();
+  EXPECT_EQ(rg.cycle().tpdo_conflict, 0x02);
+  forge();
+  EXPECT_EQ(rg.cycle().state, RunState::kReacting);
+}
+
 TEST(Controller, ALateTpdo1MakesUpForItsMissAndIsNoConflict) {
   // Node 4's TPDO1 of one cycle does not come in time and arrives after the deadline: the next
   // cycle's look at the counts sees two frames after none, one per SYNC overall.

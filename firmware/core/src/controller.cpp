@@ -126,6 +126,8 @@ Controller::Controller(const model::Model& nominal, const Settings& settings,
       master_(settings.master, tx),
       ctc_(nominal, settings.ctc),
       supervisor_(settings.supervisor, settings.legs.min_length_m, settings.legs.max_length_m) {
+  const int missing = s_.supervisor.cycles[control::kindIndex(control::fault::kMissingTpdo)];
+  missed_window_mask_ = static_cast<std::uint8_t>((1u << std::clamp(missing + 1, 1, 8)) - 1u);
   model::DynamicsData d;
   f_hold_ = model::staticForces(model_, s_.home, d);
   f_last_ = f_hold_;
@@ -197,16 +199,20 @@ void Controller::measure() {
     }
     if (d.heartbeat_lost) r.heartbeat_lost |= bit;
     if (d.nmt_lost) r.nmt_lost |= bit;
-    // One TPDO1 per SYNC: a frame that missed its deadline arrives by the next one and makes
-    // up for the miss; more than that is a second producer of the node's COB-ID.
+    // One TPDO1 per SYNC: a frame that missed its deadline arrives later and makes up for one
+    // recent miss; a frame beyond that is a second producer of the node's COB-ID.
     if (cyclic()) {
       const auto received = static_cast<int>(d.tpdo_frames - tpdo_frames_seen_[i]);
       tpdo_frames_seen_[i] = d.tpdo_frames;
-      const int floor = -s_.supervisor.cycles[control::kindIndex(control::fault::kMissingTpdo)];
-      tpdo_surplus_[i] = std::max(floor, tpdo_surplus_[i] + received - 1);
-      if (tpdo_surplus_[i] > 0) {
-        r.tpdo_conflict |= bit;
-        tpdo_surplus_[i] = 0;  // counted: the next cycle starts even
+      std::uint8_t& missed = tpdo_missed_[i];
+      missed = static_cast<std::uint8_t>((missed << 1) & missed_window_mask_);
+      if (received == 0) missed |= 1;
+      for (int extra = received - 1; extra > 0; --extra) {
+        if (missed == 0) {
+          r.tpdo_conflict |= bit;
+          break;
+        }
+        missed &= static_cast<std::uint8_t>(missed - 1);  // one miss made up for
       }
     }
     if (d.emcys != emcys_seen_[i]) {
@@ -276,16 +282,17 @@ void Controller::enabling(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
 void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   CycleRecord& r = record_;
   const double t_traj = static_cast<double>(grid_index_ - traj_origin_grid_) * s_.ctc.period_s;
-  // An implausible length (further from the one-cycle prediction than the supervisor accepts)
-  // is not given to the law: within the supervisor's tolerance it runs on the prediction, as
-  // for a missing TPDO. Fed to the law, one corrupted 6.6 mm jump made it command the force
-  // limit, and the platform moved by centimetres before the second implausible cycle latched.
+  // The law takes each length at most max_prediction_error_m from the one-cycle prediction
+  // (the supervisor's implausibility bound): a corrupted jump then moves it by that much, not by
+  // the jump, until the supervisor reacts. Fed the raw value, one corrupted 6.6 mm jump made it
+  // command the force limit and the platform moved by centimetres before the second implausible
+  // cycle latched. Taking the prediction instead was worse for a true return after a stale
+  // TPDO (1.04 mm from a prediction made from stale data): the prediction, never corrected,
+  // stayed off and the supervisor reacted to a fault within its tolerance.
   Vec6 L_law = r.L_m;
   if (prediction_valid_) {
-    const std::uint8_t bad =
-        control::implausibleLegs(r.L_m, L_pred_, s_.supervisor.max_prediction_error_m);
-    for (int i = 0; i < 6; ++i)
-      if (bad & (1u << i)) L_law(i) = L_pred_(i);
+    const double e = s_.supervisor.max_prediction_error_m;
+    L_law = L_pred_ + (r.L_m - L_pred_).cwiseMax(-e).cwiseMin(e);
   }
   const control::CtcOutput out = ctc_.step(L_law, t_traj, *active_);
   r.fk_iterations = out.fk_iterations;

@@ -22,14 +22,6 @@ const char* faultName(std::uint16_t bit) {
   }
 }
 
-std::uint8_t implausibleLegs(const Vec6& L_m, const Vec6& L_predicted_m, double max_error_m) {
-  std::uint8_t legs = 0;
-  for (int i = 0; i < 6; ++i)
-    if (std::abs(L_m(i) - L_predicted_m(i)) > max_error_m)
-      legs |= static_cast<std::uint8_t>(1u << i);
-  return legs;
-}
-
 Supervisor::Supervisor(const SupervisorConfig& config, const Vec6& min_length_m,
                        const Vec6& max_length_m)
     : cfg_(config), min_(min_length_m), max_(max_length_m) {
@@ -51,8 +43,8 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
     for (int i = 0; i < 6; ++i)
       if (in.L_m(i) < min_(i) || in.L_m(i) > max_(i)) f |= fault::kStrokeLimit;
     if (in.prediction_valid) {
-      if (implausibleLegs(in.L_m, in.L_predicted_m, cfg_.max_prediction_error_m))
-        f |= fault::kImplausiblePosition;
+      const Vec6 err = (in.L_m - in.L_predicted_m).cwiseAbs();
+      if (err.maxCoeff() > cfg_.max_prediction_error_m) f |= fault::kImplausiblePosition;
       bool stale = false;
       for (int i = 0; i < 6; ++i) {
         const bool frozen = have_last_ && in.L_m(i) == last_L_(i);

@@ -41,10 +41,6 @@ constexpr int kindIndex(std::uint16_t single_fault_bit) {
   return k;
 }
 
-/// Bit i: leg i+1's measured length is further than `max_error_m` from its one-cycle
-/// prediction (the implausible-position check; the law does not take such a length either).
-std::uint8_t implausibleLegs(const Vec6& L_m, const Vec6& L_predicted_m, double max_error_m);
-
 enum class Reaction : std::uint8_t {
   kQuickStop,  ///< every drive to quick stop (controlword 0x0002)
   kSafeHold,   ///< keep the drives enabled and hold the last good pose

@@ -68,8 +68,8 @@ struct CycleRecord {
   std::uint8_t tpdo_missing = 0;    ///< bit n-1: node n's TPDO1 not in at the deadline
   std::uint8_t heartbeat_lost = 0;  ///< bit n-1
   std::uint8_t nmt_lost = 0;        ///< bit n-1: node n left operational since NMT start
-  /// bit n-1: node n sent more TPDO1s than there were SYNCs, after crediting the cycles it
-  /// missed (a second producer of its COB-ID; late frames never do this)
+  /// bit n-1: node n sent more TPDO1s than there were SYNCs, after crediting its misses of the
+  /// last missing_tpdo_cycles + 1 cycles (a second producer of its COB-ID; late frames do not)
   std::uint8_t tpdo_conflict = 0;
   std::uint8_t foreign_syncs = 0;  ///< SYNCs of another producer since the last cycle (sat.)
   std::uint16_t faults = 0;        ///< supervisor fault bits this cycle
@@ -160,9 +160,10 @@ class Controller {
   bool prediction_valid_ = false, ctc_started_ = false;
   std::array<std::uint32_t, 6> emcys_seen_{};
   std::array<std::uint32_t, 6> tpdo_frames_seen_{};
-  /// Per node: TPDO1s received minus cycles, floored at -missing_tpdo_cycles (the cycles a late
-  /// frame can make up for); > 0 means more frames than one per SYNC.
-  std::array<int, 6> tpdo_surplus_{};
+  /// Per node, bit k: the cycle k cycles ago had no TPDO1 that a late one has not made up for
+  /// since. Kept for missing_tpdo_cycles + 1 cycles (at most 8): a frame may be that late.
+  std::array<std::uint8_t, 6> tpdo_missed_{};
+  std::uint8_t missed_window_mask_ = 0;
   std::uint64_t foreign_syncs_seen_ = 0;
   std::uint8_t emcy_ = 0;  ///< bit n-1: a new EMCY (not an error reset) from node n this cycle
   char error_[320] = "";
