@@ -307,6 +307,13 @@ TEST_F(Bus, ASecondTpdo1InACycleIsCountedAsDuplicateOrConflictTheNewestCounts) {
   EXPECT_EQ(d2.tpdo_frames, frames + 2);
   EXPECT_EQ(d2.position, 2'000'000);
   EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
+  // A duplicate that crosses the next SYNC (it comes right after the original, the SYNC in
+  // between) is still a duplicate, not a second frame for the new cycle.
+  const std::uint32_t before = d2.tpdo_frames;
+  master_.sendSync(now_);
+  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, d2.position}), now_);
+  EXPECT_EQ(master_.counters().duplicate_tpdos, 2u);
+  EXPECT_EQ(d2.tpdo_frames, before);
 }
 
 TEST_F(Bus, ForeignSyncsMalformedFramesAndAnUnexpectedNmtStateAreCounted) {

@@ -48,6 +48,19 @@ DRIVE_HB_TIMEOUT_S = _RIG["controller"]["drive_heartbeat_timeout_ms"] / 1000.0
 STALE_CYCLES = _RIG["supervisor"]["stale_position_cycles"]
 IMPLAUSIBLE_CYCLES = _RIG["supervisor"]["implausible_position_cycles"]
 CONFLICT_CYCLES = _RIG["supervisor"]["conflicting_tpdo_cycles"]
+# From a dead master to every drive disabled on its brake [s]: the consumer time (RT), the ramp
+# from the drift's speed (at most 0.1 s: 2 m/s at quick_stop_deceleration_m_per_s2 = 20), a
+# period, the brake's closing time, the drive's 0.5 s wait for standstill before it closes the
+# brake anyway (drive::DriveSettings::standstill_timeout_ns), and 1 s for the guest's stalls
+# (0.64 s the longest measured, docs/timing.md). Waiting 2.5 s, 3 brakes of 6 had closed once.
+DRIVES_STOP_S = (
+    int(RT["drive_consumer_time_ms"]) / 1000.0
+    + 2.0 / _RIG["drive"]["quick_stop_deceleration_m_per_s2"]
+    + T_S
+    + _RIG["plant"]["brake_close_delay_s"]
+    + 0.5
+    + 1.0
+)
 # The longest tolerance of any fault kind [cycles]: every kind reacts to faulty cycles in a row,
 # so a fault within its tolerance cannot cause a reaction later than this after its last frame.
 _TOLERANCES = [
@@ -59,6 +72,7 @@ LONGEST_TOLERANCE = max(*_TOLERANCES, N_MISSING)
 # brake_state
 OPERATION_ENABLED = 4
 BRAKE_HOLDING = 1
+APPLIED = -1  # Expect.counters: as many as the bridge's rules were applied
 
 
 def _rule(name: str, direction: str, action: str, **keys: object) -> str:
@@ -84,7 +98,8 @@ class Expect:
     cause: str = ""
     latency: tuple[int, int] | None = None
     why: str = ""  # the derivation of the bound, for the table and the test
-    counters: dict[str, int] = field(default_factory=dict)  # controller summary key >= value
+    # controller summary key >= value; APPLIED: >= the bridge's rule applications
+    counters: dict[str, int] = field(default_factory=dict)
     recover: bool = False  # a fault reset after the injection ended brings the rig back
     # The drives react on their own (their consumer of the master's heartbeat, 0x6007): each
     # times out once, quick stops, closes its brake and disables.
@@ -104,6 +119,10 @@ class Case:
     scenario: str = ""
     signal: tuple[str, int, float, float] | None = None  # (process, signal, at_s, resume_after_s)
     settle_s: float = 0.0  # the plant runs on this long after the controller ended
+    # lockstep where timing is not what the case tests: the controller waits for each cycle's
+    # TPDOs (a missing one for 1 s) and the plant integrates one period per SYNC, so the guest's
+    # stalls change no number (in realtime they made healthy runs react: Result.invalid)
+    clock: str = "lockstep"
 
 
 def _cases() -> list[Case]:
@@ -127,13 +146,21 @@ def _cases() -> list[Case]:
         Case(
             "2",
             "TPDO1 of one drive lost for good",
-            "drop node 2's TPDO1 from SYNC 60 on",
+            f"drop node 2's TPDO1 from SYNC 60 on ({N_MISSING} cycles: the reaction's; in "
+            "lockstep each missing TPDO costs its 1 s wait)",
             Expect(
                 "missing TPDO",
                 (N_MISSING - 1, N_MISSING - 1),
                 f"missing from the first cycle, reaction after {N_MISSING} in a row: +{n2}",
             ),
-            _rule("node 2 TPDO1 lost", "to_controller", "drop", cob_id=tpdo + 2, from_sync=AT_SYNC),
+            _rule(
+                "node 2 TPDO1 lost",
+                "to_controller",
+                "drop",
+                cob_id=tpdo + 2,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + N_MISSING,
+            ),
         ),
         Case(
             "3",
@@ -141,20 +168,25 @@ def _cases() -> list[Case]:
             "SIGSTOP the plant 1.2 s into the run, SIGCONT 0.2 s later",
             Expect(
                 "missing TPDO",
-                (N_MISSING - 1, N_MISSING),
-                f"all six missing from the first SYNC after the stop: +{n2}; +1 where the "
-                "signal fell between a SYNC and its TPDOs. Drives and physics freeze "
+                (N_MISSING - 2, N_MISSING - 1),
+                f"all six missing from the first SYNC after the stop: +{n2}; one less where the "
+                "signal fell between a SYNC and its TPDOs (that cycle misses them too: +3 seen). "
+                "Drives and physics freeze "
                 "together: on SIGCONT the plant integrates the 0.2 s with the last forces "
                 "(a hung drive does the same), then takes the quick stop",
             ),
             signal=("plant", signal.SIGSTOP, 1.2, 0.2),
+            clock="realtime",  # the plant stopped: wall time
         ),
         Case(
             "4",
             "plant killed",
             "SIGKILL the plant 1.2 s into the run",
-            Expect("missing TPDO", (N_MISSING - 1, N_MISSING), f"as case 3: +{n2} (+1)"),
+            Expect(
+                "missing TPDO", (N_MISSING - 2, N_MISSING - 1), f"as case 3: +{n2}, or one less"
+            ),
             signal=("plant", signal.SIGKILL, 1.2, 0.0),
+            clock="realtime",  # the plant gone
         ),
         Case(
             "5",
@@ -172,6 +204,7 @@ def _cases() -> list[Case]:
             _rule(
                 "node 5 heartbeat lost", "to_controller", "drop", cob_id=0x705, from_sync=AT_SYNC
             ),
+            clock="realtime",  # heartbeats run on wall time
         ),
         Case(
             "6",
@@ -183,7 +216,8 @@ def _cases() -> list[Case]:
                 drives_react=True,
             ),
             signal=("controller", signal.SIGKILL, 1.2, 0.0),
-            settle_s=2.0 + 0.5,
+            settle_s=DRIVES_STOP_S,
+            clock="realtime",  # the drives' consumer runs on wall time
         ),
         Case(
             "7",
@@ -200,6 +234,7 @@ def _cases() -> list[Case]:
             ),
             duration_s=5.0,
             signal=("controller", signal.SIGSTOP, 1.2, 2.5),
+            clock="realtime",  # the drives' consumer runs on wall time
         ),
         Case(
             "8",
@@ -221,7 +256,8 @@ def _cases() -> list[Case]:
             "node 3's TPDO1 replaced by its previous one at SYNCs 60 and 61, circle",
             Expect(
                 why=f"2 frozen cycles < stale_position_cycles = {STALE_CYCLES}; the replayed "
-                "value is 0.4 mm from the prediction at most, < max_prediction_error_m; the "
+                "value is one period behind, at most 0.6 mm on the circle (legs at up to "
+                "30 mm/s), < max_prediction_error_m; the "
                 "true one after it can be just over 1 mm from a prediction made from the stale "
                 "ones (1.04 mm seen): one implausible cycle, the law takes it clamped to 1 mm "
                 "and the next prediction is close again"
@@ -239,10 +275,11 @@ def _cases() -> list[Case]:
         Case(
             "10",
             "duplicated frames",
-            "every TPDO1 forwarded twice from SYNC 60 on",
+            "every TPDO1 forwarded twice for 10 cycles from SYNC 60",
             Expect(
-                why="a duplicate carries the same data: counted, not a fault",
-                counters={"duplicate_tpdos": 6 * 50},
+                why="a duplicate carries the same data: each one the bridge made is counted (one "
+                "that crosses the next SYNC too), not a fault",
+                counters={"duplicate_tpdos": APPLIED},
             ),
             _rule(
                 "TPDO1 twice",
@@ -250,6 +287,7 @@ def _cases() -> list[Case]:
                 "duplicate",
                 cob_ids=[tpdo + 1, tpdo + 6],
                 from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 10,
             ),
         ),
         Case(
@@ -269,16 +307,17 @@ def _cases() -> list[Case]:
                 until_sync=AT_SYNC + 1,
                 delay_us=17000,
             ),
+            clock="realtime",  # the TPDO deadline exists only in realtime
         ),
         Case(
             "12",
             "wrong DLC on a TPDO",
-            "node 5's TPDO1 truncated to 3 bytes from SYNC 60 on",
+            f"node 5's TPDO1 truncated to 3 bytes from SYNC 60 on ({N_MISSING} cycles)",
             Expect(
                 "missing TPDO",
                 (N_MISSING - 1, N_MISSING - 1),
                 f"a 3-byte TPDO1 is refused (counted malformed), so missing: +{n2}",
-                counters={"malformed_frames": 40},
+                counters={"malformed_frames": N_MISSING},
             ),
             _rule(
                 "node 5 TPDO1 3 bytes",
@@ -286,6 +325,7 @@ def _cases() -> list[Case]:
                 "truncate",
                 cob_id=tpdo + 5,
                 from_sync=AT_SYNC,
+                until_sync=AT_SYNC + N_MISSING,
                 dlc=3,
             ),
         ),
@@ -395,6 +435,8 @@ def _cases() -> list[Case]:
                 from_sync=AT_SYNC,
                 until_sync=AT_SYNC + 1,
             ),
+            # a reset drive sends no TPDOs: lockstep would wait 1 s in each remaining cycle
+            clock="realtime",
         ),
         Case(
             "25",
@@ -406,16 +448,18 @@ def _cases() -> list[Case]:
                 counters={"overruns": 3},
             ),
             signal=("controller", signal.SIGSTOP, 1.2, 0.1),
+            clock="realtime",  # an overrun exists only on the realtime clock
         ),
         Case(
             "27",
             "second SYNC producer",
             "a SYNC from a third node every 20 ms from SYNC 60 to 65, on both sides",
             Expect(
-                "foreign SYNC",
+                "foreign SYNC|EMCY",
                 (0, 1),
                 "the master sees every SYNC it did not send: in that cycle or the next "
-                "(foreign_sync_cycles = 1)",
+                "(foreign_sync_cycles = 1); the drives see them too and may send an EMCY in the "
+                "same cycle (30 in one run), and the supervisor names the lower fault bit, EMCY",
                 recover=True,
             ),
             _rule(
@@ -442,15 +486,19 @@ def _cases() -> list[Case]:
         Case(
             "28",
             "a second, different TPDO1 of one node within a cycle",
-            "a TPDO1 of node 2 with another position from a third node every 20 ms from SYNC 60 on",
+            "a TPDO1 of node 2 with another position (10.5 cm off) from a third node every 2 ms "
+            "from SYNC 60 on",
             Expect(
-                "conflicting TPDO",
+                "conflicting TPDO|implausible position",
                 (CONFLICT_CYCLES - 1, CONFLICT_CYCLES + N_MISSING),
                 f"more TPDO1s than SYNCs in {CONFLICT_CYCLES} cycles in a row "
                 f"(conflicting_tpdo_cycles = {CONFLICT_CYCLES}): +1; +1 where the first forged "
                 "frame came after the deadline, and +1 for each miss of node 2 in the "
                 f"{N_MISSING + 1} cycles before that a forged frame first makes up for (at most "
-                f"{N_MISSING} misses there without a missing-TPDO reaction)",
+                f"{N_MISSING} misses there without a missing-TPDO reaction). Where a forged frame "
+                "comes last in a cycle it is the cycle's measurement (the newest counts) and "
+                "10.5 cm from the prediction: implausible position after two such cycles, "
+                "within the same bound",
             ),
             _rule(
                 "forged TPDO1 of node 2",
@@ -458,7 +506,7 @@ def _cases() -> list[Case]:
                 "inject",
                 id=tpdo + 2,
                 data=[0x37, 0x06, 0x00, 0x00, 0x10, 0x00],
-                rate_hz=50,
+                rate_hz=500,
                 from_sync=AT_SYNC,
             ),
         ),
@@ -516,6 +564,16 @@ class Result:
         return not self.case.expect.cause and self.latched_cycle > last + LONGEST_TOLERANCE
 
 
+def _reset_at(ctl: subprocess.Popen, csv_path: Path, rows: int) -> None:
+    """SIGUSR1 to the controller once its CSV has `rows` cycles, and twice more 5 cycles apart."""
+    for target in (rows, rows + 5, rows + 10):
+        while ctl.poll() is None:
+            if csv_path.exists() and csv_path.read_bytes().count(b"\n") > target:
+                ctl.send_signal(signal.SIGUSR1)
+                break
+            time.sleep(0.02)
+
+
 def _summary(path: Path) -> dict:
     """The JSON summary a process printed last on stdout ({} if none: it was killed)."""
     text = path.read_text().strip() if path.exists() else ""
@@ -568,7 +626,7 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
         bridge = start_faultbridge(out, url, rules)
         procs.append(bridge)
         plant_cmd = [str(binary("stewart-plant")), "--can", PLANT_IFACE, "--config", str(cfg)]
-        plant_cmd += ["--lcm", url]
+        plant_cmd += ["--lcm", url, "--mode", c.clock]
         if c.scenario:
             (out / "scenario.toml").write_text(c.scenario)
             plant_cmd += ["--scenario", str(out / "scenario.toml")]
@@ -577,6 +635,7 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
         _wait_for(out / "plant.log", "6 drives on", plant, "stewart-plant", 30.0)
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
         ctl_cmd += ["--trajectory", c.trajectory, "--duration", repr(c.duration_s)]
+        ctl_cmd += ["--clock", c.clock]
         ctl_cmd += ["--csv", str(out / "controller.csv")]
         ctl_cmd += ["--fault-record", str(out / "fault-record.csv")]
         ctl = _start("controller", ctl_cmd, out)
@@ -592,10 +651,14 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
                 time.sleep(resume_s)
                 target.send_signal(signal.SIGCONT)
         if c.expect.recover:
-            # The fault reset (SIGUSR1) at 3/4 of the run, well after the injection's window.
-            elapsed_s = c.signal[2] + c.signal[3] if c.signal else 0.0
-            delay_s = max(0.0, 0.75 * c.duration_s - elapsed_s)
-            threading.Timer(delay_s, lambda: ctl.send_signal(signal.SIGUSR1)).start()
+            # The fault reset (SIGUSR1) at 3/4 of the run's cycles, well after the injection's
+            # window, three times 5 cycles apart as an operator presses it again: a reset is
+            # refused while TPDOs are missing, which a guest stall made them once (cycle 118),
+            # and ignored once the rig is back.
+            at = int(0.75 * c.duration_s / T_S)
+            threading.Thread(
+                target=_reset_at, args=(ctl, out / "controller.csv", at), daemon=True
+            ).start()
         try:
             ctl.wait(timeout=120 + 60 * c.duration_s)
         except subprocess.TimeoutExpired:
@@ -652,8 +715,14 @@ def _measure(r: Result, out: Path, sig_ns: int | None, plot: bool) -> None:
         r.first_cycle = int(min(m.sync for m in inj))
         r.last_cycle = int(max(m.sync for m in inj))
     elif sig_ns is not None and c.signal:
+        # A stopped plant: the first SYNC after the signal gets no TPDOs. A stopped controller:
+        # the cycle in progress at the signal is the first that ends late.
         after = cyc[sync_ns > sig_ns]
-        r.first_cycle = int(after[0]) if len(after) else None
+        before = cyc[sync_ns <= sig_ns]
+        if c.signal[0] == "controller":
+            r.first_cycle = int(before[-1]) if len(before) else None
+        else:
+            r.first_cycle = int(after[0]) if len(after) else None
         resumed = cyc[sync_ns > sig_ns + int(c.signal[3] * 1e9)]
         r.last_cycle = int(resumed[0]) if len(resumed) else None
     elif c.scenario and c.expect.cause in FAULTS:
@@ -682,7 +751,8 @@ def _measure(r: Result, out: Path, sig_ns: int | None, plot: bool) -> None:
             )
             safe = np.nonzero(held.all(axis=1) & (np.arange(len(t_ns)) >= k0))[0]
             if len(safe):
-                r.safe_cycles = (t_ns[safe[0]] - t0[0]) * 1e-9 / T_S
+                # Plant truth comes once per SYNC (either clock): index steps are cycles.
+                r.safe_cycles = float(safe[0] - k0)
             d = pose[k0:] - pose[k0]
             r.excursion_um = float(np.linalg.norm(d[:, :3], axis=1).max() * 1e6)
             r.excursion_mrad = float(np.abs(d[:, 3:]).max() * 1e3)
@@ -710,9 +780,12 @@ def _check(r: Result) -> None:
             r.problems.append(f"not every drive timed the master out once: {drives}")
         if r.plant.get("brake_closings", 0) < 6:
             r.problems.append(f"brakes closed {r.plant.get('brake_closings')} times, expected 6")
-        # Held: no leg moved from where its brake closed by more than a tenth of a count (the
-        # constraint's stabilisation leaves only the integrator's round-off).
-        if r.plant.get("brake_hold_drift_max_m", 1.0) >= 1e-8:
+        # Held: without a slip no leg moved from where its brake closed by more than a tenth of a
+        # count (the constraint's stabilisation leaves only the integrator's round-off). Where
+        # the 2 s of drift left a pose whose static load exceeds the holding force, the brake
+        # slips, and the slip is its drift (0.27 and 0.49 mm seen): reported, not bounded here.
+        held_still = r.plant.get("brake_slips", 0) == 0
+        if held_still and r.plant.get("brake_hold_drift_max_m", 1.0) >= 1e-8:
             r.problems.append(f"brake hold drift {r.plant.get('brake_hold_drift_max_m')} m")
     if not js:
         if not (r.case.signal and r.case.signal[:2] == ("controller", signal.SIGKILL)):
@@ -735,8 +808,9 @@ def _check(r: Result) -> None:
     elif r.cause and not e.cause:
         r.problems.append(f"reacted ({r.cause}) where no reaction is expected")
     for k, v in e.counters.items():
-        if int(js.get(k, 0)) < v:
-            r.problems.append(f"{k} = {js.get(k)}, expected >= {v}")
+        want = r.applied if v == APPLIED else v
+        if int(js.get(k, 0)) < want:
+            r.problems.append(f"{k} = {js.get(k)}, expected >= {want}")
     if e.recover and not r.recovered:
         r.problems.append("the fault reset did not bring the rig back")
 

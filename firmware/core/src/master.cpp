@@ -213,10 +213,13 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
       decoded = false;
     } else {
       DriveView& d = drives_[t->node - 1u];
-      // A second TPDO1 in the cycle: the same data is a duplicate (harmless); other data means
-      // two producers or a frame from another cycle. The newest counts.
+      // The same data again within the cycle, or less than half a period after the last one
+      // (a duplicate that crossed the next SYNC: in lockstep the SYNC follows the last TPDO at
+      // once), is a duplicate (harmless). Other data in the cycle means two producers or a frame
+      // from another cycle. The newest counts.
       const bool same = t->statusword == d.statusword && t->position == d.position;
-      if (d.tpdo_in && same) {
+      const bool soon = now_ns - d.tpdo_ns < static_cast<std::int64_t>(cfg_.period_us) * 500;
+      if (same && (d.tpdo_in || soon)) {
         ++counters_.duplicate_tpdos;
       } else {
         ++d.tpdo_frames;
