@@ -900,9 +900,11 @@ def write_doc(table_md: str, doc: Path, out: Path) -> None:
     """Replaces the catalog block of `doc` (between BEGIN and END) with `table_md`."""
     text = doc.read_text()
     where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
+    realtime = ", ".join(c.number for c in CASES if c.clock == "realtime")
     block = (
         f"{BEGIN}\nMade by `./hil faults --write-docs` on {time.strftime('%Y-%m-%d')} (the test "
-        f"guest, realtime 50 Hz; plots in {where}/).\n\n{table_md}{END}"
+        f"guest, 50 Hz, lockstep but for cases {realtime} in realtime; plots in {where}/).\n\n"
+        f"{table_md}{END}"
     )
     if BEGIN in text and END in text:
         a, b = text.index(BEGIN), text.index(END) + len(END)
