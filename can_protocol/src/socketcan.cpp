@@ -216,6 +216,7 @@ ErrorFrameInfo decodeErrorFrame(const Frame& f) {
     e.tx_overflow = (c & CAN_ERR_CRTL_TX_OVERFLOW) != 0;
     e.warning = (c & (CAN_ERR_CRTL_RX_WARNING | CAN_ERR_CRTL_TX_WARNING)) != 0;
     e.passive = (c & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)) != 0;
+    e.active = (c & CAN_ERR_CRTL_ACTIVE) != 0;
   }
   if (f.len >= 8) {
     e.tx_error_count = f.data[6];
@@ -242,7 +243,16 @@ std::string ErrorFrameInfo::describe() const {
   add(bus_off, "bus off");
   add(bus_error, "bus error");
   add(restarted, "restarted");
+  add(active, "error active");
   return s.empty() ? "no error class set" : s;
+}
+
+std::optional<BusState> busStateOf(const ErrorFrameInfo& e) {
+  if (e.bus_off) return BusState::kBusOff;
+  if (e.restarted || e.active) return BusState::kActive;
+  if (e.passive) return BusState::kPassive;
+  if (e.warning) return BusState::kWarning;
+  return std::nullopt;
 }
 
 }  // namespace stewart::can

@@ -183,6 +183,53 @@ TEST(Controller, ABootUpFromARunningDriveReactsAtOnceAndNoFaultResetBringsItBack
       << rg.ctl().resetRefusal();
 }
 
+TEST(Controller, ADriveLeavingOperationEnabledOnItsOwnReactsInTheCycleItsStatuswordShowsIt) {
+  // Safe torque off on node 3 at 0.2 s: no EMCY, no fault; only its statusword tells.
+  Rig rg(rig(), "[[event]]\nat_s = 0.2\nkind = \"sto\"\nnode = 3\n", "sto");
+  const std::int64_t k0 = firstFaultCycle(rg, fault::kDriveDisabled, 400);
+  ASSERT_GT(k0, 0);
+  const CycleRecord& c = rg.ctl().last();  // drive_disabled_cycles = 1: that cycle
+  EXPECT_EQ(c.state, RunState::kReacting);
+  EXPECT_EQ(c.cause, fault::kDriveDisabled);
+  EXPECT_EQ(c.drive_disabled, 0x04);
+  EXPECT_EQ(can::cia402::stateOf(c.statusword[2]), can::cia402::State::kSwitchOnDisabled);
+  EXPECT_EQ(rg.ctl().master().counters().emcys, 0u);
+  // Held in the reaction: the quick stop of the others is not a second "drive disabled".
+  for (int k = 0; k < 50; ++k) EXPECT_EQ(rg.cycle().drive_disabled, 0) << k;
+}
+
+TEST(Controller, BusOffIsABusDownFaultUntilTheRestartAndTheResetThenWorks) {
+  Rig rg(rig());
+  runClean(rg, 50);
+  rg.ctl().onBusState(can::BusState::kPassive);  // error passive: counted, not a fault
+  EXPECT_EQ(rg.cycle().faults, 0);
+  rg.ctl().onBusState(can::BusState::kBusOff);
+  const CycleRecord& c = rg.cycle();  // bus_down_cycles = 1
+  EXPECT_TRUE(c.bus_down);
+  EXPECT_EQ(c.state, RunState::kReacting);
+  EXPECT_EQ(c.cause, fault::kBusDown);
+  for (int k = 0; k < 20; ++k) EXPECT_TRUE(rg.cycle().bus_down);
+  EXPECT_FALSE(rg.ctl().resetFaults()) << "refused while bus-off";
+  rg.ctl().onBusState(can::BusState::kActive);  // the controller restarted
+  for (int k = 0; k < 5; ++k) EXPECT_FALSE(rg.cycle().bus_down);
+  EXPECT_TRUE(rg.ctl().resetFaults()) << rg.ctl().resetRefusal();
+  const auto& bc = rg.ctl().busStateCounters();
+  EXPECT_EQ(bc.passives, 1u);
+  EXPECT_EQ(bc.bus_offs, 1u);
+  EXPECT_EQ(bc.restarts, 1u);
+}
+
+TEST(Controller, AnInterfaceGoneDownIsABusDownFaultInThatCycle) {
+  Rig rg(rig());
+  runClean(rg, 50);
+  rg.ctl().onNetworkDown();
+  const CycleRecord& c = rg.cycle();
+  EXPECT_TRUE(c.bus_down);
+  EXPECT_EQ(c.cause, fault::kBusDown);
+  EXPECT_FALSE(rg.cycle().bus_down) << "the sends went out again: up";
+  EXPECT_EQ(rg.ctl().busStateCounters().net_downs, 1u);
+}
+
 TEST(Controller, ASecondSyncProducerReactsInTheCycleItIsSeen) {
   Rig rg(rig());
   runClean(rg, 50);

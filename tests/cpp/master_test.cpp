@@ -366,6 +366,31 @@ TEST_F(Bus, APreOperationalHeartbeatSentBeforeTheNmtStartIsNotALoss) {
   EXPECT_EQ(master_.counters().unexpected_nmt, 0u);
 }
 
+/// A transport whose sends return a chosen status (a full TX queue, an interface down).
+struct RefusingTransport final : can::Transport {
+  can::SendStatus status = can::SendStatus::kOk;
+  can::SendStatus send(const can::Frame&) override { return status; }
+  can::ReceiveStatus receive(can::Frame&, std::chrono::nanoseconds) override {
+    return can::ReceiveStatus::kTimeout;
+  }
+  can::TransportStats stats() const override { return {}; }
+};
+
+TEST(Master, RefusedSendsAreCountedByWhy) {
+  RefusingTransport tx;
+  Master m(config(), tx);
+  m.sendSync(0);
+  EXPECT_EQ(m.counters().send_failures, 0u);
+  tx.status = can::SendStatus::kBufferFull;
+  m.sendSync(kMs);
+  m.sendSync(2 * kMs);
+  tx.status = can::SendStatus::kNetworkDown;
+  m.sendSync(3 * kMs);
+  EXPECT_EQ(m.counters().send_failures, 3u);
+  EXPECT_EQ(m.counters().tx_refused, 2u);
+  EXPECT_EQ(m.counters().tx_net_down, 1u);
+}
+
 TEST(BusBudget, TheDefaultCycleFitsAKilohertzOnClassicCanIsRefusedWithTheNumbers) {
   can::BusLoadInput in;  // 6 drives, 500 Hz, classic 1 Mbit/s, heartbeats every 100 ms
   BudgetCheck c = checkBusBudget(in, 0.70);

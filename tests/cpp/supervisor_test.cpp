@@ -42,6 +42,9 @@ void inject(int k, SupervisorInput& in) {
     case fault::kDriveNmt: in.nmt_lost = 0x04; break;
     case fault::kForeignSync: in.foreign_sync = true; break;
     case fault::kConflictingTpdo: in.tpdo_conflict = 0x02; break;
+    case fault::kDriveDisabled: in.drive_disabled = 0x08; break;
+    case fault::kBusDown: in.bus_down = true; break;
+    case fault::kTxRefused: in.tx_refused = true; break;
     default: break;
   }
 }
@@ -69,7 +72,8 @@ TEST_P(EveryKind, ReactsAtItsCycleCountAndNotBefore) {
 }
 
 // Every kind but the stale position (bit 2), which needs predicted motion: its own test below.
-INSTANTIATE_TEST_SUITE_P(Supervisor, EveryKind, ::testing::Values(0, 1, 3, 4, 5, 6, 7, 8, 9, 10));
+INSTANTIATE_TEST_SUITE_P(Supervisor, EveryKind, ::testing::Values(0, 1, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12,
+                                                                        13));
 
 TEST(Supervisor, IntermittentFaultsDoNotAddUp) {
   SupervisorConfig cfg;

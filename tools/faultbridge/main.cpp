@@ -220,6 +220,8 @@ int main(int argc, char** argv) {
   std::printf("\"to_controller\": {\"received\": %llu, \"forwarded\": %llu}, ",
               static_cast<unsigned long long>(st.received[1]),
               static_cast<unsigned long long>(st.forwarded[1]));
+  std::printf("\"network_down\": %llu, ",
+              static_cast<unsigned long long>(cs.network_down + ps.network_down));
   std::printf("\"send_failures\": %llu, \"delay_overflow\": %llu, \"kernel_drops\": %llu, ",
               static_cast<unsigned long long>(st.send_failures),
               static_cast<unsigned long long>(st.delay_overflow),

@@ -48,6 +48,46 @@ DRIVE_HB_TIMEOUT_S = _RIG["controller"]["drive_heartbeat_timeout_ms"] / 1000.0
 STALE_CYCLES = _RIG["supervisor"]["stale_position_cycles"]
 IMPLAUSIBLE_CYCLES = _RIG["supervisor"]["implausible_position_cycles"]
 CONFLICT_CYCLES = _RIG["supervisor"]["conflicting_tpdo_cycles"]
+FORCE_CYCLES = _RIG["supervisor"]["force_limit_cycles"]
+BUS_DOWN_CYCLES = _RIG["supervisor"]["bus_down_cycles"]
+TX_REFUSED_CYCLES = _RIG["supervisor"]["tx_refused_cycles"]
+# The default rig's rate and what goes with it (config/rig.toml), for a case whose fault needs
+# 500 Hz: at 50 Hz a payload's sag moves a leg by more than max_prediction_error_m in one
+# period, and the supervisor sees an implausible position before any force limit.
+RIG_500HZ = {
+    k: repr(v)
+    for k, v in {
+        "rate_hz": _RIG["control"]["rate_hz"],
+        "observer_omega_rad_s": _RIG["control"]["observer_omega_rad_s"],
+        "substep_s": _RIG["plant"]["substep_s"],
+        "drive_response_s": _RIG["controller"]["drive_response_s"],
+        "missing_tpdo_cycles": _RIG["supervisor"]["missing_tpdo_cycles"],
+    }.items()
+}
+# Drives rated ten times stronger (0x6072 = 30000 per-mille: 15 kN): on the default rig the
+# force limit is what a fast or near-singular setpoint meets first (the statics grow without
+# bound near a singularity), so the speed and cond(H) checks are shown with this one.
+STRONG_DRIVES = {"max_force_per_mille": "30000"}
+# SocketCAN error frame classes and controller-status bits (linux/can/error.h)
+CAN_ERR_CRTL, CAN_ERR_BUSOFF, CAN_ERR_RESTARTED = 0x4, 0x40, 0x100
+CAN_ERR_CRTL_TX_PASSIVE = 0x20
+HOME = "0,0,0.395,0,0,0"  # config/paper.toml's home pose [m, rad]
+
+
+def _fast_csv(accel_m_s2: float = 4.0, speed_m_s: float = 0.8) -> str:
+    """A pass along x through home: up to `speed_m_s` at `accel_m_s2` and down again, sampled
+    every 10 ms (a leg then moves at just over 0.5 m/s)."""
+    ta = speed_m_s / accel_m_s2
+    t = np.arange(0.0, 2 * ta + 1e-9, 0.01)
+    s = np.where(
+        t < ta, 0.5 * accel_m_s2 * t**2, speed_m_s * ta - 0.5 * accel_m_s2 * (2 * ta - t) ** 2
+    )
+    x0 = -s[-1] / 2
+    rows = [f"0,{HOME}", f"0.5,{x0:.6f},0,0.395,0,0,0"]
+    rows += [f"{1 + ti:.4f},{x0 + si:.6f},0,0.395,0,0,0" for ti, si in zip(t, s, strict=True)]
+    return "\n".join(rows) + "\n"
+
+
 # From a dead master to every drive disabled on its brake [s]: the consumer time (RT), the ramp
 # from the drift's speed (at most 0.1 s: 2 m/s at quick_stop_deceleration_m_per_s2 = 20), a
 # period, the brake's closing time, the drive's 0.5 s wait for standstill before it closes the
@@ -78,7 +118,9 @@ APPLIED = -1  # Expect.counters: as many as the bridge's rules were applied
 def _rule(name: str, direction: str, action: str, **keys: object) -> str:
     lines = ["[[rule]]", f'name = "{name}"', f'direction = "{direction}"', f'action = "{action}"']
     for k, v in keys.items():
-        if isinstance(v, str):
+        if isinstance(v, bool):
+            lines.append(f"{k} = {'true' if v else 'false'}")
+        elif isinstance(v, str):
             lines.append(f'{k} = "{v}"')
         elif isinstance(v, list):
             lines.append(f"{k} = [{', '.join(hex(x) if k != 'bytes' else str(x) for x in v)}]")
@@ -107,6 +149,17 @@ class Expect:
 
 
 @dataclass
+class Refusal:
+    """A bad setpoint file the controller must refuse before it starts: exit code 2 and every
+    string of `expect` (the file's line and the reason) in its message."""
+
+    what: str
+    csv: str
+    expect: list[str]
+    rig: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
 class Case:
     number: str
     name: str
@@ -118,6 +171,10 @@ class Case:
     rig: dict[str, str] = field(default_factory=dict)
     scenario: str = ""
     signal: tuple[str, int, float, float] | None = None  # (process, signal, at_s, resume_after_s)
+    # A command on the guest's bus at at_s and its undo after_s later (at_s, cmd, after_s, undo):
+    # the interface down and up, a TX queue discipline that fills
+    action: tuple[float, list[str], float, list[str]] | None = None
+    refusals: list[Refusal] = field(default_factory=list)  # refused before start: no rig run
     settle_s: float = 0.0  # the plant runs on this long after the controller ended
     # lockstep where timing is not what the case tests: the controller waits for each cycle's
     # TPDOs (a missing one for 1 s) and the plant integrates one period per SYNC, so the guest's
@@ -416,6 +473,68 @@ def _cases() -> list[Case]:
             scenario='[[event]]\nat_s = 1.2\nkind = "drive_fault"\nnode = 2\ncode = 0x2310\n',
         ),
         Case(
+            "18",
+            "STO / power stage lost",
+            "safe torque off on drive 4 1.2 s after release (scenario sto): switch on disabled, "
+            "no fault, no EMCY",
+            Expect(
+                "drive left operation enabled",
+                (0, 0),
+                "the statusword comes with the TPDO1 of every SYNC: in the cycle it first shows "
+                "the drive out of operation enabled (drive_disabled_cycles = 1)",
+            ),
+            scenario='[[event]]\nat_s = 1.2\nkind = "sto"\nnode = 4\n',
+        ),
+        Case(
+            "19",
+            "force saturation (a payload the drives cannot hold)",
+            "100 kg put on the platform 1.2 s after release (scenario payload), at 500 Hz",
+            Expect(
+                "force limit",
+                (FORCE_CYCLES - 1, FORCE_CYCLES - 1),
+                f"the command at its limit in {FORCE_CYCLES} cycles in a row "
+                f"(force_limit_cycles): +{FORCE_CYCLES - 1}. At 500 Hz (at 50 Hz the sag of one "
+                "period is an implausible position first); the brakes' holding force is below "
+                "that load, so they slip (counted)",
+            ),
+            scenario='[[event]]\nat_s = 1.2\nkind = "payload"\nmass_kg = 100.0\n',
+            rig=RIG_500HZ,
+        ),
+        Case(
+            "20",
+            "error frames: error passive, bus-off, restart",
+            "error frames to the controller: error passive at SYNC 60, bus-off at SYNC 62, "
+            "restarted at SYNC 80",
+            Expect(
+                "CAN bus down",
+                (2, 3),
+                "error passive is counted, no fault; bus-off two SYNCs later is a bus-down "
+                f"fault in the cycle it arrives or the next (bus_down_cycles = {BUS_DOWN_CYCLES}): "
+                "+2..+3; "
+                "after the restart the fault reset brings the rig back",
+                counters={"error_passives": 1, "bus_offs": 1, "bus_restarts": 1},
+                recover=True,
+            ),
+            "".join(
+                _rule(
+                    name,
+                    "to_controller",
+                    "inject",
+                    error=True,
+                    id=cls,
+                    data=data,
+                    rate_hz=1,
+                    from_sync=at,
+                    until_sync=at + 1,
+                )
+                for name, cls, data, at in (
+                    ("error passive", CAN_ERR_CRTL, [0, CAN_ERR_CRTL_TX_PASSIVE], AT_SYNC),
+                    ("bus-off", CAN_ERR_BUSOFF, [], AT_SYNC + 2),
+                    ("restarted", CAN_ERR_RESTARTED, [], AT_SYNC + 20),
+                )
+            ),
+        ),
+        Case(
             "22",
             "foreign NMT reset of a drive",
             "NMT reset node (0x81) to node 3 from a third node at SYNC 60",
@@ -439,6 +558,61 @@ def _cases() -> list[Case]:
             clock="realtime",
         ),
         Case(
+            "23",
+            "link down and back up",
+            "ip link set vcan0 down 1.2 s into the run, up 0.2 s later",
+            Expect(
+                "CAN bus down",
+                (0, 1),
+                "the TPDO wait or the next SYNC's send meets ENETDOWN: the cycle in progress or "
+                f"the next (bus_down_cycles = {BUS_DOWN_CYCLES}); once the link is up the "
+                "reaction's quick stop reaches the drives",
+                counters={"net_down_cycles": 1},
+            ),
+            action=(
+                1.2,
+                ["ip", "link", "set", IFACE, "down"],
+                0.2,
+                ["ip", "link", "set", IFACE, "up"],
+            ),
+            clock="realtime",  # the link is down for a wall-clock time
+        ),
+        Case(
+            "24",
+            "TX queue full (ENOBUFS) on the controller's socket",
+            "a tbf queue on vcan0 (8 kbit/s, 64 byte burst) from 1.2 s for 0.2 s: sends beyond "
+            "it are refused",
+            Expect(
+                "frames not sent",
+                (0, TX_REFUSED_CYCLES),
+                "once the 64-byte burst (4 frames) is spent every send meets a full queue; the "
+                "cycle in progress (its RPDOs) or the next (its SYNC) is the first refused, the "
+                f"reaction after tx_refused_cycles = {TX_REFUSED_CYCLES} in a row: +0..+2",
+                counters={"tx_refused": 1},
+            ),
+            action=(
+                1.2,
+                [
+                    "tc",
+                    "qdisc",
+                    "add",
+                    "dev",
+                    IFACE,
+                    "root",
+                    "tbf",
+                    "rate",
+                    "8kbit",
+                    "burst",
+                    "64",
+                    "latency",
+                    "10ms",
+                ],
+                0.2,
+                ["tc", "qdisc", "del", "dev", IFACE, "root"],
+            ),
+            clock="realtime",  # a rate limit is wall-clock time
+        ),
+        Case(
             "25",
             "controller overrun",
             "SIGSTOP the controller for 0.1 s (5 periods) 1.2 s into the run",
@@ -449,6 +623,45 @@ def _cases() -> list[Case]:
             ),
             signal=("controller", signal.SIGSTOP, 1.2, 0.1),
             clock="realtime",  # an overrun exists only on the realtime clock
+        ),
+        Case(
+            "26",
+            "bad setpoints",
+            "trajectory files with a NaN, out of the workspace, over the speed limit, over the "
+            "force limit, near a singularity",
+            Expect(
+                why="each refused by the controller's start-up check (before it opens the bus) "
+                "with exit code 2, the file's line(s) and the reason"
+            ),
+            refusals=[
+                Refusal(
+                    "NaN",
+                    f"0,{HOME}\n1,nan,0,0.395,0,0,0\n",
+                    ["traj.csv:2:", "not a finite number"],
+                ),
+                Refusal(
+                    "out of the workspace",
+                    f"t,x,y,z,alpha,beta,gamma\n0,{HOME}\n1,{HOME}\n2,0,0,0.60,0,0,0\n",
+                    ["(lines 3-4)", "outside its stroke"],
+                ),
+                Refusal(
+                    "over the speed limit",
+                    _fast_csv(),
+                    ["(line", "above the actuator's 0.5 m/s"],
+                    STRONG_DRIVES,
+                ),
+                Refusal(
+                    "over the force limit",
+                    f"0,{HOME}\n1,{HOME}\n1.1,0.08,0,0.395,0,0,0\n",
+                    ["(line 2)", "above the maximum force 1500 N"],
+                ),
+                Refusal(
+                    "near a singularity",
+                    f"0,{HOME}\n1,{HOME}\n6,0,0,0.45,0.4,-0.4,0\n",
+                    ["(lines 2-3)", "near a singularity"],
+                    STRONG_DRIVES,
+                ),
+            ],
         ),
         Case(
             "27",
@@ -544,6 +757,8 @@ class Result:
     out: Path | None = None
 
     attempts: int = 1  # runs it took to get one that was healthy up to the injection
+    action_slack: int = 0  # SYNCs sent while the case's command ran (it acts somewhere in it)
+    refused: int = 0  # refusals met (of case.refusals)
 
     @property
     def ok(self) -> bool:
@@ -598,7 +813,7 @@ ATTEMPTS = 3
 def run_case_retrying(c: Case, out: Path, plot: bool = True) -> Result:
     """run_case, again (into out/attempt-N) while the rig reacted before the injection."""
     r = run_case(c, out, plot)
-    for k in range(2, ATTEMPTS + 1):
+    for k in range(2, ATTEMPTS + 1 if not c.refusals else 1):
         if not r.invalid:
             break
         print(f"case {c.number}: {'; '.join(r.problems)}: running it again ({k} of {ATTEMPTS})")
@@ -611,6 +826,8 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
     """Runs case `c` here (vcan0 and vcan1 must exist: the guest or hil-env.sh's namespace);
     `plot`: also write out/case-N.png (matplotlib takes seconds to load in the guest)."""
     out.mkdir(parents=True, exist_ok=True)
+    if c.refusals:
+        return _run_refusals(c, out)
     for iface in (IFACE, PLANT_IFACE):
         if not Path(f"/sys/class/net/{iface}").exists():
             raise RuntimeError(f"the fault catalog needs {iface} (tools/vm/hil-env.sh)")
@@ -622,6 +839,7 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
     procs: list[subprocess.Popen] = [start_logger(log, url)]
     res = Result(c, out=out)
     sig_ns: int | None = None
+    acted_ns: int | None = None
     try:
         bridge = start_faultbridge(out, url, rules)
         procs.append(bridge)
@@ -650,6 +868,14 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
             if sig == signal.SIGSTOP:
                 time.sleep(resume_s)
                 target.send_signal(signal.SIGCONT)
+        elif c.action:
+            at_s, cmd, after_s, undo = c.action
+            time.sleep(at_s)
+            sig_ns = time.monotonic_ns()
+            subprocess.run(cmd, check=True, capture_output=True, timeout=30)
+            acted_ns = time.monotonic_ns()
+            time.sleep(after_s)
+            subprocess.run(undo, check=True, capture_output=True, timeout=30)
         if c.expect.recover:
             # The fault reset (SIGUSR1) at 3/4 of the run's cycles, well after the injection's
             # window, three times 5 cycles apart as an operator presses it again: a reset is
@@ -673,7 +899,31 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
     res.controller = _summary(out / "controller.json")
     res.plant = _summary(out / "plant.json")
     res.bridge = _summary(out / "faultbridge.json")
-    _measure(res, out, sig_ns, plot)
+    _measure(res, out, sig_ns, plot, acted_ns)
+    return res
+
+
+def _run_refusals(c: Case, out: Path) -> Result:
+    """Each bad setpoint file of `c` given to stewart-controller, which must refuse it before it
+    opens the bus: exit code 2, the file's line and the reason in the message."""
+    res = Result(c, out=out)
+    for k, f in enumerate(c.refusals, 1):
+        d = out / f"refusal-{k}"
+        cfg = write_rig_variant(d, {**RT, **f.rig})
+        traj = d / "traj.csv"
+        traj.write_text(f.csv)
+        cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
+        cmd += ["--trajectory", str(traj), "--duration", "8"]
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        (d / "controller.log").write_text(p.stderr)
+        missing = [s for s in f.expect if s not in p.stderr]
+        if p.returncode != 2 or missing:
+            res.problems.append(
+                f"{f.what}: exit code {p.returncode} (expected 2), missing {missing} in "
+                f"{p.stderr.strip()[-300:]!r}"
+            )
+        else:
+            res.refused += 1
     return res
 
 
@@ -701,7 +951,9 @@ def _truth(log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
     return (np.array(t), *a, inj)  # type: ignore[return-value]
 
 
-def _measure(r: Result, out: Path, sig_ns: int | None, plot: bool) -> None:
+def _measure(
+    r: Result, out: Path, sig_ns: int | None, plot: bool, acted_ns: int | None = None
+) -> None:
     c, e = r.case, r.case.expect
     with (out / "controller.csv").open() as fh:
         # A SIGKILLed controller may leave its last row cut short.
@@ -725,6 +977,14 @@ def _measure(r: Result, out: Path, sig_ns: int | None, plot: bool) -> None:
             r.first_cycle = int(after[0]) if len(after) else None
         resumed = cyc[sync_ns > sig_ns + int(c.signal[3] * 1e9)]
         r.last_cycle = int(resumed[0]) if len(resumed) else None
+    elif sig_ns is not None and acted_ns is not None and c.action:
+        # The command acts somewhere between its start and its return: the cycle in progress
+        # at its start is the first it may affect; SYNCs sent while it ran widen the bound.
+        before = cyc[sync_ns <= sig_ns]
+        r.first_cycle = int(before[-1]) if len(before) else None
+        r.action_slack = int(((sync_ns > sig_ns) & (sync_ns <= acted_ns)).sum())
+        undone = cyc[sync_ns > acted_ns + int(c.action[2] * 1e9)]
+        r.last_cycle = int(undone[0]) if len(undone) else None
     elif c.scenario and c.expect.cause in FAULTS:
         # The first cycle that shows the expected fault (a late TPDO earlier is not it).
         bit = 1 << FAULTS.index(c.expect.cause)
@@ -796,9 +1056,12 @@ def _check(r: Result) -> None:
     if e.cause:
         if r.cause not in e.cause.split("|") and not (e.cause == "any" and r.cause):
             r.problems.append(f"reaction {r.cause or 'none'}, expected {e.cause}")
-        elif e.latency and (r.latency is None or not e.latency[0] <= r.latency <= e.latency[1]):
+        elif e.latency and (
+            r.latency is None or not e.latency[0] <= r.latency <= e.latency[1] + r.action_slack
+        ):
+            slack = f" + {r.action_slack} (SYNCs while the command ran)" if r.action_slack else ""
             r.problems.append(
-                f"latency {r.latency} cycles, expected {e.latency[0]}..{e.latency[1]}"
+                f"latency {r.latency} cycles, expected {e.latency[0]}..{e.latency[1]}{slack}"
             )
     if r.invalid:
         r.problems.append(
@@ -876,6 +1139,9 @@ def table(results: list[Result]) -> str:
         lat = f"{_fmt(r.latency, 'd') if r.latency is not None else '—'} ({bound})"
         counted = ", ".join(f"{k} {r.controller.get(k)}" for k in e.counters)
         detected = r.cause or (f"— (counted: {counted})" if counted else "—")
+        if r.case.refusals:
+            detected = f"refused before start: {r.refused} of {len(r.case.refusals)} files"
+            lat = "— (before start)"
         exc = "—"
         if r.excursion_um is not None and r.excursion_mrad is None:
             exc = f"{r.excursion_um:.1f} (a leg, plant summary)"

@@ -32,6 +32,9 @@ FAULTS = (
     "drive left operational",
     "foreign SYNC",
     "conflicting TPDO",
+    "drive left operation enabled",
+    "CAN bus down",
+    "frames not sent",
 )
 
 

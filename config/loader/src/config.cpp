@@ -89,6 +89,11 @@ class TableReader {
   }
 
   bool has(std::string_view key) const { return t_.contains(key); }
+  bool boolean(std::string_view key, const char* what) {
+    const toml::node& n = require(key, what);
+    if (!n.is_boolean()) fail(key, &n, "expected true or false");
+    return *n.value<bool>();
+  }
 
   double number(std::string_view key, const char* what) {
     const toml::node& n = require(key, what);
@@ -328,6 +333,9 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     }
     cfg.drive.max_force_per_mille = static_cast<std::uint16_t>(
         t.integer("max_force_per_mille", 1, 65535, "0x6072, per-mille of the rated force"));
+    cfg.drive.max_speed_m_per_s = t.number("max_speed_m_per_s", "rated leg speed, m/s");
+    if (!(cfg.drive.max_speed_m_per_s > 0.0))
+      t.fail("max_speed_m_per_s", root["drive"]["max_speed_m_per_s"].node(), "must be > 0 m/s");
     cfg.drive.quick_stop_deceleration_m_per_s2 =
         t.number("quick_stop_deceleration_m_per_s2", "0x6085, m/s^2");
     // 0x6085 is a u32 in increments/s^2, and 0 would never stop.
@@ -518,6 +526,9 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     s.drive_nmt_cycles = cycles("drive_nmt_cycles");
     s.foreign_sync_cycles = cycles("foreign_sync_cycles");
     s.conflicting_tpdo_cycles = cycles("conflicting_tpdo_cycles");
+    s.drive_disabled_cycles = cycles("drive_disabled_cycles");
+    s.bus_down_cycles = cycles("bus_down_cycles");
+    s.tx_refused_cycles = cycles("tx_refused_cycles");
     s.max_prediction_error_m = t.number("max_prediction_error_m", "implausibility bound, m");
     s.stale_motion_m = t.number("stale_motion_m", "predicted motion a frozen count contradicts, m");
     for (const char* key : {"max_prediction_error_m", "stale_motion_m"}) {
@@ -534,10 +545,7 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     p.mode = t.string("mode", {"realtime", "lockstep"}, "physics clock") == "lockstep"
                  ? PlantMode::kLockstep
                  : PlantMode::kRealtime;
-    const toml::node& bt =
-        t.require("bus_timing", "true or false: delay drive frames by their bit times");
-    if (!bt.is_boolean()) t.fail("bus_timing", &bt, "expected true or false");
-    p.bus_timing = *bt.value<bool>();
+    p.bus_timing = t.boolean("bus_timing", "true or false: delay drive frames by their bit times");
     p.substep_s = t.number("substep_s", "RK4 substep, s");
     p.actuator_time_constant_s = t.number("actuator_time_constant_s", "force lag, s");
     p.sync_timeout_periods = static_cast<int>(
@@ -592,6 +600,7 @@ constexpr std::pair<ScenarioEvent::Kind, const char*> kEventKinds[] = {
     {ScenarioEvent::Kind::kFreezeEncoder, "freeze_encoder"},
     {ScenarioEvent::Kind::kDropTpdo, "drop_tpdo"},
     {ScenarioEvent::Kind::kDriveFault, "drive_fault"},
+    {ScenarioEvent::Kind::kSto, "sto"},
 };
 }  // namespace
 
@@ -632,7 +641,8 @@ Scenario loadScenario(const std::filesystem::path& file) {
     if (e.at_s < 0.0) t.fail("at_s", tt.get("at_s"), "must be >= 0 s");
     const std::string kind = t.string(
         "kind",
-        {"wrench", "payload", "mute_heartbeat", "freeze_encoder", "drop_tpdo", "drive_fault"},
+        {"wrench", "payload", "mute_heartbeat", "freeze_encoder", "drop_tpdo", "drive_fault",
+         "sto"},
         "what happens");
     for (const auto& [kk, name] : kEventKinds)
       if (kind == name) e.kind = kk;
@@ -675,7 +685,8 @@ constexpr std::pair<FaultRule::Action, const char*> kActions[] = {
     {FaultRule::Action::kDrop, "drop"},           {FaultRule::Action::kDelay, "delay"},
     {FaultRule::Action::kDuplicate, "duplicate"}, {FaultRule::Action::kHold, "hold"},
     {FaultRule::Action::kCorrupt, "corrupt"},     {FaultRule::Action::kTruncate, "truncate"},
-    {FaultRule::Action::kFlags, "flags"},         {FaultRule::Action::kInject, "inject"}};
+    {FaultRule::Action::kFlags, "flags"},         {FaultRule::Action::kInject, "inject"},
+    {FaultRule::Action::kReorder, "reorder"}};
 
 /// An array of integers in [lo, hi] of at most `max_len` entries.
 std::vector<int> intList(TableReader& t, const toml::table& tt, std::string_view key, int lo,
@@ -714,7 +725,8 @@ FaultRules loadFaultRules(const std::filesystem::path& file) {
                   : dir == "to_controller" ? FaultRule::Direction::kToController
                                            : FaultRule::Direction::kBoth;
     const std::string action = t.string(
-        "action", {"drop", "delay", "duplicate", "hold", "corrupt", "truncate", "flags", "inject"},
+        "action",
+        {"drop", "delay", "duplicate", "hold", "corrupt", "truncate", "flags", "inject", "reorder"},
         "what is done");
     for (const auto& [a, nm] : kActions)
       if (action == nm) r.action = a;
@@ -761,8 +773,16 @@ FaultRules loadFaultRules(const std::filesystem::path& file) {
         r.fd = f == "fd";
         break;
       }
+      case A::kReorder:
+        if (t.has("max_hold_us"))
+          r.max_hold_us =
+              t.integer("max_hold_us", 1, 10'000'000, "longest wait for the next frame, us");
+        break;
       case A::kInject:
-        r.inject_id = static_cast<std::uint32_t>(t.integer("id", 0, 0x7FF, "the frame's COB-ID"));
+        if (t.has("error")) r.inject_error = t.boolean("error", "an error frame");
+        r.inject_id = static_cast<std::uint32_t>(
+            r.inject_error ? t.integer("id", 1, 0x1FFFFFFF, "the error frame's class bits")
+                           : t.integer("id", 0, 0x7FF, "the frame's COB-ID"));
         r.inject_data = intList(t, tt, "data", 0, 255, 8, "the frame's bytes");
         r.rate_hz = t.number("rate_hz", "frames per second");
         if (!(r.rate_hz > 0.0 && r.rate_hz <= 20000.0))

@@ -35,6 +35,16 @@ const char* toString(RunState s) {
   return "?";
 }
 
+control::TrajectoryLimits trajectoryLimitsFor(const config::RigConfig& rig, const Settings& s) {
+  control::TrajectoryLimits lim;
+  lim.min_length_m = rig.legs.min_length_m;
+  lim.max_length_m = rig.legs.max_length_m;
+  lim.max_cond_H = rig.control.max_cond_H;
+  lim.max_force_N = s.ctc.max_force_N;
+  lim.max_speed_m_per_s = rig.drive.max_speed_m_per_s;
+  return lim;
+}
+
 can::BusLoadInput busLoadInputFor(const config::RigConfig& rig) {
   can::BusLoadInput in;
   in.rate_hz = rig.control.rate_hz;
@@ -93,7 +103,8 @@ Settings settingsFor(const config::RigConfig& rig) {
       sv.missing_tpdo_cycles, sv.implausible_position_cycles, sv.stale_position_cycles,
       sv.fk_failure_cycles,   sv.heartbeat_lost_cycles,       sv.emcy_cycles,
       sv.stroke_limit_cycles, sv.force_limit_cycles,          sv.drive_nmt_cycles,
-      sv.foreign_sync_cycles, sv.conflicting_tpdo_cycles};
+      sv.foreign_sync_cycles, sv.conflicting_tpdo_cycles,     sv.drive_disabled_cycles,
+      sv.bus_down_cycles,     sv.tx_refused_cycles};
   std::copy(std::begin(cycles), std::end(cycles), std::begin(sc.cycles));
   sc.max_prediction_error_m = sv.max_prediction_error_m;
   sc.stale_motion_m = sv.stale_motion_m;
@@ -142,6 +153,16 @@ void Controller::onFrame(const can::Frame& f, std::int64_t now_ns) {
   master_.onFrame(f, now_ns);
 }
 
+void Controller::onBusState(can::BusState s) {
+  using can::BusState;
+  if (s == bus_state_) return;
+  if (s == BusState::kWarning) ++bus_counters_.warnings;
+  if (s == BusState::kPassive) ++bus_counters_.passives;
+  if (s == BusState::kBusOff) ++bus_counters_.bus_offs;
+  if (s == BusState::kActive && bus_state_ == BusState::kBusOff) ++bus_counters_.restarts;
+  bus_state_ = s;
+}
+
 void Controller::poll(std::int64_t now_ns) {
   master_.poll(now_ns);
   if (state_ == RunState::kBooting) {
@@ -183,6 +204,21 @@ void Controller::measure() {
   r.bus_anomalies = {mc.duplicate_tpdos, mc.conflicting_tpdos, mc.foreign_syncs,
                      mc.malformed_frames, mc.unexpected_nmt};
   r.tpdo_last_after_sync_ns = -1;
+  // The bus: a send or receive that met ENETDOWN since the last cycle, or bus-off; frames the
+  // TX queue refused (the RPDOs of the last cycle, the SYNC of this one).
+  const bool net_down = net_down_seen_ || mc.tx_net_down != tx_net_down_seen_;
+  if (net_down) ++bus_counters_.net_downs;
+  r.bus_down = net_down || bus_state_ == can::BusState::kBusOff;
+  r.tx_refused = mc.tx_refused != tx_refused_seen_;
+  r.bus_state = bus_state_;
+  net_down_seen_ = false;
+  tx_net_down_seen_ = mc.tx_net_down;
+  tx_refused_seen_ = mc.tx_refused;
+  // The law commands enable operation in these states: a drive found in another state left it
+  // on its own (the reaction and the stop command quick stop, the enable sequence steps).
+  const bool commanded_enabled =
+      state_ == RunState::kRunning || (state_ == RunState::kStopping && slowing_);
+  r.drive_disabled = 0;
   std::uint8_t emcy = 0;
   for (int n = 1; n <= master::kDrives; ++n) {
     const auto i = static_cast<std::size_t>(n - 1);
@@ -199,6 +235,9 @@ void Controller::measure() {
     }
     if (d.heartbeat_lost) r.heartbeat_lost |= bit;
     if (d.nmt_lost) r.nmt_lost |= bit;
+    if (commanded_enabled && d.tpdo_in &&
+        can::cia402::stateOf(d.statusword) != State::kOperationEnabled)
+      r.drive_disabled |= bit;
     // One TPDO1 per SYNC: a frame that missed its deadline arrives later and makes up for one
     // recent miss; a frame beyond that is a second producer of the node's COB-ID.
     if (cyclic()) {
@@ -231,6 +270,9 @@ control::SupervisorInput Controller::supervisorInput() const {
   in.nmt_lost = record_.nmt_lost;
   in.tpdo_conflict = record_.tpdo_conflict;
   in.foreign_sync = record_.foreign_syncs != 0;
+  in.drive_disabled = record_.drive_disabled;
+  in.bus_down = record_.bus_down;
+  in.tx_refused = record_.tx_refused;
   in.L_m = record_.L_m;
   return in;
 }

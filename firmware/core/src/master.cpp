@@ -85,7 +85,11 @@ const SdoItem* Master::plan(int node, int& count) const {
 }
 
 void Master::send(const can::Frame& f) {
-  if (tx_.send(f) != can::SendStatus::kOk) ++counters_.send_failures;
+  const can::SendStatus st = tx_.send(f);
+  if (st == can::SendStatus::kOk) return;
+  ++counters_.send_failures;
+  if (st == can::SendStatus::kBufferFull) ++counters_.tx_refused;
+  if (st == can::SendStatus::kNetworkDown) ++counters_.tx_net_down;
 }
 
 void Master::fail(const char* fmt, ...) {

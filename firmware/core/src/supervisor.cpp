@@ -18,6 +18,9 @@ const char* faultName(std::uint16_t bit) {
     case fault::kDriveNmt: return "drive left operational";
     case fault::kForeignSync: return "foreign SYNC";
     case fault::kConflictingTpdo: return "conflicting TPDO";
+    case fault::kDriveDisabled: return "drive left operation enabled";
+    case fault::kBusDown: return "CAN bus down";
+    case fault::kTxRefused: return "frames not sent";
     default: return "?";
   }
 }
@@ -37,6 +40,9 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
   if (in.nmt_lost) f |= fault::kDriveNmt;
   if (in.foreign_sync) f |= fault::kForeignSync;
   if (in.tpdo_conflict) f |= fault::kConflictingTpdo;
+  if (in.drive_disabled) f |= fault::kDriveDisabled;
+  if (in.bus_down) f |= fault::kBusDown;
+  if (in.tx_refused) f |= fault::kTxRefused;
   if (!in.fk_ok) f |= fault::kFkFailed;
   if (in.force_saturated) f |= fault::kForceLimit;
   if (positions) {

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -113,19 +114,33 @@ FileTrajectory::FileTrajectory(const std::string& path) : path_(path) {
     if (line.empty() || line[0] == '#' || std::isalpha(static_cast<unsigned char>(line[0])))
       continue;
     std::replace(line.begin(), line.end(), ',', ' ');
-    std::istringstream is(line);
-    double t;
-    Vec6 x;
-    if (!(is >> t >> x(0) >> x(1) >> x(2) >> x(3) >> x(4) >> x(5)) || !x.allFinite() ||
-        !std::isfinite(t)) {
+    // strtod, not operator>>: it reads "nan" and "inf", which are then refused by name.
+    double v[7];
+    int got = 0;
+    const char* p = line.c_str();
+    for (char* end = nullptr; got < 7; p = end) {
+      v[got] = std::strtod(p, &end);
+      if (end == p) break;
+      ++got;
+    }
+    while (*p == ' ' || *p == '\t' || *p == '\r') ++p;
+    if (got < 7 || *p != '\0') {
       throw std::runtime_error(path + ":" + std::to_string(n) +
                                ": expected 7 numbers t x y z alpha beta gamma");
+    }
+    const double t = v[0];
+    const Vec6 x = Eigen::Map<const Vec6>(v + 1);
+    if (!x.allFinite() || !std::isfinite(t)) {
+      throw std::runtime_error(path + ":" + std::to_string(n) +
+                               ": not a finite number (NaN or infinity) in t x y z alpha beta "
+                               "gamma");
     }
     if (!t_.empty() && !(t > t_.back())) {
       throw std::runtime_error(path + ":" + std::to_string(n) + ": times must increase");
     }
     t_.push_back(t);
     x_.push_back(x);
+    line_.push_back(n);
   }
   if (t_.size() < 2) throw std::runtime_error(path + ": need at least 2 samples");
   // Catmull-Rom style tangents, zero at the ends (start and stop at rest).
@@ -156,6 +171,15 @@ Reference FileTrajectory::at(double t) const {
   return r;
 }
 
+std::string FileTrajectory::where(double t) const {
+  const double tt = std::clamp(t, t_.front(), t_.back());  // at() holds the ends
+  const auto hi = std::lower_bound(t_.begin(), t_.end(), tt);
+  const auto k = static_cast<std::size_t>(hi - t_.begin());
+  if (k >= t_.size()) return "line " + std::to_string(line_.back());
+  if (*hi == tt || k == 0) return "line " + std::to_string(line_[k]);
+  return "lines " + std::to_string(line_[k - 1]) + "-" + std::to_string(line_[k]);
+}
+
 std::string FileTrajectory::describe() const {
   return "file " + path_ + " (" + std::to_string(t_.size()) + " samples, " +
          std::to_string(duration()) + " s)";
@@ -170,13 +194,21 @@ std::string checkTrajectory(const model::Model& model, const Trajectory& traj, d
     const Reference r = traj.at(t);
     model::computeDynamics(model, r.pose, r.twist, d);
     std::ostringstream os;
-    os << traj.describe() << ": at t = " << t << " s, ";
+    os << traj.describe() << ": at t = " << t << " s";
+    if (const std::string w = traj.where(t); !w.empty()) os << " (" << w << ")";
+    os << ", ";
     for (int i = 0; i < model::kLegs; ++i) {
       if (d.kin.L(i) < lim.min_length_m(i) || d.kin.L(i) > lim.max_length_m(i)) {
         os << "leg " << i + 1 << " is " << d.kin.L(i) << " m, outside its stroke ["
            << lim.min_length_m(i) << ", " << lim.max_length_m(i) << "] m";
         return os.str();
       }
+    }
+    int leg = 0;
+    if (const double v = d.Ldot.cwiseAbs().maxCoeff(&leg); !(v <= lim.max_speed_m_per_s)) {
+      os << "leg " << leg + 1 << " moves at " << v << " m/s, above the actuator's "
+         << lim.max_speed_m_per_s << " m/s (drive.max_speed_m_per_s)";
+      return os.str();
     }
     const double cond = model::conditionNumber(d.kin.H);
     if (cond > lim.max_cond_H) {

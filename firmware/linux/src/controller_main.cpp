@@ -312,10 +312,15 @@ int run(const Options& o) {
   }
   const controller::Settings settings = controller::settingsFor(rig);
   const model::Model nominal(rig.nominal);
-  const auto traj = controller::makeTrajectory(o.trajectory, rig.nominal.home, o.traj);
+  std::unique_ptr<control::Trajectory> traj;
+  try {
+    traj = controller::makeTrajectory(o.trajectory, rig.nominal.home, o.traj);
+  } catch (const std::runtime_error& e) {  // a file's line and reason
+    std::fprintf(stderr, "stewart-controller: error: trajectory refused: %s\n", e.what());
+    return 2;
+  }
   const double check_s = o.duration_s > 0 ? o.duration_s : 60.0;
-  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m,
-                                rig.control.max_cond_H, settings.ctc.max_force_N};
+  const control::TrajectoryLimits lim = controller::trajectoryLimitsFor(rig, settings);
   if (const std::string why =
           control::checkTrajectory(nominal, *traj, check_s, settings.ctc.period_s, lim);
       !why.empty()) {
@@ -376,6 +381,12 @@ int run(const Options& o) {
       budget.message.c_str());
 
   can::Frame f;
+  // A frame from the bus: an error frame reports the CAN controller's state (bus-off is a
+  // bus-down fault until the restart), any other goes to the master.
+  const auto take = [&ctl](const can::Frame& fr, std::int64_t t_ns) {
+    if (!fr.error) return ctl.onFrame(fr, t_ns);
+    if (const auto st = can::busStateOf(can::decodeErrorFrame(fr))) ctl.onBusState(*st);
+  };
   const std::int64_t T = settings.period_ns;
   std::int64_t now = monotonicNs();
   ctl.startBoot(now);
@@ -387,7 +398,7 @@ int run(const Options& o) {
       std::fprintf(stderr, "stewart-controller: error: %s went down during boot\n", iface.c_str());
       return 1;
     }
-    if (st == can::ReceiveStatus::kFrame && !f.error) ctl.onFrame(f, now);
+    if (st == can::ReceiveStatus::kFrame) take(f, now);
     ctl.poll(now);
   }
   if (g_stop && !ctl.cyclic()) {
@@ -408,7 +419,7 @@ int run(const Options& o) {
   linux_rt::armAllocationCounter();
   std::int64_t grid = 0, last_sync = 0, last_sync_sent = 0;
   std::uint64_t overruns = 0;
-  bool stop_requested = false, net_down = false;
+  bool stop_requested = false;
   constexpr std::int64_t kLockstepWaitNs = 1'000'000'000;  // a TPDO later than 1 s is missing
   while (!ctl.finished()) {
     const control::CycleTiming ct = clock->next();
@@ -416,8 +427,14 @@ int run(const Options& o) {
     now = ct.start_ns;
     overruns += ct.skipped;
     grid = lockstep ? grid + 1 : (ct.deadline_ns - first) / T;
-    while (bus.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
-      if (!f.error) ctl.onFrame(f, monotonicNs());
+    for (can::ReceiveStatus st; (st = bus.receive(f, std::chrono::nanoseconds::zero())) !=
+                                can::ReceiveStatus::kTimeout;) {
+      if (st == can::ReceiveStatus::kNetworkDown) {
+        ctl.onNetworkDown();
+        break;
+      }
+      take(f, monotonicNs());
+    }
     ctl.poll(now);
     if (g_stop && !stop_requested) {
       ctl.requestStop();
@@ -446,18 +463,26 @@ int run(const Options& o) {
       if (now >= deadline) break;
       const auto st = bus.receive(
           f, std::chrono::nanoseconds(std::min<std::int64_t>(deadline - now, 1'000'000)));
+      // The interface went down: the cycle goes on without TPDOs (the supervisor's bus-down
+      // fault; sends meet ENETDOWN and are counted) until it is back, then the reaction's
+      // quick stop reaches the drives.
       if (st == can::ReceiveStatus::kNetworkDown) {
-        net_down = true;
+        ctl.onNetworkDown();
         break;
       }
-      if (st == can::ReceiveStatus::kFrame && !f.error) ctl.onFrame(f, monotonicNs());
+      if (st == can::ReceiveStatus::kFrame) take(f, monotonicNs());
       if (lockstep) ctl.poll(monotonicNs());
     }
     // What else is already queued (e.g. a drive that froze sends the TPDO of the last SYNC and
     // of this one back to back): the newest position of each drive counts.
-    while (!net_down &&
-           bus.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame)
-      if (!f.error) ctl.onFrame(f, monotonicNs());
+    for (can::ReceiveStatus st; (st = bus.receive(f, std::chrono::nanoseconds::zero())) !=
+                                can::ReceiveStatus::kTimeout;) {
+      if (st == can::ReceiveStatus::kNetworkDown) {
+        ctl.onNetworkDown();
+        break;
+      }
+      take(f, monotonicNs());
+    }
     const std::int64_t t0 = monotonicNs();
     controller::CycleRecord r = ctl.endCycle(t0);
     const std::int64_t t1 = monotonicNs();
@@ -476,7 +501,6 @@ int run(const Options& o) {
     tele.notice[0] = '\0';
     if (reset_refused) std::snprintf(tele.notice, sizeof tele.notice, "%s", ctl.resetRefusal());
     ring->push(tele);
-    if (net_down) break;
     if (!stop_requested && o.duration_s > 0 && r.t_s >= o.duration_s) {
       ctl.requestStop();
       stop_requested = true;
@@ -487,7 +511,10 @@ int run(const Options& o) {
   writer.finish();
   if (csv) std::fclose(csv);
   writeFaultRecord(o.fault_record, ctl);
-  if (net_down) std::fprintf(stderr, "stewart-controller: error: %s went down\n", iface.c_str());
+  const controller::Controller::BusStateCounters& bc = ctl.busStateCounters();
+  if (bc.net_downs)
+    std::fprintf(stderr, "stewart-controller: %s was down in %llu cycles\n", iface.c_str(),
+                 static_cast<unsigned long long>(bc.net_downs));
   if (ctl.error()[0]) std::fprintf(stderr, "stewart-controller: error: %s\n", ctl.error());
 
   const auto& sv = ctl.supervisor().verdict();
@@ -524,8 +551,7 @@ int run(const Options& o) {
       "\"reaction\": %s, \"cause\": \"%s\", \"latched_cycle\": %lld, \"fault_record\": \"%s\", "
       "\"syncs\": %llu, \"tpdos\": %llu, \"rpdos\": %llu, \"emcys\": %llu, \"sent\": %llu, "
       "\"received\": %llu, \"kernel_drops\": %llu, \"send_failures\": %llu, "
-      "\"telemetry_dropped\": %llu, \"lcm_published\": %lld, %s\"realtime\": {\"fifo\": %s, "
-      "\"priority\": %d, \"memory_locked\": %s, \"pinned\": %s}}\n",
+      "\"telemetry_dropped\": %llu, \"lcm_published\": %lld, %s",
       sv.cause ? "true" : "false", sv.cause ? control::faultName(sv.cause) : "",
       static_cast<long long>(sv.latched_cycle), o.fault_record.c_str(),
       static_cast<unsigned long long>(mc.syncs), static_cast<unsigned long long>(mc.tpdos),
@@ -534,10 +560,25 @@ int run(const Options& o) {
       static_cast<unsigned long long>(ts.kernel_drops),
       static_cast<unsigned long long>(mc.send_failures),
       static_cast<unsigned long long>(ring->dropped()), static_cast<long long>(writer.published()),
-      controller::anomaliesJson(mc).c_str(), rt.fifo ? "true" : "false", rt.priority,
-      rt.memory_locked ? "true" : "false", rt.pinned ? "true" : "false");
+      controller::anomaliesJson(mc).c_str());
+  // The bus's own state: error frames and the changes they reported, cycles with the
+  // interface down, frames the TX queue refused.
+  std::printf(
+      "\"error_frames\": %llu, \"error_warnings\": %llu, \"error_passives\": %llu, "
+      "\"bus_offs\": %llu, \"bus_restarts\": %llu, \"net_down_cycles\": %llu, "
+      "\"tx_refused\": %llu, \"tx_net_down\": %llu, ",
+      static_cast<unsigned long long>(ts.error_frames),
+      static_cast<unsigned long long>(bc.warnings), static_cast<unsigned long long>(bc.passives),
+      static_cast<unsigned long long>(bc.bus_offs), static_cast<unsigned long long>(bc.restarts),
+      static_cast<unsigned long long>(bc.net_downs),
+      static_cast<unsigned long long>(mc.tx_refused),
+      static_cast<unsigned long long>(mc.tx_net_down));
+  std::printf(
+      "\"realtime\": {\"fifo\": %s, \"priority\": %d, \"memory_locked\": %s, \"pinned\": %s}}\n",
+      rt.fifo ? "true" : "false", rt.priority, rt.memory_locked ? "true" : "false",
+      rt.pinned ? "true" : "false");
   std::fflush(stdout);
-  if (net_down || ctl.state() == controller::RunState::kFailed) return 1;
+  if (ctl.state() == controller::RunState::kFailed) return 1;
   return allocations == 0 ? 0 : 3;
 }
 

@@ -232,7 +232,20 @@ void Drive::connectionAbort(std::uint16_t code, std::uint8_t reason, std::int64_
     applyControlword(can::cia402::controlword::kQuickStop, now_ns);
 }
 
+void Drive::setSafeTorqueOff(bool on) {
+  sto_ = on;
+  if (!on) return;
+  psm_.onPowerStageLost();
+  stopping_ = false;
+  reaction_pending_ = false;
+  updateStatusword();
+}
+
 void Drive::applyControlword(std::uint16_t cw, std::int64_t now_ns) {
+  if (sto_) {  // the power stage cannot be switched on: the state stays switch on disabled
+    od_.set(obj::kControlword, 0, cw);
+    return;
+  }
   const State before = psm_.state();
   const bool reset_edge = (cw & can::cia402::controlword::kFaultReset) != 0 &&
                           (od_.get(obj::kControlword) & can::cia402::controlword::kFaultReset) == 0;

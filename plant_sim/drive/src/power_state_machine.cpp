@@ -70,6 +70,12 @@ State PowerStateMachine::onControlword(std::uint16_t cw) {
   return state_;
 }
 
+void PowerStateMachine::onPowerStageLost() {
+  if (state_ == State::kReadyToSwitchOn || state_ == State::kSwitchedOn ||
+      state_ == State::kOperationEnabled || state_ == State::kQuickStopActive)
+    state_ = State::kSwitchOnDisabled;
+}
+
 void PowerStateMachine::onFault() {
   if (state_ != State::kFault) state_ = State::kFaultReactionActive;  // 13
 }

@@ -120,6 +120,7 @@ void Plant::applyEvents(double t_s, std::int64_t now_ns) {
       case K::kDriveFault:
         if (on) dr->raiseFault(e.code, now_ns);
         break;
+      case K::kSto: dr->setSafeTorqueOff(on); break;
     }
   }
 }

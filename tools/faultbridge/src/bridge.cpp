@@ -46,7 +46,7 @@ void Bridge::send(bool to_plant, const can::Frame& f) {
   can::Transport& out = to_plant ? plant_ : ctrl_;
   if (out.send(f) == can::SendStatus::kOk) {
     ++stats_.forwarded[to_plant ? 0 : 1];
-    if (!f.extended && f.id < 0x800) {
+    if (!f.extended && !f.error && f.id < 0x800) {
       last_[to_plant][f.id] = f;
       have_last_[to_plant][f.id] = true;
     }
@@ -112,11 +112,26 @@ void Bridge::onFrame(Side from, const can::Frame& in, std::int64_t now_ns) {
         if (r.extended) f.extended = true;
         if (r.fd) f.fd = true;
         break;
+      case A::kReorder:
+        // Held back until the next frame this way has gone out (a swap), at the latest
+        // max_hold_us later; one frame at a time per direction.
+        if (!holding_[to_plant]) {
+          applied(rule, to_plant, f.id, now_ns);
+          held_[to_plant] = f;
+          holding_[to_plant] = true;
+          held_due_ns_[to_plant] = now_ns + r.max_hold_us * 1000;
+          return;
+        }
+        break;
       case A::kInject: break;
     }
     break;  // one rule per frame
   }
   send(to_plant, f);
+  if (holding_[to_plant]) {
+    holding_[to_plant] = false;
+    send(to_plant, held_[to_plant]);
+  }
 }
 
 void Bridge::poll(std::int64_t now_ns) {
@@ -129,6 +144,12 @@ void Bridge::poll(std::int64_t now_ns) {
     ++n;
   }
   delayed_.erase(delayed_.begin(), delayed_.begin() + static_cast<std::ptrdiff_t>(n));
+  for (int d = 0; d < 2; ++d) {
+    if (holding_[d] && held_due_ns_[d] <= now_ns) {
+      holding_[d] = false;
+      send(d != 0, held_[d]);
+    }
+  }
   for (std::size_t k = 0; k < rules_.rules.size(); ++k) {
     const config::FaultRule& r = rules_.rules[k];
     if (r.action != A::kInject) continue;
@@ -142,6 +163,7 @@ void Bridge::poll(std::int64_t now_ns) {
     while (next_inject_[k] <= now_ns) {
       can::Frame f;
       f.id = r.inject_id;
+      f.error = r.inject_error;
       f.len = static_cast<std::uint8_t>(r.inject_data.size());
       for (std::size_t j = 0; j < r.inject_data.size(); ++j)
         f.data[j] = static_cast<std::uint8_t>(r.inject_data[j]);
@@ -156,6 +178,8 @@ void Bridge::poll(std::int64_t now_ns) {
 std::int64_t Bridge::nextDeadline() const {
   std::int64_t t = kNever;
   for (const Pending& p : delayed_) t = std::min(t, p.due_ns);
+  for (int d = 0; d < 2; ++d)
+    if (holding_[d]) t = std::min(t, held_due_ns_[d]);
   for (std::size_t k = 0; k < rules_.rules.size(); ++k)
     if (rules_.rules[k].action == A::kInject && next_inject_[k] >= 0)
       t = std::min(t, next_inject_[k]);

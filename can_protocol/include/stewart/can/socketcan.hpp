@@ -2,6 +2,7 @@
 // for the traffic, SO_RXQ_OVFL drop counting, error frames, kernel id filters. Linux only.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <system_error>
 #include <vector>
@@ -26,10 +27,15 @@ struct ErrorFrameInfo {
   bool tx_timeout = false, lost_arbitration = false, controller = false, protocol = false;
   bool transceiver = false, no_ack = false, bus_off = false, bus_error = false, restarted = false;
   bool rx_overflow = false, tx_overflow = false, warning = false, passive = false;
+  bool active = false;  ///< CAN_ERR_CRTL_ACTIVE: back to error active
   std::uint8_t tx_error_count = 0, rx_error_count = 0;
   std::string describe() const;
 };
 ErrorFrameInfo decodeErrorFrame(const Frame& f);
+/// The fault confinement state an error frame reports, if it reports one: bus-off, a restart
+/// or a return to error active (active), error passive, warning. Other classes (protocol
+/// violations, lost arbitration, no ACK...) change no state.
+std::optional<BusState> busStateOf(const ErrorFrameInfo& e);
 
 struct SocketCanOptions {
   bool fd = false;                ///< enable CAN FD frames (CAN_RAW_FD_FRAMES)

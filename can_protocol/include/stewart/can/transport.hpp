@@ -23,6 +23,11 @@ enum class ReceiveStatus {
   kNetworkDown,  ///< ENETDOWN: the interface went down
 };
 
+/// A CAN controller's fault confinement state (ISO 11898-1) as its error frames report it:
+/// error active, warning (a counter at 96), error passive (at 128), bus-off (TEC above 255: the
+/// node sends nothing until it is restarted).
+enum class BusState : std::uint8_t { kActive, kWarning, kPassive, kBusOff };
+
 struct TransportStats {
   std::uint64_t sent = 0;
   std::uint64_t received = 0;

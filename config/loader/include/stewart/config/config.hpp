@@ -48,6 +48,7 @@ struct DriveConfig {
   double rated_force_N = 0;                        ///< 0x6076 (sent in mN) [N]
   std::uint16_t max_force_per_mille = 0;           ///< 0x6072, per-mille of the rated force
   double quick_stop_deceleration_m_per_s2 = 20.0;  ///< 0x6085 (sent in increments/s^2) [m/s^2]
+  double max_speed_m_per_s = 0.5;  ///< the actuator's rated leg speed (0x6080 as m/s) [m/s]
   double maxForceN() const { return rated_force_N * max_force_per_mille / 1000.0; }
 };
 
@@ -128,6 +129,7 @@ struct SupervisorSettings {
   int fk_failure_cycles = 1, heartbeat_lost_cycles = 1, emcy_cycles = 1;
   int stroke_limit_cycles = 1, force_limit_cycles = 25;
   int drive_nmt_cycles = 1, foreign_sync_cycles = 1, conflicting_tpdo_cycles = 2;
+  int drive_disabled_cycles = 1, bus_down_cycles = 1, tx_refused_cycles = 2;
   double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible [m]
   double stale_motion_m = 1e-6;          ///< predicted motion a frozen count contradicts [m]
   int record_cycles = 500;               ///< fault record length [cycles]
@@ -165,6 +167,7 @@ struct ScenarioEvent {
     kFreezeEncoder,  ///< a drive's position actual value stops changing
     kDropTpdo,       ///< a drive stops sending its TPDOs
     kDriveFault,     ///< a drive raises a fault (EMCY with `code`, fault reaction)
+    kSto,            ///< safe torque off: a drive's power stage off, no fault, no EMCY
   };
   Kind kind = Kind::kWrench;
   double at_s = 0;                             ///< [s]
@@ -189,7 +192,17 @@ const char* toString(ScenarioEvent::Kind kind);
 /// One rule of stewart-faultbridge (docs/reliability.md): which frames, when, and what is done.
 struct FaultRule {
   enum class Direction { kToPlant, kToController, kBoth };
-  enum class Action { kDrop, kDelay, kDuplicate, kHold, kCorrupt, kTruncate, kFlags, kInject };
+  enum class Action {
+    kDrop,
+    kDelay,
+    kDuplicate,
+    kHold,
+    kCorrupt,
+    kTruncate,
+    kFlags,
+    kInject,
+    kReorder,
+  };
   std::string name;
   Direction direction = Direction::kBoth;
   std::uint32_t id_lo = 0, id_hi = 0x7FF;  ///< COB-ID range matched (inclusive)
@@ -203,7 +216,9 @@ struct FaultRule {
   int dlc = 0;                ///< kTruncate: the new length [bytes]
   bool rtr = false, extended = false, fd = false;  ///< kFlags
   std::uint32_t inject_id = 0;                     ///< kInject: the frame
+  bool inject_error = false;  ///< kInject: an error frame (inject_id: its CAN_ERR class bits)
   std::vector<int> inject_data;
+  std::int64_t max_hold_us = 20'000;  ///< kReorder: a held frame goes out at the latest then
   double rate_hz = 0;  ///< kInject: how often [Hz]
   int line = 0;        ///< line in the rules file
 };

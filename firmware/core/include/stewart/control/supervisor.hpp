@@ -31,7 +31,15 @@ inline constexpr std::uint16_t kDriveNmt = 1 << 8;
 inline constexpr std::uint16_t kForeignSync = 1 << 9;  ///< a second SYNC producer on the bus
 /// A second TPDO1 of a node with other data in the same cycle (two producers of one COB-ID)
 inline constexpr std::uint16_t kConflictingTpdo = 1 << 10;
-inline constexpr int kKinds = 11;
+/// A drive's statusword left operation enabled while the master commanded enable operation:
+/// its power stage went off on its own (STO, power stage lost), without a fault and an EMCY.
+inline constexpr std::uint16_t kDriveDisabled = 1 << 11;
+/// The controller's CAN interface is down (ENETDOWN on a send or receive) or its controller
+/// reported bus-off: nothing it sends reaches the drives until the bus is back.
+inline constexpr std::uint16_t kBusDown = 1 << 12;
+/// Frames of this cycle (SYNC, RPDOs) were refused by a full transmit queue (ENOBUFS).
+inline constexpr std::uint16_t kTxRefused = 1 << 13;
+inline constexpr int kKinds = 14;
 }  // namespace fault
 const char* faultName(std::uint16_t single_fault_bit);
 /// The index of a fault kind in SupervisorConfig::cycles: its bit number.
@@ -48,7 +56,7 @@ enum class Reaction : std::uint8_t {
 
 struct SupervisorConfig {
   /// Consecutive faulty cycles after which each kind leads to the reaction (index = bit number).
-  int cycles[fault::kKinds] = {2, 2, 10, 1, 1, 1, 1, 25, 1, 1, 2};
+  int cycles[fault::kKinds] = {2, 2, 10, 1, 1, 1, 1, 25, 1, 1, 2, 1, 1, 2};
   double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible
   double stale_motion_m = 1e-6;  ///< predicted motion per cycle that a frozen count contradicts
   Reaction reaction = Reaction::kQuickStop;
@@ -62,6 +70,9 @@ struct SupervisorInput {
   std::uint8_t nmt_lost = 0;        ///< bit n-1: node n left operational since NMT start
   std::uint8_t tpdo_conflict = 0;   ///< bit n-1: two different TPDO1 of node n since last cycle
   bool foreign_sync = false;        ///< a SYNC this master did not send came this cycle
+  std::uint8_t drive_disabled = 0;  ///< bit n-1: node n not in operation enabled, commanded so
+  bool bus_down = false;            ///< the interface down or bus-off this cycle
+  bool tx_refused = false;          ///< a frame of this cycle refused (ENOBUFS)
   bool fk_ok = true;
   bool force_saturated = false;       ///< the law hit the force limit this cycle
   Vec6 L_m = Vec6::Zero();            ///< measured leg lengths [m]

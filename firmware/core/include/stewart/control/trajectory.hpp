@@ -23,6 +23,12 @@ class Trajectory {
   virtual ~Trajectory() = default;
   virtual Reference at(double t_s) const = 0;
   virtual std::string describe() const = 0;
+  /// Where time t_s comes from in the trajectory's source, for an error message ("lines 7-8"
+  /// of a file); "" where there is no source.
+  virtual std::string where(double t_s) const {
+    (void)t_s;
+    return "";
+  }
 };
 
 /// Holds a pose.
@@ -72,10 +78,13 @@ class FileTrajectory final : public Trajectory {
   explicit FileTrajectory(const std::string& path);
   Reference at(double t_s) const override;
   std::string describe() const override;
+  /// The samples t_s lies between: "line N" at a sample's time, else "lines N-M".
+  std::string where(double t_s) const override;
   double duration() const { return t_.back() - t_.front(); }
 
  private:
   std::string path_;
+  std::vector<int> line_;  ///< each sample's line in the file
   std::vector<double> t_;
   std::vector<Vec6> x_, v_;
 };
@@ -104,10 +113,12 @@ struct TrajectoryLimits {
   Vec6 max_length_m = Vec6::Constant(1e9);
   double max_cond_H = 1e9;
   double max_force_N = 1e9;
+  double max_speed_m_per_s = 1e9;  ///< every leg's speed |Ldot| [m/s]
 };
 
 /// Samples the trajectory every `dt_s` over [0, duration_s] with the nominal model: leg stroke,
-/// cond H and the inverse-dynamics forces. Returns "" if feasible, else the first violation.
+/// leg speed, cond H and the inverse-dynamics forces. Returns "" if feasible, else the first
+/// violation, with where it comes from (Trajectory::where) and the reason.
 std::string checkTrajectory(const model::Model& model, const Trajectory& traj, double duration_s,
                             double dt_s, const TrajectoryLimits& limits);
 

@@ -44,6 +44,8 @@ struct Settings {
 /// Settings from a loaded rig file: gains from the design values, master objects from the legs
 /// and drives, the TPDO deadline from the bus budget. Throws config::ConfigError (no LQR solution).
 Settings settingsFor(const config::RigConfig& rig);
+/// The start-up check's limits of a trajectory: stroke, leg speed, cond H, the force limit.
+control::TrajectoryLimits trajectoryLimitsFor(const config::RigConfig& rig, const Settings& s);
 /// The bus-load calculator's input for the rig's bus, rate and heartbeats (start-up check).
 can::BusLoadInput busLoadInputFor(const config::RigConfig& rig);
 
@@ -72,6 +74,12 @@ struct CycleRecord {
   /// last missing_tpdo_cycles + 1 cycles (a second producer of its COB-ID; late frames do not)
   std::uint8_t tpdo_conflict = 0;
   std::uint8_t foreign_syncs = 0;  ///< SYNCs of another producer since the last cycle (sat.)
+  /// bit n-1: node n's statusword is not operation enabled while the law runs (it was enabled
+  /// and the controlword still asks for enable operation: STO, power stage lost)
+  std::uint8_t drive_disabled = 0;
+  bool bus_down = false;    ///< the interface down (ENETDOWN) or bus-off in this cycle
+  bool tx_refused = false;  ///< frames refused by a full TX queue since the last cycle
+  can::BusState bus_state = can::BusState::kActive;  ///< as the last error frame reported
   std::uint16_t faults = 0;        ///< supervisor fault bits this cycle
   std::uint16_t cause = 0;         ///< the fault that latched the reaction (0: none)
   int fk_iterations = 0;
@@ -103,6 +111,17 @@ class Controller {
 
   void startBoot(std::int64_t now_ns);
   void onFrame(const can::Frame& f, std::int64_t now_ns);
+  /// The CAN controller's state from an error frame (the process decodes it): bus-off is a
+  /// bus-down fault until a restart reports the bus active again; each change is counted.
+  void onBusState(can::BusState s);
+  /// A receive met ENETDOWN: the interface went down (a bus-down fault this cycle; sends that
+  /// meet it count too).
+  void onNetworkDown() { net_down_seen_ = true; }
+  /// Changes into warning, error passive and bus-off, and restarts, since the start.
+  struct BusStateCounters {
+    std::uint64_t warnings = 0, passives = 0, bus_offs = 0, restarts = 0, net_downs = 0;
+  };
+  const BusStateCounters& busStateCounters() const { return bus_counters_; }
   /// The master's timers (boot, SDO, heartbeats). Call often.
   void poll(std::int64_t now_ns);
 
@@ -165,6 +184,10 @@ class Controller {
   std::array<std::uint8_t, 6> tpdo_missed_{};
   std::uint8_t missed_window_mask_ = 0;
   std::uint64_t foreign_syncs_seen_ = 0;
+  std::uint64_t tx_refused_seen_ = 0, tx_net_down_seen_ = 0;
+  bool net_down_seen_ = false;
+  can::BusState bus_state_ = can::BusState::kActive;
+  BusStateCounters bus_counters_;
   std::uint8_t emcy_ = 0;  ///< bit n-1: a new EMCY (not an error reset) from node n this cycle
   char error_[320] = "";
   char refusal_[160] = "";

@@ -101,6 +101,12 @@ class Drive {
   /// The holding brake's feedback: closed (holding) or open. A stop on the ramp ends when it has
   /// closed.
   void setBrakeClosed(bool closed) { brake_closed_ = closed; }
+  /// Safe torque off (the scenario's "sto"): while on, the power stage is off and stays off:
+  /// the drive is in switch on disabled (statusword without voltage enabled), applies no force
+  /// and refuses the enable sequence; no EMCY (STO is an input, not a drive fault). Off again:
+  /// the master may enable it as after power-up.
+  void setSafeTorqueOff(bool on);
+  bool safeTorqueOff() const { return sto_; }
   /// Fault hooks of the scenario: stop producing heartbeats; stop sending TPDOs.
   void setHeartbeatMuted(bool muted) { heartbeat_muted_ = muted; }
   void setTpdoDropped(bool dropped) { tpdo_dropped_ = dropped; }
@@ -185,7 +191,7 @@ class Drive {
   };
   TpdoState tpdo_[kPdos];
 
-  bool heartbeat_muted_ = false, tpdo_dropped_ = false;
+  bool heartbeat_muted_ = false, tpdo_dropped_ = false, sto_ = false;
   DriveCounters counters_;
 };
 

@@ -23,6 +23,10 @@ class PowerStateMachine {
   void onFault();
   /// The fault reaction (or a quick stop ramp) has finished.
   void onReactionDone();
+  /// The power stage was switched off from outside the state machine (safe torque off, a lost
+  /// DC link): from any state with voltage enabled to "switch on disabled", as a disable voltage
+  /// command would (transitions 7, 9, 10, 12); fault states stay.
+  void onPowerStageLost();
 
   State state() const { return state_; }
   /// Statusword (0x6041): the state bits, plus voltage enabled (bit 4) when powered, and quick

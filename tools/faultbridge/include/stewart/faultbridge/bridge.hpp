@@ -1,6 +1,6 @@
 // stewart-faultbridge's core: joins the controller's and the plant's CAN interfaces, forwards
 // every frame both ways, and applies the rules of a fault file (drop, delay, duplicate, hold,
-// corrupt, truncate, flags, inject) in a SYNC-counted window. Written against can::Transport;
+// corrupt, truncate, flags, inject, reorder) in a SYNC-counted window. Written against can::Transport;
 // time is passed in (CLOCK_MONOTONIC ns). docs/reliability.md describes the rules.
 #pragma once
 
@@ -68,6 +68,11 @@ class Bridge {
   std::vector<can::Frame> last_[2];  ///< last forwarded frame per COB-ID, by direction
   std::vector<bool> have_last_[2];
   std::vector<std::int64_t> next_inject_;  ///< per rule; < 0: not started
+  /// reorder: a frame held back per direction, sent after the next frame that way (or when
+  /// held_due_ns_ has passed)
+  can::Frame held_[2]{};
+  bool holding_[2] = {false, false};
+  std::int64_t held_due_ns_[2] = {0, 0};
   BridgeStats stats_;
 };
 
