@@ -186,6 +186,42 @@ TEST(FaultBridge, InjectionKeepsItsRateInsideItsWindow) {
   for (const Frame& f : rg.atPlant()) EXPECT_NE(f.id, 0x001u);
 }
 
+TEST(FaultBridge, ReorderSwapsAFrameWithTheNextOneOrSendsItAtItsLatest) {
+  Rig rg(
+      rulesFrom("[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x182\naction = \"reorder\"\n"
+                "max_hold_us = 5000\n",
+                "reorder"));
+  rg.fromPlant(frame(0x182, {1}));
+  EXPECT_TRUE(rg.atController().empty()) << "held back";
+  EXPECT_EQ(rg.bridge().nextDeadline(), rg.now + 5'000'000);
+  rg.fromPlant(frame(0x183, {2}));
+  const auto c = rg.atController();
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(c[0], frame(0x183, {2}));
+  EXPECT_EQ(c[1], frame(0x182, {1})) << "after the next frame";
+  rg.fromPlant(frame(0x182, {3}));  // nothing follows: out at max_hold_us
+  rg.advance(4'999'999);
+  EXPECT_TRUE(rg.atController().empty());
+  rg.advance(1);
+  EXPECT_EQ(rg.atController(), std::vector<Frame>{frame(0x182, {3})});
+  rg.fromController(frame(0x182, {4}));  // the other direction: not matched
+  EXPECT_EQ(rg.atPlant().size(), 1u);
+  EXPECT_EQ(rg.log.size(), 2u);
+}
+
+TEST(FaultBridge, AnInjectedErrorFrameCarriesItsClassBits) {
+  Rig rg(
+      rulesFrom("[[rule]]\ndirection = \"to_controller\"\naction = \"inject\"\nerror = true\n"
+                "id = 0x40\ndata = []\nrate_hz = 1\n",
+                "errinject"));
+  rg.advance(1);
+  const auto c = rg.atController();
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_TRUE(c[0].error);
+  EXPECT_EQ(c[0].id, 0x40u);  // CAN_ERR_BUSOFF
+  EXPECT_EQ(c[0].len, 0);
+}
+
 TEST(FaultBridge, SeededProbabilityRepeatsAndHasItsRate) {
   auto pattern = [](std::uint64_t seed) {
     Rig rg(rulesFrom("seed = " + std::to_string(seed) +
@@ -221,6 +257,12 @@ TEST(FaultBridge, ABrokenRulesFileIsRefusedWithItsLineAndKey) {
        "until_sync"},
       {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"drop\"\nprobabilty = 0.5\n",
        "probabilty"},
+      {"[[rule]]\ndirection = \"to_plant\"\naction = \"inject\"\nerror = \"yes\"\nid = 0x40\n"
+       "data = []\nrate_hz = 1\n",
+       "error"},
+      {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"reorder\"\nmax_hold_us = "
+       "0\n",
+       "max_hold_us"},
   };
   int k = 0;
   for (const auto& [text, key] : cases) {

@@ -72,8 +72,8 @@ TEST_P(EveryKind, ReactsAtItsCycleCountAndNotBefore) {
 }
 
 // Every kind but the stale position (bit 2), which needs predicted motion: its own test below.
-INSTANTIATE_TEST_SUITE_P(Supervisor, EveryKind, ::testing::Values(0, 1, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12,
-                                                                        13));
+INSTANTIATE_TEST_SUITE_P(Supervisor, EveryKind,
+                         ::testing::Values(0, 1, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13));
 
 TEST(Supervisor, IntermittentFaultsDoNotAddUp) {
   SupervisorConfig cfg;

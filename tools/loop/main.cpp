@@ -157,8 +157,8 @@ int run(const Options& o) {
   } else {
     traj = std::make_unique<control::FileTrajectory>(o.trajectory);
   }
-  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m, 200.0,
-                                cc.max_force_N, rig.drive.max_speed_m_per_s};
+  control::TrajectoryLimits lim{rig.legs.min_length_m, rig.legs.max_length_m, 200.0, cc.max_force_N,
+                                rig.drive.max_speed_m_per_s};
   if (const std::string why = control::checkTrajectory(nominal, *traj, o.duration, T, lim);
       !why.empty()) {
     std::fprintf(stderr, "stewart-loop: error: trajectory refused: %s\n", why.c_str());

@@ -584,10 +584,12 @@ def _cases() -> list[Case]:
             "it are refused",
             Expect(
                 "frames not sent",
-                (0, TX_REFUSED_CYCLES),
-                "once the 64-byte burst (4 frames) is spent every send meets a full queue; the "
-                "cycle in progress (its RPDOs) or the next (its SYNC) is the first refused, the "
-                f"reaction after tx_refused_cycles = {TX_REFUSED_CYCLES} in a row: +0..+2",
+                (1, TX_REFUSED_CYCLES + 2),
+                "the burst and the queue hold 8 frames (64 + 10 bytes: 4 + 4 frames of 16 "
+                "bytes), a cycle needs 13 (the controller's SYNC and 6 RPDOs, the bridge's 6 "
+                "TPDO1s): the first refusal comes in the next cycle or the one after (+1..+2), "
+                "is seen there (a SYNC) or in the cycle after (an RPDO, +1), and the reaction "
+                f"follows tx_refused_cycles = {TX_REFUSED_CYCLES} in a row (+1): +1..+4",
                 counters={"tx_refused": 1},
             ),
             action=(
@@ -870,12 +872,13 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
                 target.send_signal(signal.SIGCONT)
         elif c.action:
             at_s, cmd, after_s, undo = c.action
-            time.sleep(at_s)
-            sig_ns = time.monotonic_ns()
-            subprocess.run(cmd, check=True, capture_output=True, timeout=30)
-            acted_ns = time.monotonic_ns()
-            time.sleep(after_s)
-            subprocess.run(undo, check=True, capture_output=True, timeout=30)
+            with _Batch(cmd[0]) as b:  # started (and loaded) before the moment it acts
+                time.sleep(at_s)
+                sig_ns = time.monotonic_ns()
+                b.do(cmd[1:])
+                acted_ns = time.monotonic_ns()
+                time.sleep(after_s)
+                b.do(undo[1:])
         if c.expect.recover:
             # The fault reset (SIGUSR1) at 3/4 of the run's cycles, well after the injection's
             # window, three times 5 cycles apart as an operator presses it again: a reset is
@@ -901,6 +904,47 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
     res.bridge = _summary(out / "faultbridge.json")
     _measure(res, out, sig_ns, plot, acted_ns)
     return res
+
+
+class _Batch:
+    """`ip` or `tc` reading commands from stdin (-batch), started ahead of time: under TCG
+    starting either takes 0.2-0.9 s (measured: 13 and 43 cycles at 50 Hz), a command given to a
+    running one takes effect at once. do() returns once a `show` after the command answered, so
+    the command has acted by then."""
+
+    def __init__(self, tool: str) -> None:
+        self.tool = tool
+        self.p = subprocess.Popen(
+            ["stdbuf", "-oL", tool, "-force", "-batch", "-"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
+
+    def do(self, args: list[str]) -> None:
+        assert self.p.stdin and self.p.stdout
+        self.p.stdin.write(" ".join(args) + f"\n{args[0]} show dev {IFACE}\n")
+        self.p.stdin.flush()
+        while True:  # the answer to the show: a line naming the interface or its qdisc
+            line = self.p.stdout.readline()
+            if not line:
+                err = self.p.stderr.read() if self.p.stderr else ""
+                raise RuntimeError(f"{self.tool} {' '.join(args)}: ended: {err.strip()}")
+            if f"{IFACE}:" in line or line.startswith("qdisc "):
+                return
+
+    def __enter__(self) -> _Batch:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.p.stdin:
+            self.p.stdin.close()
+        try:
+            self.p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
 
 
 def _run_refusals(c: Case, out: Path) -> Result:
@@ -1136,6 +1180,8 @@ def table(results: list[Result]) -> str:
             bound = "any reaction"
         if e.latency and e.latency[0] == e.latency[1]:
             bound = str(e.latency[0])
+        if r.action_slack:
+            bound += f" + {r.action_slack} while the command ran"
         lat = f"{_fmt(r.latency, 'd') if r.latency is not None else '—'} ({bound})"
         counted = ", ".join(f"{k} {r.controller.get(k)}" for k in e.counters)
         detected = r.cause or (f"— (counted: {counted})" if counted else "—")

@@ -639,11 +639,10 @@ Scenario loadScenario(const std::filesystem::path& file) {
     e.line = lineOf(tt);
     e.at_s = t.number("at_s", "plant time of the event since release, s");
     if (e.at_s < 0.0) t.fail("at_s", tt.get("at_s"), "must be >= 0 s");
-    const std::string kind = t.string(
-        "kind",
-        {"wrench", "payload", "mute_heartbeat", "freeze_encoder", "drop_tpdo", "drive_fault",
-         "sto"},
-        "what happens");
+    const std::string kind = t.string("kind",
+                                      {"wrench", "payload", "mute_heartbeat", "freeze_encoder",
+                                       "drop_tpdo", "drive_fault", "sto"},
+                                      "what happens");
     for (const auto& [kk, name] : kEventKinds)
       if (kind == name) e.kind = kk;
     e.duration_s = t.number("duration_s", -1.0, "how long it lasts, s; absent: to the end");

@@ -100,11 +100,13 @@ Settings settingsFor(const config::RigConfig& rig) {
   const config::SupervisorSettings& sv = rig.supervisor;
   control::SupervisorConfig& sc = s.supervisor;
   const int cycles[control::fault::kKinds] = {
-      sv.missing_tpdo_cycles, sv.implausible_position_cycles, sv.stale_position_cycles,
-      sv.fk_failure_cycles,   sv.heartbeat_lost_cycles,       sv.emcy_cycles,
-      sv.stroke_limit_cycles, sv.force_limit_cycles,          sv.drive_nmt_cycles,
-      sv.foreign_sync_cycles, sv.conflicting_tpdo_cycles,     sv.drive_disabled_cycles,
-      sv.bus_down_cycles,     sv.tx_refused_cycles};
+      sv.missing_tpdo_cycles,     sv.implausible_position_cycles,
+      sv.stale_position_cycles,   sv.fk_failure_cycles,
+      sv.heartbeat_lost_cycles,   sv.emcy_cycles,
+      sv.stroke_limit_cycles,     sv.force_limit_cycles,
+      sv.drive_nmt_cycles,        sv.foreign_sync_cycles,
+      sv.conflicting_tpdo_cycles, sv.drive_disabled_cycles,
+      sv.bus_down_cycles,         sv.tx_refused_cycles};
   std::copy(std::begin(cycles), std::end(cycles), std::begin(sc.cycles));
   sc.max_prediction_error_m = sv.max_prediction_error_m;
   sc.stale_motion_m = sv.stale_motion_m;

@@ -427,8 +427,8 @@ int run(const Options& o) {
     now = ct.start_ns;
     overruns += ct.skipped;
     grid = lockstep ? grid + 1 : (ct.deadline_ns - first) / T;
-    for (can::ReceiveStatus st; (st = bus.receive(f, std::chrono::nanoseconds::zero())) !=
-                                can::ReceiveStatus::kTimeout;) {
+    for (can::ReceiveStatus st;
+         (st = bus.receive(f, std::chrono::nanoseconds::zero())) != can::ReceiveStatus::kTimeout;) {
       if (st == can::ReceiveStatus::kNetworkDown) {
         ctl.onNetworkDown();
         break;
@@ -475,8 +475,8 @@ int run(const Options& o) {
     }
     // What else is already queued (e.g. a drive that froze sends the TPDO of the last SYNC and
     // of this one back to back): the newest position of each drive counts.
-    for (can::ReceiveStatus st; (st = bus.receive(f, std::chrono::nanoseconds::zero())) !=
-                                can::ReceiveStatus::kTimeout;) {
+    for (can::ReceiveStatus st;
+         (st = bus.receive(f, std::chrono::nanoseconds::zero())) != can::ReceiveStatus::kTimeout;) {
       if (st == can::ReceiveStatus::kNetworkDown) {
         ctl.onNetworkDown();
         break;
@@ -570,8 +570,7 @@ int run(const Options& o) {
       static_cast<unsigned long long>(ts.error_frames),
       static_cast<unsigned long long>(bc.warnings), static_cast<unsigned long long>(bc.passives),
       static_cast<unsigned long long>(bc.bus_offs), static_cast<unsigned long long>(bc.restarts),
-      static_cast<unsigned long long>(bc.net_downs),
-      static_cast<unsigned long long>(mc.tx_refused),
+      static_cast<unsigned long long>(bc.net_downs), static_cast<unsigned long long>(mc.tx_refused),
       static_cast<unsigned long long>(mc.tx_net_down));
   std::printf(
       "\"realtime\": {\"fifo\": %s, \"priority\": %d, \"memory_locked\": %s, \"pinned\": %s}}\n",

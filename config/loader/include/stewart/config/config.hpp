@@ -219,8 +219,8 @@ struct FaultRule {
   bool inject_error = false;  ///< kInject: an error frame (inject_id: its CAN_ERR class bits)
   std::vector<int> inject_data;
   std::int64_t max_hold_us = 20'000;  ///< kReorder: a held frame goes out at the latest then
-  double rate_hz = 0;  ///< kInject: how often [Hz]
-  int line = 0;        ///< line in the rules file
+  double rate_hz = 0;                 ///< kInject: how often [Hz]
+  int line = 0;                       ///< line in the rules file
 };
 
 struct FaultRules {

@@ -80,8 +80,8 @@ struct CycleRecord {
   bool bus_down = false;    ///< the interface down (ENETDOWN) or bus-off in this cycle
   bool tx_refused = false;  ///< frames refused by a full TX queue since the last cycle
   can::BusState bus_state = can::BusState::kActive;  ///< as the last error frame reported
-  std::uint16_t faults = 0;        ///< supervisor fault bits this cycle
-  std::uint16_t cause = 0;         ///< the fault that latched the reaction (0: none)
+  std::uint16_t faults = 0;                          ///< supervisor fault bits this cycle
+  std::uint16_t cause = 0;  ///< the fault that latched the reaction (0: none)
   int fk_iterations = 0;
   bool saturated = false;
   Vec6 L_m = Vec6::Zero();           ///< measured leg lengths [m]

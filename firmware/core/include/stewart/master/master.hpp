@@ -81,9 +81,9 @@ struct DriveView {
 struct MasterCounters {
   std::uint64_t syncs = 0, tpdos = 0, rpdos = 0, sdo_requests = 0;
   std::uint64_t emcys = 0, send_failures = 0, heartbeats = 0;
-  std::uint64_t tx_refused = 0;  ///< of send_failures: refused by a full TX queue (ENOBUFS)
+  std::uint64_t tx_refused = 0;   ///< of send_failures: refused by a full TX queue (ENOBUFS)
   std::uint64_t tx_net_down = 0;  ///< of send_failures: the interface was down (ENETDOWN)
-  std::uint64_t sdo_absent = 0;  ///< plan items a drive does not have (0x06020000, allowed)
+  std::uint64_t sdo_absent = 0;   ///< plan items a drive does not have (0x06020000, allowed)
   // Anomalies on the bus (docs/reliability.md says which of them are faults):
   std::uint64_t duplicate_tpdos = 0;    ///< a second TPDO1 of a node in a cycle, same data
   std::uint64_t conflicting_tpdos = 0;  ///< a second TPDO1 of a node in a cycle, other data

@@ -1,7 +1,7 @@
 // stewart-faultbridge's core: joins the controller's and the plant's CAN interfaces, forwards
 // every frame both ways, and applies the rules of a fault file (drop, delay, duplicate, hold,
-// corrupt, truncate, flags, inject, reorder) in a SYNC-counted window. Written against can::Transport;
-// time is passed in (CLOCK_MONOTONIC ns). docs/reliability.md describes the rules.
+// corrupt, truncate, flags, inject, reorder) in a SYNC-counted window. Written against
+// can::Transport; time is passed in (CLOCK_MONOTONIC ns). docs/reliability.md describes the rules.
 #pragma once
 
 #include <cstdint>
