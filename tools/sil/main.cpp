@@ -94,17 +94,10 @@ int run(const Options& o) {
       o.scenario.empty() ? config::Scenario{} : config::loadScenario(o.scenario);
   const controller::Settings settings = controller::settingsFor(rig);
   const model::Model nominal(rig.nominal);
-  std::unique_ptr<control::Trajectory> traj;
-  try {
-    traj = controller::makeTrajectory(o.trajectory, rig.nominal.home, o.traj);
-  } catch (const std::runtime_error& e) {  // a file's line and reason
-    std::fprintf(stderr, "stewart-sil: error: trajectory refused: %s\n", e.what());
-    return 2;
-  }
-  const double T = settings.ctc.period_s;
-  const control::TrajectoryLimits lim = controller::trajectoryLimitsFor(rig, settings);
-  if (const std::string why = control::checkTrajectory(nominal, *traj, o.duration_s, T, lim);
-      !why.empty()) {
+  std::string why;
+  const auto traj =
+      controller::checkedTrajectory(o.trajectory, rig, settings, o.traj, o.duration_s, why);
+  if (!traj) {
     std::fprintf(stderr, "stewart-sil: error: trajectory refused: %s\n", why.c_str());
     return 2;
   }

@@ -770,11 +770,17 @@ class Result:
 
     @property
     def invalid(self) -> bool:
-        """The rig reacted before the fault was injected, or, where the fault is within a
-        tolerance, more than LONGEST_TOLERANCE cycles after its last frame: the guest degraded
-        the run (overruns, late TPDOs) and nothing about the case can be measured from it."""
-        if self.latched_cycle is None or self.first_cycle is None:
+        """The rig reacted before the fault was injected (or before a rule's window, so that
+        nothing was injected), or, where the fault is within a tolerance, more than
+        LONGEST_TOLERANCE cycles after its last frame: the guest degraded the run (overruns, late
+        TPDOs) and nothing about the case can be measured from it."""
+        if self.latched_cycle is None:
             return False
+        if self.first_cycle is None:
+            # Nothing was injected although the case has rules: the rig had reacted before
+            # their window (they act on SYNCs from AT_SYNC on, and a reacting rig's frames
+            # stop matching some of them).
+            return bool(self.case.rules) and self.applied == 0 and self.latched_cycle < AT_SYNC
         if self.latched_cycle < self.first_cycle:
             return True
         last = self.last_cycle if self.last_cycle is not None else self.first_cycle

@@ -5,6 +5,10 @@ set -euo pipefail
 echo "stewart-hil-env: up ($(uname -r))"
 fail() { echo "stewart-hil-env: error: $*" >&2; exit 3; }
 modprobe vcan 2>/dev/null || true
+# The token bucket queue of fault case 24 (TX queue full), loaded now: loading it on demand inside
+# the case took up to 0.9 s in the TCG guest. Absent (a namespace on a kernel without it): the
+# case says so when tc refuses.
+modprobe sch_tbf 2>/dev/null || true
 ip link set lo up || fail "cannot bring up lo"
 ip link add dev vcan0 type vcan 2>/dev/null \
   || fail "cannot create vcan0: this kernel has no vcan (CONFIG_CAN_VCAN) or the rights are missing"

@@ -17,6 +17,24 @@ std::unique_ptr<control::Trajectory> makeTrajectory(const std::string& name, con
   return std::make_unique<control::FileTrajectory>(name);
 }
 
+std::unique_ptr<control::Trajectory> checkedTrajectory(const std::string& name,
+                                                       const config::RigConfig& rig,
+                                                       const Settings& s,
+                                                       const TrajectoryOptions& o, double check_s,
+                                                       std::string& why) {
+  std::unique_ptr<control::Trajectory> traj;
+  try {
+    traj = makeTrajectory(name, rig.nominal.home, o);
+  } catch (const std::runtime_error& e) {  // a file's line and reason
+    why = e.what();
+    return nullptr;
+  }
+  const model::Model nominal(rig.nominal);
+  why = control::checkTrajectory(nominal, *traj, check_s, s.ctc.period_s,
+                                 trajectoryLimitsFor(rig, s));
+  return why.empty() ? std::move(traj) : nullptr;
+}
+
 void writeCsvHeader(std::FILE* f) {
   std::fprintf(f,
                "cycle,t_s,state,sync_counter,faults,cause,tpdo_missing,heartbeat_lost,nmt_lost,"

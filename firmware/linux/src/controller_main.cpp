@@ -312,18 +312,10 @@ int run(const Options& o) {
   }
   const controller::Settings settings = controller::settingsFor(rig);
   const model::Model nominal(rig.nominal);
-  std::unique_ptr<control::Trajectory> traj;
-  try {
-    traj = controller::makeTrajectory(o.trajectory, rig.nominal.home, o.traj);
-  } catch (const std::runtime_error& e) {  // a file's line and reason
-    std::fprintf(stderr, "stewart-controller: error: trajectory refused: %s\n", e.what());
-    return 2;
-  }
-  const double check_s = o.duration_s > 0 ? o.duration_s : 60.0;
-  const control::TrajectoryLimits lim = controller::trajectoryLimitsFor(rig, settings);
-  if (const std::string why =
-          control::checkTrajectory(nominal, *traj, check_s, settings.ctc.period_s, lim);
-      !why.empty()) {
+  std::string why;
+  const auto traj = controller::checkedTrajectory(o.trajectory, rig, settings, o.traj,
+                                                  o.duration_s > 0 ? o.duration_s : 60.0, why);
+  if (!traj) {
     std::fprintf(stderr, "stewart-controller: error: trajectory refused: %s\n", why.c_str());
     return 2;
   }
@@ -387,6 +379,14 @@ int run(const Options& o) {
     if (!fr.error) return ctl.onFrame(fr, t_ns);
     if (const auto st = can::busStateOf(can::decodeErrorFrame(fr))) ctl.onBusState(*st);
   };
+  // Everything already queued, without waiting; a receive that met ENETDOWN ends it.
+  const auto drain = [&] {
+    for (can::ReceiveStatus st;
+         (st = bus.receive(f, std::chrono::nanoseconds::zero())) != can::ReceiveStatus::kTimeout;) {
+      if (st == can::ReceiveStatus::kNetworkDown) return ctl.onNetworkDown();
+      take(f, monotonicNs());
+    }
+  };
   const std::int64_t T = settings.period_ns;
   std::int64_t now = monotonicNs();
   ctl.startBoot(now);
@@ -427,14 +427,7 @@ int run(const Options& o) {
     now = ct.start_ns;
     overruns += ct.skipped;
     grid = lockstep ? grid + 1 : (ct.deadline_ns - first) / T;
-    for (can::ReceiveStatus st;
-         (st = bus.receive(f, std::chrono::nanoseconds::zero())) != can::ReceiveStatus::kTimeout;) {
-      if (st == can::ReceiveStatus::kNetworkDown) {
-        ctl.onNetworkDown();
-        break;
-      }
-      take(f, monotonicNs());
-    }
+    drain();
     ctl.poll(now);
     if (g_stop && !stop_requested) {
       ctl.requestStop();
@@ -475,14 +468,7 @@ int run(const Options& o) {
     }
     // What else is already queued (e.g. a drive that froze sends the TPDO of the last SYNC and
     // of this one back to back): the newest position of each drive counts.
-    for (can::ReceiveStatus st;
-         (st = bus.receive(f, std::chrono::nanoseconds::zero())) != can::ReceiveStatus::kTimeout;) {
-      if (st == can::ReceiveStatus::kNetworkDown) {
-        ctl.onNetworkDown();
-        break;
-      }
-      take(f, monotonicNs());
-    }
+    drain();
     const std::int64_t t0 = monotonicNs();
     controller::CycleRecord r = ctl.endCycle(t0);
     const std::int64_t t1 = monotonicNs();
