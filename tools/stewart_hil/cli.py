@@ -61,6 +61,14 @@ def _parser() -> argparse.ArgumentParser:
     flt.add_argument(
         "--write-docs", action="store_true", help="replace docs/reliability.md's catalog table"
     )
+    flt.add_argument(
+        "--repeat", type=int, default=1, help="run each case this many times (false alarms)"
+    )
+    soak = sub.add_parser(
+        "soak", help="the realtime rig for minutes: lost frames, unexplained reactions"
+    )
+    soak.add_argument("--minutes", type=float, default=5.0, help="how long (default 5)")
+    soak.add_argument("--out", type=Path, help="output directory (default: results/soak/<time>)")
     rep = sub.add_parser("report", help="summary, plots and table of a rig run's LCM log")
     rep.add_argument("log", type=Path)
     rep.add_argument("--out", type=Path, help="output directory (default: the log's)")
@@ -173,7 +181,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "faults":
             from .faults import main as faults_main
 
-            return faults_main(args.cases, args.out, args.write_docs)
+            if args.repeat < 1 or (args.repeat > 1 and args.write_docs):
+                print("stewart-hil faults: error: --repeat must be >= 1, and 1 with --write-docs")
+                return 2
+            return faults_main(args.cases, args.out, args.write_docs, args.repeat)
+        if args.command == "soak":
+            from .soak import main as soak_main
+
+            return soak_main(args.minutes, args.out)
         if args.command == "report":
             from .report import report, summary_text
 

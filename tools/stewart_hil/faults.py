@@ -878,7 +878,7 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
                 target.send_signal(signal.SIGCONT)
         elif c.action:
             at_s, cmd, after_s, undo = c.action
-            with _Batch(cmd[0]) as b:  # started (and loaded) before the moment it acts
+            with _Link() if cmd[:2] == ["ip", "link"] else _Batch(cmd[0]) as b:
                 time.sleep(at_s)
                 sig_ns = time.monotonic_ns()
                 b.do(cmd[1:])
@@ -910,6 +910,31 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
     res.bridge = _summary(out / "faultbridge.json")
     _measure(res, out, sig_ns, plot, acted_ns)
     return res
+
+
+class _Link:
+    """`ip link set IFACE up|down` as the one ioctl it is (SIOCSIFFLAGS): done when it
+    returns, in microseconds where an `ip` process under TCG took 5 cycles."""
+
+    SIOCGIFFLAGS, SIOCSIFFLAGS, IFF_UP = 0x8913, 0x8914, 0x1
+
+    def do(self, args: list[str]) -> None:
+        import fcntl
+        import socket
+        import struct
+
+        _, _, iface, state = args  # link set IFACE up|down
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            req = struct.pack("16sH", iface.encode(), 0)
+            flags = struct.unpack("16sH", fcntl.ioctl(s, self.SIOCGIFFLAGS, req)[:18])[1]
+            flags = flags | self.IFF_UP if state == "up" else flags & ~self.IFF_UP
+            fcntl.ioctl(s, self.SIOCSIFFLAGS, struct.pack("16sH", iface.encode(), flags))
+
+    def __enter__(self) -> _Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
 
 
 class _Batch:
@@ -1232,13 +1257,16 @@ def write_doc(table_md: str, doc: Path, out: Path) -> None:
     doc.write_text(text)
 
 
-def run_catalog(numbers: list[str] | None, out: Path) -> list[Result]:
+def run_catalog(numbers: list[str] | None, out: Path, repeat: int = 1) -> list[Result]:
+    """Each chosen case `repeat` times (a false-alarm count: each repetition after the first
+    goes to out/case-N/repeat-K)."""
     chosen = [case(n) for n in numbers] if numbers else CASES
     results = []
-    for c in chosen:
+    for k, c in ((k, c) for k in range(repeat) for c in chosen):
         t0 = time.monotonic()
+        where = out / f"case-{c.number}" / (f"repeat-{k + 1}" if k else "")
         try:
-            r = run_case_retrying(c, out / f"case-{c.number}")
+            r = run_case_retrying(c, where)
         except RuntimeError as ex:
             r = Result(c, problems=[str(ex)])
         results.append(r)
@@ -1251,7 +1279,7 @@ def run_catalog(numbers: list[str] | None, out: Path) -> list[Result]:
     return results
 
 
-def main(cases: str | None, out: Path | None, write_docs: bool) -> int:
+def main(cases: str | None, out: Path | None, write_docs: bool, repeat: int = 1) -> int:
     """`stewart-hil faults`: here where vcan0 and vcan1 exist, else in the test guest; writes
     out/table.md and the plots, and with `write_docs` the table into docs/reliability.md.
     Returns 0 if every case met its expectation, 1 otherwise, 2 for an unknown case."""
@@ -1265,7 +1293,7 @@ def main(cases: str | None, out: Path | None, write_docs: bool) -> int:
     out = Path(out or RESULTS_DIR / "faults" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if Path(f"/sys/class/net/{IFACE}").exists():
-        results = run_catalog(numbers, out)
+        results = run_catalog(numbers, out, repeat)
         (out / "table.md").write_text(table(results))
         for r in results:
             if r.out and (r.out / f"case-{r.case.number}.png").exists():
@@ -1279,7 +1307,8 @@ def main(cases: str | None, out: Path | None, write_docs: bool) -> int:
 
         print("stewart-hil faults: no vcan0 here; running the catalog in the test guest (TCG)")
         cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]
-        cmd += ["faults", "--out", str(out)] + (["--cases", cases] if cases else [])
+        cmd += ["faults", "--out", str(out), "--repeat", str(repeat)]
+        cmd += ["--cases", cases] if cases else []
         rc = run_in_vm(cmd, rwdirs=[RESULTS_DIR.resolve(), out])
     if write_docs and (out / "table.md").exists():
         write_doc((out / "table.md").read_text(), ROOT / "docs" / "reliability.md", out)

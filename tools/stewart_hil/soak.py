@@ -1,0 +1,236 @@
+"""`stewart-hil soak`: the rig for minutes at the guest's realtime rate, checked for lost frames
+and for reactions that nothing on the machine explains.
+
+The controller tracks the circle at 50 Hz in realtime (stewart_hil.rig.GUEST_RT), the plant on
+the same bus, lcm-logger recording plant truth. The checks, from the processes' summaries, the
+controller's CSV and the log:
+- no frame lost: no kernel drop on either side, every frame the controller sent received;
+- the tick allocated nothing, and the run ended in its safe stop;
+- every reaction explained: in the cycles that led to it (the longest tolerance of any fault
+  kind) the guest stalled a process, seen independently of the supervisor: a gap between two of
+  the plant's truth messages of 1.5 periods or more (the plant publishes one per SYNC), or a
+  period the controller's clock skipped (an overrun). The TCG guest freezes for up to 0.64 s
+  (docs/timing.md), far beyond any tolerance, so over minutes such reactions come; after each
+  the soak presses the fault reset until the rig runs again (holding its pose from then on), and
+  counts it. A reaction without such a stall fails the soak.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .faults import IFACE, LCM_URL, LONGEST_TOLERANCE
+from .paths import RESULTS_DIR, binary, import_lcm_types, write_rig_variant
+from .rig import GUEST_RT, RigError, _settle, _stop, _wait_for, start_logger
+
+T_S = 1.0 / float(GUEST_RT["rate_hz"])  # the cycle [s]
+# A gap between two truth messages that shows a stall: the plant publishes once per SYNC, so a
+# healthy gap is one period (plus the jitter of its wake-up, under half a period in the guest:
+# p99 wake-up latency 0.3-4.8 ms at 20 ms, docs/timing.md).
+STALL_GAP_S = 1.5 * T_S
+
+
+@dataclass
+class Reaction:
+    cycle: int
+    cause: str
+    stall: str = ""  # what explains it ("" = nothing)
+
+
+@dataclass
+class SoakResult:
+    duration_s: float
+    cycles: int = 0
+    reactions: list[Reaction] = field(default_factory=list)
+    resets: int = 0
+    controller: dict = field(default_factory=dict)
+    plant: dict = field(default_factory=dict)
+    stalls: int = 0  # truth gaps >= STALL_GAP_S in the whole run
+    longest_gap_s: float = 0.0
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def _reset_while_reacting(ctl: subprocess.Popen, csv_path: Path, result: SoakResult) -> None:
+    """The operator: while the controller's last CSV row says reacting, SIGUSR1 every 0.5 s
+    (a reset is refused while a fault is present, and a stall may still be in the way)."""
+    while ctl.poll() is None:
+        time.sleep(0.5)
+        try:
+            with csv_path.open("rb") as fh:
+                fh.seek(max(0, csv_path.stat().st_size - 4096))
+                tail = fh.read().decode(errors="replace").splitlines()
+        except FileNotFoundError:
+            continue
+        if len(tail) >= 2 and ",reacting," in tail[-2] and ctl.poll() is None:
+            ctl.send_signal(signal.SIGUSR1)
+            result.resets += 1
+
+
+def _truth_times(log: Path) -> list[float]:
+    """CLOCK_MONOTONIC of each plant truth message [s], in order."""
+    import lcm
+
+    types = import_lcm_types()
+    out = []
+    ev_log = lcm.EventLog(str(log), "r")
+    try:
+        for ev in ev_log:
+            if ev.channel == "PLANT_TRUTH":
+                out.append(types.plant_truth_t.decode(ev.data).utime * 1e-6)
+    finally:
+        ev_log.close()
+    return out
+
+
+def run_soak(duration_s: float, out: Path, scenario: str = "") -> SoakResult:
+    """The soak here (vcan0 must exist: the guest, or a native vcan). `scenario`: a plant
+    scenario (TOML text), for the negative control: a fault with no stall must fail the soak."""
+    if not Path(f"/sys/class/net/{IFACE}").exists():
+        raise RigError(f"the soak needs {IFACE} (tools/vm/hil-env.sh)")
+    out.mkdir(parents=True, exist_ok=True)
+    res = SoakResult(duration_s)
+    cfg = write_rig_variant(out, GUEST_RT)
+    url = os.environ.get("LCM_DEFAULT_URL", LCM_URL)
+    log = out / "soak.lcmlog"
+    procs: list[subprocess.Popen] = [start_logger(log, url)]
+    try:
+        plant_cmd = [str(binary("stewart-plant")), "--can", IFACE, "--config", str(cfg)]
+        plant_cmd += ["--lcm", url, "--mode", "realtime"]
+        if scenario:
+            (out / "scenario.toml").write_text(scenario)
+            plant_cmd += ["--scenario", str(out / "scenario.toml")]
+        with (out / "plant.json").open("w") as js, (out / "plant.log").open("w") as err:
+            plant = subprocess.Popen(plant_cmd, stdout=js, stderr=err)
+        procs.append(plant)
+        _wait_for(out / "plant.log", "6 drives on", plant, "stewart-plant", 30.0)
+        csv_path = out / "controller.csv"
+        ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
+        ctl_cmd += ["--trajectory", "circle", "--duration", repr(float(duration_s))]
+        ctl_cmd += ["--clock", "realtime", "--csv", str(csv_path)]
+        with (out / "controller.json").open("w") as js, (out / "controller.log").open("w") as err:
+            ctl = subprocess.Popen(ctl_cmd, stdout=js, stderr=err)
+        procs.append(ctl)
+        operator = threading.Thread(
+            target=_reset_while_reacting, args=(ctl, csv_path, res), daemon=True
+        )
+        operator.start()
+        try:
+            ctl.wait(timeout=180 + 2 * duration_s)
+        except subprocess.TimeoutExpired:
+            res.problems.append("the controller did not finish")
+        operator.join(timeout=2)
+        _stop(plant)
+        _settle(log, quiet_s=1.0)
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+    _check(res, out)
+    return res
+
+
+def _last_json(path: Path) -> dict:
+    text = path.read_text().strip() if path.exists() else ""
+    return json.loads(text.splitlines()[-1]) if text else {}
+
+
+def _check(res: SoakResult, out: Path) -> None:
+    js = res.controller = _last_json(out / "controller.json")
+    pj = res.plant = _last_json(out / "plant.json")
+    if not js or not pj:
+        res.problems.append(f"no summary from the {'controller' if not js else 'plant'}")
+        return
+    res.cycles = int(js["cycles"])
+    if js["state"] != "stopped":
+        res.problems.append(f"the controller ended {js['state']}: {js.get('error')}")
+    if js["allocations_in_tick"] != 0:
+        res.problems.append(f"the tick allocated {js['allocations_in_tick']} times")
+    drops = (js["kernel_drops"], pj["kernel_drops"])
+    if any(drops):
+        res.problems.append(f"kernel drops: controller {drops[0]}, plant {drops[1]}")
+    # Every frame the controller sent reached the plant (the other way the plant goes on sending
+    # heartbeats after the controller has ended: its kernel drops are the check there).
+    if js["sent"] != pj["received"]:
+        res.problems.append(f"controller sent {js['sent']}, plant received {pj['received']}")
+    with (out / "controller.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if None not in r.values()]
+    times = _truth_times(out / "soak.lcmlog")
+    gaps = [(b - a, a, b) for a, b in zip(times, times[1:], strict=False) if b - a >= STALL_GAP_S]
+    res.stalls = len(gaps)
+    res.longest_gap_s = max((b - a for a, b in zip(times, times[1:], strict=False)), default=0.0)
+    from .report import FAULTS
+
+    prev = "running"
+    for k, r in enumerate(rows):
+        if r["state"] == "reacting" and prev != "reacting":
+            bits = int(r["cause"])
+            cause = next((FAULTS[i] for i in range(len(FAULTS)) if bits == 1 << i), hex(bits))
+            rx = Reaction(int(r["cycle"]), cause)
+            lo = rows[max(0, k - LONGEST_TOLERANCE - 1)]
+            t0, t1 = int(lo["sync_ns"]) * 1e-9, int(r["sync_ns"]) * 1e-9
+            stall = [g for g in gaps if g[2] >= t0 and g[1] <= t1]
+            if stall:
+                rx.stall = f"plant truth gap of {max(g[0] for g in stall) * 1e3:.0f} ms"
+            elif int(r["overruns"]) > int(lo["overruns"]):
+                rx.stall = f"{int(r['overruns']) - int(lo['overruns'])} controller overruns"
+            else:
+                res.problems.append(
+                    f"reaction ({cause}) at cycle {rx.cycle} with no stall in cycles "
+                    f"{lo['cycle']}..{r['cycle']}"
+                )
+            res.reactions.append(rx)
+        prev = r["state"]
+
+
+def summary_text(r: SoakResult) -> str:
+    js, pj = r.controller, r.plant
+    lines = [
+        f"soak: {r.duration_s:.0f} s at {1 / T_S:.0f} Hz realtime, {r.cycles} cycles, "
+        f"{'ok' if r.ok else 'FAILED'}",
+        f"frames: controller sent {js.get('sent')} / plant received {pj.get('received')}; "
+        f"kernel drops controller {js.get('kernel_drops')} / plant {pj.get('kernel_drops')}",
+        f"timing: late cycles {js.get('late_cycles')}, overruns {js.get('overruns')}, longest "
+        f"late run {js.get('longest_late_run')}; plant lag max {pj.get('realtime_lag_max_s')} s, "
+        f"truth gaps >= {STALL_GAP_S * 1e3:.0f} ms: {r.stalls} (longest "
+        f"{r.longest_gap_s * 1e3:.0f} ms)",
+        f"reactions: {len(r.reactions)}, fault resets sent {r.resets}"
+        + "".join(
+            f"\n  cycle {x.cycle}: {x.cause} ({x.stall or 'UNEXPLAINED'})" for x in r.reactions
+        ),
+    ]
+    lines += [f"problem: {p}" for p in r.problems]
+    return "\n".join(lines)
+
+
+def main(minutes: float, out: Path | None) -> int:
+    """`stewart-hil soak`: here where vcan0 exists, else in the test guest. 0 if the soak met
+    every check, 1 otherwise."""
+    out = Path(out or RESULTS_DIR / "soak" / time.strftime("%Y%m%d-%H%M%S")).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    if Path(f"/sys/class/net/{IFACE}").exists():
+        r = run_soak(60.0 * minutes, out)
+        text = summary_text(r)
+        (out / "summary.txt").write_text(text + "\n")
+        print(text)
+        print(f"log, CSV and summaries: {out}")
+        return 0 if r.ok else 1
+    import sys
+
+    from .paths import bin_dir
+    from .vm import run_in_vm
+
+    print("stewart-hil soak: no vcan0 here; running the soak in the test guest (TCG)")
+    cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]
+    cmd += ["soak", "--minutes", repr(minutes), "--out", str(out)]
+    return run_in_vm(cmd, rwdirs=[RESULTS_DIR.resolve(), out])
