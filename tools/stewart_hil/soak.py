@@ -6,19 +6,20 @@ the same bus, lcm-logger recording plant truth. The checks, from the processes' 
 controller's CSV and the log:
 - no frame lost: no kernel drop on either side, every frame the controller sent received;
 - the tick allocated nothing, and the run ended in its safe stop;
-- every reaction explained: in the cycles that led to it (the longest tolerance of any fault
-  kind) the guest stalled a process, seen independently of the supervisor: a gap between two of
-  the plant's truth messages of 1.5 periods or more (the plant publishes one per SYNC), or a
-  period the controller's clock skipped (an overrun). The TCG guest freezes for up to 0.64 s
-  (docs/timing.md), far beyond any tolerance, so over minutes such reactions come; after each
-  the soak presses the fault reset until the rig runs again (holding its pose from then on), and
-  counts it. A reaction without such a stall fails the soak.
+- every reaction explained: in the cycles that led to it (its fault kind's tolerance, plus one)
+  the guest stalled a process, seen independently of the supervisor: a gap between two of the
+  plant's truth messages long enough to cover those cycles (_explaining_stall; the plant
+  publishes one per SYNC), or a period the controller's clock skipped (an overrun). The TCG
+  guest freezes for up to 0.64 s (docs/timing.md), far beyond any tolerance, so over minutes such
+  reactions come; after each the soak presses the fault reset until the rig runs again (holding
+  its pose from then on), and counts it. A reaction without such a stall fails the soak.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
@@ -27,7 +28,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .faults import IFACE, LCM_URL, LONGEST_TOLERANCE
+from .faults import IFACE, LCM_URL
 from .paths import RESULTS_DIR, binary, import_lcm_types, write_rig_variant
 from .rig import GUEST_RT, RigError, _settle, _stop, _wait_for, start_logger
 
@@ -36,6 +37,54 @@ T_S = 1.0 / float(GUEST_RT["rate_hz"])  # the cycle [s]
 # healthy gap is one period (plus the jitter of its wake-up, under half a period in the guest:
 # p99 wake-up latency 0.3-4.8 ms at 20 ms, docs/timing.md).
 STALL_GAP_S = 1.5 * T_S
+# [supervisor] keys of the fault kinds, in the order of their bits (report.FAULTS)
+KIND_KEYS = (
+    "missing_tpdo",
+    "implausible_position",
+    "stale_position",
+    "fk_failure",
+    "heartbeat_lost",
+    "emcy",
+    "stroke_limit",
+    "force_limit",
+    "drive_nmt",
+    "foreign_sync",
+    "conflicting_tpdo",
+    "drive_disabled",
+    "bus_down",
+    "tx_refused",
+)
+
+
+def settle_cycles(rig: dict) -> int:
+    """Cycles the loop takes to settle after a disturbance (to 2 %: 4 / omega for its slowest
+    pole): the outer loop's omega_r (PD; for the LQR of the double integrator K_P = sqrt(q1 / r)
+    and omega_r = sqrt(K_P)) or the velocity observer's. A stall's late sample disturbs the loop
+    this long, and a reaction to that disturbance (a force limit, then an implausible position a
+    few cycles later: seen in the soak's first trial) follows within it."""
+    c = rig["control"]
+    if c["outer_loop"] == "pd":
+        omega_r = float(c["pd"]["omega_r_rad_s"])
+    else:
+        omega_r = math.sqrt(math.sqrt(c["lqr"]["q"][0] / c["lqr"]["r"]))
+    slowest = min(omega_r, float(c["observer_omega_rad_s"]))
+    return math.ceil(4.0 / slowest / T_S)
+
+
+def _explaining_stall(kind: int, rig: dict) -> tuple[int, float]:
+    """For a reaction of fault kind `kind` (its bit number): how many cycles before the latch a
+    stall that caused it can have begun, and how long it must have been [s]. A kind that reacts
+    after n faulty cycles in a row: within n + 1 cycles and the loop's settling time before the
+    latch, a stall of n - 1 periods at least (it covered the faulty cycles; the first and last
+    may each be cut short), never less than STALL_GAP_S; a lost drive heartbeat needs the plant
+    silent for the master's timeout."""
+    sv = rig["supervisor"]
+    n = int(sv[f"{KIND_KEYS[kind]}_cycles"]) if kind < len(KIND_KEYS) else 1
+    back = n + 1 + settle_cycles(rig)
+    if kind < len(KIND_KEYS) and KIND_KEYS[kind] == "heartbeat_lost":
+        timeout_s = rig["controller"]["drive_heartbeat_timeout_ms"] / 1000.0
+        return back + int(timeout_s / T_S), timeout_s
+    return back, max(STALL_GAP_S, (n - 1) * T_S)
 
 
 @dataclass
@@ -169,17 +218,22 @@ def _check(res: SoakResult, out: Path) -> None:
     gaps = [(b - a, a, b) for a, b in zip(times, times[1:], strict=False) if b - a >= STALL_GAP_S]
     res.stalls = len(gaps)
     res.longest_gap_s = max((b - a for a, b in zip(times, times[1:], strict=False)), default=0.0)
+    import tomllib
+
     from .report import FAULTS
 
+    rig = tomllib.loads((out / "rig.toml").read_text())
     prev = "running"
     for k, r in enumerate(rows):
         if r["state"] == "reacting" and prev != "reacting":
             bits = int(r["cause"])
-            cause = next((FAULTS[i] for i in range(len(FAULTS)) if bits == 1 << i), hex(bits))
-            rx = Reaction(int(r["cycle"]), cause)
-            lo = rows[max(0, k - LONGEST_TOLERANCE - 1)]
+            kind = next((i for i in range(len(FAULTS)) if bits == 1 << i), len(FAULTS))
+            rx = Reaction(int(r["cycle"]), FAULTS[kind] if kind < len(FAULTS) else hex(bits))
+            cause = rx.cause
+            back, need_s = _explaining_stall(kind, rig)
+            lo = rows[max(0, k - back)]
             t0, t1 = int(lo["sync_ns"]) * 1e-9, int(r["sync_ns"]) * 1e-9
-            stall = [g for g in gaps if g[2] >= t0 and g[1] <= t1]
+            stall = [g for g in gaps if g[2] >= t0 and g[1] <= t1 and g[0] >= need_s]
             if stall:
                 rx.stall = f"plant truth gap of {max(g[0] for g in stall) * 1e3:.0f} ms"
             elif int(r["overruns"]) > int(lo["overruns"]):
