@@ -69,6 +69,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     soak.add_argument("--minutes", type=float, default=5.0, help="how long (default 5)")
     soak.add_argument("--out", type=Path, help="output directory (default: results/soak/<time>)")
+    soak.add_argument(
+        "--clock",
+        choices=["realtime", "lockstep"],
+        default="realtime",
+        help="realtime (default; reactions must be explained by a stall) or lockstep (none)",
+    )
     rep = sub.add_parser("report", help="summary, plots and table of a rig run's LCM log")
     rep.add_argument("log", type=Path)
     rep.add_argument("--out", type=Path, help="output directory (default: the log's)")
@@ -188,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "soak":
             from .soak import main as soak_main
 
-            return soak_main(args.minutes, args.out)
+            return soak_main(args.minutes, args.out, args.clock)
         if args.command == "report":
             from .report import report, summary_text
 

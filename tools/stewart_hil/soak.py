@@ -97,6 +97,7 @@ class Reaction:
 @dataclass
 class SoakResult:
     duration_s: float
+    clock: str = "realtime"
     cycles: int = 0
     reactions: list[Reaction] = field(default_factory=list)
     resets: int = 0
@@ -143,20 +144,22 @@ def _truth_times(log: Path) -> list[float]:
     return out
 
 
-def run_soak(duration_s: float, out: Path, scenario: str = "") -> SoakResult:
+def run_soak(
+    duration_s: float, out: Path, scenario: str = "", clock: str = "realtime"
+) -> SoakResult:
     """The soak here (vcan0 must exist: the guest, or a native vcan). `scenario`: a plant
     scenario (TOML text), for the negative control: a fault with no stall must fail the soak."""
     if not Path(f"/sys/class/net/{IFACE}").exists():
         raise RigError(f"the soak needs {IFACE} (tools/vm/hil-env.sh)")
     out.mkdir(parents=True, exist_ok=True)
-    res = SoakResult(duration_s)
+    res = SoakResult(duration_s, clock)
     cfg = write_rig_variant(out, GUEST_RT)
     url = os.environ.get("LCM_DEFAULT_URL", LCM_URL)
     log = out / "soak.lcmlog"
     procs: list[subprocess.Popen] = [start_logger(log, url)]
     try:
         plant_cmd = [str(binary("stewart-plant")), "--can", IFACE, "--config", str(cfg)]
-        plant_cmd += ["--lcm", url, "--mode", "realtime"]
+        plant_cmd += ["--lcm", url, "--mode", clock]
         if scenario:
             (out / "scenario.toml").write_text(scenario)
             plant_cmd += ["--scenario", str(out / "scenario.toml")]
@@ -167,7 +170,7 @@ def run_soak(duration_s: float, out: Path, scenario: str = "") -> SoakResult:
         csv_path = out / "controller.csv"
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
         ctl_cmd += ["--trajectory", "circle", "--duration", repr(float(duration_s))]
-        ctl_cmd += ["--clock", "realtime", "--csv", str(csv_path)]
+        ctl_cmd += ["--clock", clock, "--csv", str(csv_path)]
         with (out / "controller.json").open("w") as js, (out / "controller.log").open("w") as err:
             ctl = subprocess.Popen(ctl_cmd, stdout=js, stderr=err)
         procs.append(ctl)
@@ -234,7 +237,11 @@ def _check(res: SoakResult, out: Path) -> None:
             lo = rows[max(0, k - back)]
             t0, t1 = int(lo["sync_ns"]) * 1e-9, int(r["sync_ns"]) * 1e-9
             stall = [g for g in gaps if g[2] >= t0 and g[1] <= t1 and g[0] >= need_s]
-            if stall:
+            if res.clock == "lockstep":
+                # No wall clock in the loop: a guest stall only slows the run down (a TPDO
+                # counts as missing after 1 s), so no reaction is explained by one.
+                res.problems.append(f"reaction ({cause}) at cycle {rx.cycle} in lockstep")
+            elif stall:
                 rx.stall = f"plant truth gap of {max(g[0] for g in stall) * 1e3:.0f} ms"
             elif int(r["overruns"]) > int(lo["overruns"]):
                 rx.stall = f"{int(r['overruns']) - int(lo['overruns'])} controller overruns"
@@ -250,7 +257,7 @@ def _check(res: SoakResult, out: Path) -> None:
 def summary_text(r: SoakResult) -> str:
     js, pj = r.controller, r.plant
     lines = [
-        f"soak: {r.duration_s:.0f} s at {1 / T_S:.0f} Hz realtime, {r.cycles} cycles, "
+        f"soak: {r.duration_s:.0f} s at {1 / T_S:.0f} Hz {r.clock}, {r.cycles} cycles, "
         f"{'ok' if r.ok else 'FAILED'}",
         f"frames: controller sent {js.get('sent')} / plant received {pj.get('received')}; "
         f"kernel drops controller {js.get('kernel_drops')} / plant {pj.get('kernel_drops')}",
@@ -267,13 +274,13 @@ def summary_text(r: SoakResult) -> str:
     return "\n".join(lines)
 
 
-def main(minutes: float, out: Path | None) -> int:
+def main(minutes: float, out: Path | None, clock: str = "realtime") -> int:
     """`stewart-hil soak`: here where vcan0 exists, else in the test guest. 0 if the soak met
     every check, 1 otherwise."""
     out = Path(out or RESULTS_DIR / "soak" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if Path(f"/sys/class/net/{IFACE}").exists():
-        r = run_soak(60.0 * minutes, out)
+        r = run_soak(60.0 * minutes, out, clock=clock)
         text = summary_text(r)
         (out / "summary.txt").write_text(text + "\n")
         print(text)
@@ -286,5 +293,5 @@ def main(minutes: float, out: Path | None) -> int:
 
     print("stewart-hil soak: no vcan0 here; running the soak in the test guest (TCG)")
     cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]
-    cmd += ["soak", "--minutes", repr(minutes), "--out", str(out)]
+    cmd += ["soak", "--minutes", repr(minutes), "--out", str(out), "--clock", clock]
     return run_in_vm(cmd, rwdirs=[RESULTS_DIR.resolve(), out])
