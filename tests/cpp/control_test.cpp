@@ -153,6 +153,21 @@ TEST_F(ControllerTest, FileTrajectoryInterpolatesAndRefusesBadFiles) {
         << e.what();
   }
   EXPECT_THROW(FileTrajectory((dir / "missing.csv").string()), std::runtime_error);
+  {
+    std::ofstream f(dir / "nan.csv");
+    f << "0,0,0,0.395,0,0,0\n1,0,nan,0.395,0,0,0\n";
+  }
+  try {
+    const FileTrajectory bad((dir / "nan.csv").string());
+    ADD_FAILURE() << "accepted a NaN";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("nan.csv:2: not a finite number"), std::string::npos)
+        << e.what();
+  }
+  // Where a time comes from: the header is line 1, the samples lines 2-4.
+  EXPECT_EQ(ok.where(1.0), "line 3");
+  EXPECT_EQ(ok.where(0.5), "lines 2-3");
+  EXPECT_EQ(ok.where(9.0), "line 4");
   std::filesystem::remove_all(dir);
 }
 
@@ -171,6 +186,11 @@ TEST_F(ControllerTest, InfeasibleTrajectoriesAreRefusedWithTheReason) {
   lim.max_cond_H = 50.0;
   const std::string cond = checkTrajectory(model_, HoldTrajectory(params_.home), 0.1, 0.002, lim);
   EXPECT_NE(cond.find("cond(H)"), std::string::npos) << cond;
+  lim.max_cond_H = 200.0;
+  lim.max_speed_m_per_s = 0.001;  // the 10 mm circle moves its legs at up to ~30 mm/s
+  const std::string fast =
+      checkTrajectory(model_, CircleTrajectory(params_.home, 0.01, 2.0, 1.0), 4.0, 0.002, lim);
+  EXPECT_NE(fast.find("m/s, above the actuator's 0.001 m/s"), std::string::npos) << fast;
 }
 
 TEST_F(ControllerTest, AnFkFailureIsReportedNotReplacedByTheLastPose) {

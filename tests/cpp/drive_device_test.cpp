@@ -538,6 +538,31 @@ TEST_F(DriveOnBus, RaisedFaultAndShortRpdo) {
   EXPECT_EQ(read(0x603F, 0).value, 0x2310u);
 }
 
+TEST_F(DriveOnBus, SafeTorqueOffDisablesWithoutAFaultOrEmcyAndRefusesTheEnableSequence) {
+  enable();
+  drive_.setSafeTorqueOff(true);
+  EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled);
+  EXPECT_EQ(drive_.force().mode, ForceCommand::Mode::kOff);
+  sync();
+  const auto t = tpdo(received());
+  ASSERT_TRUE(t);  // still operational: the statusword tells the master
+  EXPECT_EQ(can::cia402::stateOf(t->statusword), State::kSwitchOnDisabled);
+  EXPECT_EQ(t->statusword & 0x0010, 0) << "no voltage enabled";
+  EXPECT_TRUE(emcys(received()).empty());
+  EXPECT_EQ(read(0x603F, 0).value, 0u) << "no error code";
+  for (std::uint16_t c : {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation}) {
+    rpdo(c);
+    sync();
+    EXPECT_EQ(drive_.powerState(), State::kSwitchOnDisabled) << "refused while STO is on";
+  }
+  drive_.setSafeTorqueOff(false);
+  for (std::uint16_t c : {cw::kShutdown, cw::kSwitchOn, cw::kEnableOperation}) {
+    rpdo(c);
+    sync();
+  }
+  EXPECT_EQ(drive_.powerState(), State::kOperationEnabled);
+}
+
 TEST_F(DriveOnBus, SyncWithoutItsCounterIsReported) {
   enable();
   drive_.onBadSync();

@@ -50,6 +50,22 @@ TEST(PowerStateMachine, WaysOutOfOperationEnabled) {
   EXPECT_EQ(m.state(), State::kSwitchOnDisabled);
 }
 
+TEST(PowerStateMachine, APowerStageLostFromOutsideEndsInSwitchOnDisabledFaultsStay) {
+  auto m = enabled();
+  m.onPowerStageLost();
+  EXPECT_EQ(m.state(), State::kSwitchOnDisabled);
+  EXPECT_EQ(m.statusword() & 0x0010, 0);  // no voltage enabled
+  m = enabled();
+  m.onControlword(cw::kQuickStop);
+  m.onPowerStageLost();
+  EXPECT_EQ(m.state(), State::kSwitchOnDisabled);
+  m = enabled();
+  m.onFault();
+  m.onReactionDone();
+  m.onPowerStageLost();
+  EXPECT_EQ(m.state(), State::kFault);
+}
+
 TEST(PowerStateMachine, FaultAndResetOnTheRisingEdgeOnly) {
   auto m = enabled();
   m.onFault();

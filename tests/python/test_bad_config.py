@@ -67,6 +67,12 @@ CASES = [
         ("drive.quick_stop_deceleration_m_per_s2", "0x6085"),
     ),
     Case(
+        "leg speed limit of 0",
+        "rig",
+        (r"^max_speed_m_per_s = [^\n#]*", "max_speed_m_per_s = 0.0 "),
+        ("drive.max_speed_m_per_s", "must be > 0"),
+    ),
+    Case(
         "five legs",
         "rig",
         (r"^zero_length_m = [^\n#]*", "zero_length_m = [0.35, 0.35, 0.35, 0.35, 0.35] "),

@@ -106,15 +106,24 @@ class SoakResult:
     stalls: int = 0  # truth gaps >= STALL_GAP_S in the whole run
     longest_gap_s: float = 0.0
     problems: list[str] = field(default_factory=list)
+    stuck_at: str = ""  # the cycle the soak gave up at: every reset refused for STUCK_S
 
     @property
     def ok(self) -> bool:
         return not self.problems
 
 
+# Fault resets refused this long in a row end the soak: the rig cannot be brought back (the
+# first hour-long run: a quick stop left leg 3 at 0.353 m, under its 0.36 m soft limit, on its
+# brake, and every reset was refused for the stroke limit for the rest of the hour).
+STUCK_S = 10.0
+
+
 def _reset_while_reacting(ctl: subprocess.Popen, csv_path: Path, result: SoakResult) -> None:
     """The operator: while the controller's last CSV row says reacting, SIGUSR1 every 0.5 s
-    (a reset is refused while a fault is present, and a stall may still be in the way)."""
+    (a reset is refused while a fault is present, and a stall may still be in the way); after
+    STUCK_S of that, SIGINT: the safe stop ends the run, and the soak says why."""
+    stuck = 0
     while ctl.poll() is None:
         time.sleep(0.5)
         try:
@@ -124,8 +133,15 @@ def _reset_while_reacting(ctl: subprocess.Popen, csv_path: Path, result: SoakRes
         except FileNotFoundError:
             continue
         if len(tail) >= 2 and ",reacting," in tail[-2] and ctl.poll() is None:
+            stuck += 1
+            if stuck * 0.5 >= STUCK_S:
+                result.stuck_at = tail[-2].split(",", 1)[0]
+                ctl.send_signal(signal.SIGINT)
+                return
             ctl.send_signal(signal.SIGUSR1)
             result.resets += 1
+        else:
+            stuck = 0
 
 
 def _truth_times(log: Path) -> list[float]:
@@ -204,6 +220,12 @@ def _check(res: SoakResult, out: Path) -> None:
         res.problems.append(f"no summary from the {'controller' if not js else 'plant'}")
         return
     res.cycles = int(js["cycles"])
+    if res.stuck_at:
+        last = [x for x in (out / "controller.log").read_text().splitlines() if "refused" in x]
+        res.problems.append(
+            f"ended at cycle {res.stuck_at}: every fault reset refused for {STUCK_S:.0f} s "
+            f"({last[-1].split(': ', 1)[-1] if last else 'no reason printed'})"
+        )
     if js["state"] != "stopped":
         res.problems.append(f"the controller ended {js['state']}: {js.get('error')}")
     if js["allocations_in_tick"] != 0:
