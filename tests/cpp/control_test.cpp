@@ -145,25 +145,23 @@ TEST_F(ControllerTest, FileTrajectoryInterpolatesAndRefusesBadFiles) {
     std::ofstream f(dir / "bad.csv");
     f << "0,0,0,0.395,0,0,0\n0,0,0,0.4\n";
   }
-  try {
-    const FileTrajectory bad((dir / "bad.csv").string());
-    ADD_FAILURE() << "accepted a malformed file";
-  } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("bad.csv:2: expected 7 numbers"), std::string::npos)
-        << e.what();
-  }
+  // A refused file: the message names the file, the line and the reason.
+  const auto refused = [&dir](const char* name, const std::string& why) {
+    try {
+      const FileTrajectory bad((dir / name).string());
+      ADD_FAILURE() << "accepted " << name;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(name + std::string(":2: ") + why), std::string::npos)
+          << e.what();
+    }
+  };
+  refused("bad.csv", "expected 7 numbers");
   EXPECT_THROW(FileTrajectory((dir / "missing.csv").string()), std::runtime_error);
   {
     std::ofstream f(dir / "nan.csv");
     f << "0,0,0,0.395,0,0,0\n1,0,nan,0.395,0,0,0\n";
   }
-  try {
-    const FileTrajectory bad((dir / "nan.csv").string());
-    ADD_FAILURE() << "accepted a NaN";
-  } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("nan.csv:2: not a finite number"), std::string::npos)
-        << e.what();
-  }
+  refused("nan.csv", "not a finite number");
   // Where a time comes from: the header is line 1, the samples lines 2-4.
   EXPECT_EQ(ok.where(1.0), "line 3");
   EXPECT_EQ(ok.where(0.5), "lines 2-3");

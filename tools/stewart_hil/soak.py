@@ -187,6 +187,7 @@ def run_soak(
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
         ctl_cmd += ["--trajectory", "circle", "--duration", repr(float(duration_s))]
         ctl_cmd += ["--clock", clock, "--csv", str(csv_path)]
+        ctl_cmd += ["--fault-record", str(out / "fault-record.csv")]
         with (out / "controller.json").open("w") as js, (out / "controller.log").open("w") as err:
             ctl = subprocess.Popen(ctl_cmd, stdout=js, stderr=err)
         procs.append(ctl)
