@@ -1,6 +1,8 @@
 """The fault catalog (docs/reliability.md, tools/stewart_hil/faults.py), each case a HIL test in
-the guest: the fault injected during a realtime run at 50 Hz (a stewart-faultbridge rule between
-the controller on vcan0 and the plant on vcan1, or a signal to a process), and the expectation
+the guest: the fault injected during a run at 50 Hz, lockstep or realtime as the case says (a
+stewart-faultbridge rule between the controller on vcan0 and the plant on vcan1, a signal to a
+process, a plant scenario, a command on vcan0; case 26's files are refused before any run), and
+the expectation
 the case derives from the configuration asserted: which reaction, how many cycles after the
 first affected frame (the bound and its derivation are in the case's `Expect.why`), or that no
 reaction came where the fault is within a tolerance; the counters it must leave; the drives'
