@@ -95,8 +95,8 @@ int run(const Options& o) {
   const controller::Settings settings = controller::settingsFor(rig);
   const model::Model nominal(rig.nominal);
   std::string why;
-  const auto traj =
-      controller::checkedTrajectory(o.trajectory, rig, settings, o.traj, o.duration_s, why);
+  const auto traj = controller::checkedTrajectory(o.trajectory, nominal, rig, settings, o.traj,
+                                                  o.duration_s, why);
   if (!traj) {
     std::fprintf(stderr, "stewart-sil: error: trajectory refused: %s\n", why.c_str());
     return 2;

@@ -821,7 +821,7 @@ ATTEMPTS = 3
 def run_case_retrying(c: Case, out: Path, plot: bool = True) -> Result:
     """run_case, again (into out/attempt-N) while the rig reacted before the injection."""
     r = run_case(c, out, plot)
-    for k in range(2, ATTEMPTS + 1 if not c.refusals else 1):
+    for k in range(2, ATTEMPTS + 1):
         if not r.invalid:
             break
         print(f"case {c.number}: {'; '.join(r.problems)}: running it again ({k} of {ATTEMPTS})")

@@ -212,7 +212,6 @@ void Controller::measure() {
   if (net_down) ++bus_counters_.net_downs;
   r.bus_down = net_down || bus_state_ == can::BusState::kBusOff;
   r.tx_refused = mc.tx_refused != tx_refused_seen_;
-  r.bus_state = bus_state_;
   net_down_seen_ = false;
   tx_net_down_seen_ = mc.tx_net_down;
   tx_refused_seen_ = mc.tx_refused;

@@ -17,11 +17,9 @@ std::unique_ptr<control::Trajectory> makeTrajectory(const std::string& name, con
   return std::make_unique<control::FileTrajectory>(name);
 }
 
-std::unique_ptr<control::Trajectory> checkedTrajectory(const std::string& name,
-                                                       const config::RigConfig& rig,
-                                                       const Settings& s,
-                                                       const TrajectoryOptions& o, double check_s,
-                                                       std::string& why) {
+std::unique_ptr<control::Trajectory> checkedTrajectory(
+    const std::string& name, const model::Model& nominal, const config::RigConfig& rig,
+    const Settings& s, const TrajectoryOptions& o, double check_s, std::string& why) {
   std::unique_ptr<control::Trajectory> traj;
   try {
     traj = makeTrajectory(name, rig.nominal.home, o);
@@ -29,7 +27,6 @@ std::unique_ptr<control::Trajectory> checkedTrajectory(const std::string& name,
     why = e.what();
     return nullptr;
   }
-  const model::Model nominal(rig.nominal);
   why = control::checkTrajectory(nominal, *traj, check_s, s.ctc.period_s,
                                  trajectoryLimitsFor(rig, s));
   return why.empty() ? std::move(traj) : nullptr;

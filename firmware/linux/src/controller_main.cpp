@@ -313,7 +313,7 @@ int run(const Options& o) {
   const controller::Settings settings = controller::settingsFor(rig);
   const model::Model nominal(rig.nominal);
   std::string why;
-  const auto traj = controller::checkedTrajectory(o.trajectory, rig, settings, o.traj,
+  const auto traj = controller::checkedTrajectory(o.trajectory, nominal, rig, settings, o.traj,
                                                   o.duration_s > 0 ? o.duration_s : 60.0, why);
   if (!traj) {
     std::fprintf(stderr, "stewart-controller: error: trajectory refused: %s\n", why.c_str());

@@ -77,11 +77,10 @@ struct CycleRecord {
   /// bit n-1: node n's statusword is not operation enabled while the law runs (it was enabled
   /// and the controlword still asks for enable operation: STO, power stage lost)
   std::uint8_t drive_disabled = 0;
-  bool bus_down = false;    ///< the interface down (ENETDOWN) or bus-off in this cycle
-  bool tx_refused = false;  ///< frames refused by a full TX queue since the last cycle
-  can::BusState bus_state = can::BusState::kActive;  ///< as the last error frame reported
-  std::uint16_t faults = 0;                          ///< supervisor fault bits this cycle
-  std::uint16_t cause = 0;  ///< the fault that latched the reaction (0: none)
+  bool bus_down = false;     ///< the interface down (ENETDOWN) or bus-off in this cycle
+  bool tx_refused = false;   ///< frames refused by a full TX queue since the last cycle
+  std::uint16_t faults = 0;  ///< supervisor fault bits this cycle
+  std::uint16_t cause = 0;   ///< the fault that latched the reaction (0: none)
   int fk_iterations = 0;
   bool saturated = false;
   Vec6 L_m = Vec6::Zero();           ///< measured leg lengths [m]

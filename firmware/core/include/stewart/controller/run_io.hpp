@@ -24,14 +24,12 @@ struct TrajectoryOptions {
 std::unique_ptr<control::Trajectory> makeTrajectory(const std::string& name, const Vec6& home,
                                                     const TrajectoryOptions& o);
 
-/// makeTrajectory, then the start-up check (control::checkTrajectory against
+/// makeTrajectory, then the start-up check (control::checkTrajectory with `nominal` against
 /// trajectoryLimitsFor(rig, s) every period over `check_s`): the trajectory, or nullptr with `why`
 /// set (a file's line and reason, or the first violation and where it comes from).
-std::unique_ptr<control::Trajectory> checkedTrajectory(const std::string& name,
-                                                       const config::RigConfig& rig,
-                                                       const Settings& s,
-                                                       const TrajectoryOptions& o, double check_s,
-                                                       std::string& why);
+std::unique_ptr<control::Trajectory> checkedTrajectory(
+    const std::string& name, const model::Model& nominal, const config::RigConfig& rig,
+    const Settings& s, const TrajectoryOptions& o, double check_s, std::string& why);
 
 void writeCsvHeader(std::FILE* f);
 /// All doubles with 17 significant digits (exact round trip).

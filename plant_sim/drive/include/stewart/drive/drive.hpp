@@ -106,7 +106,6 @@ class Drive {
   /// and refuses the enable sequence; no EMCY (STO is an input, not a drive fault). Off again:
   /// the master may enable it as after power-up.
   void setSafeTorqueOff(bool on);
-  bool safeTorqueOff() const { return sto_; }
   /// Fault hooks of the scenario: stop producing heartbeats; stop sending TPDOs.
   void setHeartbeatMuted(bool muted) { heartbeat_muted_ = muted; }
   void setTpdoDropped(bool dropped) { tpdo_dropped_ = dropped; }
