@@ -42,7 +42,7 @@ add_subdirectory(firmware)
 add_subdirectory(plant_sim)
 add_subdirectory(tools)
 
-# design.md section 2: the controller never links the plant, the plant never links the
+# docs/architecture.md: the controller never links the plant, the plant never links the
 # controller (only tools such as stewart-sil and the tests may link both).
 include(cmake/DependencyRules.cmake)
 stewart_forbid_links(TARGETS stewart_control stewart_master stewart_controller_core stewart_controller_main stewart_rt stewart_alloc_counter
@@ -51,6 +51,29 @@ stewart_forbid_links(TARGETS stewart_control stewart_master stewart_controller_c
 stewart_forbid_links(TARGETS stewart_drive stewart_plant stewart_plant_main
                      FORBIDDEN stewart_control stewart_master stewart_controller_core stewart_rt
                      REASON "plant_sim must never link firmware")
+
+# `rig`: every executable the rig and its tools run, without the tests and benchmarks (what
+# `./hil demo` and `./hil run` build; `./hil test` builds everything).
+function(_stewart_executables dir out_var)
+  get_property(targets DIRECTORY ${dir} PROPERTY BUILDSYSTEM_TARGETS)
+  get_property(subdirs DIRECTORY ${dir} PROPERTY SUBDIRECTORIES)
+  set(found ${${out_var}})
+  foreach(t IN LISTS targets)
+    get_target_property(type ${t} TYPE)
+    if(type STREQUAL "EXECUTABLE")
+      list(APPEND found ${t})
+    endif()
+  endforeach()
+  foreach(d IN LISTS subdirs)
+    _stewart_executables(${d} found)
+  endforeach()
+  set(${out_var} ${found} PARENT_SCOPE)
+endfunction()
+set(_stewart_rig_executables "")
+foreach(dir model config can_protocol firmware plant_sim tools)
+  _stewart_executables(${CMAKE_CURRENT_SOURCE_DIR}/${dir} _stewart_rig_executables)
+endforeach()
+add_custom_target(rig DEPENDS ${_stewart_rig_executables})
 
 if(STEWART_BUILD_TESTS)
   enable_testing()

@@ -1,4 +1,4 @@
-# The dependency direction of design.md section 2, enforced at configure time: firmware and
+# The dependency direction of docs/architecture.md, enforced at configure time: firmware and
 # plant_sim both depend on model and can_protocol, never on each other. A target that reaches a
 # forbidden one through its link libraries (directly or transitively) stops the configuration
 # with the path that leads there.

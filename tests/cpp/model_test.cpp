@@ -46,10 +46,10 @@ TEST_F(ModelTest, HomeLegLengthsMatchTheDesign) {
   KinematicsData kin;
   inverseKinematics(model_, params_.home, kin);
   Vec6 expected;
-  expected << 0.6124, 0.4659, 0.4207, 0.7662, 0.5371, 0.4940;  // design.md, 4 decimals
+  expected << 0.6124, 0.4659, 0.4207, 0.7662, 0.5371, 0.4940;  // docs/model.md, 4 decimals
   EXPECT_LT((kin.L - expected).cwiseAbs().maxCoeff(), 0.5e-4);
   const double cond = conditionNumber(kin.H);
-  EXPECT_GT(cond, 50.0);  // design.md: cond H ~ 58 at home
+  EXPECT_GT(cond, 50.0);  // docs/model.md: cond H = 57.7 at home
   EXPECT_LT(cond, 65.0);
 }
 
@@ -171,7 +171,7 @@ TEST_F(ModelTest, StaticForcesMatchVirtualWorkOfThePotential) {
 TEST_F(ModelTest, HomeHoldingForcesHaveTheExpectedMagnitude) {
   DynamicsData d;
   const Vec6 f = staticForces(model_, params_.home, d);
-  // design.md: about +-1.2 kN with 4 kg legs at this poorly conditioned geometry.
+  // docs/model.md: up to 1172 N with 4 kg legs at this poorly conditioned geometry.
   EXPECT_GT(f.cwiseAbs().maxCoeff(), 800.0);
   EXPECT_LT(f.cwiseAbs().maxCoeff(), 1600.0);
 }
@@ -227,7 +227,7 @@ double holdingEnergy(const Model& m, const DynamicsData& d, const Vec6& pose, co
 
 TEST_F(ModelTest, EnergyIsConservedUnderConstantHoldingForces) {
   // Gravity on, frictionless, constant forces (potential m g z - sum f_i L_i): the equilibrium
-  // is unstable (design.md), so run 0.2 s from a tiny twist, before the platform leaves.
+  // is unstable (docs/model.md), so run 0.2 s from a tiny twist, before the platform leaves.
   const Model m(frictionless(params_));
   DynamicsData d;
   const Vec6 f = staticForces(m, params_.home, d);

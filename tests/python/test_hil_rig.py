@@ -492,7 +492,7 @@ def test_sigint_brings_the_drives_to_a_safe_stop_first(monitor, processes, tmp_p
 
 
 def test_firmware_links_no_plant_code():
-    """The controller binary holds no symbol of plant_sim (design.md section 2; the configure
+    """The controller binary holds no symbol of plant_sim (docs/architecture.md; the configure
     step refuses such a link, tests/cmake/dependency_rule shows it)."""
     nm = subprocess.run(
         ["nm", "-C", str(project_binary("stewart-controller"))], capture_output=True, text=True

@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -40,6 +41,14 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
     with (out / "controller.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert sum(r["state"] == "running" for r in rows) >= 250 and not ctl["reaction"]
+    # Progress: the controller's --progress lines (one per second of wall time, in its log)
+    # became the run's "rig: ..." lines; a pipe gets the first at once, then one per 10 s.
+    lines = [ln for ln in (out / "controller.log").read_text().splitlines() if "progress:" in ln]
+    shown = [ln for ln in r.stdout.splitlines() if ln.startswith("rig: ")]
+    assert lines and shown, r.stdout
+    assert re.match(r"rig: +\d+ % \(t [0-9.]+ of 0.5 s\), cycle \d+, ", shown[0]), shown[0]
+    # The lockstep run says so instead of showing wake-up latencies of zero.
+    assert printed["clock"] == "lockstep" and "lockstep: no wake-up latency" in r.stdout
 
 
 def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(tmp_path, lcm_url):

@@ -76,6 +76,48 @@ def test_report_of_a_known_log_gives_the_known_figures(tmp_path):
     assert r.stdout.strip() == report.summary_text(s)
 
 
+def test_a_lockstep_log_is_reported_as_lockstep(tmp_path):
+    """Wake-up latencies of exactly 0 on every cycle are a lockstep run: the summary says so
+    and shows no latency figures (the known log above, with latencies k us, is realtime)."""
+    log = tmp_path / "rig.lcmlog"
+    write_log(log)
+    assert report.summarize(report.read_log(log))["clock"] == "realtime"
+    types = import_lcm_types()
+    events = []
+    src = lcm.EventLog(str(log), "r")
+    for ev in src:
+        m = types.controller_status_t.decode(ev.data)
+        m.wakeup_latency_ns = 0
+        events.append(m)
+    src.close()
+    zero = tmp_path / "lockstep.lcmlog"
+    dst = lcm.EventLog(str(zero), "w", overwrite=True)
+    for m in events:
+        dst.write_event(m.utime, "CONTROLLER_STATUS", m.encode())
+    dst.close()
+    s = report.report(zero, tmp_path / "out")
+    assert s["clock"] == "lockstep"
+    text = report.summary_text(s)
+    assert "lockstep: no wake-up latency" in text and "wake-up latency p50" not in text
+
+
+def test_progress_lines_give_done_rate_and_eta():
+    """The controller's --progress line format (firmware/linux/src/controller_main.cpp) into
+    the shown line: percent of the duration, cycles per second between two lines, the ETA at
+    that pace; anything else is not a progress line."""
+    from stewart_hil import progress
+
+    p = progress.RunProgress(start=0.0)
+    first = "stewart-controller: progress: cycle 100, t 0.200 s of 4 s, running\n"
+    assert p.line("stewart-controller: cycle 3: enabling -> running") is None
+    assert p.line(first).startswith("rig:   5 % (t 0.20 of 4 s), cycle 100, running")
+    wall, _, _ = p.last
+    p.last = (wall - 2.0, 0, 0.0)  # as if the line before came 2 s earlier at cycle 0, t 0
+    shown = p.line(first)
+    # 100 cycles and 0.2 s of trajectory in 2 s of wall time: 50 cycles/s, 3.8 s left at 0.1x.
+    assert ", cycle 100, 50.0 cycles/s, ETA 38 s, running" in shown, shown
+
+
 def test_a_truncated_log_yields_the_events_before_the_damage(tmp_path):
     log = tmp_path / "rig.lcmlog"
     write_log(log)

@@ -235,8 +235,9 @@ def bus_text(b: dict) -> list[str]:
     ]
 
 
-def plots(c: Cycles, out: Path) -> list[Path]:
-    """sync_jitter.png (histogram) and bus_timing.png (per-cycle timing and the RPDO forces)."""
+def plots(c: Cycles, out: Path, lockstep: bool = False) -> list[Path]:
+    """sync_jitter.png (histogram) and bus_timing.png (per-cycle timing and the RPDO forces);
+    `lockstep`: the SYNC intervals are the pace of the lockstep loop, not a clock's jitter."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -250,7 +251,13 @@ def plots(c: Cycles, out: Path) -> list[Path]:
     ax.set_yscale("log")
     ax.set_xlabel(f"SYNC interval - {c.period_s * 1e3:g} ms [us]")
     ax.set_ylabel("intervals")
-    ax.set_title(f"SYNC jitter ({jitter.size} intervals, kernel timestamps)")
+    ax.set_title(
+        f"SYNC intervals of a lockstep run ({jitter.size}, kernel timestamps): the loop's pace, "
+        "not jitter"
+        if lockstep
+        else f"SYNC jitter ({jitter.size} intervals, kernel timestamps)",
+        fontsize=9 if lockstep else None,
+    )
     fig.tight_layout()
     paths.append(out / "sync_jitter.png")
     fig.savefig(paths[-1], dpi=110)

@@ -1,4 +1,4 @@
-"""`stewart-hil paper`: the three experiments of the seed paper (design.md section 4) into
+"""`stewart-hil paper`: the three experiments of the seed paper (docs/control.md) into
 results/paper/, with the two caveats shown: (a) the 1 N pulse runs open loop on the dynamics
 (no wire), reported as the deviation from the unperturbed equilibrium until a stroke limit,
 with the linearised eigenvalues and a gravity-off variant; (b, c) the circle and the 5 N z-step

@@ -62,6 +62,7 @@ class Series:
     utime_us: np.ndarray
     loop_stats: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # Welford [s]
     truth_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    truth_utime_us: np.ndarray = field(default_factory=lambda: np.zeros(0))  # plant's clock
     truth_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     damage: str = ""  # where reading stopped, if the log was damaged
     frames: canlog.Frames | None = None  # the raw bus, if the log has CAN_RAW
@@ -69,6 +70,22 @@ class Series:
     @property
     def has_telemetry(self) -> bool:
         return self.cycle.size > 0
+
+    @property
+    def lockstep(self) -> bool:
+        """A lockstep run: every cycle's wake-up latency is exactly 0 (SYNC k+1 goes out as soon
+        as cycle k's TPDOs are in; a clock_nanosleep wake-up is never exactly on time)."""
+        cyc = self.state >= RUN_STATES.index("enabling")
+        return bool(cyc.any() and (self.wakeup_ns[cyc] == 0).all())
+
+    def truth_after_stop(self) -> np.ndarray:
+        """Mask of the plant truth messages after the last running cycle's SYNC: the safe stop
+        (quick stop ramp, brakes) and after, where the law no longer tracks (both clocks are the
+        guest's CLOCK_MONOTONIC)."""
+        running = self.state == RUN_STATES.index("running")
+        if not running.any() or self.truth_utime_us.size != self.truth_t_s.size:
+            return np.zeros(self.truth_t_s.size, dtype=bool)
+        return self.truth_utime_us > self.utime_us[running][-1]
 
 
 def read_log(path: Path) -> Series:
@@ -146,6 +163,7 @@ def read_log(path: Path) -> Series:
             [(m.period_mean_s, m.period_std_s, m.exec_mean_s, m.exec_std_s) for m in rows]
         ).reshape(-1, 4),
         truth_t_s=np.array([m.t_s for m in truth], dtype=float),
+        truth_utime_us=np.array([m.utime for m in truth], dtype=float),
         truth_pose=np.array([m.pose_m_rad for m in truth], dtype=float).reshape(-1, 6),
         damage=damage,
         frames=canlog.frames_from_batches(batches) if batches else None,
@@ -194,6 +212,7 @@ def _telemetry_summary(s: Series) -> dict:
         "reaction_cause": ", ".join(causes),
         "faults_seen": [FAULTS[k] for k in range(len(FAULTS)) if seen & (1 << k)],
         "overruns": int(s.overruns[-1]),
+        "clock": "lockstep" if s.lockstep else "realtime",
         "wakeup_latency_p50_us": _pct(wake, 50),
         "wakeup_latency_p99_us": _pct(wake, 99),
         "tpdo_after_sync_p50_us": _pct(tpdo, 50),
@@ -226,8 +245,13 @@ def summary_text(summary: dict) -> str:
             "supervisor: "
             + (f"reacted ({s['reaction_cause']})" if s["reaction"] else "no reaction")
             + (f"; faults seen: {', '.join(s['faults_seen'])}" if s["faults_seen"] else ""),
-            f"timing: wake-up latency p50 {s['wakeup_latency_p50_us']:.0f} us, "
-            f"p99 {s['wakeup_latency_p99_us']:.0f} us; TPDO after SYNC p50 "
+            (
+                "timing (lockstep: no wake-up latency, each SYNC follows the last TPDOs at once): "
+                if s.get("clock") == "lockstep"
+                else f"timing: wake-up latency p50 {s['wakeup_latency_p50_us']:.0f} us, "
+                f"p99 {s['wakeup_latency_p99_us']:.0f} us; "
+            )
+            + "TPDO after SYNC p50 "
             f"{s['tpdo_after_sync_p50_us']:.0f} us, p99 {s['tpdo_after_sync_p99_us']:.0f} us; "
             f"compute p50 {s['compute_p50_us']:.0f} us, p99 {s['compute_p99_us']:.0f} us; "
             f"overruns {s['overruns']}",
@@ -251,7 +275,8 @@ def _plots(s: Series, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     paths = []
-    running = s.state == RUN_STATES.index("running")
+    # The cycle that enters running still has t_s = -1 (the law takes over at the next one).
+    running = (s.state == RUN_STATES.index("running")) & (s.t_s >= 0)
     both = running[1:] & running[:-1] & (np.diff(s.cycle) == 1)
     t = s.t_s[1:][both]
     e = (s.L_ref[:-1][both] - s.L[1:][both]) * 1e6
@@ -262,10 +287,17 @@ def _plots(s: Series, out: Path) -> list[Path]:
     ax[0].set_ylabel("L_ref - L [um]")
     ax[0].legend(ncol=6, fontsize=7)
     ax[1].set_ylabel("commanded force [N]")
-    ax[2].plot(s.t_s[running], s.wakeup_ns[running] / 1e3, lw=0.6, label="wake-up latency")
+    if not s.lockstep:
+        ax[2].plot(s.t_s[running], s.wakeup_ns[running] / 1e3, lw=0.6, label="wake-up latency")
     tp = running & (s.tpdo_ns >= 0)
     ax[2].plot(s.t_s[tp], s.tpdo_ns[tp] / 1e3, lw=0.6, label="last TPDO after SYNC")
     ax[2].set_ylabel("[us]")
+    if s.lockstep:
+        ax[2].set_title(
+            "lockstep: no wake-up latency; the TPDO time is the plant's compute time, not bus "
+            "timing",
+            fontsize=8,
+        )
     ax[2].set_xlabel("t since the law took over [s]")
     ax[2].legend(fontsize=7)
     fig.tight_layout()
@@ -276,17 +308,37 @@ def _plots(s: Series, out: Path) -> list[Path]:
     fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
     ax[0].plot(s.pose[running, 0] * 1e3, s.pose[running, 1] * 1e3, lw=0.8, label="measured (FK)")
     if s.truth_pose.size:
-        ax[0].plot(
-            s.truth_pose[:, 0] * 1e3, s.truth_pose[:, 1] * 1e3, lw=0.6, ls="--", label="plant truth"
-        )
+        after = s.truth_after_stop()
+        tr = s.truth_pose * 1e3
+        ax[0].plot(tr[~after, 0], tr[~after, 1], lw=0.6, ls="--", label="plant truth")
+        if after.any():
+            ax[0].plot(
+                tr[after, 0],
+                tr[after, 1],
+                lw=1.2,
+                color="tab:red",
+                label="plant truth after the safe stop began",
+            )
     ax[0].set_xlabel("x [mm]")
     ax[0].set_ylabel("y [mm]")
     ax[0].set_aspect("equal", adjustable="datalim")
     ax[0].legend(fontsize=7)
     cyc = s.state >= RUN_STATES.index("enabling")
-    ax[1].hist(s.wakeup_ns[cyc] / 1e3, bins=60)
-    ax[1].set_xlabel("wake-up latency [us]")
-    ax[1].set_ylabel("cycles")
+    if s.lockstep:
+        ax[1].axis("off")
+        ax[1].text(
+            0.5,
+            0.5,
+            "lockstep run: no wake-up latency to show\n(SYNC k+1 goes out as soon as the TPDOs "
+            "of cycle k are in;\nthe realtime figures: ./hil timing, docs/timing.md)",
+            ha="center",
+            va="center",
+            fontsize=9,
+        )
+    else:
+        ax[1].hist(s.wakeup_ns[cyc] / 1e3, bins=60)
+        ax[1].set_xlabel("wake-up latency [us]")
+        ax[1].set_ylabel("cycles")
     fig.tight_layout()
     paths.append(out / "platform_and_latency.png")
     fig.savefig(paths[-1], dpi=110)
@@ -357,7 +409,7 @@ def report(log: Path, out: Path | None = None) -> dict:
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plots = _plots(s, out) if s.has_telemetry else []
     if cycles is not None:
-        plots += canlog.plots(cycles, out)
+        plots += canlog.plots(cycles, out, lockstep=s.lockstep)
     md = ["# Rig run", "", f"Log: `{log}`", "", "```", summary_text(summary), "```", ""]
     md += _table(summary)
     md += [f"![{p.stem}]({p.name})" for p in plots]

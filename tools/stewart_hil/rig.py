@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import report
+from . import progress, report
 from .paths import RESULTS_DIR, ROOT, bin_dir, binary
 
 IFACE = "vcan0"
@@ -30,6 +30,7 @@ LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 # raises that in the guest).
 LOGGER_RCVBUF = 16 << 20
 LOGGER_PROBE = "STEWART_LOGGER_PROBE"  # published until the logger has written it
+REPORT_ENV = "STEWART_HIL_REPORT"  # "host": the guest's run leaves the report to the host
 
 
 # The realtime settings of the test guest (rig-file keys; tests/python/test_hil_*.py, the fault
@@ -113,14 +114,17 @@ def run_rig(o: RunOptions) -> int:
     from .vm import run_in_vm
 
     print("stewart-hil run: no vcan0 on this machine; running the rig in the test guest (TCG)")
-    cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli", "run"]
+    cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", f"{progress.ENV}=forward"]
+    cmd += [f"{REPORT_ENV}=host", sys.executable, "-m", "stewart_hil.cli", "run"]
     if o.clock == "auto":
         # The TCG guest runs code 30-48x slower than the host (docs/benchmarks.md): 500 Hz
         # realtime does not fit its CPU budget; lockstep runs the same cycle at whatever pace.
         o.clock = "lockstep"
     out = Path(o.out)
     out.mkdir(parents=True, exist_ok=True)
-    return run_in_vm([*cmd, *_args(o)], rwdirs=[RESULTS_DIR.resolve(), out.resolve()])
+    rc = run_in_vm([*cmd, *_args(o)], rwdirs=[RESULTS_DIR.resolve(), out.resolve()])
+    # The report reads only the run's files: here it takes seconds, in the TCG guest minutes.
+    return finish(out.resolve(), bool(o.faults)) if rc == 0 else rc
 
 
 def _wait_for(path: Path, text: str, proc: subprocess.Popen, name: str, timeout_s: float) -> None:
@@ -132,6 +136,27 @@ def _wait_for(path: Path, text: str, proc: subprocess.Popen, name: str, timeout_
             raise RigError(f"{name} exited ({proc.returncode}): {path.read_text().strip()}")
         time.sleep(0.05)
     raise RigError(f"{name} did not start within {timeout_s} s: {path.read_text().strip()}")
+
+
+def _follow(ctl: subprocess.Popen, log: Path, timeout_s: float) -> int:
+    """Waits for the controller, showing its progress lines (cycles, rate, ETA) as they come."""
+    shown = progress.RunProgress()
+    deadline = time.monotonic() + timeout_s
+    with log.open() as f:
+        while True:
+            rc = ctl.poll()
+            for text in f.readlines():
+                if line := shown.line(text):
+                    progress.show(line)
+            if rc is not None:
+                progress.end()
+                return rc
+            if time.monotonic() > deadline:
+                progress.end()
+                raise RigError(
+                    f"stewart-controller did not finish within {timeout_s:.0f} s (see {log})"
+                )
+            time.sleep(0.25)
 
 
 def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
@@ -281,6 +306,7 @@ def _run_here(o: RunOptions) -> int:
         ctl_cmd += ["--duration", repr(float(o.duration_s)), "--lcm", url]
         ctl_cmd += ["--csv", str(out / "controller.csv")]
         ctl_cmd += ["--fault-record", str(out / "fault-record.csv")] + config
+        ctl_cmd += ["--progress", "1"]
         if o.rate_hz:
             ctl_cmd += ["--rate", repr(float(o.rate_hz))]
         print(f"stewart-hil run: {clock} rig on {IFACE}: {' '.join(ctl_cmd[1:])}", flush=True)
@@ -288,12 +314,9 @@ def _run_here(o: RunOptions) -> int:
         # Boot (<= 3 s + 0.5 s per SDO), the run, and the safe stop; the guest is slow.
         timeout_s = 120.0 + 60.0 * o.duration_s
         with (out / "controller.json").open("w") as js, ctl_err.open("w") as err:
-            try:
-                rc = subprocess.run(ctl_cmd, stdout=js, stderr=err, timeout=timeout_s).returncode
-            except subprocess.TimeoutExpired as e:
-                raise RigError(
-                    f"stewart-controller did not finish within {timeout_s:.0f} s (see {ctl_err})"
-                ) from e
+            ctl = subprocess.Popen(ctl_cmd, stdout=js, stderr=err)
+            procs.append(ctl)
+            rc = _follow(ctl, ctl_err, timeout_s)
         # The plant, then the bridge (it publishes what it holds on SIGINT), then the logger.
         _stop(plant)
         if faults:
@@ -306,14 +329,25 @@ def _run_here(o: RunOptions) -> int:
     ctl_text = (out / "controller.json").read_text().strip()
     if rc != 0 or not ctl_text:
         raise RigError(f"stewart-controller failed ({rc}): {ctl_err.read_text().strip()[-2000:]}")
-    process = json.loads(ctl_text)
-    bridge_text = (out / "can2lcm.json").read_text().strip()
-    if bridge.returncode != 0 or not bridge_text:
+    if bridge.returncode != 0 or not (out / "can2lcm.json").read_text().strip():
         raise RigError(
             f"stewart-can2lcm failed ({bridge.returncode}): {(out / 'can2lcm.log').read_text()}"
         )
-    bridged = json.loads(bridge_text)
+    if os.environ.get(REPORT_ENV) == "host":
+        return 0
+    return finish(out, bool(o.faults))
+
+
+def finish(out: Path, faults: bool) -> int:
+    """The report of a finished run from its directory (log and the processes' summaries),
+    printed; where the processes ran (the guest) need not be where this runs."""
+    log = out / "rig.lcmlog"
+    process = json.loads((out / "controller.json").read_text())
+    bridged = json.loads((out / "can2lcm.json").read_text())
+    t0 = time.monotonic()
+    print(f"stewart-hil run: the report from {log.name} ...", flush=True)
     summary = report.report(log, out)
+    print(f"stewart-hil run: report done in {time.monotonic() - t0:.0f} s", flush=True)
     print(report.summary_text(summary))
     print(
         f"controller process: allocations in tick: {process['allocations_in_tick']}, "
@@ -332,7 +366,7 @@ def _run_here(o: RunOptions) -> int:
         f"(stewart-can2lcm: kernel drops {bridged['kernel_drops']}, own drops "
         f"{bridged['own_drops']})"
     )
-    if o.faults:
+    if faults:
         fb = json.loads((out / "faultbridge.json").read_text() or "{}")
         applied = ", ".join(
             f"{r['name'] or r['action']} x{r['applied']}" for r in fb.get("rules", [])

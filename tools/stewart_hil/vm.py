@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import progress
 from .paths import ROOT
 
 KERNEL_DIR = ROOT / ".cache" / "vm-kernel"
@@ -153,9 +154,17 @@ def run_in_vm(
             if not line:
                 break
             seen_up = seen_up or "stewart-hil-env:" in line
-            seen_ready = seen_ready or MARK_READY in line
             tail = (tail + [line.rstrip()])[-20:]
+            if line.startswith(progress.PREFIX):
+                progress.show(line[len(progress.PREFIX) :].rstrip())
+                continue
+            progress.end()
             sys.stdout.write(line)
+            if MARK_READY in line and not seen_ready and not quiet:
+                sys.stdout.write(
+                    f"stewart-hil vm: guest ready after {time.monotonic() - start:.0f} s\n"
+                )
+            seen_ready = seen_ready or MARK_READY in line
             sys.stdout.flush()
     finally:
         rc = proc.wait()

@@ -37,7 +37,7 @@ constexpr const char* kUsage =
     R"(usage: stewart-controller [--can IFACE] [--config RIG.toml] [--trajectory circle|hold|step|FILE]
                           [--outer-loop lqr|pd] [--rate HZ] [--clock realtime|lockstep]
                           [--lcm URL] [--duration S] [--csv FILE] [--fault-record FILE]
-                          [--circle-radius M] [--circle-period S] [--cpu N]
+                          [--circle-radius M] [--circle-period S] [--cpu N] [--progress S]
 The CANopen master (node 127) of the six drives and the control loop: boots and configures the
 drives by SDO (read back and verified), enables them, tracks the trajectory for S seconds of
 trajectory time (default: until SIGINT/SIGTERM), then brings the drives to a safe stop and prints
@@ -48,6 +48,8 @@ a JSON summary. Flags override the config (docs/config.md, docs/controller.md).
   --csv FILE         one row per cycle (the columns of stewart-sil --csv)
   --fault-record F   the supervisor's record of the last cycles, written on exit
                      (default: fault-record.csv in the current directory)
+  --progress S       every S seconds of wall time a line "progress: cycle N, t X s of D s,
+                     STATE" on stderr (from the telemetry thread, never the tick; default off)
   SIGUSR1            explicit fault reset after a safe reaction
 example: stewart-controller --can vcan0 --trajectory circle --duration 4 --csv results/ctl.csv
 )";
@@ -79,7 +81,8 @@ struct Options {
                    clock = "realtime";
   std::string lcm, csv, fault_record = "fault-record.csv";
   double duration_s = 0, rate_hz = -1;
-  int cpu = -2;  ///< -2: the config's
+  double progress_s = 0;  ///< wall time between progress lines [s]; 0: none
+  int cpu = -2;           ///< -2: the config's
   controller::TrajectoryOptions traj;
 };
 
@@ -119,6 +122,8 @@ Options parse(int argc, char** argv) {
       o.traj.circle_period_s = num(a, v);
     else if (a == "--cpu")
       o.cpu = static_cast<int>(num(a, v));
+    else if (a == "--progress")
+      o.progress_s = num(a, v);
     else
       usage("unknown argument '" + a + "'");
   }
@@ -127,6 +132,7 @@ Options parse(int argc, char** argv) {
   if (o.clock != "realtime" && o.clock != "lockstep")
     usage("--clock must be realtime or lockstep, got '" + o.clock + "'");
   if (o.duration_s < 0) usage("--duration must be > 0");
+  if (o.progress_s < 0) usage("--progress must be >= 0 (0: no progress lines)");
   if (o.rate_hz != -1 && !(o.rate_hz > 0)) usage("--rate must be > 0");
   return o;
 }
@@ -142,7 +148,9 @@ using Ring = linux_rt::SpscRing<Telemetry, 8192>;
 /// The telemetry thread: drains the ring into LCM and the CSV; the tick never waits for it.
 class TelemetryWriter {
  public:
-  TelemetryWriter(Ring& ring, lcm::LCM* lc, std::FILE* csv) : ring_(ring), lc_(lc), csv_(csv) {
+  /// progress_s > 0: a progress line every progress_s of wall time, of duration_s (0: open).
+  TelemetryWriter(Ring& ring, lcm::LCM* lc, std::FILE* csv, double progress_s, double duration_s)
+      : ring_(ring), lc_(lc), csv_(csv), progress_s_(progress_s), duration_s_(duration_s) {
     thread_ = std::thread([this] { loop(); });
   }
   ~TelemetryWriter() { finish(); }
@@ -181,6 +189,7 @@ class TelemetryWriter {
                    controller::toString(r.state));
       last_state_ = r.state;
     }
+    if (progress_s_ > 0) progress(r);
     if (csv_) controller::writeCsvRow(csv_, r);
     if (!lc_) return;
     stewart_lcm::controller_status_t m{};
@@ -224,9 +233,23 @@ class TelemetryWriter {
     lc_->publish("CONTROLLER_STATUS", &m);
   }
 
+  /// "progress: cycle N, t X s of D s, STATE" when progress_s_ of wall time have passed.
+  void progress(const controller::CycleRecord& r) {
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_progress_ < std::chrono::duration<double>(progress_s_)) return;
+    last_progress_ = now;
+    char total[32] = "";
+    if (duration_s_ > 0) std::snprintf(total, sizeof total, " of %.6g s", duration_s_);
+    std::fprintf(stderr, "stewart-controller: progress: cycle %lld, t %.3f s%s, %s\n",
+                 static_cast<long long>(r.cycle), r.t_s < 0 ? 0.0 : r.t_s, total,
+                 controller::toString(r.state));
+  }
+
   Ring& ring_;
   lcm::LCM* lc_;
   std::FILE* csv_;
+  double progress_s_, duration_s_;
+  std::chrono::steady_clock::time_point last_progress_{};
   std::atomic<bool> done_{false};
   std::int64_t published_ = 0;
   controller::RunState last_state_ = controller::RunState::kBooting;
@@ -362,7 +385,7 @@ int run(const Options& o) {
     std::fprintf(stderr, "stewart-controller: notice: %s\n", n.c_str());
 
   auto ring = std::make_unique<Ring>();
-  TelemetryWriter writer(*ring, lc.get(), csv);
+  TelemetryWriter writer(*ring, lc.get(), csv, o.progress_s, o.duration_s);
   controller::Controller ctl(nominal, settings, *traj, bus);
   std::fprintf(
       stderr,
