@@ -74,6 +74,10 @@ foreach(dir model config can_protocol firmware plant_sim tools)
   _stewart_executables(${CMAKE_CURRENT_SOURCE_DIR}/${dir} _stewart_rig_executables)
 endforeach()
 add_custom_target(rig DEPENDS ${_stewart_rig_executables})
+# `demo`: only what `./hil demo` runs (the model CLI for the home figures and the rig's four
+# processes; lcm-logger comes from the lcm package).
+add_custom_target(demo DEPENDS stewart_model_cli stewart_controller_main stewart_plant_main
+                               stewart_can2lcm_main stewart_lcm_python)
 
 if(STEWART_BUILD_TESTS)
   enable_testing()

@@ -8,9 +8,11 @@ guest of `stewart-hil vm`, one boot for the whole tier. Counts come from JUnit X
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +24,39 @@ from .vcan import kernel_has_can
 from .vm import VmError, run_in_vm
 
 CXX_DIRS = ("model", "config", "tools", "tests", "firmware", "plant_sim", "can_protocol")
+TIMES = ROOT / ".cache" / "hil" / "test-step-times.json"  # each step's last duration [s]
+
+
+class Steps:
+    """Numbers the steps ("[3 of 10]") and says how long each took and took the last time."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.done = total, 0
+        try:
+            self.last: dict[str, float] = json.loads(TIMES.read_text())
+        except (OSError, ValueError):
+            self.last = {}
+
+    def begin(self, step: str, detail: str = "") -> float:
+        self.done += 1
+        before = self.last.get(step)
+        was = f" (last run: {before:.0f} s)" if before is not None else ""
+        tail = f": {detail}" if detail else ""
+        print(f"\n=== [{self.done} of {self.total}] {step}{tail}{was}", flush=True)
+        return time.monotonic()
+
+    def end(self, step: str, start: float) -> None:
+        took = time.monotonic() - start
+        print(f"--- {step}: {took:.0f} s", flush=True)
+        self.last[step] = took
+        try:
+            TIMES.parent.mkdir(parents=True, exist_ok=True)
+            TIMES.write_text(json.dumps(self.last, indent=1) + "\n")
+        except OSError:
+            pass  # the times are a courtesy; a read-only checkout still tests
+
+
+_steps = Steps(0)
 
 
 @dataclass
@@ -61,8 +96,10 @@ def _add_counts(tally: Tally, xml: Path) -> int:
 
 
 def _run(step: str, cmd: list[str], tally: Tally, env: dict[str, str] | None = None) -> int:
-    print(f"\n=== {step}: {' '.join(cmd)}", flush=True)
+    shown = " ".join(cmd) if len(cmd) < 12 else " ".join([*cmd[:8], f"... ({len(cmd)} args)"])
+    start = _steps.begin(step, shown)
     rc = subprocess.run(cmd, cwd=ROOT, env=env, check=False).returncode
+    _steps.end(step, start)
     if rc != 0:
         tally.fail(f"{step} (exit {rc})")
     return rc
@@ -83,12 +120,15 @@ def _lint(tally: Tally, python: str) -> None:
 
 def _tier(preset: str, tally: Tally, python: str, pytest_args: list[str]) -> None:
     build_dir = ROOT / PRESET_DIRS[preset]
+    start = _steps.begin(f"build [{preset}]", "cmake configure and build, every target")
     try:
         build_preset(preset)
     except BuildError as e:
-        print(f"\n=== build {preset}: FAILED\n{e}", flush=True)
+        print(f"=== build {preset}: FAILED\n{e}", flush=True)
         tally.fail(f"build {preset}")
         return
+    finally:
+        _steps.end(f"build [{preset}]", start)
     reports = RESULTS_DIR / "test-reports" / preset
     reports.mkdir(parents=True, exist_ok=True)
     ctest_xml = reports / "ctest.xml"
@@ -128,7 +168,7 @@ def _hil_tier(preset: str, tally: Tally, python: str, pytest_args: list[str]) ->
     native = kernel_has_can()
     where = "network namespace (native vcan)" if native else "QEMU guest (no CAN in this kernel)"
     step = f"pytest hil [{preset}] in a {where}"
-    print(f"\n=== {step}", flush=True)
+    start = _steps.begin(f"pytest hil [{preset}]", where)
     try:
         if native:
             rc = run_in_netns([*env, *pytest_cmd])
@@ -138,6 +178,8 @@ def _hil_tier(preset: str, tally: Tally, python: str, pytest_args: list[str]) ->
         print(f"stewart-hil test: HIL tier could not run: {e}", flush=True)
         tally.fail(f"{step}: {e}")
         return
+    finally:
+        _steps.end(f"pytest hil [{preset}]", start)
     if rc != 0:
         tally.fail(f"{step} (exit {rc}{', no tests collected' if rc == 5 else ''})")
     if xml.is_file():
@@ -166,8 +208,11 @@ def run_pytest(
 
 def run_tests(presets: list[str], lint: bool, pytest_args: list[str], hil: bool = True) -> int:
     """Runs the tiers; prints one summary; returns the process exit code (0 only if all passed)."""
+    global _steps
     python = sys.executable
     tally = Tally()
+    # lint: 3 steps; per preset: build, ctest, pytest; the HIL tier: 1.
+    _steps = Steps(3 * lint + 3 * len(presets) + hil)
     if lint:
         _lint(tally, python)
     for preset in presets:
