@@ -31,6 +31,13 @@ if(STEWART_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
 endif()
+# A sanitized build's installed static libraries need the sanitizer runtimes in a consumer's
+# link too: carried by stewart::model and stewart::can_codec, one of which every installed library links.
+function(stewart_export_sanitizer_link target)
+  if(STEWART_SANITIZE)
+    target_link_options(${target} INTERFACE $<INSTALL_INTERFACE:-fsanitize=address,undefined>)
+  endif()
+endfunction()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)
@@ -78,6 +85,8 @@ add_custom_target(rig DEPENDS ${_stewart_rig_executables})
 # processes; lcm-logger comes from the lcm package).
 add_custom_target(demo DEPENDS stewart_model_cli stewart_controller_main stewart_plant_main
                                stewart_can2lcm_main stewart_lcm_python)
+
+include(cmake/Install.cmake)
 
 if(STEWART_BUILD_TESTS)
   enable_testing()

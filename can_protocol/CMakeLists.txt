@@ -3,8 +3,10 @@
 # so that a consumer of the codec alone pulls in no socket code.
 add_library(stewart_can_codec src/codec.cpp src/busload.cpp)
 add_library(stewart::can_codec ALIAS stewart_can_codec)
-target_include_directories(stewart_can_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(stewart_can_codec PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                                    $<INSTALL_INTERFACE:include>)
 target_link_libraries(stewart_can_codec PRIVATE stewart::warnings)
+stewart_export_sanitizer_link(stewart_can_codec)
 
 add_library(stewart_can_transport src/socketcan.cpp src/memory_bus.cpp)
 add_library(stewart::can_transport ALIAS stewart_can_transport)
@@ -27,6 +29,15 @@ set(STEWART_CAN_PROTOCOL_DIR ${CMAKE_CURRENT_SOURCE_DIR} CACHE PATH "can_protoco
 file(GLOB _lcm_wheel_dirs ${CMAKE_SOURCE_DIR}/.venv/lib/python3*/site-packages/lib/lcm/cmake)
 find_package(lcm 1.5 CONFIG REQUIRED HINTS ${_lcm_wheel_dirs})
 include(${LCM_USE_FILE})
+# Where liblcm lives, for the installed executables' RPATH (cmake/Install.cmake).
+get_target_property(_lcm_so lcm IMPORTED_LOCATION_RELEASE)
+if(NOT _lcm_so)
+  get_target_property(_lcm_so lcm IMPORTED_LOCATION)
+endif()
+if(_lcm_so)
+  get_filename_component(_lcm_dir ${_lcm_so} DIRECTORY)
+  set(STEWART_LCM_LIB_DIR ${_lcm_dir} CACHE INTERNAL "directory of liblcm")
+endif()
 set(_lcm_types lcm/can_frame_t.lcm lcm/can_batch_t.lcm lcm/controller_status_t.lcm
                lcm/plant_truth_t.lcm lcm/fault_injection_t.lcm)
 lcm_wrap_types(CPP_HEADERS stewart_lcm_cpp PYTHON_SOURCES stewart_lcm_py

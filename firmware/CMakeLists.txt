@@ -3,7 +3,8 @@
 add_library(stewart_control core/src/gains.cpp core/src/observer.cpp core/src/trajectory.cpp
                             core/src/ctc.cpp core/src/supervisor.cpp)
 add_library(stewart::control ALIAS stewart_control)
-target_include_directories(stewart_control PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core/include)
+target_include_directories(stewart_control PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/core/include>
+                                         $<INSTALL_INTERFACE:include>)
 target_link_libraries(stewart_control PUBLIC stewart::model PRIVATE stewart::warnings)
 
 add_executable(stewart_care core/tools/care_main.cpp)
@@ -14,7 +15,8 @@ target_link_libraries(stewart_care PRIVATE stewart::control stewart::warnings)
 # The CANopen master of the six drives (portable; on the transport interface).
 add_library(stewart_master core/src/master.cpp)
 add_library(stewart::master ALIAS stewart_master)
-target_include_directories(stewart_master PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core/include)
+target_include_directories(stewart_master PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/core/include>
+                                         $<INSTALL_INTERFACE:include>)
 target_link_libraries(stewart_master PUBLIC stewart::can_codec PRIVATE stewart::warnings)
 
 # The Linux side of the controller: real-time set-up, the telemetry ring, the allocation
@@ -32,7 +34,8 @@ target_link_libraries(stewart_alloc_counter PRIVATE stewart::warnings)
 # stewart-controller (linux/) and stewart-sil (tools/sil) both run it.
 add_library(stewart_controller_core core/src/controller.cpp core/src/run_io.cpp)
 add_library(stewart::controller_core ALIAS stewart_controller_core)
-target_include_directories(stewart_controller_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core/include)
+target_include_directories(stewart_controller_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/core/include>
+                                         $<INSTALL_INTERFACE:include>)
 target_link_libraries(stewart_controller_core PUBLIC stewart::master stewart::control stewart::config
                                               PRIVATE stewart::warnings)
 
@@ -44,5 +47,3 @@ set_target_properties(stewart_controller_main PROPERTIES OUTPUT_NAME stewart-con
 target_include_directories(stewart_controller_main PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
 target_link_libraries(stewart_controller_main PRIVATE stewart::controller_core stewart::rt stewart::alloc_counter
                       stewart::can_transport stewart::lcm_types Threads::Threads stewart::warnings)
-target_compile_definitions(stewart_controller_main
-                           PRIVATE STEWART_DEFAULT_RIG="${STEWART_CONFIG_DIR}/rig.toml")

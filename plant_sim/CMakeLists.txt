@@ -16,5 +16,3 @@ add_executable(stewart_plant_main src/main.cpp)
 set_target_properties(stewart_plant_main PROPERTIES OUTPUT_NAME stewart-plant)
 target_link_libraries(stewart_plant_main PRIVATE stewart::plant stewart::lcm_types
                       stewart::warnings)
-target_compile_definitions(stewart_plant_main
-                           PRIVATE STEWART_DEFAULT_RIG="${STEWART_CONFIG_DIR}/rig.toml")

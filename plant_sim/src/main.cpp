@@ -56,7 +56,7 @@ std::int64_t nowNs() {
 }
 
 struct Options {
-  std::string can, config = STEWART_DEFAULT_RIG, mode, scenario, lcm;
+  std::string can, config = config::shippedConfigFile("rig.toml").string(), mode, scenario, lcm;
   bool bus_timing = false, dump_od = false;
   double duration_s = 0;
 };

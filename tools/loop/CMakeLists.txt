@@ -4,4 +4,3 @@ add_executable(stewart::loop ALIAS stewart_loop)
 set_target_properties(stewart_loop PROPERTIES OUTPUT_NAME stewart-loop)
 target_link_libraries(stewart_loop PRIVATE stewart::controller_core stewart::config stewart::can_transport
                                           stewart::warnings)
-target_compile_definitions(stewart_loop PRIVATE STEWART_DEFAULT_RIG="${STEWART_CONFIG_DIR}/rig.toml")

@@ -50,7 +50,7 @@ double num(const std::string& flag, const char* s) {
 }
 
 struct Options {
-  std::string config = STEWART_DEFAULT_RIG, trajectory = "hold", outer_loop, csv;
+  std::string config = config::shippedConfigFile("rig.toml").string(), trajectory = "hold", outer_loop, csv;
   double omega_r = -1, xi = -1, duration = 2.0, rate = -1;
   double circle_radius = 0.02, circle_period = 2.0, circle_ramp = 1.0, step_z = 0.005;
   double force_z = 0.0, force_at = 0.5, payload = 0.0, substep = 1e-4, step_at = 0.2;

@@ -3,5 +3,3 @@ add_executable(stewart_model_cli main.cpp json.hpp)
 add_executable(stewart::model_cli ALIAS stewart_model_cli)
 set_target_properties(stewart_model_cli PROPERTIES OUTPUT_NAME stewart-model)
 target_link_libraries(stewart_model_cli PRIVATE stewart::model stewart::config stewart::warnings)
-target_compile_definitions(stewart_model_cli PRIVATE
-                           STEWART_DEFAULT_PARAMS="${STEWART_CONFIG_DIR}/paper.toml")

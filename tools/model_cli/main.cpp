@@ -199,7 +199,7 @@ int simulate(const Model& base, Args& args) {
 
 int run(int argc, char** argv) {
   int i = 1;
-  std::filesystem::path params_file = STEWART_DEFAULT_PARAMS;
+  std::filesystem::path params_file = config::shippedConfigFile("paper.toml");
   if (i < argc && std::string(argv[i]) == "--config") {
     if (i + 1 >= argc) usage("--config expects a parameter file");
     params_file = argv[i + 1];
@@ -213,8 +213,7 @@ int run(int argc, char** argv) {
   }
   Args args(argc, argv, i + 1);
   if (cmd == "rig") {
-    const std::filesystem::path rig_file = args.text("--rig").value_or(
-        std::filesystem::path(STEWART_DEFAULT_PARAMS).parent_path() / "rig.toml");
+    const std::filesystem::path rig_file = args.text("--rig").value_or(config::shippedConfigFile("rig.toml"));
     args.finish();
     const config::RigConfig c = config::loadRigConfig(rig_file);
     for (const auto& w : c.warnings) std::cerr << "stewart-model: warning: " << w << '\n';

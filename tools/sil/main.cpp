@@ -42,7 +42,7 @@ double num(const std::string& flag, const char* s) {
 }
 
 struct Options {
-  std::string config = STEWART_DEFAULT_RIG, scenario, trajectory = "hold", outer_loop, csv;
+  std::string config = config::shippedConfigFile("rig.toml").string(), scenario, trajectory = "hold", outer_loop, csv;
   double duration_s = 2.0, rate_hz = -1;
   controller::TrajectoryOptions traj;
 };

@@ -27,7 +27,10 @@ HIL_ENV = ROOT / "tools" / "vm" / "hil-env.sh"
 MARK_UP = "stewart-hil-env: up"
 MARK_READY = "stewart-hil-env: ready"
 KVM_PROBE_TIMEOUT_S = 25.0
-KVM_PROBE_CACHE = ROOT / ".cache" / "hil" / "kvm-probe"
+# Per user, not per clone: the verdict holds for the host until it reboots (its boot id).
+KVM_PROBE_CACHE = (
+    Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "stewart-hil" / "kvm-probe"
+)
 
 
 class VmError(RuntimeError):
@@ -89,6 +92,11 @@ def kvm_works() -> bool:
         cached_boot, _, verdict = KVM_PROBE_CACHE.read_text().partition(" ")
         if cached_boot == boot:
             return verdict.strip() == "kvm-ok"
+    print(
+        f"stewart-hil vm: probing KVM (once per host boot, up to {KVM_PROBE_TIMEOUT_S:.0f} s; "
+        f"verdict cached in {KVM_PROBE_CACHE})",
+        flush=True,
+    )
     argv = _command(["true"], [], kvm=True, memory="512M", cpus=1)
     # Its own process group: on a timeout the hung QEMU under vng must go too (killing vng
     # alone left a guest spinning a host CPU for the rest of the run, slowing the HIL tier).

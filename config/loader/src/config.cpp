@@ -815,4 +815,14 @@ const char* toString(PlantMode mode) {
   return mode == PlantMode::kLockstep ? "lockstep" : "realtime";
 }
 
+std::filesystem::path shippedConfigFile(const std::filesystem::path& name) {
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const auto installed = exe.parent_path().parent_path() / "share/stewart_hil/config" / name;
+    if (std::filesystem::is_regular_file(installed, ec)) return installed;
+  }
+  return std::filesystem::path(STEWART_CONFIG_SOURCE_DIR) / name;
+}
+
 }  // namespace stewart::config

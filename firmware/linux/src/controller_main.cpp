@@ -77,7 +77,7 @@ double num(const std::string& flag, const std::string& s) {
 }
 
 struct Options {
-  std::string can, config = STEWART_DEFAULT_RIG, trajectory = "hold", outer_loop,
+  std::string can, config = config::shippedConfigFile("rig.toml").string(), trajectory = "hold", outer_loop,
                    clock = "realtime";
   std::string lcm, csv, fault_record = "fault-record.csv";
   double duration_s = 0, rate_hz = -1;

@@ -157,6 +157,11 @@ struct RigConfig {
 /// Throws ConfigError.
 RigConfig loadRigConfig(const std::filesystem::path& file);
 
+/// A rig file shipped with the project (`rig.toml`, `paper.toml`, `scenarios/...`): in an
+/// installed prefix <prefix>/share/stewart_hil/config/NAME next to the running executable's
+/// <prefix>/bin, else the source tree's config/ this library was built from.
+std::filesystem::path shippedConfigFile(const std::filesystem::path& name);
+
 /// One timed event of a plant scenario (docs/plant.md). Times are plant (physics) time [s]
 /// since the platform was released (all six drives enabled).
 struct ScenarioEvent {
