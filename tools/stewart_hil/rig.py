@@ -107,10 +107,16 @@ def _args(o: RunOptions) -> list[str]:
 
 
 def run_rig(o: RunOptions) -> int:
-    """Runs the rig here if vcan0 exists, else inside the test guest; returns the exit code."""
+    """Runs the rig here if vcan0 exists; in a fresh network namespace with its own vcan0 where
+    the kernel has vcan (the native path, as root); else inside the test guest. Returns the exit
+    code."""
     o.out = o.out or RESULTS_DIR / "run" / time.strftime("%Y%m%d-%H%M%S")
     if _here():
         return _run_here(o)
+    from .vcan import kernel_has_can
+
+    if kernel_has_can():
+        return _run_in_netns(o)
     from .vm import run_in_vm
 
     print("stewart-hil run: no vcan0 on this machine; running the rig in the test guest (TCG)")
@@ -271,6 +277,30 @@ def _wait_for_file(ready: Path, p: subprocess.Popen, name: str, err: Path) -> No
             _stop(p)
             raise RigError(f"{name} did not start within 20 s: {err.read_text()}")
         time.sleep(0.05)
+
+
+def _run_in_netns(o: RunOptions) -> int:
+    """The native path without a vcan0 here: the rig in a network namespace of its own
+    (tools/vm/hil-env.sh makes vcan0, vcan1 and LCM's loopback multicast inside it)."""
+    from .netns import NetnsError, run_in_netns
+
+    if os.geteuid() != 0:
+        raise RigError(
+            f"no {IFACE} here and creating one needs root: run as root (the rig then runs in a "
+            f"network namespace of its own), or create it with `sudo ./hil vcan up`"
+        )
+    print(
+        f"stewart-hil run: no {IFACE} here; this kernel has vcan: running the rig natively in a"
+        " network namespace of its own",
+        flush=True,
+    )
+    out = Path(o.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli", "run"]
+    try:
+        return run_in_netns([*cmd, *_args(o)])
+    except NetnsError as e:
+        raise RigError(str(e)) from e
 
 
 def _run_here(o: RunOptions) -> int:

@@ -21,9 +21,11 @@ ip link set vcan1 mtu 72 && ip link set vcan1 up || fail "cannot bring up vcan1"
 ip link set lo multicast on || fail "cannot enable multicast on lo"
 ip route add 224.0.0.0/4 dev lo 2>/dev/null || ip route replace 224.0.0.0/4 dev lo \
   || fail "cannot add the multicast route on lo"
-if [[ "${STEWART_HIL_GUEST:-}" == 1 ]]; then
+if [[ "${STEWART_HIL_GUEST:-}" == 1 && -e /proc/sys/net/core/rmem_max ]]; then
   # The guest's own kernel: let LCM's receivers (lcm-logger) have large UDP buffers (16 MiB);
-  # SO_RCVBUF is capped by net.core.rmem_max. Not done in a namespace: that is the host's.
+  # SO_RCVBUF is capped by net.core.rmem_max. Not done in a namespace: that is the host's (the
+  # sysctl is global, and only the initial namespace shows it; a namespace inside the guest
+  # inherits the STEWART_HIL_GUEST variable but not the file).
   sysctl -q -w net.core.rmem_max=16777216 || fail "cannot raise net.core.rmem_max"
 fi
 export STEWART_HIL_ENV=ready
