@@ -41,6 +41,8 @@ endfunction()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)
+find_package(CLI11 2.1 CONFIG REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 
 add_subdirectory(model)
 add_subdirectory(config)

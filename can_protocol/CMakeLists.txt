@@ -15,12 +15,14 @@ target_link_libraries(stewart_can_transport PUBLIC stewart::can_codec PRIVATE st
 add_executable(stewart_busload tools/busload_main.cpp)
 add_executable(stewart::busload ALIAS stewart_busload)
 set_target_properties(stewart_busload PROPERTIES OUTPUT_NAME stewart-busload)
-target_link_libraries(stewart_busload PRIVATE stewart::can_codec stewart::warnings)
+target_link_libraries(stewart_busload PRIVATE stewart::can_codec stewart::cli nlohmann_json::nlohmann_json
+                                              stewart::warnings)
 
 add_executable(stewart_can_codec_cli tools/codec_main.cpp)
 add_executable(stewart::can_codec_cli ALIAS stewart_can_codec_cli)
 set_target_properties(stewart_can_codec_cli PROPERTIES OUTPUT_NAME stewart-can-codec)
-target_link_libraries(stewart_can_codec_cli PRIVATE stewart::can_codec stewart::warnings)
+target_link_libraries(stewart_can_codec_cli PRIVATE stewart::can_codec stewart::cli
+                                                    nlohmann_json::nlohmann_json stewart::warnings)
 
 set(STEWART_CAN_PROTOCOL_DIR ${CMAKE_CURRENT_SOURCE_DIR} CACHE PATH "can_protocol sources")
 
@@ -62,4 +64,5 @@ add_dependencies(stewart_lcm_types stewart_lcm_python)
 add_executable(stewart_lcm_info tools/lcm_info_main.cpp)
 add_executable(stewart::lcm_info ALIAS stewart_lcm_info)
 set_target_properties(stewart_lcm_info PROPERTIES OUTPUT_NAME stewart-lcm-info)
-target_link_libraries(stewart_lcm_info PRIVATE stewart::lcm_types stewart::warnings)
+target_link_libraries(stewart_lcm_info PRIVATE stewart::lcm_types stewart::cli nlohmann_json::nlohmann_json
+                                               stewart::warnings)

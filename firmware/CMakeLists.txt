@@ -10,7 +10,8 @@ target_link_libraries(stewart_control PUBLIC stewart::model PRIVATE stewart::war
 add_executable(stewart_care core/tools/care_main.cpp)
 add_executable(stewart::care ALIAS stewart_care)
 set_target_properties(stewart_care PROPERTIES OUTPUT_NAME stewart-care)
-target_link_libraries(stewart_care PRIVATE stewart::control stewart::warnings)
+target_link_libraries(stewart_care PRIVATE stewart::control stewart::cli nlohmann_json::nlohmann_json
+                                           stewart::warnings)
 
 # The CANopen master of the six drives (portable; on the transport interface).
 add_library(stewart_master core/src/master.cpp)

@@ -1,84 +1,67 @@
 // stewart-busload: the worst-case bus load of the rig's cycle as JSON (stewart-hil busload).
 #include <cstdio>
-#include <cstdlib>
-#include <cstring>
-#include <exception>
+#include <iostream>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "stewart/can/busload.hpp"
-
-namespace {
-constexpr const char* kUsage =
-    "usage: stewart-busload [--drives N] [--rate HZ] [--bitrate BPS] [--fd --data-bitrate BPS]\n"
-    "                       [--tpdo2 [--tpdo2-every N]] [--heartbeat-ms MS] [--ceiling PERCENT]\n"
-    "example: stewart-busload --rate 500 --bitrate 1000000 --ceiling 70\n";
-
-[[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr, "stewart-busload: error: %s\n%s", m.c_str(), kUsage);
-  std::exit(2);
-}
-
-double number(const char* flag, const char* s) {
-  char* end = nullptr;
-  const double v = std::strtod(s, &end);
-  if (end == s || *end != '\0' || !(v >= 0))
-    usage(std::string(flag) + " expects a number >= 0, got '" + s + "'");
-  return v;
-}
-}  // namespace
+#include "stewart/cli/cli.hpp"
 
 int main(int argc, char** argv) {
+  using stewart::cli::kNonNegative;
   stewart::can::BusLoadInput in;
-  double ceiling = 70.0;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "-h" || a == "--help") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    }
-    if (a == "--fd") {
-      in.fd = true;
-      continue;
-    }
-    if (a == "--tpdo2") {
-      in.tpdo2 = true;
-      continue;
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const char* v = argv[++i];
-    if (a == "--drives")
-      in.drives = static_cast<int>(number("--drives", v));
-    else if (a == "--rate")
-      in.rate_hz = number("--rate", v);
-    else if (a == "--bitrate")
-      in.nominal_bps = number("--bitrate", v);
-    else if (a == "--data-bitrate")
-      in.data_bps = number("--data-bitrate", v);
-    else if (a == "--tpdo2-every")
-      in.tpdo2_every = static_cast<int>(number("--tpdo2-every", v));
-    else if (a == "--heartbeat-ms")
-      in.heartbeat_period_s = number("--heartbeat-ms", v) / 1000.0;
-    else if (a == "--ceiling")
-      ceiling = number("--ceiling", v);
-    else
-      usage("unknown argument '" + a + "'");
-  }
-  try {
-    const auto b = stewart::can::busLoad(in);
-    std::printf(
-        "{\"drives\": %d, \"rate_hz\": %.17g, \"fd\": %s, \"nominal_bps\": %.17g, "
-        "\"data_bps\": %.17g, \"tpdo2\": %s, \"tpdo2_every\": %d, \"sync_us\": %.17g, "
-        "\"rpdo1_us\": %.17g, \"tpdo1_us\": %.17g, \"tpdo2_us\": %.17g, \"heartbeat_us\": %.17g, "
-        "\"cycle_us\": %.17g, \"cycle_bits\": %.17g, \"load_percent\": %.17g, "
-        "\"heartbeat_load_percent\": %.17g, \"ceiling_percent\": %.17g, \"fits\": %s, "
-        "\"max_rate_hz\": %.17g, \"summary\": \"%s\"}\n",
-        in.drives, in.rate_hz, in.fd ? "true" : "false", in.nominal_bps, in.data_bps,
-        in.tpdo2 ? "true" : "false", in.tpdo2_every, b.sync_s * 1e6, b.rpdo1_s * 1e6,
-        b.tpdo1_s * 1e6, b.tpdo2_s * 1e6, b.heartbeat_s * 1e6, b.cycle_s * 1e6, b.cycle_bits,
-        100 * b.load, 100 * b.heartbeat_load, ceiling, b.load * 100 <= ceiling ? "true" : "false",
-        b.maxRateHz(ceiling / 100), stewart::can::describe(in, b).c_str());
-  } catch (const std::exception& e) {
-    usage(e.what());
-  }
-  return 0;
+  double ceiling_percent = 70.0, heartbeat_ms = in.heartbeat_period_s * 1000.0;
+  CLI::App app{"The worst-case bus load of the rig's cycle (spec.md), as JSON.", "stewart-busload"};
+  stewart::cli::conventions(app, "stewart-busload --rate 500 --bitrate 1000000 --ceiling 70");
+  app.add_option("--drives", in.drives, "number of drives")->capture_default_str();
+  app.add_option("--rate", in.rate_hz, "cycle rate [Hz]")
+      ->check(kNonNegative)
+      ->capture_default_str();
+  app.add_option("--bitrate", in.nominal_bps, "nominal bit rate [bit/s]")
+      ->check(kNonNegative)
+      ->capture_default_str();
+  app.add_flag("--fd", in.fd, "PDOs as CAN FD frames");
+  app.add_option("--data-bitrate", in.data_bps, "CAN FD data bit rate [bit/s]")
+      ->check(kNonNegative)
+      ->capture_default_str();
+  app.add_flag("--tpdo2", in.tpdo2, "add TPDO2 (velocity, force)");
+  app.add_option("--tpdo2-every", in.tpdo2_every, "TPDO2 every N SYNCs")->capture_default_str();
+  app.add_option("--heartbeat-ms", heartbeat_ms, "heartbeat period [ms]")
+      ->check(kNonNegative)
+      ->capture_default_str();
+  app.add_option("--ceiling", ceiling_percent, "load ceiling [%]")
+      ->check(kNonNegative)
+      ->capture_default_str();
+  stewart::cli::parse(app, argc, argv);
+  in.heartbeat_period_s = heartbeat_ms / 1000.0;
+  return stewart::cli::guarded(
+      "stewart-busload",
+      [&] {
+        const auto b = stewart::can::busLoad(in);
+        const nlohmann::ordered_json j = {
+            {"drives", in.drives},
+            {"rate_hz", in.rate_hz},
+            {"fd", in.fd},
+            {"nominal_bps", in.nominal_bps},
+            {"data_bps", in.data_bps},
+            {"tpdo2", in.tpdo2},
+            {"tpdo2_every", in.tpdo2_every},
+            {"sync_us", b.sync_s * 1e6},
+            {"rpdo1_us", b.rpdo1_s * 1e6},
+            {"tpdo1_us", b.tpdo1_s * 1e6},
+            {"tpdo2_us", b.tpdo2_s * 1e6},
+            {"heartbeat_us", b.heartbeat_s * 1e6},
+            {"cycle_us", b.cycle_s * 1e6},
+            {"cycle_bits", b.cycle_bits},
+            {"load_percent", 100 * b.load},
+            {"heartbeat_load_percent", 100 * b.heartbeat_load},
+            {"ceiling_percent", ceiling_percent},
+            {"fits", b.load * 100 <= ceiling_percent},
+            {"max_rate_hz", b.maxRateHz(ceiling_percent / 100)},
+            {"summary", stewart::can::describe(in, b)},
+        };
+        std::cout << j.dump() << '\n';
+        return 0;
+      },
+      2);
 }

@@ -4,24 +4,24 @@
 //   stewart-can-codec decode ID HEX [--fd] [--rtr] [--ext]  -> {"kind": ..., fields} or error
 #include <cstdio>
 #include <cstdlib>
+#include <iostream>
 #include <limits>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "stewart/can/codec.hpp"
+#include "stewart/cli/cli.hpp"
 
 namespace {
 
 using namespace stewart::can;
 
+using nlohmann::ordered_json;
+
 [[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr,
-               "stewart-can-codec: error: %s\nusage: stewart-can-codec encode "
-               "nmt|sync|emcy|heartbeat|tpdo1|rpdo1|tpdo2|sdo key=value ...\n"
-               "       stewart-can-codec decode ID HEX [--fd] [--rtr] [--ext]\n"
-               "example: stewart-can-codec encode tpdo1 node=3 statusword=0x27 position=-5\n",
-               m.c_str());
-  std::exit(2);
+  stewart::cli::fail("stewart-can-codec", m);
 }
 
 long long num(const std::map<std::string, std::string>& kv, const std::string& k, long long dflt) {
@@ -52,12 +52,9 @@ T narrow(long long v, const char* key) {
   return static_cast<T>(v);
 }
 
-int encodeCmd(int argc, char** argv) {
-  if (argc < 3) usage("missing KIND");
-  const std::string kind = argv[2];
+int encodeCmd(const std::string& kind, const std::vector<std::string>& fields) {
   std::map<std::string, std::string> kv;
-  for (int i = 3; i < argc; ++i) {
-    const std::string a = argv[i];
+  for (const std::string& a : fields) {
     const auto eq = a.find('=');
     if (eq == std::string::npos) usage("expected key=value, got '" + a + "'");
     kv[a.substr(0, eq)] = a.substr(eq + 1);
@@ -98,18 +95,21 @@ int encodeCmd(int argc, char** argv) {
                  toString(r.error()));
     return 1;
   }
-  std::printf("{\"id\": %u, \"data\": \"%s\", \"fd\": %s}\n", r->id, hex(*r).c_str(),
-              r->fd ? "true" : "false");
+  std::cout << ordered_json{{"id", r->id}, {"data", hex(*r)}, {"fd", r->fd}}.dump() << '\n';
   return 0;
 }
 
-int decodeCmd(int argc, char** argv) {
-  if (argc < 4) usage("decode needs ID and HEX");
+struct DecodeArgs {
+  std::string id, hex;
+  bool fd = false, rtr = false, ext = false;
+};
+
+int decodeCmd(const DecodeArgs& a) {
   Frame f;
   char* end = nullptr;
-  f.id = static_cast<std::uint32_t>(std::strtoul(argv[2], &end, 0));
-  if (end == argv[2] || *end != '\0') usage(std::string("bad ID '") + argv[2] + "'");
-  const std::string h = argv[3] == std::string("-") ? "" : argv[3];
+  f.id = static_cast<std::uint32_t>(std::strtoul(a.id.c_str(), &end, 0));
+  if (end == a.id.c_str() || *end != '\0') usage("bad ID '" + a.id + "'");
+  const std::string h = a.hex == "-" ? "" : a.hex;
   if (h.size() % 2 != 0 || h.size() / 2 > kFdMaxLen) usage("HEX must be 0..64 bytes as hex digits");
   for (std::size_t i = 0; i < h.size() / 2; ++i) {
     const std::string byte = h.substr(2 * i, 2);  // kept alive: `end` points into it
@@ -117,58 +117,58 @@ int decodeCmd(int argc, char** argv) {
     if (*end != '\0') usage("bad hex '" + h + "'");
   }
   f.len = static_cast<std::uint8_t>(h.size() / 2);
-  for (int i = 4; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--fd")
-      f.fd = true;
-    else if (a == "--rtr")
-      f.rtr = true;
-    else if (a == "--ext")
-      f.extended = true;
-    else
-      usage("unknown flag '" + a + "'");
-  }
+  f.fd = a.fd;
+  f.rtr = a.rtr;
+  f.extended = a.ext;
   const auto r = decode(f);
   if (!r) {
-    std::printf("{\"error\": \"%s\"}\n", toString(r.error()));
+    std::cout << ordered_json{{"error", toString(r.error())}}.dump() << '\n';
     return 1;
   }
   std::visit(
       [](const auto& m) {
         using T = std::decay_t<decltype(m)>;
+        ordered_json j;
         if constexpr (std::is_same_v<T, Nmt>) {
-          std::printf("{\"kind\": \"nmt\", \"command\": %u, \"node\": %u}\n", unsigned(m.command),
-                      unsigned(m.node));
+          j = {{"kind", "nmt"}, {"command", unsigned(m.command)}, {"node", unsigned(m.node)}};
         } else if constexpr (std::is_same_v<T, Sync>) {
-          std::printf("{\"kind\": \"sync\", \"counter\": %u}\n", unsigned(m.counter));
+          j = {{"kind", "sync"}, {"counter", unsigned(m.counter)}};
         } else if constexpr (std::is_same_v<T, Emcy>) {
           unsigned long long v = 0;
           for (int i = 0; i < 5; ++i) v |= static_cast<unsigned long long>(m.vendor[i]) << (8 * i);
-          std::printf(
-              "{\"kind\": \"emcy\", \"node\": %u, \"error_code\": %u, \"error_register\": %u, "
-              "\"vendor\": %llu}\n",
-              unsigned(m.node), unsigned(m.error_code), unsigned(m.error_register), v);
+          j = {{"kind", "emcy"},
+               {"node", unsigned(m.node)},
+               {"error_code", unsigned(m.error_code)},
+               {"error_register", unsigned(m.error_register)},
+               {"vendor", v}};
         } else if constexpr (std::is_same_v<T, Heartbeat>) {
-          std::printf("{\"kind\": \"heartbeat\", \"node\": %u, \"state\": %u}\n", unsigned(m.node),
-                      unsigned(m.state));
+          j = {{"kind", "heartbeat"}, {"node", unsigned(m.node)}, {"state", unsigned(m.state)}};
         } else if constexpr (std::is_same_v<T, Tpdo1>) {
-          std::printf("{\"kind\": \"tpdo1\", \"node\": %u, \"statusword\": %u, \"position\": %d}\n",
-                      unsigned(m.node), unsigned(m.statusword), m.position);
+          j = {{"kind", "tpdo1"},
+               {"node", unsigned(m.node)},
+               {"statusword", unsigned(m.statusword)},
+               {"position", m.position}};
         } else if constexpr (std::is_same_v<T, Rpdo1>) {
-          std::printf(
-              "{\"kind\": \"rpdo1\", \"node\": %u, \"controlword\": %u, \"target_force\": %d}\n",
-              unsigned(m.node), unsigned(m.controlword), int(m.target_force));
+          j = {{"kind", "rpdo1"},
+               {"node", unsigned(m.node)},
+               {"controlword", unsigned(m.controlword)},
+               {"target_force", int(m.target_force)}};
         } else if constexpr (std::is_same_v<T, Tpdo2>) {
-          std::printf("{\"kind\": \"tpdo2\", \"node\": %u, \"velocity\": %d, \"force\": %d}\n",
-                      unsigned(m.node), m.velocity, int(m.force));
+          j = {{"kind", "tpdo2"},
+               {"node", unsigned(m.node)},
+               {"velocity", m.velocity},
+               {"force", int(m.force)}};
         } else {
-          std::printf(
-              "{\"kind\": \"sdo\", \"node\": %u, \"to_server\": %s, \"sdo\": \"%s\", \"index\": "
-              "%u, "
-              "\"subindex\": %u, \"value\": %u, \"size\": %u}\n",
-              unsigned(m.node), m.to_server ? "true" : "false", toString(m.kind), unsigned(m.index),
-              unsigned(m.subindex), m.value, unsigned(m.size));
+          j = {{"kind", "sdo"},
+               {"node", unsigned(m.node)},
+               {"to_server", m.to_server},
+               {"sdo", toString(m.kind)},
+               {"index", unsigned(m.index)},
+               {"subindex", unsigned(m.subindex)},
+               {"value", m.value},
+               {"size", unsigned(m.size)}};
         }
+        std::cout << j.dump() << '\n';
       },
       *r);
   return 0;
@@ -177,9 +177,23 @@ int decodeCmd(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2) usage("missing command");
-  const std::string cmd = argv[1];
-  if (cmd == "encode") return encodeCmd(argc, argv);
-  if (cmd == "decode") return decodeCmd(argc, argv);
-  usage("unknown command '" + cmd + "'");
+  CLI::App app{"The rig's C++ codec as a command: frames as JSON, for checking other codecs.",
+               "stewart-can-codec"};
+  stewart::cli::conventions(app,
+                            "stewart-can-codec encode tpdo1 node=3 statusword=0x27 position=-5");
+  app.require_subcommand(1);
+  std::string kind;
+  std::vector<std::string> fields;
+  CLI::App* enc = app.add_subcommand("encode", "KIND key=value ...: the frame as {id, data, fd}");
+  enc->add_option("kind", kind, "nmt|sync|emcy|heartbeat|tpdo1|rpdo1|tpdo2")->required();
+  enc->add_option("fields", fields, "key=value (integers, 0x... allowed)");
+  DecodeArgs d;
+  CLI::App* dec = app.add_subcommand("decode", "ID HEX: the frame's message as JSON");
+  dec->add_option("id", d.id, "COB-ID (0x... allowed)")->required();
+  dec->add_option("hex", d.hex, "payload as hex digits ('-' for none)")->required();
+  dec->add_flag("--fd", d.fd, "a CAN FD frame");
+  dec->add_flag("--rtr", d.rtr, "a remote frame");
+  dec->add_flag("--ext", d.ext, "a 29-bit identifier");
+  stewart::cli::parse(app, argc, argv);
+  return enc->parsed() ? encodeCmd(kind, fields) : decodeCmd(d);
 }

@@ -1,9 +1,12 @@
 // stewart-lcm-info: the fingerprints of the rig's LCM types and one encoded sample of each as
 // JSON, so that the Python side can check it decodes what the C++ side encodes.
 #include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "stewart/cli/cli.hpp"
 #include "stewart_lcm/can_batch_t.hpp"
 #include "stewart_lcm/can_frame_t.hpp"
 #include "stewart_lcm/controller_status_t.hpp"
@@ -38,7 +41,13 @@ stewart_lcm::can_frame_t sampleFrame() {
 
 }  // namespace
 
-int main() {
+int main(int argc, char** argv) {
+  CLI::App app{
+      "The LCM types' hashes and a sample encoding of each, as JSON (checked against the "
+      "Python encoding by test_lcm_types.py).",
+      "stewart-lcm-info"};
+  stewart::cli::conventions(app);
+  stewart::cli::parse(app, argc, argv);
   const auto frame = sampleFrame();
   stewart_lcm::can_batch_t batch;
   batch.utime = 2000;
@@ -61,15 +70,17 @@ int main() {
   truth.t_s = 1.5;
   truth.pose_m_rad[2] = 0.395;
   truth.drive_state[5] = 4;
-  std::printf(
-      "{\"can_frame_t\": {\"hash\": \"%016llx\", \"sample\": \"%s\"}, "
-      "\"can_batch_t\": {\"hash\": \"%016llx\", \"sample\": \"%s\"}, "
-      "\"controller_status_t\": {\"hash\": \"%016llx\", \"sample\": \"%s\"}, "
-      "\"plant_truth_t\": {\"hash\": \"%016llx\", \"sample\": \"%s\"}}\n",
-      static_cast<unsigned long long>(stewart_lcm::can_frame_t::getHash()), hexOf(frame).c_str(),
-      static_cast<unsigned long long>(stewart_lcm::can_batch_t::getHash()), hexOf(batch).c_str(),
-      static_cast<unsigned long long>(stewart_lcm::controller_status_t::getHash()),
-      hexOf(status).c_str(), static_cast<unsigned long long>(stewart_lcm::plant_truth_t::getHash()),
-      hexOf(truth).c_str());
+  const auto entry = [](unsigned long long hash, const std::string& sample) {
+    char h[17];
+    std::snprintf(h, sizeof h, "%016llx", hash);
+    return nlohmann::ordered_json{{"hash", h}, {"sample", sample}};
+  };
+  const nlohmann::ordered_json j = {
+      {"can_frame_t", entry(stewart_lcm::can_frame_t::getHash(), hexOf(frame))},
+      {"can_batch_t", entry(stewart_lcm::can_batch_t::getHash(), hexOf(batch))},
+      {"controller_status_t", entry(stewart_lcm::controller_status_t::getHash(), hexOf(status))},
+      {"plant_truth_t", entry(stewart_lcm::plant_truth_t::getHash(), hexOf(truth))},
+  };
+  std::cout << j.dump() << '\n';
   return 0;
 }

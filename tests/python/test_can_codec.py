@@ -243,4 +243,4 @@ def test_busload_command_gives_the_spec_numbers(tmp_path):
     assert out["cycle_bits"] == 1325 and out["load_percent"] == pytest.approx(66.25)
     assert out["fits"] is True
     r = subprocess.run([str(exe), "--rate", "abc"], capture_output=True, text=True)
-    assert r.returncode == 2 and "--rate expects a number" in r.stderr
+    assert r.returncode == 2 and "--rate: expects a number" in r.stderr

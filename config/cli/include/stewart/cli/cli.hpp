@@ -1,0 +1,90 @@
+// stewart::cli: what every executable's main() shares, on CLI11: --help and --version, errors
+// that name the flag ("NAME: error: MESSAGE (see NAME --help)") and exit code 2.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <functional>
+#include <string>
+
+namespace stewart::cli {
+
+/// The project's version (CMake's project version).
+inline constexpr const char* kVersion = STEWART_HIL_VERSION;
+
+/// The project's conventions on an app constructed as CLI::App app{DESCRIPTION, NAME}: an
+/// `example` line after the options, and --version.
+inline void conventions(CLI::App& app, const std::string& example = "") {
+  app.set_version_flag("--version", app.get_name() + " " + kVersion);
+  if (!example.empty()) app.footer("example: " + example);
+  app.get_formatter()->column_width(28);
+}
+
+/// Prints "NAME: error: MESSAGE (see NAME --help)" on stderr and exits with 2.
+[[noreturn]] inline void fail(const std::string& name, const std::string& message) {
+  std::fprintf(stderr, "%s: error: %s (see %s --help)\n", name.c_str(), message.c_str(),
+               name.c_str());
+  std::exit(2);
+}
+
+/// Parses the command line: --help and --version print and exit 0; a bad flag or value exits
+/// through fail() with CLI11's message, which names the flag.
+inline void parse(CLI::App& app, int argc, char** argv) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    std::exit(app.exit(e));
+  } catch (const CLI::CallForAllHelp& e) {
+    std::exit(app.exit(e));
+  } catch (const CLI::CallForVersion& e) {
+    std::exit(app.exit(e));
+  } catch (const CLI::ParseError& e) {
+    fail(app.get_name(), e.what());
+  }
+}
+
+/// A finite number (CLI11 converts "nan" and "inf" to doubles; no rig quantity is either).
+inline const CLI::Validator kFinite(
+    [](std::string& s) -> std::string {
+      double v = 0;
+      if (!CLI::detail::lexical_cast(s, v) || !std::isfinite(v))
+        return "expects a finite number, got '" + s + "'";
+      return {};
+    },
+    "FINITE");
+
+/// A finite number >= 0.
+inline const CLI::Validator kNonNegative(
+    [](std::string& s) -> std::string {
+      double v = 0;
+      if (!CLI::detail::lexical_cast(s, v) || !std::isfinite(v) || v < 0)
+        return "expects a number >= 0, got '" + s + "'";
+      return {};
+    },
+    ">=0");
+
+/// A finite number > 0.
+inline const CLI::Validator kPositive(
+    [](std::string& s) -> std::string {
+      double v = 0;
+      if (!CLI::detail::lexical_cast(s, v) || !std::isfinite(v) || v <= 0)
+        return "expects a number > 0, got '" + s + "'";
+      return {};
+    },
+    ">0");
+
+/// Runs `body` (a main() after parsing); an exception that escapes it is reported as
+/// "NAME: error: WHAT" with exit code `code` (1: a run-time failure; 2: bad input).
+inline int guarded(const std::string& name, const std::function<int()>& body, int code = 1) {
+  try {
+    return body();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s: error: %s\n", name.c_str(), e.what());
+    return code;
+  }
+}
+
+}  // namespace stewart::cli
