@@ -9,5 +9,5 @@ find_package(Threads REQUIRED)
 add_executable(stewart_can2lcm_main main.cpp)
 add_executable(stewart::can2lcm_main ALIAS stewart_can2lcm_main)
 set_target_properties(stewart_can2lcm_main PROPERTIES OUTPUT_NAME stewart-can2lcm)
-target_link_libraries(stewart_can2lcm_main PRIVATE stewart::can2lcm stewart::can_transport stewart::rt
+target_link_libraries(stewart_can2lcm_main PRIVATE stewart::can2lcm stewart::can_transport stewart::rt stewart::cli
                                                    Threads::Threads stewart::warnings)

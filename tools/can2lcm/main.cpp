@@ -20,42 +20,16 @@
 
 #include "stewart/can/socketcan.hpp"
 #include "stewart/can2lcm/batcher.hpp"
+#include "stewart/cli/cli.hpp"
 #include "stewart/linux/spsc_ring.hpp"
 
 namespace {
 
 using namespace stewart;
 
-constexpr const char* kUsage =
-    R"(usage: stewart-can2lcm --can IFACE --lcm URL [--channel NAME] [--batch N] [--batch-age-ms MS]
-                       [--rcvbuf BYTES] [--duration S] [--ready-file FILE]
-Publishes every CAN frame seen on IFACE (classic, FD, error frames) with its kernel receive
-timestamp on LCM channel NAME (default CAN_RAW) as stewart_lcm.can_batch_t, at most N frames per
-message (default 64) and no frame older than MS in the bridge (default 2). SO_RCVBUF is set to
-BYTES (default 8388608; SO_RCVBUFFORCE as root). Runs until SIGINT/SIGTERM or S seconds, then
-publishes what it holds and prints a JSON summary (frames, messages, kernel_drops, own_drops).
---ready-file is written once the socket is open (so a caller can start the traffic after it).
-The URL must carry ttl=0: nothing is to leave this machine.
-example: stewart-can2lcm --can vcan0 --lcm 'udpm://239.255.76.67:7667?ttl=0'
-)";
-
 std::atomic<int> g_signal{0};
 void onSignal(int sig) {
   g_signal.store(sig);
-}
-
-[[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr, "stewart-can2lcm: error: %s (see stewart-can2lcm --help)\n", m.c_str());
-  std::exit(2);
-}
-
-double num(const std::string& flag, const char* s, double lo, double hi) {
-  char* end = nullptr;
-  const double v = std::strtod(s, &end);
-  if (end == s || *end != '\0' || !std::isfinite(v) || v < lo || v > hi)
-    usage(flag + " expects a number in [" + std::to_string(lo) + ", " + std::to_string(hi) +
-          "], got '" + s + "'");
-  return v;
 }
 
 std::int64_t monoNs() {
@@ -73,38 +47,39 @@ struct Options {
 
 Options parse(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "-h" || a == "--help") {
-      std::fputs(kUsage, stdout);
-      std::exit(0);
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const char* v = argv[++i];
-    if (a == "--can")
-      o.iface = v;
-    else if (a == "--lcm")
-      o.url = v;
-    else if (a == "--channel")
-      o.batch.channel = v;
-    else if (a == "--batch")
-      o.batch.max_frames = static_cast<int>(num(a, v, 1, 1024));
-    else if (a == "--batch-age-ms")
-      o.batch.max_age_ns = static_cast<std::int64_t>(num(a, v, 0, 1000) * 1e6);
-    else if (a == "--rcvbuf")
-      o.rcvbuf_bytes = static_cast<int>(num(a, v, 4096, 1 << 30));
-    else if (a == "--duration")
-      o.duration_s = num(a, v, 0, 1e7);
-    else if (a == "--ready-file")
-      o.ready_file = v;
-    else
-      usage("unknown argument '" + a + "'");
-  }
-  if (o.iface.empty()) usage("--can IFACE is required");
-  if (o.url.empty()) usage("--lcm URL is required");
-  if (o.url.rfind("udpm://", 0) == 0 && o.url.find("ttl=0") == std::string::npos)
-    usage("--lcm " + o.url + " must carry ttl=0 (nothing may leave this machine)");
-  if (o.batch.channel.empty()) usage("--channel must not be empty");
+  double batch_age_ms = 2.0;
+  CLI::App app{
+      "Publishes every CAN frame seen on IFACE (classic, FD, error frames) with its kernel "
+      "receive timestamp on LCM as stewart_lcm.can_batch_t, at most N frames per message "
+      "and none older than MS in the bridge. Runs until SIGINT/SIGTERM or --duration, "
+      "then publishes what it holds and prints a JSON summary (frames, messages, "
+      "kernel_drops, own_drops).",
+      "stewart-can2lcm"};
+  stewart::cli::conventions(app,
+                            "stewart-can2lcm --can vcan0 --lcm 'udpm://239.255.76.67:7667?ttl=0'");
+  app.add_option("--can", o.iface, "SocketCAN interface")->required();
+  app.add_option("--lcm", o.url, "LCM URL (udpm:// needs ttl=0)")
+      ->required()
+      ->check(stewart::cli::kLocalLcmUrl);
+  app.add_option("--channel", o.batch.channel, "LCM channel")
+      ->capture_default_str()
+      ->check([](const std::string& c) {
+        return c.empty() ? std::string("must not be empty") : std::string();
+      });
+  app.add_option("--batch", o.batch.max_frames, "frames per message at most")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  app.add_option("--batch-age-ms", batch_age_ms, "no frame older than this in the bridge [ms]")
+      ->check(CLI::Range(0.0, 1000.0))
+      ->capture_default_str();
+  app.add_option("--rcvbuf", o.rcvbuf_bytes, "SO_RCVBUF [bytes] (SO_RCVBUFFORCE as root)")
+      ->check(CLI::Range(4096, 1 << 30))
+      ->capture_default_str();
+  app.add_option("--duration", o.duration_s, "seconds to run (0: until a signal)")
+      ->check(CLI::Range(0.0, 1e7));
+  app.add_option("--ready-file", o.ready_file, "written once the socket is open");
+  stewart::cli::parse(app, argc, argv);
+  o.batch.max_age_ns = static_cast<std::int64_t>(batch_age_ms * 1e6);
   return o;
 }
 
@@ -176,7 +151,7 @@ int main(int argc, char** argv) {
   try {
     batcher = std::make_unique<can2lcm::Batcher>(lc, o.batch);
   } catch (const std::invalid_argument& e) {
-    usage(e.what());
+    stewart::cli::fail("stewart-can2lcm", e.what());
   }
   auto ring = std::make_unique<Ring>();
   ReaderState st;

@@ -24,33 +24,13 @@
 #include <ctime>
 #include <string>
 
+#include "stewart/cli/cli.hpp"
+
 namespace {
 
 volatile std::sig_atomic_t g_signal = 0;
 void onSignal(int sig) {
   g_signal = sig;
-}
-
-constexpr const char* kUsage =
-    "usage: stewart-can-pacer --can IFACE [--frames N] [--rate HZ] [--per-cycle K] [--id-base ID]\n"
-    "  sends N numbered frames (default 10000) in cycles of K frames (default 13) at HZ cycles/s\n"
-    "  (default 500), ids ID..ID+K-1 (default 0x100); prints a JSON summary on stdout.\n"
-    "example: stewart-can-pacer --can vcan0 --frames 10000 --rate 500 --per-cycle 13\n";
-
-[[noreturn]] void usage(const std::string& msg) {
-  std::fprintf(stderr, "stewart-can-pacer: error: %s\n%s", msg.c_str(), kUsage);
-  std::exit(2);
-}
-
-long parseLong(const char* flag, const char* s, long lo, long hi) {
-  char* end = nullptr;
-  errno = 0;
-  const long v = std::strtol(s, &end, 0);
-  if (errno != 0 || end == s || *end != '\0' || v < lo || v > hi) {
-    usage(std::string(flag) + " expects an integer in [" + std::to_string(lo) + ", " +
-          std::to_string(hi) + "], got '" + s + "'");
-  }
-  return v;
 }
 
 std::uint32_t realtimeMicros() {
@@ -70,31 +50,30 @@ void put32(std::uint8_t* p, std::uint32_t v) {
 int main(int argc, char** argv) {
   std::string iface;
   long frames = 10000, rate_hz = 500, per_cycle = 13, id_base = 0x100;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "-h" || a == "--help") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const char* v = argv[++i];
-    if (a == "--can") {
-      iface = v;
-    } else if (a == "--frames") {
-      frames = parseLong("--frames", v, 1, 100'000'000);
-    } else if (a == "--rate") {
-      rate_hz = parseLong("--rate", v, 1, 10'000);
-    } else if (a == "--per-cycle") {
-      per_cycle = parseLong("--per-cycle", v, 1, 1000);
-    } else if (a == "--id-base") {
-      id_base = parseLong("--id-base", v, 0, 0x7ff);
-    } else {
-      usage("unknown argument '" + a + "'");
-    }
-  }
-  if (iface.empty()) usage("missing --can IFACE");
-  if (iface.size() >= IFNAMSIZ) usage("interface name too long: " + iface);
-  if (id_base + per_cycle - 1 > 0x7ff) usage("--id-base + --per-cycle exceeds the 11-bit id range");
+  CLI::App app{
+      "Sends N numbered frames in cycles of K frames at HZ cycles/s, ids ID..ID+K-1; "
+      "a JSON summary on stdout.",
+      "stewart-can-pacer"};
+  stewart::cli::conventions(
+      app, "stewart-can-pacer --can vcan0 --frames 10000 --rate 500 --per-cycle 13");
+  app.add_option("--can", iface, "SocketCAN interface")->required();
+  app.add_option("--frames", frames, "frames to send")
+      ->check(CLI::Range(1L, 100'000'000L))
+      ->capture_default_str();
+  app.add_option("--rate", rate_hz, "cycles per second [Hz]")
+      ->check(CLI::Range(1L, 10'000L))
+      ->capture_default_str();
+  app.add_option("--per-cycle", per_cycle, "frames per cycle")
+      ->check(CLI::Range(1L, 1000L))
+      ->capture_default_str();
+  app.add_option("--id-base", id_base, "first CAN-ID")
+      ->check(CLI::Range(0L, 0x7ffL))
+      ->capture_default_str();
+  stewart::cli::parse(app, argc, argv);
+  if (iface.size() >= IFNAMSIZ)
+    stewart::cli::fail("stewart-can-pacer", "interface name too long: " + iface);
+  if (id_base + per_cycle - 1 > 0x7ff)
+    stewart::cli::fail("stewart-can-pacer", "--id-base + --per-cycle exceeds the 11-bit id range");
 
   const int fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
   if (fd < 0) {

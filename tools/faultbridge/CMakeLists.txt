@@ -8,5 +8,6 @@ target_link_libraries(stewart_faultbridge PUBLIC stewart::can_codec stewart::con
 add_executable(stewart_faultbridge_main main.cpp)
 add_executable(stewart::faultbridge_main ALIAS stewart_faultbridge_main)
 set_target_properties(stewart_faultbridge_main PROPERTIES OUTPUT_NAME stewart-faultbridge)
-target_link_libraries(stewart_faultbridge_main PRIVATE stewart::faultbridge stewart::can_transport
+target_link_libraries(stewart_faultbridge_main PRIVATE stewart::faultbridge stewart::can_transport stewart::cli
+                                                       nlohmann_json::nlohmann_json
                                                        stewart::lcm_types stewart::warnings)

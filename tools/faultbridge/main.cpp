@@ -10,12 +10,15 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "stewart/can/socketcan.hpp"
+#include "stewart/cli/cli.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/faultbridge/bridge.hpp"
 #include "stewart_lcm/fault_injection_t.hpp"
@@ -24,24 +27,9 @@ namespace {
 
 using namespace stewart;
 
-constexpr const char* kUsage =
-    R"(usage: stewart-faultbridge --controller IFACE --plant IFACE [--rules RULES.toml] [--lcm URL]
-                           [--duration S] [--ready-file FILE]
-Forwards every CAN frame between the controller's interface and the plant's, both ways, with the
-faults of RULES.toml (docs/reliability.md) applied; each application is published on LCM channel
-FAULT_INJECTION (--lcm, which must carry ttl=0). Without --rules it only forwards. Runs until
-SIGINT/SIGTERM or --duration seconds, then prints a JSON summary.
-example: stewart-faultbridge --controller vcan0 --plant vcan1 --rules faults.toml --lcm 'udpm://239.255.76.67:7667?ttl=0'
-)";
-
 std::atomic<int> g_signal{0};
 void onSignal(int sig) {
   g_signal.store(sig);
-}
-
-[[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr, "stewart-faultbridge: error: %s\n%s", m.c_str(), kUsage);
-  std::exit(2);
 }
 
 struct Options {
@@ -51,36 +39,26 @@ struct Options {
 
 Options parse(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      std::fputs(kUsage, stdout);
-      std::exit(0);
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const std::string v = argv[++i];
-    if (a == "--controller")
-      o.ctrl = v;
-    else if (a == "--plant")
-      o.plant = v;
-    else if (a == "--rules")
-      o.rules = v;
-    else if (a == "--lcm")
-      o.url = v;
-    else if (a == "--ready-file")
-      o.ready_file = v;
-    else if (a == "--duration") {
-      char* end = nullptr;
-      o.duration_s = std::strtod(v.c_str(), &end);
-      if (end == v.c_str() || *end || !(o.duration_s > 0)) usage("--duration expects seconds > 0");
-    } else {
-      usage("unknown argument '" + a + "'");
-    }
-  }
-  if (o.ctrl.empty() || o.plant.empty()) usage("--controller IFACE and --plant IFACE are required");
-  if (o.ctrl == o.plant) usage("--controller and --plant must be two interfaces");
-  if (!o.url.empty() && o.url.find("ttl=0") == std::string::npos)
-    usage("--lcm " + o.url + " must carry ttl=0 (nothing may leave this machine)");
+  CLI::App app{
+      "Forwards every CAN frame between the controller's interface and the plant's, both "
+      "ways, with the faults of RULES.toml (docs/reliability.md) applied; each application "
+      "is published on LCM channel FAULT_INJECTION. Without --rules it only forwards. Runs "
+      "until SIGINT/SIGTERM or --duration, then prints a JSON summary.",
+      "stewart-faultbridge"};
+  stewart::cli::conventions(app,
+                            "stewart-faultbridge --controller vcan0 --plant vcan1 --rules "
+                            "faults.toml --lcm 'udpm://239.255.76.67:7667?ttl=0'");
+  app.add_option("--controller", o.ctrl, "the controller's interface")->required();
+  app.add_option("--plant", o.plant, "the plant's interface")->required();
+  app.add_option("--rules", o.rules, "fault rules (TOML)");
+  app.add_option("--lcm", o.url, "LCM URL for FAULT_INJECTION (udpm:// needs ttl=0)")
+      ->check(stewart::cli::kLocalLcmUrl);
+  app.add_option("--duration", o.duration_s, "seconds to run (default: until a signal)")
+      ->check(stewart::cli::kPositive);
+  app.add_option("--ready-file", o.ready_file, "written once both sockets are open");
+  stewart::cli::parse(app, argc, argv);
+  if (o.ctrl == o.plant)
+    stewart::cli::fail("stewart-faultbridge", "--controller and --plant must be two interfaces");
   return o;
 }
 
@@ -110,15 +88,6 @@ struct Latency {
     return max_us;
   }
 };
-
-std::string jsonString(const std::string& s) {
-  std::string o = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') o += '\\';
-    if (static_cast<unsigned char>(c) >= 0x20) o += c;
-  }
-  return o + "\"";
-}
 
 }  // namespace
 
@@ -212,30 +181,31 @@ int main(int argc, char** argv) {
   }
   const faultbridge::BridgeStats& st = bridge.stats();
   const auto cs = ctrl->stats(), ps = plant->stats();
-  std::printf("{\"controller\": %s, \"plant\": %s, \"syncs\": %lld, ", jsonString(o.ctrl).c_str(),
-              jsonString(o.plant).c_str(), static_cast<long long>(st.syncs));
-  std::printf("\"to_plant\": {\"received\": %llu, \"forwarded\": %llu}, ",
-              static_cast<unsigned long long>(st.received[0]),
-              static_cast<unsigned long long>(st.forwarded[0]));
-  std::printf("\"to_controller\": {\"received\": %llu, \"forwarded\": %llu}, ",
-              static_cast<unsigned long long>(st.received[1]),
-              static_cast<unsigned long long>(st.forwarded[1]));
-  std::printf("\"network_down\": %llu, ",
-              static_cast<unsigned long long>(cs.network_down + ps.network_down));
-  std::printf("\"send_failures\": %llu, \"delay_overflow\": %llu, \"kernel_drops\": %llu, ",
-              static_cast<unsigned long long>(st.send_failures),
-              static_cast<unsigned long long>(st.delay_overflow),
-              static_cast<unsigned long long>(cs.kernel_drops + ps.kernel_drops));
-  std::printf("\"latency_us\": {\"n\": %llu, \"p50\": %.0f, \"p99\": %.0f, \"max\": %.1f}, ",
-              static_cast<unsigned long long>(lat.n), lat.quantile(0.5), lat.quantile(0.99),
-              lat.max_us);
-  std::printf("\"rules\": [");
+  nlohmann::ordered_json applied = nlohmann::ordered_json::array();
   for (std::size_t k = 0; k < rules.rules.size(); ++k) {
     const config::FaultRule& r = rules.rules[k];
-    std::printf("%s{\"name\": %s, \"action\": \"%s\", \"line\": %d, \"applied\": %llu}",
-                k ? ", " : "", jsonString(r.name).c_str(), config::toString(r.action), r.line,
-                static_cast<unsigned long long>(st.applied[k]));
+    applied.push_back({{"name", r.name},
+                       {"action", config::toString(r.action)},
+                       {"line", r.line},
+                       {"applied", st.applied[k]}});
   }
-  std::printf("]}\n");
+  const nlohmann::ordered_json j = {
+      {"controller", o.ctrl},
+      {"plant", o.plant},
+      {"syncs", st.syncs},
+      {"to_plant", {{"received", st.received[0]}, {"forwarded", st.forwarded[0]}}},
+      {"to_controller", {{"received", st.received[1]}, {"forwarded", st.forwarded[1]}}},
+      {"network_down", cs.network_down + ps.network_down},
+      {"send_failures", st.send_failures},
+      {"delay_overflow", st.delay_overflow},
+      {"kernel_drops", cs.kernel_drops + ps.kernel_drops},
+      {"latency_us",
+       {{"n", lat.n},
+        {"p50", lat.quantile(0.5)},
+        {"p99", lat.quantile(0.99)},
+        {"max", lat.max_us}}},
+      {"rules", applied},
+  };
+  std::cout << j.dump() << '\n';
   return 0;
 }

@@ -2,4 +2,4 @@
 add_executable(stewart_stall main.cpp)
 add_executable(stewart::stall ALIAS stewart_stall)
 set_target_properties(stewart_stall PROPERTIES OUTPUT_NAME stewart-stall)
-target_link_libraries(stewart_stall PRIVATE stewart::warnings)
+target_link_libraries(stewart_stall PRIVATE stewart::cli stewart::warnings)

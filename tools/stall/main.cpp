@@ -18,33 +18,13 @@
 #include <ctime>
 #include <string>
 
-namespace {
+#include "stewart/cli/cli.hpp"
 
-constexpr const char* kUsage =
-    R"(usage: stewart-stall --cpu C --priority P --period-us T --stall-us S --every N
-                     [--offset-us D] [--duration S]
-Every N periods of T us plus D us (default 0), busy-spins S us at SCHED_FIFO priority P on CPU C (the controller's CPU,
-above its priority) until SIGINT/SIGTERM or --duration seconds. Prints a JSON summary on exit.
-example: stewart-stall --cpu 1 --priority 90 --period-us 20000 --stall-us 30000 --every 20
-)";
+namespace {
 
 volatile std::sig_atomic_t g_stop = 0;
 void onSignal(int) {
   g_stop = 1;
-}
-
-[[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr, "stewart-stall: error: %s (see stewart-stall --help)\n", m.c_str());
-  std::exit(2);
-}
-
-double num(const std::string& flag, const char* s, double lo, double hi) {
-  char* end = nullptr;
-  const double v = std::strtod(s, &end);
-  if (end == s || *end != '\0' || !std::isfinite(v) || v < lo || v > hi)
-    usage(flag + " expects a number in [" + std::to_string(static_cast<long long>(lo)) + ", " +
-          std::to_string(static_cast<long long>(hi)) + "], got '" + s + "'");
-  return v;
 }
 
 std::int64_t nowNs() {
@@ -59,35 +39,33 @@ int main(int argc, char** argv) {
   int cpu = -1, priority = 0;
   long every = 0;
   double period_us = 0, stall_us = 0, duration_s = 0, offset_us = 0;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "-h" || a == "--help") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const char* v = argv[++i];
-    if (a == "--cpu")
-      cpu = static_cast<int>(num(a, v, 0, CPU_SETSIZE - 1));
-    else if (a == "--priority")
-      priority = static_cast<int>(num(a, v, 1, 99));
-    else if (a == "--period-us")
-      period_us = num(a, v, 100, 1e7);
-    else if (a == "--stall-us")
-      stall_us = num(a, v, 1, 1e7);
-    else if (a == "--every")
-      every = static_cast<long>(num(a, v, 1, 1e6));
-    else if (a == "--duration")
-      duration_s = num(a, v, 0, 1e6);
-    else if (a == "--offset-us")
-      offset_us = num(a, v, 0, 1e7);
-    else
-      usage("unknown argument '" + a + "'");
-  }
-  if (cpu < 0 || priority == 0 || period_us == 0 || stall_us == 0 || every == 0)
-    usage("--cpu, --priority, --period-us, --stall-us and --every are required");
+  CLI::App app{
+      "Every N periods of T us plus D us, busy-spins S us at SCHED_FIFO priority P on "
+      "CPU C (the controller's CPU, above its priority) until SIGINT/SIGTERM or "
+      "--duration seconds; a JSON summary on exit. The timing tests' negative control.",
+      "stewart-stall"};
+  stewart::cli::conventions(
+      app, "stewart-stall --cpu 1 --priority 90 --period-us 20000 --stall-us 30000 --every 20");
+  app.add_option("--cpu", cpu, "CPU to pin to")->required()->check(CLI::Range(0, CPU_SETSIZE - 1));
+  app.add_option("--priority", priority, "SCHED_FIFO priority")
+      ->required()
+      ->check(CLI::Range(1, 99));
+  app.add_option("--period-us", period_us, "period T [us]")
+      ->required()
+      ->check(CLI::Range(100.0, 1e7));
+  app.add_option("--stall-us", stall_us, "stall S [us]")->required()->check(CLI::Range(1.0, 1e7));
+  app.add_option("--every", every, "a stall every N periods")
+      ->required()
+      ->check(CLI::Range(1L, 1000000L));
+  app.add_option("--offset-us", offset_us, "added to each step, sweeps the phase [us]")
+      ->check(CLI::Range(0.0, 1e7));
+  app.add_option("--duration", duration_s, "seconds to run (0: until a signal)")
+      ->check(CLI::Range(0.0, 1e6));
+  stewart::cli::parse(app, argc, argv);
   if (stall_us >= period_us * static_cast<double>(every) + offset_us)
-    usage("--stall-us must be shorter than --every periods (the CPU would never be free)");
+    stewart::cli::fail(
+        "stewart-stall",
+        "--stall-us must be shorter than --every periods (the CPU would never be free)");
 
   cpu_set_t set;
   CPU_ZERO(&set);

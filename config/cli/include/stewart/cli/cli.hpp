@@ -76,6 +76,16 @@ inline const CLI::Validator kPositive(
     },
     ">0");
 
+/// An LCM URL that keeps the traffic on this machine: a udpm:// (multicast) URL must carry
+/// ttl=0; other providers (file://, memq://) pass.
+inline const CLI::Validator kLocalLcmUrl(
+    [](std::string& url) -> std::string {
+      if (url.rfind("udpm://", 0) == 0 && url.find("ttl=0") == std::string::npos)
+        return url + " must carry ttl=0 (nothing may leave this machine)";
+      return {};
+    },
+    "URL");
+
 /// Runs `body` (a main() after parsing); an exception that escapes it is reported as
 /// "NAME: error: WHAT" with exit code `code` (1: a run-time failure; 2: bad input).
 inline int guarded(const std::string& name, const std::function<int()>& body, int code = 1) {
