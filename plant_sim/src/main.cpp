@@ -15,6 +15,7 @@
 #include <string>
 
 #include "stewart/can/socketcan.hpp"
+#include "stewart/cli/cli.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/plant/bus_timing.hpp"
 #include "stewart/plant/plant.hpp"
@@ -24,29 +25,9 @@ namespace {
 
 using namespace stewart;
 
-constexpr const char* kUsage =
-    R"(usage: stewart-plant [--can IFACE] [--config RIG.toml] [--mode realtime|lockstep]
-                     [--bus-timing] [--scenario SCENARIO.toml] [--lcm URL] [--duration S]
-       stewart-plant --dump-od
-Emulates the six drives (nodes 1..6) of the rig on IFACE (default: bus.interface of the config)
-and integrates the platform's dynamics; runs until SIGINT/SIGTERM or --duration S of wall time,
-then prints a JSON summary on stdout. Flags override the config ([plant], docs/config.md).
-  --mode lockstep  exactly one period 0x1006 of physics per SYNC (deterministic)
-  --bus-timing     every frame the drives send waits for its worst-case bit time, serialized
-  --scenario F     timed disturbances and faults (docs/plant.md)
-  --lcm URL        plant truth on channel PLANT_TRUTH after each SYNC (use ?ttl=0)
-  --dump-od        the object dictionary of node 1 as JSON (for the EDS cross-check), no CAN
-example: stewart-plant --can vcan0 --mode lockstep --scenario config/scenarios/z_step.toml
-)";
-
 volatile std::sig_atomic_t g_stop = 0;
 void onSignal(int) {
   g_stop = 1;
-}
-
-[[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr, "stewart-plant: error: %s (see stewart-plant --help)\n", m.c_str());
-  std::exit(2);
 }
 
 std::int64_t nowNs() {
@@ -63,41 +44,29 @@ struct Options {
 
 Options parse(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "-h" || a == "--help") {
-      std::fputs(kUsage, stdout);
-      std::exit(0);
-    }
-    if (a == "--bus-timing") {
-      o.bus_timing = true;
-      continue;
-    }
-    if (a == "--dump-od") {
-      o.dump_od = true;
-      continue;
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const std::string v = argv[++i];
-    if (a == "--can")
-      o.can = v;
-    else if (a == "--config")
-      o.config = v;
-    else if (a == "--mode")
-      o.mode = v;
-    else if (a == "--scenario")
-      o.scenario = v;
-    else if (a == "--lcm")
-      o.lcm = v;
-    else if (a == "--duration") {
-      char* end = nullptr;
-      o.duration_s = std::strtod(v.c_str(), &end);
-      if (end == v.c_str() || *end || !(o.duration_s > 0)) usage("--duration expects S > 0");
-    } else
-      usage("unknown argument '" + a + "'");
-  }
-  if (!o.mode.empty() && o.mode != "realtime" && o.mode != "lockstep")
-    usage("--mode must be realtime or lockstep, got '" + o.mode + "'");
+  CLI::App app{
+      "Emulates the six drives (nodes 1..6) of the rig on IFACE and integrates the "
+      "platform's dynamics; runs until SIGINT/SIGTERM or --duration seconds of wall "
+      "time, then prints a JSON summary on stdout. Flags override the rig file ([plant], "
+      "docs/config.md).",
+      "stewart-plant"};
+  stewart::cli::conventions(
+      app, "stewart-plant --can vcan0 --mode lockstep --scenario config/scenarios/z_step.toml");
+  app.add_option("--can", o.can, "SocketCAN interface (default: the rig file's bus.interface)");
+  app.add_option("--config", o.config, "rig file (docs/config.md)")->capture_default_str();
+  app.add_option("--mode", o.mode,
+                 "realtime, or lockstep: exactly one period 0x1006 of physics per SYNC")
+      ->check(CLI::IsMember({"realtime", "lockstep"}));
+  app.add_flag("--bus-timing", o.bus_timing,
+               "every frame the drives send waits for its worst-case bit time, serialized");
+  app.add_option("--scenario", o.scenario, "timed disturbances and faults (docs/plant.md)");
+  app.add_option("--lcm", o.lcm, "plant truth on channel PLANT_TRUTH (udpm:// needs ttl=0)")
+      ->check(stewart::cli::kLocalLcmUrl);
+  app.add_option("--duration", o.duration_s, "seconds of wall time (default: until a signal)")
+      ->check(stewart::cli::kPositive);
+  app.add_flag("--dump-od", o.dump_od,
+               "the object dictionary of node 1 as JSON (for the EDS cross-check), no CAN");
+  stewart::cli::parse(app, argc, argv);
   return o;
 }
 

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "stewart/cli/cli.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/controller/controller.hpp"
 #include "stewart/controller/run_io.hpp"
@@ -17,69 +18,32 @@ namespace {
 
 using namespace stewart;
 
-constexpr const char* kUsage =
-    R"(usage: stewart-sil [--config RIG.toml] [--scenario SCENARIO.toml]
-                   [--trajectory hold|circle|step|FILE] [--outer-loop lqr|pd] [--rate HZ]
-                   [--duration S] [--circle-radius M] [--circle-period S] [--csv FILE]
-Runs stewart-controller's cycle and stewart-plant's drives and dynamics in one process over the
-in-memory bus, in lockstep with simulated time: boot, SDO configuration, enable sequence, then
-the trajectory for S seconds, then the safe stop. Prints a JSON summary; --csv writes one row per
-cycle (the columns of stewart-controller --csv).
-example: stewart-sil --trajectory circle --outer-loop lqr --duration 4 --csv results/sil.csv
-)";
-
 [[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr, "stewart-sil: error: %s (see stewart-sil --help)\n", m.c_str());
-  std::exit(2);
-}
-
-double num(const std::string& flag, const char* s) {
-  char* end = nullptr;
-  const double v = std::strtod(s, &end);
-  if (end == s || *end != '\0' || !std::isfinite(v))
-    usage(flag + " expects a number, got '" + s + "'");
-  return v;
+  stewart::cli::fail("stewart-sil", m);
 }
 
 struct Options {
-  std::string config = config::shippedConfigFile("rig.toml").string(), scenario, trajectory = "hold", outer_loop, csv;
+  std::string config = config::shippedConfigFile("rig.toml").string(), scenario,
+              trajectory = "hold", outer_loop, csv;
   double duration_s = 2.0, rate_hz = -1;
   controller::TrajectoryOptions traj;
 };
 
 Options parse(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "-h" || a == "--help") {
-      std::fputs(kUsage, stdout);
-      std::exit(0);
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const char* v = argv[++i];
-    if (a == "--config")
-      o.config = v;
-    else if (a == "--scenario")
-      o.scenario = v;
-    else if (a == "--trajectory")
-      o.trajectory = v;
-    else if (a == "--outer-loop")
-      o.outer_loop = v;
-    else if (a == "--csv")
-      o.csv = v;
-    else if (a == "--duration")
-      o.duration_s = num(a, v);
-    else if (a == "--rate")
-      o.rate_hz = num(a, v);
-    else if (a == "--circle-radius")
-      o.traj.circle_radius_m = num(a, v);
-    else if (a == "--circle-period")
-      o.traj.circle_period_s = num(a, v);
-    else
-      usage("unknown argument '" + a + "'");
-  }
-  if (!o.outer_loop.empty() && o.outer_loop != "lqr" && o.outer_loop != "pd")
-    usage("--outer-loop must be lqr or pd, got '" + o.outer_loop + "'");
+  CLI::App app{
+      "Runs stewart-controller's cycle and stewart-plant's drives and dynamics in one "
+      "process over the in-memory bus, in lockstep with simulated time: boot, SDO "
+      "configuration, enable sequence, the trajectory for --duration seconds, the safe "
+      "stop. Prints a JSON summary; --csv writes one row per cycle (the columns of "
+      "stewart-controller --csv).",
+      "stewart-sil"};
+  stewart::cli::conventions(
+      app, "stewart-sil --trajectory circle --outer-loop lqr --duration 4 --csv results/sil.csv");
+  stewart::cli::addRunFlags(app, {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s,
+                                  o.rate_hz, o.traj.circle_radius_m, o.traj.circle_period_s});
+  app.add_option("--scenario", o.scenario, "plant scenario (docs/plant.md)");
+  stewart::cli::parse(app, argc, argv);
   if (!(o.duration_s > 0)) usage("--duration must be > 0");
   return o;
 }

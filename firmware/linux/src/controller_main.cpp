@@ -18,6 +18,7 @@
 #include <thread>
 
 #include "stewart/can/socketcan.hpp"
+#include "stewart/cli/cli.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/control/welford.hpp"
 #include "stewart/controller/controller.hpp"
@@ -33,27 +34,6 @@ namespace {
 using namespace stewart;
 using linux_rt::monotonicNs;
 
-constexpr const char* kUsage =
-    R"(usage: stewart-controller [--can IFACE] [--config RIG.toml] [--trajectory circle|hold|step|FILE]
-                          [--outer-loop lqr|pd] [--rate HZ] [--clock realtime|lockstep]
-                          [--lcm URL] [--duration S] [--csv FILE] [--fault-record FILE]
-                          [--circle-radius M] [--circle-period S] [--cpu N] [--progress S]
-The CANopen master (node 127) of the six drives and the control loop: boots and configures the
-drives by SDO (read back and verified), enables them, tracks the trajectory for S seconds of
-trajectory time (default: until SIGINT/SIGTERM), then brings the drives to a safe stop and prints
-a JSON summary. Flags override the config (docs/config.md, docs/controller.md).
-  --clock lockstep   SYNC k+1 as soon as all TPDOs of cycle k are in (with stewart-plant
-                     --mode lockstep: deterministic, equal to stewart-sil)
-  --lcm URL          telemetry on channel CONTROLLER_STATUS (use ?ttl=0)
-  --csv FILE         one row per cycle (the columns of stewart-sil --csv)
-  --fault-record F   the supervisor's record of the last cycles, written on exit
-                     (default: fault-record.csv in the current directory)
-  --progress S       every S seconds of wall time a line "progress: cycle N, t X s of D s,
-                     STATE" on stderr (from the telemetry thread, never the tick; default off)
-  SIGUSR1            explicit fault reset after a safe reaction
-example: stewart-controller --can vcan0 --trajectory circle --duration 4 --csv results/ctl.csv
-)";
-
 volatile std::sig_atomic_t g_stop = 0, g_reset = 0;
 void onStop(int) {
   g_stop = 1;
@@ -63,22 +43,12 @@ void onReset(int) {
 }
 
 [[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr, "stewart-controller: error: %s (see stewart-controller --help)\n",
-               m.c_str());
-  std::exit(2);
-}
-
-double num(const std::string& flag, const std::string& s) {
-  char* end = nullptr;
-  const double v = std::strtod(s.c_str(), &end);
-  if (end == s.c_str() || *end != '\0' || !std::isfinite(v))
-    usage(flag + " expects a number, got '" + s + "'");
-  return v;
+  stewart::cli::fail("stewart-controller", m);
 }
 
 struct Options {
-  std::string can, config = config::shippedConfigFile("rig.toml").string(), trajectory = "hold", outer_loop,
-                   clock = "realtime";
+  std::string can, config = config::shippedConfigFile("rig.toml").string(), trajectory = "hold",
+                   outer_loop, clock = "realtime";
   std::string lcm, csv, fault_record = "fault-record.csv";
   double duration_s = 0, rate_hz = -1;
   double progress_s = 0;  ///< wall time between progress lines [s]; 0: none
@@ -88,52 +58,35 @@ struct Options {
 
 Options parse(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "-h" || a == "--help") {
-      std::fputs(kUsage, stdout);
-      std::exit(0);
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const std::string v = argv[++i];
-    if (a == "--can")
-      o.can = v;
-    else if (a == "--config")
-      o.config = v;
-    else if (a == "--trajectory")
-      o.trajectory = v;
-    else if (a == "--outer-loop")
-      o.outer_loop = v;
-    else if (a == "--clock")
-      o.clock = v;
-    else if (a == "--lcm")
-      o.lcm = v;
-    else if (a == "--csv")
-      o.csv = v;
-    else if (a == "--fault-record")
-      o.fault_record = v;
-    else if (a == "--duration")
-      o.duration_s = num(a, v);
-    else if (a == "--rate")
-      o.rate_hz = num(a, v);
-    else if (a == "--circle-radius")
-      o.traj.circle_radius_m = num(a, v);
-    else if (a == "--circle-period")
-      o.traj.circle_period_s = num(a, v);
-    else if (a == "--cpu")
-      o.cpu = static_cast<int>(num(a, v));
-    else if (a == "--progress")
-      o.progress_s = num(a, v);
-    else
-      usage("unknown argument '" + a + "'");
-  }
-  if (!o.outer_loop.empty() && o.outer_loop != "lqr" && o.outer_loop != "pd")
-    usage("--outer-loop must be lqr or pd, got '" + o.outer_loop + "'");
-  if (o.clock != "realtime" && o.clock != "lockstep")
-    usage("--clock must be realtime or lockstep, got '" + o.clock + "'");
-  if (o.duration_s < 0) usage("--duration must be > 0");
-  if (o.progress_s < 0) usage("--progress must be >= 0 (0: no progress lines)");
-  if (o.rate_hz != -1 && !(o.rate_hz > 0)) usage("--rate must be > 0");
+  CLI::App app{
+      "The CANopen master (node 127) of the six drives and the control loop: boots and "
+      "configures the drives by SDO (read back and verified), enables them, tracks the "
+      "trajectory for --duration seconds of trajectory time (default: until "
+      "SIGINT/SIGTERM), then brings the drives to a safe stop and prints a JSON summary. "
+      "Flags override the rig file (docs/config.md, docs/controller.md). SIGUSR1: an "
+      "explicit fault reset after a safe reaction.",
+      "stewart-controller"};
+  stewart::cli::conventions(
+      app, "stewart-controller --can vcan0 --trajectory circle --duration 4 --csv results/ctl.csv");
+  app.add_option("--can", o.can, "SocketCAN interface (default: the rig file's)");
+  stewart::cli::addRunFlags(app, {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s,
+                                  o.rate_hz, o.traj.circle_radius_m, o.traj.circle_period_s});
+  app.add_option("--clock", o.clock,
+                 "realtime, or lockstep: SYNC k+1 as soon as all TPDOs of cycle k are in (with "
+                 "stewart-plant --mode lockstep: deterministic, equal to stewart-sil)")
+      ->check(CLI::IsMember({"realtime", "lockstep"}))
+      ->capture_default_str();
+  app.add_option("--lcm", o.lcm, "telemetry on channel CONTROLLER_STATUS (udpm:// needs ttl=0)")
+      ->check(stewart::cli::kLocalLcmUrl);
+  app.add_option("--fault-record", o.fault_record,
+                 "the supervisor's record of the last cycles, written on exit")
+      ->capture_default_str();
+  app.add_option("--cpu", o.cpu, "CPU to pin the loop to (default: the rig file's)");
+  app.add_option("--progress", o.progress_s,
+                 "every S seconds of wall time a line \"progress: cycle N, t X s of D s, STATE\" "
+                 "on stderr (from the telemetry thread, never the tick; 0: none)")
+      ->check(stewart::cli::kNonNegative);
+  stewart::cli::parse(app, argc, argv);
   return o;
 }
 

@@ -86,6 +86,37 @@ inline const CLI::Validator kLocalLcmUrl(
     },
     "URL");
 
+/// Where the flags of a rig run go (stewart-controller and stewart-sil share them).
+struct RunFlagTargets {
+  std::string& config;      ///< --config RIG.toml
+  std::string& trajectory;  ///< --trajectory hold|circle|step|FILE
+  std::string& outer_loop;  ///< --outer-loop lqr|pd ("" : the rig file's)
+  std::string& csv;         ///< --csv FILE
+  double& duration_s;       ///< --duration [s] of trajectory time
+  double& rate_hz;          ///< --rate [Hz] (< 0: the rig file's)
+  double& circle_radius_m;  ///< --circle-radius [m]
+  double& circle_period_s;  ///< --circle-period [s]
+};
+
+/// The flags of a rig run, one definition for every tool that runs the controller.
+inline void addRunFlags(CLI::App& app, const RunFlagTargets& t) {
+  app.add_option("--config", t.config, "rig file (docs/config.md)")->capture_default_str();
+  app.add_option("--trajectory", t.trajectory, "hold, circle, step or a trajectory FILE")
+      ->capture_default_str();
+  app.add_option("--outer-loop", t.outer_loop, "lqr or pd (default: the rig file's)")
+      ->check(CLI::IsMember({"lqr", "pd"}));
+  app.add_option("--rate", t.rate_hz, "control rate [Hz] (default: the rig file's)")
+      ->check(kPositive);
+  app.add_option("--duration", t.duration_s, "trajectory time [s]")->check(kNonNegative);
+  app.add_option("--circle-radius", t.circle_radius_m, "circle radius [m]")
+      ->check(kPositive)
+      ->capture_default_str();
+  app.add_option("--circle-period", t.circle_period_s, "circle period [s]")
+      ->check(kPositive)
+      ->capture_default_str();
+  app.add_option("--csv", t.csv, "one row per cycle");
+}
+
 /// Runs `body` (a main() after parsing); an exception that escapes it is reported as
 /// "NAME: error: WHAT" with exit code `code` (1: a run-time failure; 2: bad input).
 inline int guarded(const std::string& name, const std::function<int()>& body, int code = 1) {
