@@ -174,11 +174,11 @@ def test_simulate_with_holding_forces_and_friction_loses_energy():
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["ik", "--pose", "1", "2"], "--pose expects 6 numbers, got 2"),
+        (["ik", "--pose", "1", "2"], "--pose: At least 6 required but received 2"),
         (["ik", "--pose", "0", "0", "x", "0", "0", "0"], "expects a finite number, got 'x'"),
-        (["ik"], "missing --pose"),
-        (["jump"], "unknown command 'jump'"),
-        (["statics", "--pose", *["0"] * 6, "--bogus"], "unexpected argument '--bogus'"),
+        (["ik"], "--pose is required"),
+        (["jump"], "not expected: jump"),
+        (["statics", "--pose", *["0"] * 6, "--bogus"], "not expected: --bogus"),
         (
             ["simulate", "--pose", *["0"] * 6, "--twist", *["0"] * 6, "--forces", *["0"] * 6],
             "--duration",

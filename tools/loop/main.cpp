@@ -11,6 +11,7 @@
 
 #include "stewart/can/codec.hpp"
 #include "stewart/can/memory_bus.hpp"
+#include "stewart/cli/cli.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/control/ctc.hpp"
 #include "stewart/controller/controller.hpp"
@@ -21,36 +22,13 @@ namespace {
 using namespace stewart;
 using model::Vec6;
 
-constexpr const char* kUsage =
-    R"(usage: stewart-loop [--config RIG.toml] [--trajectory hold|circle|step|FILE]
-                   [--outer-loop lqr|pd] [--omega-r RAD_S] [--xi XI] [--duration S] [--rate HZ]
-                   [--circle-radius M] [--circle-period S] [--circle-ramp S] [--step-z M] [--step-at S]
-                   [--force-step-z N] [--force-step-at S] [--payload-kg KG] [--ideal-wire]
-                   [--ideal-encoder] [--ideal-force]
-                   [--no-predict] [--substep S] [--csv FILE]
-Runs controller and plant in one process; prints a JSON summary; --csv writes one row per cycle.
-  --ideal-wire     no encoder or force quantization (exact lengths and forces on the wire);
-                   --ideal-encoder, --ideal-force: only one of the two
-  --payload-kg KG  adds KG to the plant's (true) platform mass: a model mismatch
-  --force-step-z N an external force of N newtons along z on the platform from --force-step-at
-example: stewart-loop --trajectory circle --outer-loop lqr --duration 4 --csv results/circle.csv
-)";
-
 [[noreturn]] void usage(const std::string& m) {
-  std::fprintf(stderr, "stewart-loop: error: %s (see stewart-loop --help)\n", m.c_str());
-  std::exit(2);
-}
-
-double num(const std::string& flag, const char* s) {
-  char* end = nullptr;
-  const double v = std::strtod(s, &end);
-  if (end == s || *end != '\0' || !std::isfinite(v))
-    usage(flag + " expects a number, got '" + s + "'");
-  return v;
+  stewart::cli::fail("stewart-loop", m);
 }
 
 struct Options {
-  std::string config = config::shippedConfigFile("rig.toml").string(), trajectory = "hold", outer_loop, csv;
+  std::string config = config::shippedConfigFile("rig.toml").string(), trajectory = "hold",
+              outer_loop, csv;
   double omega_r = -1, xi = -1, duration = 2.0, rate = -1;
   double circle_radius = 0.02, circle_period = 2.0, circle_ramp = 1.0, step_z = 0.005;
   double force_z = 0.0, force_at = 0.5, payload = 0.0, substep = 1e-4, step_at = 0.2;
@@ -58,65 +36,41 @@ struct Options {
 };
 
 Options parse(int argc, char** argv) {
+  using stewart::cli::kFinite;
+  using stewart::cli::kPositive;
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "-h" || a == "--help") {
-      std::fputs(kUsage, stdout);
-      std::exit(0);
-    }
-    if (a == "--ideal-wire" || a == "--ideal-encoder" || a == "--ideal-force") {
-      o.ideal_encoder = o.ideal_encoder || a != "--ideal-force";
-      o.ideal_force = o.ideal_force || a != "--ideal-encoder";
-      continue;
-    }
-    if (a == "--no-predict") {
-      o.predict = false;
-      continue;
-    }
-    if (i + 1 >= argc) usage(a + " expects a value");
-    const char* v = argv[++i];
-    if (a == "--config")
-      o.config = v;
-    else if (a == "--trajectory")
-      o.trajectory = v;
-    else if (a == "--outer-loop")
-      o.outer_loop = v;
-    else if (a == "--csv")
-      o.csv = v;
-    else if (a == "--omega-r")
-      o.omega_r = num(a, v);
-    else if (a == "--xi")
-      o.xi = num(a, v);
-    else if (a == "--duration")
-      o.duration = num(a, v);
-    else if (a == "--rate")
-      o.rate = num(a, v);
-    else if (a == "--circle-radius")
-      o.circle_radius = num(a, v);
-    else if (a == "--circle-period")
-      o.circle_period = num(a, v);
-    else if (a == "--circle-ramp")
-      o.circle_ramp = num(a, v);
-    else if (a == "--step-z")
-      o.step_z = num(a, v);
-    else if (a == "--force-step-z")
-      o.force_z = num(a, v);
-    else if (a == "--step-at")
-      o.step_at = num(a, v);
-    else if (a == "--force-step-at")
-      o.force_at = num(a, v);
-    else if (a == "--payload-kg")
-      o.payload = num(a, v);
-    else if (a == "--substep")
-      o.substep = num(a, v);
-    else
-      usage("unknown argument '" + a + "'");
-  }
-  if (o.outer_loop != "" && o.outer_loop != "lqr" && o.outer_loop != "pd")
-    usage("--outer-loop must be lqr or pd");
+  CLI::App app{
+      "The control law against the bare dynamics in one process (for analysis and "
+      "./hil paper); prints a JSON summary, --csv one row per cycle.",
+      "stewart-loop"};
+  stewart::cli::conventions(
+      app,
+      "stewart-loop --trajectory circle --outer-loop lqr --duration 4 --csv results/circle.csv");
+  stewart::cli::addRunFlags(app, {o.config, o.trajectory, o.outer_loop, o.csv, o.duration, o.rate,
+                                  o.circle_radius, o.circle_period});
+  app.add_option("--omega-r", o.omega_r, "PD natural frequency [rad/s] (default: the rig's)")
+      ->check(kPositive);
+  app.add_option("--xi", o.xi, "PD damping ratio (default: the rig's)")->check(kPositive);
+  app.add_option("--circle-ramp", o.circle_ramp, "circle's speed ramp [s]")->check(kFinite);
+  app.add_option("--step-z", o.step_z, "step height [m]")->check(kFinite);
+  app.add_option("--step-at", o.step_at, "step time [s]")->check(kFinite);
+  app.add_option("--force-step-z", o.force_z, "external force along z from --force-step-at [N]")
+      ->check(kFinite);
+  app.add_option("--force-step-at", o.force_at, "time of the force step [s]")->check(kFinite);
+  app.add_option("--payload-kg", o.payload, "added to the plant's (true) platform mass [kg]")
+      ->check(kFinite);
+  app.add_option("--substep", o.substep, "plant integration step [s]")->check(kPositive);
+  bool ideal_wire = false;
+  app.add_flag("--ideal-wire", ideal_wire, "no encoder or force quantization");
+  app.add_flag("--ideal-encoder", o.ideal_encoder, "no encoder quantization");
+  app.add_flag("--ideal-force", o.ideal_force, "no force quantization");
+  bool no_predict = false;
+  app.add_flag("--no-predict", no_predict, "no one-period prediction");
+  stewart::cli::parse(app, argc, argv);
+  o.ideal_encoder = o.ideal_encoder || ideal_wire;
+  o.ideal_force = o.ideal_force || ideal_wire;
+  o.predict = !no_predict;
   if (!(o.duration > 0)) usage("--duration must be > 0");
-  if (!(o.substep > 0)) usage("--substep must be > 0");
   return o;
 }
 
