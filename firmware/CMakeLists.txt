@@ -47,4 +47,5 @@ add_executable(stewart::controller ALIAS stewart_controller_main)
 set_target_properties(stewart_controller_main PROPERTIES OUTPUT_NAME stewart-controller)
 target_include_directories(stewart_controller_main PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
 target_link_libraries(stewart_controller_main PRIVATE stewart::controller_core stewart::rt stewart::alloc_counter stewart::cli
+                      nlohmann_json::nlohmann_json
                       stewart::can_transport stewart::lcm_types Threads::Threads stewart::warnings)

@@ -15,4 +15,5 @@ target_link_libraries(stewart_plant PUBLIC stewart::drive stewart::model stewart
 add_executable(stewart_plant_main src/main.cpp)
 set_target_properties(stewart_plant_main PROPERTIES OUTPUT_NAME stewart-plant)
 target_link_libraries(stewart_plant_main PRIVATE stewart::plant stewart::lcm_types stewart::cli
+                      nlohmann_json::nlohmann_json
                       stewart::warnings)

@@ -9,8 +9,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 
@@ -76,17 +78,17 @@ const char* accessName(drive::Access a) {
 
 int dumpOd() {
   const drive::ObjectDictionary od(1);
-  std::printf("[\n");
-  const auto e = od.entries();
-  for (std::size_t i = 0; i < e.size(); ++i) {
-    std::printf(
-        "  {\"index\": %u, \"sub\": %u, \"size\": %u, \"signed\": %s, \"access\": \"%s\", "
-        "\"pdo_mappable\": %s, \"default\": %u, \"name\": \"%s\"}%s\n",
-        e[i].index, e[i].sub, e[i].size, e[i].is_signed ? "true" : "false", accessName(e[i].access),
-        e[i].pdo_mappable ? "true" : "false", e[i].default_value, e[i].name,
-        i + 1 < e.size() ? "," : "");
-  }
-  std::printf("]\n");
+  nlohmann::ordered_json out = nlohmann::ordered_json::array();
+  for (const auto& e : od.entries())
+    out.push_back({{"index", e.index},
+                   {"sub", e.sub},
+                   {"size", e.size},
+                   {"signed", e.is_signed},
+                   {"access", accessName(e.access)},
+                   {"pdo_mappable", e.pdo_mappable},
+                   {"default", e.default_value},
+                   {"name", e.name}});
+  std::cout << out.dump(2) << '\n';
   return 0;
 }
 
@@ -115,67 +117,63 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
              const can::TransportStats& ts, const plant::BusTimedTransport* timed,
              std::int64_t published) {
   const auto& s = p.stats();
-  std::printf("{\"mode\": \"%s\", \"bus_timing\": %s, \"released\": %s, \"t_s\": %.9g, ",
-              config::toString(rig.plant.mode), o.bus_timing ? "true" : "false",
-              p.released() ? "true" : "false", p.time());
-  std::printf("\"syncs\": %llu, \"substeps\": %llu, \"events_applied\": %llu, ",
-              static_cast<unsigned long long>(s.syncs), static_cast<unsigned long long>(s.substeps),
-              static_cast<unsigned long long>(s.events_applied));
-  std::printf("\"cycle_mismatch\": %llu, \"realtime_lag_max_s\": %.6g, \"lcm_published\": %lld, ",
-              static_cast<unsigned long long>(s.cycle_mismatch), s.realtime_lag_max_s,
-              static_cast<long long>(published));
-  std::printf(
-      "\"brake_closings\": %llu, \"brake_slips\": %llu, \"brake_slip_max_m\": %.6g, "
-      "\"stop_saturations\": %llu, \"stop_excursion_max_m\": %.6g, "
-      "\"brake_hold_drift_max_m\": %.6g, ",
-      static_cast<unsigned long long>(s.brake_closings),
-      static_cast<unsigned long long>(s.brake_slips), s.brake_slip_max_m,
-      static_cast<unsigned long long>(s.stop_saturations), s.stop_excursion_max_m,
-      s.brake_hold_drift_max_m);
-  std::printf(
-      "\"sent\": %llu, \"received\": %llu, \"kernel_drops\": %llu, \"error_frames\": %llu, ",
-      static_cast<unsigned long long>(ts.sent), static_cast<unsigned long long>(ts.received),
-      static_cast<unsigned long long>(ts.kernel_drops),
-      static_cast<unsigned long long>(ts.error_frames));
+  nlohmann::ordered_json j = {
+      {"mode", config::toString(rig.plant.mode)},
+      {"bus_timing", o.bus_timing},
+      {"released", p.released()},
+      {"t_s", p.time()},
+      {"syncs", s.syncs},
+      {"substeps", s.substeps},
+      {"events_applied", s.events_applied},
+      {"cycle_mismatch", s.cycle_mismatch},
+      {"realtime_lag_max_s", s.realtime_lag_max_s},
+      {"lcm_published", published},
+      {"brake_closings", s.brake_closings},
+      {"brake_slips", s.brake_slips},
+      {"brake_slip_max_m", s.brake_slip_max_m},
+      {"stop_saturations", s.stop_saturations},
+      {"stop_excursion_max_m", s.stop_excursion_max_m},
+      {"brake_hold_drift_max_m", s.brake_hold_drift_max_m},
+      {"sent", ts.sent},
+      {"received", ts.received},
+      {"kernel_drops", ts.kernel_drops},
+      {"error_frames", ts.error_frames},
+  };
   if (timed) {
     const auto& b = timed->timingStats();
-    std::printf(
-        "\"bus_timing_late_p50_us\": %.0f, \"bus_timing_late_p71_us\": %.0f, "
-        "\"bus_timing_late_p99_us\": %.0f, ",
-        b.lateQuantileUs(0.5), b.lateQuantileUs(0.7071), b.lateQuantileUs(0.99));
-    std::printf(
-        "\"bus_timing_frames\": %llu, \"bus_timing_late_max_us\": %.3f, "
-        "\"bus_timing_late_mean_us\": %.3f, \"bus_timing_overflow\": %llu, ",
-        static_cast<unsigned long long>(b.frames), static_cast<double>(b.late_max_ns) / 1e3,
-        b.frames ? b.late_sum_ns / 1e3 / static_cast<double>(b.frames) : 0.0,
-        static_cast<unsigned long long>(b.overflow));
+    j["bus_timing_late_p50_us"] = b.lateQuantileUs(0.5);
+    j["bus_timing_late_p71_us"] = b.lateQuantileUs(0.7071);
+    j["bus_timing_late_p99_us"] = b.lateQuantileUs(0.99);
+    j["bus_timing_frames"] = b.frames;
+    j["bus_timing_late_max_us"] = static_cast<double>(b.late_max_ns) / 1e3;
+    j["bus_timing_late_mean_us"] =
+        b.frames ? b.late_sum_ns / 1e3 / static_cast<double>(b.frames) : 0.0;
+    j["bus_timing_overflow"] = b.overflow;
   }
-  std::printf("\"drives\": [");
+  nlohmann::ordered_json drives = nlohmann::ordered_json::array();
   for (int n = 1; n <= 6; ++n) {
     const auto& d = p.drive(n);
     const auto& c = d.counters();
-    std::printf(
-        "%s{\"node\": %d, \"nmt\": %u, \"state\": \"%s\", \"syncs\": %llu, \"tpdos\": %llu, "
-        "\"rpdos\": %llu, \"sdo_requests\": %llu, \"sdo_aborts\": %llu, \"emcys\": %llu, "
-        "\"heartbeats\": %llu, \"sync_timeouts\": %llu, \"rpdo_timeouts\": %llu, "
-        "\"heartbeat_timeouts\": %llu, \"send_failures\": %llu, \"rated_force_mN\": %u, "
-        "\"cycle_period_us\": %lld}",
-        n > 1 ? ", " : "", n, static_cast<unsigned>(d.nmtState()),
-        can::cia402::toString(d.powerState()), static_cast<unsigned long long>(c.syncs),
-        static_cast<unsigned long long>(c.tpdos_sent),
-        static_cast<unsigned long long>(c.rpdos_received),
-        static_cast<unsigned long long>(c.sdo_requests),
-        static_cast<unsigned long long>(c.sdo_aborts),
-        static_cast<unsigned long long>(c.emcys_sent),
-        static_cast<unsigned long long>(c.heartbeats_sent),
-        static_cast<unsigned long long>(c.sync_timeouts),
-        static_cast<unsigned long long>(c.rpdo_timeouts),
-        static_cast<unsigned long long>(c.heartbeat_timeouts),
-        static_cast<unsigned long long>(c.send_failures), d.od().get(drive::obj::kRatedForce),
-        static_cast<long long>(d.cyclePeriodNs() / 1000));
+    drives.push_back({{"node", n},
+                      {"nmt", static_cast<unsigned>(d.nmtState())},
+                      {"state", can::cia402::toString(d.powerState())},
+                      {"syncs", c.syncs},
+                      {"tpdos", c.tpdos_sent},
+                      {"rpdos", c.rpdos_received},
+                      {"sdo_requests", c.sdo_requests},
+                      {"sdo_aborts", c.sdo_aborts},
+                      {"emcys", c.emcys_sent},
+                      {"heartbeats", c.heartbeats_sent},
+                      {"sync_timeouts", c.sync_timeouts},
+                      {"rpdo_timeouts", c.rpdo_timeouts},
+                      {"heartbeat_timeouts", c.heartbeat_timeouts},
+                      {"send_failures", c.send_failures},
+                      {"rated_force_mN", d.od().get(drive::obj::kRatedForce)},
+                      {"cycle_period_us", d.cyclePeriodNs() / 1000}});
   }
-  std::printf("]}\n");
-  std::fflush(stdout);
+  j["drives"] = drives;
+  std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace)
+            << std::endl;
 }
 
 int run(const Options& o) {

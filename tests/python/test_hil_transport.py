@@ -4,6 +4,7 @@ python-can peer exchanging frames made by the codec."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import time
 
@@ -45,4 +46,4 @@ def test_python_can_peer_speaks_the_codec(can_bus):
     r = subprocess.run(
         [str(codec), "decode", hex(fid), data.hex()], capture_output=True, text=True, check=True
     )
-    assert '"target_force": -777' in r.stdout
+    assert json.loads(r.stdout)["target_force"] == -777

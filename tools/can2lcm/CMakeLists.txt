@@ -10,4 +10,5 @@ add_executable(stewart_can2lcm_main main.cpp)
 add_executable(stewart::can2lcm_main ALIAS stewart_can2lcm_main)
 set_target_properties(stewart_can2lcm_main PROPERTIES OUTPUT_NAME stewart-can2lcm)
 target_link_libraries(stewart_can2lcm_main PRIVATE stewart::can2lcm stewart::can_transport stewart::rt stewart::cli
+                                                   nlohmann_json::nlohmann_json
                                                    Threads::Threads stewart::warnings)

@@ -14,7 +14,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
 
@@ -204,17 +206,21 @@ int main(int argc, char** argv) {
   if (err != 0)
     std::fprintf(stderr, "stewart-can2lcm: error: %s: %s\n", o.iface.c_str(),
                  st.error_text.c_str());
-  std::printf(
-      "{\"interface\": \"%s\", \"channel\": \"%s\", \"frames\": %lld, \"received\": %lld, "
-      "\"messages\": %lld, \"kernel_drops\": %lld, \"own_drops\": %llu, \"publish_failures\": "
-      "%lld, \"rcvbuf_bytes\": %d, \"wall_s\": %.3f, \"frames_per_s\": %.1f}\n",
-      o.iface.c_str(), o.batch.channel.c_str(), static_cast<long long>(batcher->framesPublished()),
-      static_cast<long long>(st.received.load()),
-      static_cast<long long>(batcher->messagesPublished()),
-      static_cast<long long>(st.kernel_drops.load()),
-      static_cast<unsigned long long>(ring->dropped()),
-      static_cast<long long>(batcher->publishFailures()), bus->rcvbufBytes(), wall_s,
-      wall_s > 0 ? static_cast<double>(frames_in) / wall_s : 0.0);
+  const nlohmann::ordered_json j = {
+      {"interface", o.iface},
+      {"channel", o.batch.channel},
+      {"frames", batcher->framesPublished()},
+      {"received", st.received.load()},
+      {"messages", batcher->messagesPublished()},
+      {"kernel_drops", st.kernel_drops.load()},
+      {"own_drops", ring->dropped()},
+      {"publish_failures", batcher->publishFailures()},
+      {"rcvbuf_bytes", bus->rcvbufBytes()},
+      {"wall_s", wall_s},
+      {"frames_per_s", wall_s > 0 ? static_cast<double>(frames_in) / wall_s : 0.0},
+  };
+  std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace)
+            << std::endl;
   if (err != 0 || batcher->publishFailures() > 0) return 1;
   return 0;
 }

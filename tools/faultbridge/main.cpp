@@ -206,6 +206,6 @@ int main(int argc, char** argv) {
         {"max", lat.max_us}}},
       {"rules", applied},
   };
-  std::cout << j.dump() << '\n';
+  std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';
   return 0;
 }

@@ -6,7 +6,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "stewart/can/codec.hpp"
@@ -228,16 +230,24 @@ int run(const Options& o) {
   if (csv) std::fclose(csv);
   const double wall =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-  std::printf(
-      "{\"trajectory\": \"%s\", \"outer_loop\": \"%s\", \"kp\": %.10g, \"kd\": %.10g, \"rate_hz\": "
-      "%.10g, "
-      "\"cycles\": %ld, \"rms_error_m\": %.10g, \"max_error_m\": %.10g, \"peak_force_N\": %.10g, "
-      "\"saturated_cycles\": %ld, \"wall_s\": %.6g, \"realtime_factor\": %.6g, \"ideal_wire\": %s, "
-      "\"predict\": %s, \"payload_kg\": %.6g}\n",
-      traj->describe().c_str(), config::toString(rig.control.outer_loop), cc.gains.kp, cc.gains.kd,
-      rig.control.rate_hz, cycles + 1, std::sqrt(sum_e2 / static_cast<double>(n_e)), max_e, peak_f,
-      saturated, wall, o.duration / wall, o.ideal_encoder && o.ideal_force ? "true" : "false",
-      o.predict ? "true" : "false", o.payload);
+  const nlohmann::ordered_json j = {
+      {"trajectory", traj->describe()},
+      {"outer_loop", config::toString(rig.control.outer_loop)},
+      {"kp", cc.gains.kp},
+      {"kd", cc.gains.kd},
+      {"rate_hz", rig.control.rate_hz},
+      {"cycles", cycles + 1},
+      {"rms_error_m", std::sqrt(sum_e2 / static_cast<double>(n_e))},
+      {"max_error_m", max_e},
+      {"peak_force_N", peak_f},
+      {"saturated_cycles", saturated},
+      {"wall_s", wall},
+      {"realtime_factor", o.duration / wall},
+      {"ideal_wire", o.ideal_encoder && o.ideal_force},
+      {"predict", o.predict},
+      {"payload_kg", o.payload},
+  };
+  std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';
   return 0;
 }
 

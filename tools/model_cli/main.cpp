@@ -62,7 +62,7 @@ void printParams(const Parameters& p) {
                   {"I_p", eig(p.I_p)}, {"m_d", p.m_d}, {"m_u", p.m_u},       {"r_d", p.r_d},
                   {"r_u", p.r_u},      {"I_d", p.I_d}, {"I_u", p.I_u},       {"c_p", p.c_p},
                   {"c_s", p.c_s},      {"g", p.g},     {"home", eig(p.home)}};
-  std::cout << o.dump() << '\n';
+  std::cout << o.dump(-1, ' ', false, Json::error_handler_t::replace) << '\n';
 }
 
 struct SimulateArgs {
@@ -201,7 +201,7 @@ int run(int argc, char** argv) {
             {"q_velocity", c.control.lqr.q_velocity},
             {"r", c.control.lqr.r}}}}},
     };
-    std::cout << o.dump() << '\n';
+    std::cout << o.dump(-1, ' ', false, Json::error_handler_t::replace) << '\n';
     return 0;
   }
 
@@ -217,7 +217,7 @@ int run(int argc, char** argv) {
     KinematicsData kin;
     inverseKinematics(model, vec6(pose), kin);
     const Json o = {{"L", eig(kin.L)}, {"H", eig(kin.H)}, {"cond_H", conditionNumber(kin.H)}};
-    std::cout << o.dump() << '\n';
+    std::cout << o.dump(-1, ' ', false, Json::error_handler_t::replace) << '\n';
     return 0;
   }
   if (c_fk->parsed()) {
@@ -231,7 +231,7 @@ int run(int argc, char** argv) {
     o["iterations"] = r.iterations;
     o["residual"] = r.residual_m;
     o["rcond"] = r.rcond;
-    std::cout << o.dump() << '\n';
+    std::cout << o.dump(-1, ' ', false, Json::error_handler_t::replace) << '\n';
     if (!r.converged()) {
       std::cerr << "stewart-model: error: forward kinematics failed: " << toString(r.status)
                 << " after " << r.iterations << " iterations (residual " << r.residual_m << " m)\n";
@@ -251,7 +251,7 @@ int run(int argc, char** argv) {
                     {"B", eig(d.B)},
                     {"kinetic", kineticEnergy(d)},
                     {"potential", gravitationalEnergy(model, d.kin, vec6(pose))}};
-    std::cout << o.dump() << '\n';
+    std::cout << o.dump(-1, ' ', false, Json::error_handler_t::replace) << '\n';
     return 0;
   }
   if (c_st->parsed()) {
@@ -290,7 +290,7 @@ int run(int argc, char** argv) {
   const Json o = {{"eigenvalues_real", eig(es.eigenvalues().real().eval())},
                   {"eigenvalues_imag", eig(es.eigenvalues().imag().eval())},
                   {"max_real", es.eigenvalues().real().maxCoeff()}};
-  std::cout << o.dump() << '\n';
+  std::cout << o.dump(-1, ' ', false, Json::error_handler_t::replace) << '\n';
   return 0;
 }
 

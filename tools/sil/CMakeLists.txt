@@ -9,4 +9,5 @@ target_link_libraries(stewart_sil_rig PUBLIC stewart::controller_core stewart::p
 add_executable(stewart_sil main.cpp)
 add_executable(stewart::sil ALIAS stewart_sil)
 set_target_properties(stewart_sil PROPERTIES OUTPUT_NAME stewart-sil)
-target_link_libraries(stewart_sil PRIVATE stewart::sil_rig stewart::config stewart::cli stewart::warnings)
+target_link_libraries(stewart_sil PRIVATE stewart::sil_rig stewart::config stewart::cli
+                                          nlohmann_json::nlohmann_json stewart::warnings)

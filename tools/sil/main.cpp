@@ -6,6 +6,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <iostream>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "stewart/cli/cli.hpp"
@@ -113,25 +115,35 @@ int run(const Options& o) {
   const double wall =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   const auto& sv = ctl.supervisor().verdict();
-  std::printf(
-      "{\"trajectory\": \"%s\", \"outer_loop\": \"%s\", \"kp\": %.10g, \"kd\": %.10g, "
-      "\"rate_hz\": %.10g, \"state\": \"%s\", \"error\": \"%s\", \"cycles\": %ld, "
-      "\"run_start_cycle\": %lld, \"rms_error_m\": %.10g, \"max_error_m\": %.10g, "
-      "\"peak_force_N\": %.10g, \"saturated_cycles\": %ld, \"reaction\": %s, \"cause\": \"%s\", "
-      "\"latched_cycle\": %lld, \"released\": %s, \"stop_move_m\": %.6g, "
-      "\"stop_turn_rad\": %.6g, \"stop_excursion_max_m\": %.6g, \"stop_saturations\": %llu, "
-      "\"brake_closings\": %llu, \"brake_slips\": %llu, %s\"wall_s\": %.6g}\n",
-      traj->describe().c_str(), config::toString(rig.control.outer_loop), settings.ctc.gains.kp,
-      settings.ctc.gains.kd, rig.control.rate_hz, controller::toString(ctl.state()), ctl.error(),
-      cycles, static_cast<long long>(ctl.runStartCycle()),
-      n_e ? std::sqrt(sum_e2 / static_cast<double>(n_e)) : 0.0, max_e, peak_f, saturated,
-      sv.cause ? "true" : "false", sv.cause ? control::faultName(sv.cause) : "",
-      static_cast<long long>(sv.latched_cycle), sim.plant().released() ? "true" : "false",
-      stop_move_m, stop_turn_rad, sim.plant().stats().stop_excursion_max_m,
-      static_cast<unsigned long long>(sim.plant().stats().stop_saturations),
-      static_cast<unsigned long long>(sim.plant().stats().brake_closings),
-      static_cast<unsigned long long>(sim.plant().stats().brake_slips),
-      controller::anomaliesJson(ctl.master().counters()).c_str(), wall);
+  const auto& ps = sim.plant().stats();
+  nlohmann::ordered_json j = {
+      {"trajectory", traj->describe()},
+      {"outer_loop", config::toString(rig.control.outer_loop)},
+      {"kp", settings.ctc.gains.kp},
+      {"kd", settings.ctc.gains.kd},
+      {"rate_hz", rig.control.rate_hz},
+      {"state", controller::toString(ctl.state())},
+      {"error", ctl.error()},
+      {"cycles", cycles},
+      {"run_start_cycle", ctl.runStartCycle()},
+      {"rms_error_m", n_e ? std::sqrt(sum_e2 / static_cast<double>(n_e)) : 0.0},
+      {"max_error_m", max_e},
+      {"peak_force_N", peak_f},
+      {"saturated_cycles", saturated},
+      {"reaction", sv.cause != 0},
+      {"cause", sv.cause ? control::faultName(sv.cause) : ""},
+      {"latched_cycle", sv.latched_cycle},
+      {"released", sim.plant().released()},
+      {"stop_move_m", stop_move_m},
+      {"stop_turn_rad", stop_turn_rad},
+      {"stop_excursion_max_m", ps.stop_excursion_max_m},
+      {"stop_saturations", ps.stop_saturations},
+      {"brake_closings", ps.brake_closings},
+      {"brake_slips", ps.brake_slips},
+  };
+  for (const auto& [name, n] : controller::anomalyCounts(ctl.master().counters())) j[name] = n;
+  j["wall_s"] = wall;
+  std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';
   return ctl.state() == controller::RunState::kFailed ? 1 : 0;
 }
 

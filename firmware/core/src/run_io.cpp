@@ -61,17 +61,13 @@ void writeCsvRow(std::FILE* f, const CycleRecord& r) {
                static_cast<unsigned long long>(r.overruns));
 }
 
-std::string anomaliesJson(const master::MasterCounters& c) {
-  char buf[320];
-  std::snprintf(buf, sizeof buf,
-                "\"duplicate_tpdos\": %llu, \"conflicting_tpdos\": %llu, \"foreign_syncs\": %llu, "
-                "\"malformed_frames\": %llu, \"unexpected_nmt\": %llu, ",
-                static_cast<unsigned long long>(c.duplicate_tpdos),
-                static_cast<unsigned long long>(c.conflicting_tpdos),
-                static_cast<unsigned long long>(c.foreign_syncs),
-                static_cast<unsigned long long>(c.malformed_frames),
-                static_cast<unsigned long long>(c.unexpected_nmt));
-  return buf;
+std::array<std::pair<const char*, std::uint64_t>, 5> anomalyCounts(
+    const master::MasterCounters& c) {
+  return {{{"duplicate_tpdos", c.duplicate_tpdos},
+           {"conflicting_tpdos", c.conflicting_tpdos},
+           {"foreign_syncs", c.foreign_syncs},
+           {"malformed_frames", c.malformed_frames},
+           {"unexpected_nmt", c.unexpected_nmt}}};
 }
 
 }  // namespace stewart::controller

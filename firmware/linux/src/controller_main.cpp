@@ -12,8 +12,10 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
 
@@ -485,60 +487,66 @@ int run(const Options& o) {
   std::fprintf(stderr, "stewart-controller: allocations in tick: %llu%s\n",
                static_cast<unsigned long long>(allocations),
                counter ? "" : " (counter not linked)");
-  std::printf(
-      "{\"state\": \"%s\", \"error\": \"%s\", \"clock\": \"%s\", \"rate_hz\": %.10g, "
-      "\"outer_loop\": \"%s\", \"trajectory\": \"%s\", \"cycles\": %llu, \"run_start_cycle\": "
-      "%lld, "
-      "\"allocations_in_tick\": %llu, \"overruns\": %llu, \"late_cycles\": %llu, "
-      "\"late_cycle_fraction\": %.6g, \"longest_late_run\": %llu, \"tpdo_missed_cycles\": %llu, ",
-      controller::toString(ctl.state()), ctl.error(), o.clock.c_str(), rig.control.rate_hz,
-      config::toString(rig.control.outer_loop), traj->describe().c_str(),
-      static_cast<unsigned long long>(stats.cycles), static_cast<long long>(ctl.runStartCycle()),
-      static_cast<unsigned long long>(allocations), static_cast<unsigned long long>(overruns),
-      static_cast<unsigned long long>(stats.late_cycles),
-      stats.cycles ? static_cast<double>(stats.late_cycles) / static_cast<double>(stats.cycles)
-                   : 0.0,
-      static_cast<unsigned long long>(stats.missed_run_max),
-      static_cast<unsigned long long>(stats.late_tpdo));
-  std::printf(
-      "\"wakeup_latency_p50_us\": %.0f, \"wakeup_latency_p99_us\": %.0f, "
-      "\"wakeup_latency_p999_us\": %.0f, \"wakeup_latency_max_us\": %.1f, "
-      "\"tpdo_after_sync_max_us\": %.1f, \"compute_max_us\": %.1f, \"period_mean_s\": %.9g, "
-      "\"period_std_s\": %.6g, \"exec_mean_s\": %.6g, \"exec_std_s\": %.6g, ",
-      stats.quantileUs(0.5), stats.quantileUs(0.99), stats.quantileUs(0.999),
-      static_cast<double>(stats.latency_max_ns) / 1e3, static_cast<double>(stats.tpdo_max_ns) / 1e3,
-      static_cast<double>(stats.compute_max_ns) / 1e3, period.mean(), period.stddev(), exec.mean(),
-      exec.stddev());
-  std::printf(
-      "\"reaction\": %s, \"cause\": \"%s\", \"latched_cycle\": %lld, \"fault_record\": \"%s\", "
-      "\"syncs\": %llu, \"tpdos\": %llu, \"rpdos\": %llu, \"emcys\": %llu, \"sent\": %llu, "
-      "\"received\": %llu, \"kernel_drops\": %llu, \"send_failures\": %llu, "
-      "\"telemetry_dropped\": %llu, \"lcm_published\": %lld, %s",
-      sv.cause ? "true" : "false", sv.cause ? control::faultName(sv.cause) : "",
-      static_cast<long long>(sv.latched_cycle), o.fault_record.c_str(),
-      static_cast<unsigned long long>(mc.syncs), static_cast<unsigned long long>(mc.tpdos),
-      static_cast<unsigned long long>(mc.rpdos), static_cast<unsigned long long>(mc.emcys),
-      static_cast<unsigned long long>(ts.sent), static_cast<unsigned long long>(ts.received),
-      static_cast<unsigned long long>(ts.kernel_drops),
-      static_cast<unsigned long long>(mc.send_failures),
-      static_cast<unsigned long long>(ring->dropped()), static_cast<long long>(writer.published()),
-      controller::anomaliesJson(mc).c_str());
+  const auto u = [](auto v) { return static_cast<unsigned long long>(v); };
+  nlohmann::ordered_json j = {
+      {"state", controller::toString(ctl.state())},
+      {"error", ctl.error()},
+      {"clock", o.clock},
+      {"rate_hz", rig.control.rate_hz},
+      {"outer_loop", config::toString(rig.control.outer_loop)},
+      {"trajectory", traj->describe()},
+      {"cycles", u(stats.cycles)},
+      {"run_start_cycle", ctl.runStartCycle()},
+      {"allocations_in_tick", u(allocations)},
+      {"overruns", u(overruns)},
+      {"late_cycles", u(stats.late_cycles)},
+      {"late_cycle_fraction",
+       stats.cycles ? static_cast<double>(stats.late_cycles) / static_cast<double>(stats.cycles)
+                    : 0.0},
+      {"longest_late_run", u(stats.missed_run_max)},
+      {"tpdo_missed_cycles", u(stats.late_tpdo)},
+      {"wakeup_latency_p50_us", stats.quantileUs(0.5)},
+      {"wakeup_latency_p99_us", stats.quantileUs(0.99)},
+      {"wakeup_latency_p999_us", stats.quantileUs(0.999)},
+      {"wakeup_latency_max_us", static_cast<double>(stats.latency_max_ns) / 1e3},
+      {"tpdo_after_sync_max_us", static_cast<double>(stats.tpdo_max_ns) / 1e3},
+      {"compute_max_us", static_cast<double>(stats.compute_max_ns) / 1e3},
+      {"period_mean_s", period.mean()},
+      {"period_std_s", period.stddev()},
+      {"exec_mean_s", exec.mean()},
+      {"exec_std_s", exec.stddev()},
+      {"reaction", sv.cause != 0},
+      {"cause", sv.cause ? control::faultName(sv.cause) : ""},
+      {"latched_cycle", sv.latched_cycle},
+      {"fault_record", o.fault_record},
+      {"syncs", u(mc.syncs)},
+      {"tpdos", u(mc.tpdos)},
+      {"rpdos", u(mc.rpdos)},
+      {"emcys", u(mc.emcys)},
+      {"sent", u(ts.sent)},
+      {"received", u(ts.received)},
+      {"kernel_drops", u(ts.kernel_drops)},
+      {"send_failures", u(mc.send_failures)},
+      {"telemetry_dropped", u(ring->dropped())},
+      {"lcm_published", writer.published()},
+  };
+  for (const auto& [name, n] : controller::anomalyCounts(mc)) j[name] = n;
   // The bus's own state: error frames and the changes they reported, cycles with the
   // interface down, frames the TX queue refused.
-  std::printf(
-      "\"error_frames\": %llu, \"error_warnings\": %llu, \"error_passives\": %llu, "
-      "\"bus_offs\": %llu, \"bus_restarts\": %llu, \"net_down_cycles\": %llu, "
-      "\"tx_refused\": %llu, \"tx_net_down\": %llu, ",
-      static_cast<unsigned long long>(ts.error_frames),
-      static_cast<unsigned long long>(bc.warnings), static_cast<unsigned long long>(bc.passives),
-      static_cast<unsigned long long>(bc.bus_offs), static_cast<unsigned long long>(bc.restarts),
-      static_cast<unsigned long long>(bc.net_downs), static_cast<unsigned long long>(mc.tx_refused),
-      static_cast<unsigned long long>(mc.tx_net_down));
-  std::printf(
-      "\"realtime\": {\"fifo\": %s, \"priority\": %d, \"memory_locked\": %s, \"pinned\": %s}}\n",
-      rt.fifo ? "true" : "false", rt.priority, rt.memory_locked ? "true" : "false",
-      rt.pinned ? "true" : "false");
-  std::fflush(stdout);
+  j["error_frames"] = u(ts.error_frames);
+  j["error_warnings"] = u(bc.warnings);
+  j["error_passives"] = u(bc.passives);
+  j["bus_offs"] = u(bc.bus_offs);
+  j["bus_restarts"] = u(bc.restarts);
+  j["net_down_cycles"] = u(bc.net_downs);
+  j["tx_refused"] = u(mc.tx_refused);
+  j["tx_net_down"] = u(mc.tx_net_down);
+  j["realtime"] = {{"fifo", rt.fifo},
+                   {"priority", rt.priority},
+                   {"memory_locked", rt.memory_locked},
+                   {"pinned", rt.pinned}};
+  std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace)
+            << std::endl;
   if (ctl.state() == controller::RunState::kFailed) return 1;
   return allocations == 0 ? 0 : 3;
 }

@@ -46,35 +46,25 @@ inline void parse(CLI::App& app, int argc, char** argv) {
   }
 }
 
-/// A finite number (CLI11 converts "nan" and "inf" to doubles; no rig quantity is either).
-inline const CLI::Validator kFinite(
-    [](std::string& s) -> std::string {
-      double v = 0;
-      if (!CLI::detail::lexical_cast(s, v) || !std::isfinite(v))
-        return "expects a finite number, got '" + s + "'";
-      return {};
-    },
-    "FINITE");
-
-/// A finite number >= 0.
-inline const CLI::Validator kNonNegative(
-    [](std::string& s) -> std::string {
-      double v = 0;
-      if (!CLI::detail::lexical_cast(s, v) || !std::isfinite(v) || v < 0)
-        return "expects a number >= 0, got '" + s + "'";
-      return {};
-    },
-    ">=0");
-
-/// A finite number > 0.
-inline const CLI::Validator kPositive(
-    [](std::string& s) -> std::string {
-      double v = 0;
-      if (!CLI::detail::lexical_cast(s, v) || !std::isfinite(v) || v <= 0)
-        return "expects a number > 0, got '" + s + "'";
-      return {};
-    },
-    ">0");
+/// A number that is finite (CLI11 converts "nan" and "inf" to doubles; no rig quantity is
+/// either) and passes `ok`; else "expects a number EXPECTS, got 'TEXT'".
+inline CLI::Validator finiteNumber(bool (*ok)(double), const std::string& expects,
+                                   const std::string& name) {
+  return CLI::Validator(
+      [ok, expects](std::string& s) -> std::string {
+        double v = 0;
+        if (!CLI::detail::lexical_cast(s, v) || !std::isfinite(v) || !ok(v))
+          return "expects a" + expects + ", got '" + s + "'";
+        return {};
+      },
+      name);
+}
+inline const CLI::Validator kFinite =
+    finiteNumber([](double) { return true; }, " finite number", "FINITE");
+inline const CLI::Validator kNonNegative =
+    finiteNumber([](double v) { return v >= 0; }, " number >= 0", ">=0");
+inline const CLI::Validator kPositive =
+    finiteNumber([](double v) { return v > 0; }, " number > 0", ">0");
 
 /// An LCM URL that keeps the traffic on this machine: a udpm:// (multicast) URL must carry
 /// ttl=0; other providers (file://, memq://) pass.

@@ -3,6 +3,8 @@
 // and the SIL can be compared value by value). Formatting only: the caller owns the FILE.
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -34,8 +36,9 @@ std::unique_ptr<control::Trajectory> checkedTrajectory(
 void writeCsvHeader(std::FILE* f);
 /// All doubles with 17 significant digits (exact round trip).
 void writeCsvRow(std::FILE* f, const CycleRecord& r);
-/// The master's bus-anomaly counters as JSON members, each followed by ", " (for the
-/// summaries of stewart-controller and stewart-sil).
-std::string anomaliesJson(const master::MasterCounters& c);
+/// The master's bus-anomaly counters by their summary names (stewart-controller's and
+/// stewart-sil's JSON summaries): duplicate_tpdos, conflicting_tpdos, foreign_syncs,
+/// malformed_frames, unexpected_nmt.
+std::array<std::pair<const char*, std::uint64_t>, 5> anomalyCounts(const master::MasterCounters& c);
 
 }  // namespace stewart::controller
