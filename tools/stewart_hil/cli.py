@@ -79,7 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("log", type=Path)
     rep.add_argument("--out", type=Path, help="output directory (default: the log's)")
     exp = sub.add_parser(
-        "export", help="a rig log's decoded series as CSV, or its frames as a candump log"
+        "export",
+        help="a rig log's decoded series as CSV, its frames as a candump log, or all as MCAP",
     )
     exp.add_argument("log", type=Path)
     exp.add_argument(
@@ -89,6 +90,9 @@ def _parser() -> argparse.ArgumentParser:
         "--candump", type=Path, metavar="FILE", help="write a can-utils log (canplayer)"
     )
     exp.add_argument("--iface", default="vcan0", help="interface name in the candump log")
+    exp.add_argument(
+        "--mcap", type=Path, metavar="FILE", help="write every message as MCAP (Foxglove)"
+    )
     test = sub.add_parser("test", help="every test tier with one summary")
     test.add_argument("--quick", action="store_true", help="default preset only, no ASan build")
     test.add_argument("--preset", action="append", help="run only this preset (repeatable)")
@@ -203,14 +207,21 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "export":
             from .report import export
 
-            if not args.csv and not args.candump:
+            if not args.csv and not args.candump and not args.mcap:
                 print(
-                    "stewart-hil export: error: give --csv DIR and/or --candump FILE",
+                    "stewart-hil export: error: give --csv DIR, --candump FILE and/or --mcap FILE",
                     file=sys.stderr,
                 )
                 return 2
-            for line in export(args.log, args.csv, args.candump, args.iface):
-                print(line)
+            if args.csv or args.candump:
+                for line in export(args.log, args.csv, args.candump, args.iface):
+                    print(line)
+            if args.mcap:
+                from .mcap_export import export_mcap
+
+                n = export_mcap(args.log, args.mcap)
+                per = ", ".join(f"{t} {k}" for t, k in n.messages.items())
+                print(f"{args.mcap}: {sum(n.messages.values())} messages ({per})")
             return 0
         if args.command == "test":
             from .testrun import run_tests
