@@ -350,3 +350,58 @@ def test_mcap_export_holds_every_message_and_reads_back(tmp_path):
     for (t_ns, m), fr in zip(got["/can/frames"], frames, strict=True):
         assert t_ns == fr.kernel_timestamp_ns and m["id"] == 0x181 and m["data"] == list(fr.data)
     assert got["/plant/truth"][0][1]["pose_m_rad"][2] == 0.395
+
+
+def test_the_animation_draws_the_models_geometry_and_every_frame(tmp_path):
+    """The animation's own kinematics (for drawing) are the model's: its leg lengths at a pose
+    equal `stewart-model ik` to 1e-12 m, and its FK inverts them. A log with telemetry and
+    plant truth renders FPS frames per second of plant time into one video."""
+    from stewart_hil import animate, model
+
+    p = model.params()
+    a, b = np.array(p["a"]), np.array(p["b"])
+    pose = np.array([0.004, -0.003, 0.40, 0.01, -0.02, 0.015])
+    L = animate._lengths(pose, a, b)
+    assert np.max(np.abs(L - np.array(model.ik(pose)["L"]))) < 1e-12
+    back = animate.pose_from_lengths(L, np.array(p["home"]), a, b)
+    assert np.max(np.abs(back - pose)) < 1e-9
+
+    first = tmp_path / "status.lcmlog"
+    write_log(first)
+    types = import_lcm_types()
+    src = lcm.EventLog(str(first), "r")
+    events = [(ev.timestamp, ev.channel, ev.data) for ev in src]
+    src.close()
+    log = tmp_path / "rig.lcmlog"
+    w = lcm.EventLog(str(log), "w", overwrite=True)
+    for k, (t, ch, data) in enumerate(events):
+        w.write_event(t, ch, data)
+        m = types.controller_status_t.decode(data)
+        truth = types.plant_truth_t()
+        truth.utime, truth.t_s = m.utime + 1, 0.002 * k
+        truth.pose_m_rad = list(p["home"])
+        truth.force_applied_n = [100.0 * (j - 3) for j in range(6)]
+        w.write_event(t + 1, "PLANT_TRUTH", truth.encode())
+    w.close()
+    path = animate.animate(log, tmp_path / "anim", seconds=0.3)
+    assert path.stat().st_size > 0
+    if path.suffix == ".mp4":
+        probe = subprocess.run(
+            [
+                "ffprobe",
+                "-v",
+                "error",
+                "-count_frames",
+                "-select_streams",
+                "v:0",
+                "-show_entries",
+                "stream=nb_read_frames",
+                "-of",
+                "csv=p=0",
+                str(path),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        assert int(probe.stdout.strip()) == round(0.3 * animate.FPS)

@@ -30,6 +30,9 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", help="output directory (default: results/demo/<time>)")
     demo.add_argument("--outer-loop", choices=("lqr", "pd"), default="lqr")
     demo.add_argument("--clock", choices=("auto", "realtime", "lockstep"), default="auto")
+    demo.add_argument(
+        "--no-animate", action="store_true", help="skip the animation of the platform"
+    )
     md = sub.add_parser("model-demo", help="the model alone: open loop and leg springs")
     md.add_argument("--out", help="output directory (default: results/model-demo/<time>)")
     run = sub.add_parser(
@@ -78,6 +81,14 @@ def _parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="summary, plots and table of a rig run's LCM log")
     rep.add_argument("log", type=Path)
     rep.add_argument("--out", type=Path, help="output directory (default: the log's)")
+    rep.add_argument(
+        "--animate",
+        action="store_true",
+        help="also render the platform (animation.mp4 with ffmpeg, else animation.gif)",
+    )
+    rep.add_argument(
+        "--seconds", type=float, help="with --animate: only the first S seconds of the run"
+    )
     exp = sub.add_parser(
         "export",
         help="a rig log's decoded series as CSV, its frames as a candump log, or all as MCAP",
@@ -166,7 +177,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "demo":
             from .demo import run_demo
 
-            return run_demo(Path(args.out) if args.out else None, args.outer_loop, args.clock)
+            return run_demo(
+                Path(args.out) if args.out else None,
+                args.outer_loop,
+                args.clock,
+                animate=not args.no_animate,
+            )
         if args.command == "model-demo":
             from .demo import run_model_demo
 
@@ -203,6 +219,10 @@ def main(argv: list[str] | None = None) -> int:
             from .report import report, summary_text
 
             print(summary_text(report(args.log, args.out)))
+            if args.animate:
+                from .animate import animate
+
+                print(f"animation: {animate(args.log, args.out or args.log.parent, args.seconds)}")
             return 0
         if args.command == "export":
             from .report import export

@@ -20,6 +20,9 @@ from . import model
 from .paths import RESULTS_DIR
 
 LEGS = range(1, 7)
+# The demo's animation: the platform's first seconds of plant time (the ramp into the circle
+# and most of a turn); rendering takes about 5 s per second shown on this machine.
+DEMO_ANIMATION_S = 3.0
 
 
 def _write_csv(path: Path, series: dict[str, np.ndarray]) -> None:
@@ -37,7 +40,9 @@ def _rig() -> dict:
     return json.loads(model.run_model(["rig"]))
 
 
-def run_demo(out_dir: Path | None, outer_loop: str = "lqr", clock: str = "auto") -> int:
+def run_demo(
+    out_dir: Path | None, outer_loop: str = "lqr", clock: str = "auto", animate: bool = True
+) -> int:
     """The rig end to end: home figures, then the circle on plant + controller over vcan."""
     from .rig import RunOptions, run_rig
 
@@ -45,7 +50,14 @@ def run_demo(out_dir: Path | None, outer_loop: str = "lqr", clock: str = "auto")
     _home_figures()
     print(f"\nThe rig: circle of 10 mm radius, period 2 s, {outer_loop.upper()} outer loop, 4 s")
     return run_rig(
-        RunOptions(trajectory="circle", outer_loop=outer_loop, duration_s=4.0, clock=clock, out=out)
+        RunOptions(
+            trajectory="circle",
+            outer_loop=outer_loop,
+            duration_s=4.0,
+            clock=clock,
+            out=out,
+            animate_s=DEMO_ANIMATION_S if animate else None,
+        )
     )
 
 

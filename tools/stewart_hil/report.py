@@ -64,6 +64,7 @@ class Series:
     truth_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     truth_utime_us: np.ndarray = field(default_factory=lambda: np.zeros(0))  # plant's clock
     truth_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    truth_force: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  # applied [N]
     damage: str = ""  # where reading stopped, if the log was damaged
     frames: canlog.Frames | None = None  # the raw bus, if the log has CAN_RAW
 
@@ -165,6 +166,7 @@ def read_log(path: Path) -> Series:
         truth_t_s=np.array([m.t_s for m in truth], dtype=float),
         truth_utime_us=np.array([m.utime for m in truth], dtype=float),
         truth_pose=np.array([m.pose_m_rad for m in truth], dtype=float).reshape(-1, 6),
+        truth_force=np.array([m.force_applied_n for m in truth], dtype=float).reshape(-1, 6),
         damage=damage,
         frames=canlog.frames_from_batches(batches) if batches else None,
     )

@@ -83,6 +83,7 @@ class RunOptions:
     scenario: Path | None = None
     faults: Path | None = None
     out: Path | None = None
+    animate_s: float | None = None  # render the first S seconds of the platform (report)
 
 
 def _here() -> bool:
@@ -130,7 +131,7 @@ def run_rig(o: RunOptions) -> int:
     out.mkdir(parents=True, exist_ok=True)
     rc = run_in_vm([*cmd, *_args(o)], rwdirs=[RESULTS_DIR.resolve(), out.resolve()])
     # The report reads only the run's files: here it takes seconds, in the TCG guest minutes.
-    return finish(out.resolve(), bool(o.faults)) if rc == 0 else rc
+    return finish(out.resolve(), bool(o.faults), o.animate_s) if rc == 0 else rc
 
 
 def _wait_for(path: Path, text: str, proc: subprocess.Popen, name: str, timeout_s: float) -> None:
@@ -365,10 +366,10 @@ def _run_here(o: RunOptions) -> int:
         )
     if os.environ.get(REPORT_ENV) == "host":
         return 0
-    return finish(out, bool(o.faults))
+    return finish(out, bool(o.faults), o.animate_s)
 
 
-def finish(out: Path, faults: bool) -> int:
+def finish(out: Path, faults: bool, animate_s: float | None = None) -> int:
     """The report of a finished run from its directory (log and the processes' summaries),
     printed; where the processes ran (the guest) need not be where this runs."""
     log = out / "rig.lcmlog"
@@ -405,6 +406,14 @@ def finish(out: Path, faults: bool) -> int:
         print(
             f"fault bridge: {applied or 'no rules'}; forwarding latency p50 {lat.get('p50')} us, "
             f"p99 {lat.get('p99')} us; send failures {fb.get('send_failures')}"
+        )
+    if animate_s:
+        from .animate import animate
+
+        t0 = time.monotonic()
+        path = animate(log, out, animate_s)
+        print(
+            f"animation of the first {animate_s:g} s: {path.name} ({time.monotonic() - t0:.0f} s)"
         )
     where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
     print(f"log, CSV, summary and plots: {where}")
