@@ -1262,18 +1262,23 @@ def run_catalog(numbers: list[str] | None, out: Path, repeat: int = 1) -> list[R
     goes to out/case-N/repeat-K)."""
     chosen = [case(n) for n in numbers] if numbers else CASES
     results = []
-    for k, c in ((k, c) for k in range(repeat) for c in chosen):
+    runs = [(k, c) for k in range(repeat) for c in chosen]
+    start = time.monotonic()
+    for i, (k, c) in enumerate(runs, 1):
         t0 = time.monotonic()
+        print(f"[{i} of {len(runs)}] case {c.number} {c.name} ...", flush=True)
         where = out / f"case-{c.number}" / (f"repeat-{k + 1}" if k else "")
         try:
             r = run_case_retrying(c, where)
         except RuntimeError as ex:
             r = Result(c, problems=[str(ex)])
         results.append(r)
+        left = (time.monotonic() - start) / i * (len(runs) - i)  # at the mean pace so far
         print(
             f"case {c.number:>3} {c.name}: {'ok' if r.ok else 'NOT AS EXPECTED'} "
             f"(reaction {r.cause or 'none'}, latency {r.latency}, {time.monotonic() - t0:.0f} s)"
-            + ("" if r.ok else ": " + "; ".join(r.problems)),
+            + ("" if r.ok else ": " + "; ".join(r.problems))
+            + (f"; about {left / 60:.0f} min left" if i < len(runs) else ""),
             flush=True,
         )
     return results
