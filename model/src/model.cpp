@@ -182,6 +182,17 @@ FkResult forwardKinematics(const Model& model, const Vec6& L_target, const Vec6&
   }
 }
 
+FkResult forwardKinematicsWithFallback(const Model& model, const Vec6& L_target, const Vec6& first,
+                                       const Vec6& fallback, const FkOptions& options,
+                                       KinematicsData& kin) {
+  const Vec6 target = L_target;  // may alias kin.L
+  if (first.allFinite()) {
+    const FkResult r = forwardKinematics(model, target, first, options, kin);
+    if (r.converged()) return r;
+  }
+  return forwardKinematics(model, target, fallback, options, kin);
+}
+
 double conditionNumber(const Mat6& H) {
   const Eigen::JacobiSVD<Mat6> svd(H);
   const Vec6 sv = svd.singularValues();

@@ -67,6 +67,29 @@ TEST_F(ModelTest, ForwardKinematicsInvertsInverseKinematics) {
   }
 }
 
+TEST_F(ModelTest, ForwardKinematicsFallsBackToASecondStart) {
+  // The fault reset's case: the last pose is NaN (FK failed in the faulted cycle) or far off.
+  const Vec6 x = params_.home + (Vec6() << 0.01, -0.01, -0.02, 0.05, 0.03, -0.04).finished();
+  KinematicsData kin, kin_fk;
+  inverseKinematics(model_, x, kin);
+  const Vec6 nan = Vec6::Constant(std::numeric_limits<double>::quiet_NaN());
+  FkResult r = forwardKinematicsWithFallback(model_, kin.L, nan, params_.home, FkOptions{}, kin_fk);
+  ASSERT_TRUE(r.converged()) << toString(r.status);
+  EXPECT_LT((r.pose - x).cwiseAbs().maxCoeff(), 1e-10);
+  // A first start from which 8 Newton steps are not enough fails; the fallback then converges.
+  FkOptions few;
+  few.max_iterations = 8;  // enough from home (ForwardKinematicsInvertsInverseKinematics)
+  const Vec6 far = params_.home + (Vec6() << 0.3, -0.3, 0.3, 1.0, -1.0, 1.0).finished();
+  ASSERT_FALSE(forwardKinematics(model_, kin.L, far, few, kin_fk).converged());
+  r = forwardKinematicsWithFallback(model_, kin.L, far, params_.home, few, kin_fk);
+  ASSERT_TRUE(r.converged()) << toString(r.status);
+  EXPECT_LT((r.pose - x).cwiseAbs().maxCoeff(), 1e-10);
+  // Where the first start converges, its result is taken (the fallback is not tried).
+  r = forwardKinematicsWithFallback(model_, kin.L, x, nan, FkOptions{}, kin_fk);
+  ASSERT_TRUE(r.converged());
+  EXPECT_LE(r.iterations, 1);
+}
+
 TEST_F(ModelTest, ForwardKinematicsNeverReturnsAnUnconvergedPose) {
   KinematicsData kin;
   inverseKinematics(model_, params_.home, kin);

@@ -507,12 +507,16 @@ bool Controller::resetFaults() {
     return false;
   }
   // Re-enable (fault reset where needed) and hold the pose measured now (FK of the last
-  // lengths; the platform may have settled on its rest pads during the quick stop).
+  // lengths; the platform may have settled on its rest pads during the quick stop, or tilted
+  // far from the last pose FK found, which may be NaN after the fault: then from home).
   model::KinematicsData kin;
-  const model::FkResult fk =
-      model::forwardKinematics(model_, record_.L_m, record_.pose, s_.ctc.fk, kin);
+  const model::FkResult fk = model::forwardKinematicsWithFallback(
+      model_, record_.L_m, record_.pose, model_.params().home, s_.ctc.fk, kin);
   if (!fk.converged()) {
-    std::snprintf(refusal_, sizeof refusal_, "fault reset refused: forward kinematics failed");
+    std::snprintf(refusal_, sizeof refusal_,
+                  "fault reset refused: forward kinematics of the measured lengths failed from "
+                  "the last pose and from home (%s, residual %.3g m)",
+                  model::toString(fk.status), fk.residual_m);
     return false;
   }
   model::DynamicsData d;

@@ -62,6 +62,13 @@ struct FkResult {
 FkResult forwardKinematics(const Model& model, const Vec6& L_target, const Vec6& guess,
                            const FkOptions& options, KinematicsData& kin);
 
+/// forwardKinematics from `first`, and where that fails from `fallback` (e.g. the last pose
+/// measured, then home: a pose left far away or not finite after a fault). The result of the
+/// first start that converges, else the fallback's. No allocation.
+FkResult forwardKinematicsWithFallback(const Model& model, const Vec6& L_target, const Vec6& first,
+                                       const Vec6& fallback, const FkOptions& options,
+                                       KinematicsData& kin);
+
 /// 2-norm condition number of H (singular values; for reports and trajectory checks).
 double conditionNumber(const Mat6& H);
 
