@@ -47,6 +47,16 @@ def write_log(path: Path, n: int = N) -> None:
     log.close()
 
 
+def known_events(tmp_path: Path) -> list[tuple[int, str, bytes]]:
+    """The events (time, channel, data) of write_log's known log, to alter or extend."""
+    first = tmp_path / "known.lcmlog"
+    write_log(first)
+    src = lcm.EventLog(str(first), "r")
+    events = [(ev.timestamp, ev.channel, ev.data) for ev in src]
+    src.close()
+    return events
+
+
 def test_report_of_a_known_log_gives_the_known_figures(tmp_path):
     log = tmp_path / "rig.lcmlog"
     write_log(log)
@@ -84,17 +94,12 @@ def test_a_lockstep_log_is_reported_as_lockstep(tmp_path):
     write_log(log)
     assert report.summarize(report.read_log(log))["clock"] == "realtime"
     types = import_lcm_types()
-    events = []
-    src = lcm.EventLog(str(log), "r")
-    for ev in src:
-        m = types.controller_status_t.decode(ev.data)
-        m.wakeup_latency_ns = 0
-        events.append(m)
-    src.close()
     zero = tmp_path / "lockstep.lcmlog"
     dst = lcm.EventLog(str(zero), "w", overwrite=True)
-    for m in events:
-        dst.write_event(m.utime, "CONTROLLER_STATUS", m.encode())
+    for t, ch, data in known_events(tmp_path):
+        m = types.controller_status_t.decode(data)
+        m.wakeup_latency_ns = 0
+        dst.write_event(t, ch, m.encode())
     dst.close()
     s = report.report(zero, tmp_path / "out")
     assert s["clock"] == "lockstep"
@@ -302,12 +307,8 @@ def test_mcap_export_holds_every_message_and_reads_back(tmp_path):
     mcap package's reader, each equals the LCM message it came from, field by field."""
     from mcap.reader import make_reader
 
-    first = tmp_path / "status.lcmlog"
-    write_log(first)
+    events = known_events(tmp_path)
     types = import_lcm_types()
-    src = lcm.EventLog(str(first), "r")
-    events = [(ev.timestamp, ev.channel, ev.data) for ev in src]
-    src.close()
     log = tmp_path / "rig.lcmlog"
     w = lcm.EventLog(str(log), "w", overwrite=True)
     for t, ch, data in events:
@@ -366,12 +367,8 @@ def test_the_animation_draws_the_models_geometry_and_every_frame(tmp_path):
     back = animate.pose_from_lengths(L, np.array(p["home"]), a, b)
     assert np.max(np.abs(back - pose)) < 1e-9
 
-    first = tmp_path / "status.lcmlog"
-    write_log(first)
+    events = known_events(tmp_path)
     types = import_lcm_types()
-    src = lcm.EventLog(str(first), "r")
-    events = [(ev.timestamp, ev.channel, ev.data) for ev in src]
-    src.close()
     log = tmp_path / "rig.lcmlog"
     w = lcm.EventLog(str(log), "w", overwrite=True)
     for k, (t, ch, data) in enumerate(events):
