@@ -118,8 +118,11 @@ def kvm_works() -> bool:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    KVM_PROBE_CACHE.parent.mkdir(parents=True, exist_ok=True)
-    KVM_PROBE_CACHE.write_text(f"{boot} {'kvm-ok' if ok else 'kvm-hangs'}\n")
+    try:
+        KVM_PROBE_CACHE.parent.mkdir(parents=True, exist_ok=True)
+        KVM_PROBE_CACHE.write_text(f"{boot} {'kvm-ok' if ok else 'kvm-hangs'}\n")
+    except OSError as e:  # a read-only home: probe again next time
+        print(f"stewart-hil vm: notice: cannot cache the KVM verdict ({e})", flush=True)
     return ok
 
 
