@@ -297,11 +297,14 @@ def _run_in_netns(o: RunOptions) -> int:
     )
     out = Path(o.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli", "run"]
+    cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", f"{REPORT_ENV}=host", sys.executable]
+    cmd += ["-m", "stewart_hil.cli", "run"]
     try:
-        return run_in_netns([*cmd, *_args(o)])
+        rc = run_in_netns([*cmd, *_args(o)])
     except NetnsError as e:
         raise RigError(str(e)) from e
+    # As from the guest: the report (and the animation, which is no flag of `run`) here.
+    return finish(out, bool(o.faults), o.animate_s) if rc == 0 else rc
 
 
 def _run_here(o: RunOptions) -> int:
