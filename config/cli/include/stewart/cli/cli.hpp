@@ -9,6 +9,7 @@
 #include <exception>
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace stewart::cli {
 
@@ -41,6 +42,13 @@ inline void parse(CLI::App& app, int argc, char** argv) {
     std::exit(app.exit(e));
   } catch (const CLI::CallForVersion& e) {
     std::exit(app.exit(e));
+  } catch (const CLI::RequiredError& e) {
+    // CLI11 checks what is required before what is extra; an unknown flag is the better news.
+    const std::vector<std::string> extra = app.remaining();
+    if (extra.empty()) fail(app.get_name(), e.what());
+    std::string list;
+    for (const auto& x : extra) list += (list.empty() ? "" : " ") + x;
+    fail(app.get_name(), "the following argument was not expected: " + list);
   } catch (const CLI::ParseError& e) {
     fail(app.get_name(), e.what());
   }

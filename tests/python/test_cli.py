@@ -1,0 +1,50 @@
+"""Every C++ tool's command line (CLI11 through stewart::cli, config/cli): --help prints the
+usage and exits 0, --version prints "NAME VERSION" (the project's version from pyproject.toml,
+which CMake's project() carries too), and an unknown flag gets one line naming it, in the form
+"NAME: error: ... (see NAME --help)", and exit code 2."""
+
+from __future__ import annotations
+
+import subprocess
+import tomllib
+
+import pytest
+from conftest import project_binary
+from stewart_hil.paths import ROOT
+
+TOOLS = [
+    "stewart-controller",
+    "stewart-plant",
+    "stewart-sil",
+    "stewart-loop",
+    "stewart-model",
+    "stewart-can2lcm",
+    "stewart-stall",
+    "stewart-faultbridge",
+    "stewart-busload",
+    "stewart-can-codec",
+    "stewart-lcm-info",
+    "stewart-care",
+    "stewart-can-pacer",
+]
+VERSION = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(list(args), capture_output=True, text=True, timeout=30)
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_help_version_and_a_bad_flag(tool):
+    exe = str(project_binary(tool))
+    r = _run(exe, "--help")
+    assert r.returncode == 0 and "Usage:" in r.stdout and "--version" in r.stdout, r.stdout
+    r = _run(exe, "--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"{tool} {VERSION}", r.stdout
+    r = _run(exe, "--no-such-flag")
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"{tool}: error: ") and "--no-such-flag" in lines[0], lines[0]
+    assert lines[0].endswith(f"(see {tool} --help)"), lines[0]
+    assert "Traceback" not in r.stderr and "terminate called" not in r.stderr
