@@ -83,15 +83,63 @@ def _boot_id() -> str:
         return "unknown"
 
 
+KVM_PROBE_PID = KVM_PROBE_CACHE.with_suffix(".pid")  # a probe running in the background
+
+
+def _cached_verdict() -> bool | None:
+    """The cached KVM verdict of this host boot, None if there is none."""
+    try:
+        cached_boot, _, verdict = KVM_PROBE_CACHE.read_text().partition(" ")
+    except OSError:
+        return None
+    return verdict.strip() == "kvm-ok" if cached_boot == _boot_id() else None
+
+
+def _probe_running() -> bool:
+    """A background probe other than this process is running."""
+    try:
+        pid = int(KVM_PROBE_PID.read_text())
+        if pid == os.getpid():
+            return False
+        os.kill(pid, 0)
+        return True
+    except (OSError, ValueError):
+        return False
+
+
+def probe_in_background() -> None:
+    """Starts the KVM probe detached (./hil does, before it builds: the build hides the probe's
+    up to 25 s); kvm_works() then waits for its verdict. Nothing if a verdict or a probe exists."""
+    if not os.access("/dev/kvm", os.R_OK | os.W_OK) or _cached_verdict() is not None:
+        return
+    if _probe_running():
+        return
+    try:
+        KVM_PROBE_PID.parent.mkdir(parents=True, exist_ok=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "stewart_hil.vm", "probe"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        KVM_PROBE_PID.write_text(str(proc.pid))
+    except OSError:
+        pass  # kvm_works() probes in the foreground then
+
+
 def kvm_works() -> bool:
     """Probes KVM once per host boot (cached): a guest must come up within a short timeout."""
     if not os.access("/dev/kvm", os.R_OK | os.W_OK):
         return False
+    if _probe_running():
+        print("stewart-hil vm: waiting for the KVM probe started before the build", flush=True)
+        deadline = time.monotonic() + KVM_PROBE_TIMEOUT_S + 10.0
+        while _probe_running() and time.monotonic() < deadline:
+            time.sleep(0.5)
     boot = _boot_id()
-    if KVM_PROBE_CACHE.is_file():
-        cached_boot, _, verdict = KVM_PROBE_CACHE.read_text().partition(" ")
-        if cached_boot == boot:
-            return verdict.strip() == "kvm-ok"
+    verdict = _cached_verdict()
+    if verdict is not None:
+        return verdict
     print(
         f"stewart-hil vm: probing KVM (once per host boot, up to {KVM_PROBE_TIMEOUT_S:.0f} s; "
         f"verdict cached in {KVM_PROBE_CACHE})",
@@ -184,3 +232,13 @@ def run_in_vm(
     if not seen_ready:
         print("stewart-hil vm: the guest booted but its HIL environment failed", flush=True)
     return rc
+
+
+if __name__ == "__main__":
+    # `python -m stewart_hil.vm probe`: the background probe of probe_in_background().
+    if sys.argv[1:] == ["probe"]:
+        try:
+            kvm_works()
+        finally:
+            with contextlib.suppress(OSError):
+                KVM_PROBE_PID.unlink()
