@@ -13,14 +13,47 @@
 #include "stewart/model/dynamics.hpp"
 
 #include <Eigen/Cholesky>
+#include <cassert>
 
 namespace stewart::model {
 
-void computeDynamics(const Model& model, const Vec6& pose, const Vec6& twist, DynamicsData& d) {
+namespace {
+
+/// Leg i's velocity terms at the kinematics `k`: Ldot_i [m/s], s_dot_i [1/s] and
+/// ((dH/dt)^T twist)_i = d/dt [s; Ra x s] . [v; w] [m/s^2].
+struct LegRate {
+  double Ldot, Hdot_T_twist;
+  Vec3 s_dot;
+  Vec3 w_x_Ra;  ///< omega x R a_i [m/s]
+};
+
+inline LegRate legRate(const KinematicsData& k, int i, const Vec3& v, const Vec3& w) {
+  const Vec3& s = k.s[i];
+  const Vec3& Ra = k.Ra[i];
+  LegRate r;
+  r.w_x_Ra = w.cross(Ra);
+  const Vec3 v_A = v + r.w_x_Ra;  // [m/s] velocity of A_i
+  r.Ldot = s.dot(v_A);
+  r.s_dot = (v_A - r.Ldot * s) / k.L(i);
+  r.Hdot_T_twist = r.s_dot.dot(v) + (r.w_x_Ra.cross(s) + Ra.cross(r.s_dot)).dot(w);
+  return r;
+}
+
+}  // namespace
+
+void legRates(const KinematicsData& kin, const Vec6& twist, Vec6& Ldot, Vec6& Hdot_T_twist) {
+  const Vec3 v = twist.head<3>(), w = twist.tail<3>();
+  for (int i = 0; i < kLegs; ++i) {
+    const LegRate r = legRate(kin, i, v, w);
+    Ldot(i) = r.Ldot;
+    Hdot_T_twist(i) = r.Hdot_T_twist;
+  }
+}
+
+void computeTaskSpaceTerms(const Model& model, const Vec6& twist, DynamicsData& d) {
   const Parameters& p = model.params();
   const Vec3 g_vec = model.gravity();
-  KinematicsData& k = d.kin;
-  inverseKinematics(model, pose, k);
+  const KinematicsData& k = d.kin;
   d.twist = twist;
   const Vec3 v = twist.head<3>();
   const Vec3 w = twist.tail<3>();
@@ -37,44 +70,63 @@ void computeDynamics(const Model& model, const Vec6& pose, const Vec6& twist, Dy
   d.eta.head<3>() = p.m_p * centripetal - p.m_p * g_vec;
   d.eta.tail<3>() = p.m_p * r.cross(centripetal) + w.cross(I_c * w) - p.m_p * r.cross(g_vec);
 
+  // The legs' mass matrices at A_i are M_i = c_i I + beta_i s s^T (c_i = kappa / L^2, beta_i =
+  // m_u - c_i), so G_i^T M_i G_i = c_i G_i^T G_i + beta_i h_i h_i^T with h_i = G_i^T s_i the
+  // column i of H, and G_i^T G_i = [I, -[Ra]x; [Ra]x, |Ra|^2 I - Ra Ra^T]: summed as scalars,
+  // vectors and one 3x3 instead of six 6x6 triple products.
+  double sum_c = 0;
+  Vec3 sum_c_Ra = Vec3::Zero();
+  Mat3 sum_c_RaRa = Mat3::Zero();
+  Vec6 beta;
   for (int i = 0; i < kLegs; ++i) {
     const Vec3& s = k.s[i];
     const Vec3& Ra = k.Ra[i];
     const double L = k.L(i);
-    const Vec3 v_A = v + w.cross(Ra);  // [m/s] velocity of A_i
-    const double Ldot = s.dot(v_A);
-    const Vec3 s_dot = (v_A - Ldot * s) / L;
+    const LegRate lr = legRate(k, i, v, w);
+    const double Ldot = lr.Ldot;
+    const Vec3& s_dot = lr.s_dot;
     const Vec3 w_leg = s.cross(s_dot);
     d.Ldot(i) = Ldot;
     d.s_dot[i] = s_dot;
     d.omega_leg[i] = w_leg;
+    d.Hdot_T_twist(i) = lr.Hdot_T_twist;
 
     const double upper = L - p.r_u;  // [m] upper COG distance from B_i
     const double kappa = p.m_d * p.r_d * p.r_d + p.I_d + p.m_u * upper * upper + p.I_u;
-    const Mat3 P_perp = Mat3::Identity() - s * s.transpose();
-    const Mat3 M = p.m_u * s * s.transpose() + (kappa / (L * L)) * P_perp;
+    const double c_i = kappa / (L * L);
+    beta(i) = p.m_u - c_i;
 
     const Vec3 tau_g = (p.m_d * p.r_d + p.m_u * upper) * s.cross(g_vec);
     const Vec3 tau_f = -p.c_s * w_leg - p.c_s * (w_leg - w);
-    const Vec3 moment =
-        tau_g + P_perp * tau_f + 2.0 * Ldot * (kappa / L - p.m_u * upper) * s.cross(s_dot);
+    const Vec3 moment = tau_g + (tau_f - s * s.dot(tau_f)) +
+                        2.0 * Ldot * (kappa / L - p.m_u * upper) * s.cross(s_dot);
     const Vec3 c = s * (p.c_p * Ldot - p.m_u * g_vec.dot(s) + p.m_u * p.r_u * s_dot.squaredNorm()) -
-                   (moment / L).cross(s);
-    const Vec3 bias = M * w.cross(w.cross(Ra)) + c;  // leg force bias at A_i [N]
+                   moment.cross(s) / L;
+    const Vec3 q = w.cross(lr.w_x_Ra);
+    const Vec3 bias = c_i * q + (beta(i) * s.dot(q)) * s + c;  // M_i q + c: leg force bias [N]
 
-    Mat36 G;
-    G.leftCols<3>() = Mat3::Identity();
-    G.rightCols<3>() = -skew(Ra);
-    d.J.noalias() += G.transpose() * M * G;
-    d.eta.noalias() += G.transpose() * bias;
-    d.eta.tail<3>() -= p.c_s * (w_leg - w);  // spherical-joint friction moment on the platform
-
-    // (dH/dt)^T twist: d/dt [s; Ra x s] . [v; w].
-    d.Hdot_T_twist(i) = s_dot.dot(v) + (w.cross(Ra).cross(s) + Ra.cross(s_dot)).dot(w);
+    d.eta.head<3>() += bias;
+    d.eta.tail<3>() += Ra.cross(bias) - p.c_s * (w_leg - w);  // plus the spherical joint's friction
+    sum_c += c_i;
+    sum_c_Ra += c_i * Ra;
+    sum_c_RaRa += c_i * (Ra.squaredNorm() * Mat3::Identity() - Ra * Ra.transpose());
   }
+  const Mat3 sum_x = skew(sum_c_Ra);
+  d.J.topLeftCorner<3, 3>().diagonal().array() += sum_c;
+  d.J.topRightCorner<3, 3>() -= sum_x;
+  d.J.bottomLeftCorner<3, 3>() += sum_x;
+  d.J.bottomRightCorner<3, 3>() += sum_c_RaRa;
+  d.J.noalias() += k.H * beta.asDiagonal() * k.H.transpose();
+}
 
-  d.H_lu.compute(k.H);
-  d.J_ldlt.compute(d.J);
+void computeDynamics(const Model& model, const Vec6& pose, const Vec6& twist, DynamicsData& d,
+                     DynamicsParts parts) {
+  inverseKinematics(model, pose, d.kin);
+  computeTaskSpaceTerms(model, twist, d);
+  d.parts = parts;
+  d.J_llt.compute(d.J);
+  if (parts == DynamicsParts::kTaskSpace) return;
+  d.H_lu.compute(d.kin.H);
   // A = H^-1 J H^-T, B = H^-1 (eta - J H^-T Hdot^T twist): from Ldot = H^T twist.
   const Mat6 JHinvT = d.H_lu.solve(d.J).transpose();  // (H^-1 J)^T = J H^-T (J symmetric)
   d.A.noalias() = d.H_lu.solve(JHinvT);
@@ -82,15 +134,16 @@ void computeDynamics(const Model& model, const Vec6& pose, const Vec6& twist, Dy
 }
 
 Vec6 forwardDynamics(const DynamicsData& d, const Vec6& f, const Vec6& w_ext) {
-  return d.J_ldlt.solve(d.kin.H * f + w_ext - d.eta);
+  return d.J_llt.solve(d.kin.H * f + w_ext - d.eta);
 }
 
 Vec6 inverseDynamics(const DynamicsData& d, const Vec6& twist_dot, const Vec6& w_ext) {
+  assert(d.parts == DynamicsParts::kAll);
   return d.H_lu.solve(d.J * twist_dot + d.eta - w_ext);
 }
 
 Vec6 jointAccelerations(const DynamicsData& d, const Vec6& f) {
-  return d.A.ldlt().solve(f - d.B);
+  return d.kin.H.transpose() * d.J_llt.solve(d.kin.H * f - d.eta) + d.Hdot_T_twist;
 }
 
 double kineticEnergy(const DynamicsData& d) {

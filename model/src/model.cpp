@@ -95,29 +95,57 @@ Model::Model(const Parameters& params) : p_(params) {
   }
 }
 
-Mat3 rotation(const Vec3& theta) {
+namespace {
+
+/// R = Rx Ry Rz and E from one set of sines and cosines.
+void rotationAndMap(const Vec3& theta, Mat3& R, Mat3& E) {
   const double ca = std::cos(theta(0)), sa = std::sin(theta(0));
   const double cb = std::cos(theta(1)), sb = std::sin(theta(1));
   const double cg = std::cos(theta(2)), sg = std::sin(theta(2));
-  Mat3 Rx, Ry, Rz;
-  Rx << 1, 0, 0, 0, ca, -sa, 0, sa, ca;
-  Ry << cb, 0, sb, 0, 1, 0, -sb, 0, cb;
-  Rz << cg, -sg, 0, sg, cg, 0, 0, 0, 1;
-  return Rx * Ry * Rz;
+  // Rx(alpha) Ry(beta) Rz(gamma), multiplied out.
+  R << cb * cg, -cb * sg, sb,                                     //
+      sa * sb * cg + ca * sg, -sa * sb * sg + ca * cg, -sa * cb,  //
+      -ca * sb * cg + sa * sg, ca * sb * sg + sa * cg, ca * cb;
+  // omega = alpha_dot e_x + beta_dot Rx e_y + gamma_dot Rx Ry e_z.
+  E << 1, 0, sb, 0, ca, -sa * cb, 0, sa, ca * cb;
+}
+
+}  // namespace
+
+Mat3 rotation(const Vec3& theta) {
+  Mat3 R, E;
+  rotationAndMap(theta, R, E);
+  return R;
 }
 
 Mat3 angularVelocityMap(const Vec3& theta) {
-  // omega = alpha_dot e_x + beta_dot Rx e_y + gamma_dot Rx Ry e_z.
+  Mat3 R, E;
+  rotationAndMap(theta, R, E);
+  return E;
+}
+
+Vec3 angleRates(const Vec3& theta, const Vec3& omega) {
+  // omega = (alpha_dot + sb gamma_dot, ca beta_dot - sa cb gamma_dot, sa beta_dot + ca cb
+  // gamma_dot).
   const double ca = std::cos(theta(0)), sa = std::sin(theta(0));
   const double cb = std::cos(theta(1)), sb = std::sin(theta(1));
-  Mat3 E;
-  E << 1, 0, sb, 0, ca, -sa * cb, 0, sa, ca * cb;
-  return E;
+  const double beta_dot = ca * omega(1) + sa * omega(2);
+  const double gamma_dot = (ca * omega(2) - sa * omega(1)) / cb;
+  return Vec3(omega(0) - sb * gamma_dot, beta_dot, gamma_dot);
+}
+
+Vec3 angleRates(const Mat3& E, const Vec3& omega) {
+  // E = [1 0 sb; 0 ca -sa cb; 0 sa ca cb], so cb = ca (ca cb) - sa (-sa cb).
+  const double sb = E(0, 2), ca = E(1, 1), sa = E(2, 1);
+  const double cb = ca * E(2, 2) - sa * E(1, 2);
+  const double beta_dot = ca * omega(1) + sa * omega(2);
+  const double gamma_dot = (ca * omega(2) - sa * omega(1)) / cb;
+  return Vec3(omega(0) - sb * gamma_dot, beta_dot, gamma_dot);
 }
 
 void inverseKinematics(const Model& model, const Vec6& pose, KinematicsData& kin) {
   const Parameters& p = model.params();
-  kin.R = rotation(pose.tail<3>());
+  rotationAndMap(pose.tail<3>(), kin.R, kin.E);
   const Vec3 pos = pose.head<3>();
   for (int i = 0; i < kLegs; ++i) {
     kin.Ra[i] = kin.R * p.a[i];
@@ -140,12 +168,12 @@ const char* toString(FkStatus status) {
 }
 
 FkResult forwardKinematics(const Model& model, const Vec6& L_target, const Vec6& guess,
-                           const FkOptions& options, KinematicsData& kin) {
+                           const FkOptions& options, KinematicsData& kin, Mat6* jacobian_inverse) {
   FkResult result;
   const Vec6 target = L_target;  // L_target may alias kin.L, which every iterate overwrites
   Vec6 x = guess;
   Eigen::PartialPivLU<Mat6> lu;
-  Mat6 T = Mat6::Identity();
+  Mat6 Jx;
   for (int it = 0;; ++it) {
     inverseKinematics(model, x, kin);
     const Vec6 r = kin.L - target;
@@ -156,23 +184,35 @@ FkResult forwardKinematics(const Model& model, const Vec6& L_target, const Vec6&
       return result;
     }
     // dL/dx = H^T blockdiag(I, E(theta)): the pose uses XYZ angles, H^T maps twists.
-    T.bottomRightCorner<3, 3>() = angularVelocityMap(x.tail<3>());
-    lu.compute(kin.H.transpose() * T);
+    Jx.leftCols<3>() = kin.H.topRows<3>().transpose();
+    Jx.rightCols<3>().noalias() = kin.H.bottomRows<3>().transpose() * kin.E;
+    lu.compute(Jx);
     const bool converged = result.residual_m <= options.tolerance_m;
-    // The condition estimate costs about two LU factorisations, so it runs where it decides:
-    // at the converged pose, and on an iterate whose pivots already hint at near-singularity.
+    if (converged) {
+      // The condition at the converged pose, exactly: 1 / (|dL/dx|_1 |(dL/dx)^-1|_1).
+      // Column by column: Eigen's matrix right-hand side takes its blocked dynamic-size path.
+      Mat6 inv;
+      for (int j = 0; j < 6; ++j) inv.col(j) = lu.solve(Vec6::Unit(j));
+      result.rcond = 1.0 / (Jx.cwiseAbs().colwise().sum().maxCoeff() *
+                            inv.cwiseAbs().colwise().sum().maxCoeff());
+      if (!(result.rcond >= options.min_rcond)) {
+        result.status = FkStatus::kSingular;
+        return result;
+      }
+      result.status = FkStatus::kConverged;
+      result.pose = x;
+      if (jacobian_inverse) *jacobian_inverse = inv;
+      return result;
+    }
+    // On an iterate whose pivots already hint at near-singularity, the estimate (about two
+    // factorisations) decides whether to go on.
     const auto pivots = lu.matrixLU().diagonal().cwiseAbs();
-    if (converged || pivots.minCoeff() < options.min_rcond * pivots.maxCoeff()) {
+    if (pivots.minCoeff() < options.min_rcond * pivots.maxCoeff()) {
       result.rcond = lu.rcond();
       if (!(result.rcond >= options.min_rcond)) {
         result.status = FkStatus::kSingular;
         return result;
       }
-    }
-    if (converged) {
-      result.status = FkStatus::kConverged;
-      result.pose = x;
-      return result;
     }
     if (it >= options.max_iterations) {
       result.status = FkStatus::kMaxIterations;

@@ -61,6 +61,18 @@ void BM_Dynamics(benchmark::State& state) {
 }
 BENCHMARK(BM_Dynamics);
 
+// What the plant's free motion needs per RK4 stage: J, eta and J's factorisation (no A, B).
+void BM_DynamicsTaskSpace(benchmark::State& state) {
+  DynamicsData d;
+  const Vec6 x = testPose();
+  const Vec6 v = (Vec6() << 0.1, -0.05, 0.08, 0.2, -0.1, 0.3).finished();
+  for (auto _ : state) {
+    computeDynamics(paperModel(), x, v, d, DynamicsParts::kTaskSpace);
+    benchmark::DoNotOptimize(d.J_llt);
+  }
+}
+BENCHMARK(BM_DynamicsTaskSpace);
+
 void BM_ForwardKinematicsPlusDynamics(benchmark::State& state) {
   DynamicsData d;
   KinematicsData kin;

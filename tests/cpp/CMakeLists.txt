@@ -39,7 +39,8 @@ target_link_libraries(drive_device_test PRIVATE stewart::drive stewart::can_tran
 gtest_discover_tests(drive_device_test DISCOVERY_TIMEOUT 60)
 
 add_executable(plant_test plant_test.cpp)
-target_link_libraries(plant_test PRIVATE stewart::plant GTest::gtest_main stewart::warnings)
+target_link_libraries(plant_test PRIVATE stewart::plant stewart::control GTest::gtest_main
+                                         stewart::warnings)
 target_compile_definitions(plant_test PRIVATE STEWART_CONFIG_DIR="${STEWART_CONFIG_DIR}")
 gtest_discover_tests(plant_test DISCOVERY_TIMEOUT 60)
 

@@ -148,9 +148,14 @@ TEST_F(ConfigTest, RigRefusesAHomePoseOutsideTheStrokeAndBadEnums) {
   EXPECT_NE(e.reason().find("unknown key"), std::string::npos);
   e = refusal(write("mode.toml", replaced(rig, "mode = \"realtime\"", "mode = \"fast\"")), true);
   EXPECT_EQ(e.key(), "plant.mode");
-  e = refusal(write("sub.toml", replaced(rig, "substep_s = 1.0e-4", "substep_s = 0.01")), true);
+  e = refusal(write("sub.toml", replaced(rig, "\nsubstep_s = 5.0e-4", "\nsubstep_s = 0.01")), true);
   EXPECT_EQ(e.key(), "plant.substep_s");
   EXPECT_NE(e.reason().find("1/control.rate_hz"), std::string::npos) << e.what();
+  e = refusal(write("contact.toml",
+                    replaced(rig, "contact_substep_s = 1.0e-4", "contact_substep_s = 1e-3")),
+              true);
+  EXPECT_EQ(e.key(), "plant.contact_substep_s");
+  EXPECT_NE(e.reason().find("(0, substep_s]"), std::string::npos) << e.what();
   e = refusal(write("stroke.toml", replaced(rig, "stroke_m = [0.5,", "stroke_m = [0.4,")), true);
   EXPECT_EQ(e.key(), "legs.stroke_m");
   e = refusal(write("pads.toml", replaced(rig, "rest_pad_z_m = 0.2", "rest_pad_z_m = 0.35")), true);

@@ -26,7 +26,7 @@ Parameters frictionless(Parameters p) {
   return p;
 }
 
-TEST_F(ModelTest, RotationIsXyzProductAndEMapsAngleRates) {
+TEST_F(ModelTest, RotationIsXyzProductAndEMapsAngleRatesAndAngleRatesInvertsIt) {
   const Vec3 th(0.3, -0.2, 0.7);
   const Mat3 expected =
       (Eigen::AngleAxisd(th(0), Vec3::UnitX()) * Eigen::AngleAxisd(th(1), Vec3::UnitY()) *
@@ -40,6 +40,10 @@ TEST_F(ModelTest, RotationIsXyzProductAndEMapsAngleRates) {
   const Mat3 W = R_dot * rotation(th).transpose();
   const Vec3 omega(W(2, 1), W(0, 2), W(1, 0));
   EXPECT_LT((omega - angularVelocityMap(th) * th_dot).norm(), 1e-9);
+  // angleRates inverts E in closed form.
+  EXPECT_LT((angleRates(th, angularVelocityMap(th) * th_dot) - th_dot).norm(), 1e-14);
+  EXPECT_LT((angleRates(angularVelocityMap(th), angularVelocityMap(th) * th_dot) - th_dot).norm(),
+            1e-14);
 }
 
 TEST_F(ModelTest, HomeLegLengthsMatchTheDesign) {

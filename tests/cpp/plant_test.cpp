@@ -15,6 +15,7 @@
 #include "stewart/can/codec.hpp"
 #include "stewart/can/memory_bus.hpp"
 #include "stewart/config/config.hpp"
+#include "stewart/control/ctc.hpp"
 #include "stewart/plant/bus_timing.hpp"
 
 namespace stewart::plant {
@@ -144,32 +145,105 @@ TEST(Plant, HeldAtHomeUntilAllSixDrivesAreEnabled) {
     EXPECT_NEAR(p.position, (kin.L(p.node - 1) - 0.35) / 1e-7, 1.0) << "node " << int(p.node);
 }
 
-TEST(Plant, LockstepPhysicsEqualsDirectRk4WithTheQuantizedForces) {
-  const config::RigConfig r = rig();
+/// The plant's free motion written out independently of plant_sim: per period of T [s], n equal
+/// RK4 substeps (n = ceil(T / h_max)); the actuators follow the period's command f_cmd [N] from
+/// f_act through their first-order lag tau [s] in closed form at every stage time. `x` and
+/// `f_act` are advanced in place.
+void integratePeriod(const model::Model& m, double T, double h_max, double tau,
+                     const model::Vec6& f_cmd, model::Vec6& f_act, model::State& x,
+                     model::DynamicsData& d) {
+  const int n = std::max(1, static_cast<int>(std::ceil(T / h_max - 1e-9)));
+  const double h = T / n;
+  for (int s = 0; s < n; ++s) {
+    const model::Vec6 f0 = f_act;
+    auto lagged = [&](double t, const model::DynamicsData&) {
+      return tau > 0.0 ? (f_cmd + (f0 - f_cmd) * std::exp(-t / tau)).eval() : f_cmd;
+    };
+    x = model::rk4Step(m, x, 0.0, h, lagged, d);
+    f_act = tau > 0.0 ? (f_cmd + (f0 - f_cmd) * std::exp(-h / tau)).eval() : f_cmd;
+  }
+}
+
+TEST(Plant, LockstepPhysicsEqualsDirectRk4WithTheQuantizedForcesAndTheExactLag) {
+  config::RigConfig r = rig();
+  r.plant.actuator_time_constant_s = 5e-4;
   Rig rg(r);
   const auto pm = rg.holding();
-  rg.enable(pm);
+  rg.enable(pm);  // released at the last SYNC: the actuators start at their targets
   ASSERT_TRUE(rg.plant().released());
-  // The same integration, written here: 20 RK4 substeps of 0.1 ms per 2 ms SYNC period with the
-  // per-mille forces times 0.5 N, from rest at home.
+  ASSERT_LT(r.plant.substep_s, 2e-3);  // several substeps per period, as shipped
+  // The same integration, written here, with the per-mille forces times 0.5 N from rest at home:
+  // the holding forces, then every 10 cycles 20 per-mille up or down on alternate legs.
   const model::Model m(r.truth);
-  model::Vec6 f;
-  for (int i = 0; i < 6; ++i) f(i) = pm[static_cast<std::size_t>(i)] * 0.5;
+  model::Vec6 f_act, f_cmd;
+  for (int i = 0; i < 6; ++i) f_act(i) = pm[static_cast<std::size_t>(i)] * 0.5;
+  f_cmd = f_act;
   model::State x{r.truth.home, model::Vec6::Zero()};
   model::DynamicsData d;
+  auto cmd = pm;
   for (int k = 0; k < 100; ++k) {  // 0.2 s
-    const auto t = Rig::tpdos(rg.cycle(cw::kEnableOperation, pm));
-    for (int s = 0; s < 20; ++s)
-      x = model::rk4Step(
-          m, x, 0.0, 2e-3 / 20, [&](double, const model::DynamicsData&) { return f; }, d);
+    const auto t = Rig::tpdos(rg.cycle(cw::kEnableOperation, cmd));
+    integratePeriod(m, 2e-3, r.plant.substep_s, 5e-4, f_cmd, f_act, x, d);
     model::inverseKinematics(m, x.pose, d.kin);
     ASSERT_EQ(t.size(), 6u);
     for (const auto& p : t)
       EXPECT_EQ(p.position, Plant::encoderCount(d.kin.L(p.node - 1), 0.35, 1e-7));
+    // The RPDO sent with the next SYNC takes effect at the SYNC after it.
+    for (int i = 0; i < 6; ++i) f_cmd(i) = cmd[static_cast<std::size_t>(i)] * 0.5;
+    if (k % 10 == 9)
+      for (std::size_t i = 0; i < 6; ++i)
+        cmd[i] = static_cast<std::int16_t>(pm[i] +
+                                           ((i + static_cast<std::size_t>(k / 10)) % 2 ? 20 : -20));
   }
   EXPECT_LT((rg.plant().state().pose - x.pose).cwiseAbs().maxCoeff(), 1e-12);
+  const auto& f_plant = rg.plant().truth().force_N;
+  EXPECT_LT((f_plant - f_act).cwiseAbs().maxCoeff(), 1e-9);
   // Holding forces rounded to 0.5 N do not hold an unstable platform: it has left home.
   EXPECT_GT((x.pose - r.truth.home).head<3>().norm(), 1e-6);
+}
+
+TEST(Plant, TheDefaultSubstepStaysWithinAHundredthOfACountOfATenMicrosecondReference) {
+  // The shipped substep against 10 us substeps on the 10 mm circle for 4 s, in closed loop with
+  // the CTC law on exact lengths and exact forces (no quantisation, so the two runs differ only
+  // by the integration), with the actuator lag: the leg lengths at every SYNC agree within
+  // 0.01 um, a tenth of an encoder count (issue 18's bound for the substep).
+  const config::RigConfig r = config::loadRigConfig(std::string(STEWART_CONFIG_DIR) + "/rig.toml");
+  const model::Model m(r.truth);
+  const double T = 1.0 / r.control.rate_hz, tau = r.plant.actuator_time_constant_s;
+  control::CtcConfig cc;
+  cc.period_s = T;
+  cc.gains = control::pdGains(r.control.pd.omega_r_rad_s, r.control.pd.xi);
+  cc.max_force_N = r.drive.maxForceN();
+  const control::CircleTrajectory circle(r.truth.home, 0.01, 2.0, 1.0);
+  auto run = [&](double h_max) {
+    std::vector<model::Vec6> L;
+    model::DynamicsData d;
+    model::State x{r.truth.home, model::Vec6::Zero()};
+    model::Vec6 f_act = model::staticForces(m, x.pose, d), f_cmd = f_act;
+    control::CtcController ctc(m, cc);
+    model::inverseKinematics(m, x.pose, d.kin);
+    ctc.start(d.kin.L, x.pose, f_act);
+    for (int k = 0; k < 2000; ++k) {
+      model::inverseKinematics(m, x.pose, d.kin);
+      L.push_back(d.kin.L);
+      const control::CtcOutput out = ctc.step(d.kin.L, k * T, circle);
+      EXPECT_EQ(out.status, control::CtcStatus::kOk);
+      integratePeriod(m, T, h_max, tau, f_cmd, f_act, x, d);
+      f_cmd = out.force_N;  // acts from the next SYNC
+    }
+    return L;
+  };
+  const auto fine = run(1e-5), shipped = run(r.plant.substep_s);
+  double worst = 0;
+  for (std::size_t k = 0; k < fine.size(); ++k)
+    worst = std::max(worst, (fine[k] - shipped[k]).cwiseAbs().maxCoeff());
+  std::printf("substep %.0f us: max |L - L(10 us)| = %.3g m over 4 s\n", r.plant.substep_s * 1e6,
+              worst);
+  EXPECT_LT(worst, 1e-8);
+  // The leg moves 6 mm on the circle: the comparison is not of two rests.
+  double travel = 0;
+  for (const auto& l : fine) travel = std::max(travel, (l - fine.front()).cwiseAbs().maxCoeff());
+  EXPECT_GT(travel, 1e-3);
 }
 
 TEST(Plant, ActuatorLagIsFirstOrderWithTheConfiguredTimeConstant) {

@@ -203,7 +203,9 @@ def run_realtime_cycles(m: MiniMaster, cycles: int, cw: int, forces: dict[int, i
 def test_master_heartbeat_loss_quick_stops_at_the_consumer_time(
     master, monitor, processes, tmp_path
 ):
-    cfg = rig_file(tmp_path, substep_s="1.0e-3", actuator_time_constant_s="0.0")
+    cfg = rig_file(
+        tmp_path, substep_s="1.0e-3", contact_substep_s="1.0e-3", actuator_time_constant_s="0.0"
+    )
     start_plant(processes, cfg, "--mode", "realtime").boot(master)
     configure_realtime(master)
     master.start_heartbeat(0.05)  # consumed by the drives with 0x1016:1 = 200 ms
@@ -235,7 +237,9 @@ def test_master_heartbeat_loss_quick_stops_at_the_consumer_time(
 
 def test_sync_loss_quick_stops_at_the_sync_timeout(master, monitor, processes, tmp_path):
     # 10 periods of 20 ms: a margin for a Python master's SYNC jitter in the guest.
-    cfg = rig_file(tmp_path, substep_s="1.0e-3", sync_timeout_periods="10")
+    cfg = rig_file(
+        tmp_path, substep_s="1.0e-3", contact_substep_s="1.0e-3", sync_timeout_periods="10"
+    )
     plant = start_plant(processes, cfg, "--mode", "realtime")
     plant.boot(master)
     configure_realtime(master)

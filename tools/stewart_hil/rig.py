@@ -45,6 +45,9 @@ GUEST_RT = {
     "rate_hz": "50.0",
     "observer_omega_rad_s": "50.0",
     "substep_s": "2.0e-3",
+    # The same 2 ms near contacts, stops and brakes: finer steps there would take the TCG
+    # guest's plant more CPU than a 20 ms period has during every quick stop.
+    "contact_substep_s": "2.0e-3",
     "drive_response_s": "0.012",
     "missing_tpdo_cycles": "3",
     # The drives' own watchdogs are not what the rig's realtime tests check (test_hil_plant and

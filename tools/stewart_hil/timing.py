@@ -282,11 +282,11 @@ def in_guest() -> bool:
 def timing_config(rate_hz: float, fd: bool, out: Path, priority: int = PRIORITY) -> Path:
     """config/rig.toml for a timing run: the rate; the observer at omega T <= 1; the supervisor
     tolerant of missing TPDOs and the drives' SYNC/RPDO watchdogs off (a timing run measures,
-    its end must not be a reaction; the heartbeats stay); in the
-    TCG guest the plant's substep at 1 ms (the default 0.1 ms cannot keep up there,
-    docs/benchmarks.md). The TPDO deadline is half a period (drive_response_s = T/2 minus the
-    worst-case bus time of SYNC and six TPDO1, at least the data sheet's 0.25 ms). `priority`
-    is the controller's SCHED_FIFO priority (the baseline's traffic source runs below it)."""
+    its end must not be a reaction; the heartbeats stay); in the TCG guest the plant's substeps
+    at 1 ms, near contacts too (the default 0.1 ms there cannot keep up, docs/benchmarks.md).
+    The TPDO deadline is half a period (drive_response_s = T/2 minus the worst-case bus time of
+    SYNC and six TPDO1, at least the data sheet's 0.25 ms). `priority` is the controller's
+    SCHED_FIFO priority (the baseline's traffic source runs below it)."""
     T = 1.0 / rate_hz
     b = busload(_busload_args(rate_hz, fd))
     bus_s = (b["sync_us"] + 6 * b["tpdo1_us"]) * 1e-6
@@ -310,6 +310,7 @@ def timing_config(rate_hz: float, fd: bool, out: Path, priority: int = PRIORITY)
     }
     if in_guest():
         values["substep_s"] = "1.0e-3"
+        values["contact_substep_s"] = "1.0e-3"
     if fd:
         values["kind"] = '"fd"'
         values["data_bitrate_bps"] = "5000000"

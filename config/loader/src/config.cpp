@@ -547,6 +547,8 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
                  : PlantMode::kRealtime;
     p.bus_timing = t.boolean("bus_timing", "true or false: delay drive frames by their bit times");
     p.substep_s = t.number("substep_s", "RK4 substep, s");
+    p.contact_substep_s = t.number("contact_substep_s", p.substep_s,
+                                   "RK4 substep near contacts, stops and brakes, s");
     p.actuator_time_constant_s = t.number("actuator_time_constant_s", "force lag, s");
     p.sync_timeout_periods = static_cast<int>(
         t.integer("sync_timeout_periods", 0, 1000, "SYNC loss after this many periods; 0 off"));
@@ -564,6 +566,10 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     if (!(p.substep_s > 0.0) || p.substep_s > T) {
       t.fail("substep_s", root["plant"]["substep_s"].node(),
              "must be in (0, 1/control.rate_hz] s (one cycle holds at least one substep)");
+    }
+    if (!(p.contact_substep_s > 0.0) || p.contact_substep_s > p.substep_s) {
+      t.fail("contact_substep_s", root["plant"]["contact_substep_s"].node(),
+             "must be in (0, substep_s] s");
     }
     for (const char* key :
          {"actuator_time_constant_s", "brake_holding_force_N", "brake_close_delay_s",

@@ -141,11 +141,16 @@ bool Plant::followsRamp(std::size_t i) const {
   return cmd_[i].mode == drive::ForceCommand::Mode::kStop && !brake_[i].closed;
 }
 
-double Plant::actuatorForce(int i) const {
+double Plant::actuatorForce(int i, double t_s) const {
   const auto ui = static_cast<std::size_t>(i);
   switch (cmd_[ui].mode) {
     case drive::ForceCommand::Mode::kOff: return 0.0;
-    case drive::ForceCommand::Mode::kTarget: return f_act_(i);
+    case drive::ForceCommand::Mode::kTarget: {
+      const double tau = rig_.plant.actuator_time_constant_s;
+      if (tau == 0.0) return cmd_[ui].target_N;
+      const double target = cmd_[ui].target_N;
+      return target + (f_substep0_(i) - target) * std::exp(-(t_s - substep_t0_s_) / tau);
+    }
     case drive::ForceCommand::Mode::kStop:
       // On its ramp the constraint gives the force (constraintForces); on a closed brake the
       // drive keeps what it held when the brake closed, until it switches the power stage off.
@@ -154,12 +159,12 @@ double Plant::actuatorForce(int i) const {
   return 0.0;
 }
 
-Vec6 Plant::legForces(const model::DynamicsData& d) const {
+Vec6 Plant::legForces(const model::DynamicsData& d, double t_s) const {
   const config::PlantConfig& pc = rig_.plant;
   Vec6 f;
   for (int i = 0; i < 6; ++i) {
     const Brake& b = brake_[static_cast<std::size_t>(i)];
-    double fi = actuatorForce(i);
+    double fi = actuatorForce(i, t_s);
     if (b.closed && b.slipping) fi -= b.slip_dir * pc.brake_holding_force_N;
     // Mechanical end stops: spring and damper while beyond either end, pushing only.
     const double lo = rig_.legs.zero_length_m(i), hi = lo + rig_.legs.stroke_m(i);
@@ -284,7 +289,7 @@ void Plant::switchBrakes() {
 void Plant::afterSubstep() {
   // The constraint forces at the new state: the actuators' forces on their ramps, the brakes'.
   std::array<bool, 6> saturated{};
-  const Vec6 f = legForces(d_);
+  const Vec6 f = legForces(d_, t_s_);
   const Vec6 lambda = constraintForces(d_, t_s_, f, wrench_ + padWrench(d_), &saturated);
   for (std::size_t i = 0; i < 6; ++i) {
     Brake& b = brake_[i];
@@ -342,6 +347,40 @@ Vec6 Plant::padWrench(const model::DynamicsData& d) const {
   return w;
 }
 
+double Plant::stepSize() const {
+  const config::PlantConfig& pc = rig_.plant;
+  if (pc.contact_substep_s >= pc.substep_s) return pc.substep_s;
+  const bool constrained =
+      std::any_of(brake_.begin(), brake_.end(), [](const Brake& b) { return b.closed; }) ||
+      std::any_of(cmd_.begin(), cmd_.end(), [](const drive::ForceCommand& c) {
+        return c.mode == drive::ForceCommand::Mode::kStop;
+      });
+  if (constrained) return pc.contact_substep_s;
+  // Within reach of an end stop or a rest pad: closer than what the present speed covers in two
+  // smooth substeps, plus 1 mm for what the forces can add to it in that time (1 mm in 1 ms is
+  // 2000 m/s^2, twice what the drives' 1500 N give a 1 kg leg).
+  const double h2 = 2.0 * pc.substep_s;
+  for (int i = 0; i < 6; ++i) {
+    const double lo = rig_.legs.zero_length_m(i), hi = lo + rig_.legs.stroke_m(i);
+    const double reach = 1e-3 + h2 * std::abs(d_.Ldot(i));
+    if (d_.kin.L(i) - lo < reach || hi - d_.kin.L(i) < reach) return pc.contact_substep_s;
+    const model::Vec3 vA =
+        x_.twist.head<3>() + x_.twist.tail<3>().cross(d_.kin.Ra[static_cast<std::size_t>(i)]);
+    const double z = models_[model_].params().b[static_cast<std::size_t>(i)](2) +
+                     d_.kin.l[static_cast<std::size_t>(i)](2);
+    if (z - pc.rest_pad_z_m < 1e-3 + h2 * std::abs(vA(2))) return pc.contact_substep_s;
+  }
+  return pc.substep_s;
+}
+
+void Plant::advanceTo(double t_end_s) {
+  while (t_end_s - t_s_ > 1e-12) {
+    const double left = t_end_s - t_s_;
+    const int n = std::max(1, static_cast<int>(std::ceil(left / stepSize() - 1e-9)));
+    substep(left / n);
+  }
+}
+
 void Plant::substep(double h) {
   applyEvents(t_s_, now_ns_);
   h_s_ = h;
@@ -358,19 +397,28 @@ void Plant::substep(double h) {
     else if (cmd_[i].mode == drive::ForceCommand::Mode::kTarget && tau == 0.0)
       f_act_(static_cast<int>(i)) = cmd_[i].target_N;
   }
+  substep_t0_s_ = t_s_;
+  f_substep0_ = f_act_;
   const model::Model& m = models_[model_];
+  // The constraints need the joint-space terms; free motion only J and eta. d_ holds the last
+  // substep's final evaluation, the first stage of this one, unless the model changed (a
+  // payload event) or more terms are needed now.
+  const auto parts = constrained ? model::DynamicsParts::kAll : model::DynamicsParts::kTaskSpace;
+  if (d_model_ != model_ || (parts == model::DynamicsParts::kAll && d_.parts != parts)) {
+    model::computeDynamics(m, x_.pose, x_.twist, d_, parts);
+    d_model_ = model_;
+  }
   // The wrench law runs after the force law at each stage, on the same evaluated dynamics d_.
-  x_ = model::rk4Step(
+  x_ = model::rk4StepContinuing(
       m, x_, t_s_, h,
       [&](double t, const model::DynamicsData& dd) {
-        Vec6 f = legForces(dd);
+        Vec6 f = legForces(dd, t);
         if (constrained) f += constraintForces(dd, t, f, wrench_ + padWrench(dd), nullptr);
         return f;
       },
-      [&](double) { return (wrench_ + padWrench(d_)).eval(); }, d_);
+      [&](double) { return (wrench_ + padWrench(d_)).eval(); }, parts, d_);
   t_s_ += h;
   ++stats_.substeps;
-  model::computeDynamics(m, x_.pose, x_.twist, d_);
   for (std::size_t i = 0; i < 6; ++i) {
     const int ii = static_cast<int>(i);
     if (cmd_[i].mode == drive::ForceCommand::Mode::kTarget && tau > 0.0)
@@ -392,11 +440,12 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
           ++stats_.cycle_mismatch;
           break;
         }
-      const double T = static_cast<double>(T_ns) * 1e-9;
-      const int n = std::max(1, static_cast<int>(std::lround(T / rig_.plant.substep_s)));
-      for (int s = 0; s < n; ++s) substep(T / n);
+      advanceTo(t_s_ + static_cast<double>(T_ns) * 1e-9);
     } else {
+      // Whole substeps up to now, then the rest exactly: the encoders sample the physics at
+      // this SYNC, and the commands it releases start on a substep boundary.
       poll(now_ns);
+      advanceTo(static_cast<double>(now_ns - release_ns_) * 1e-9);
     }
   }
   applyEvents(t_s_, now_ns);
@@ -438,9 +487,8 @@ void Plant::poll(std::int64_t now_ns) {
   takeCommands();
   if (released_ && !lockstep_) {
     const double target = static_cast<double>(now_ns - release_ns_) * 1e-9;
-    const double h = rig_.plant.substep_s;
-    stats_.realtime_lag_max_s = std::max(stats_.realtime_lag_max_s, target - t_s_ - h);
-    while (t_s_ + h <= target + 1e-12) substep(h);
+    stats_.realtime_lag_max_s = std::max(stats_.realtime_lag_max_s, target - t_s_ - stepSize());
+    for (double h = stepSize(); t_s_ + h <= target + 1e-12; h = stepSize()) substep(h);
   }
 }
 
@@ -448,8 +496,8 @@ std::int64_t Plant::nextDeadline() const {
   std::int64_t t = kNever;
   for (const auto& d : drives_) t = std::min(t, d.nextDeadline());
   if (released_ && !lockstep_)
-    t = std::min(t, release_ns_ + static_cast<std::int64_t>(
-                                      std::llround((t_s_ + rig_.plant.substep_s) * 1e9)));
+    t = std::min(t,
+                 release_ns_ + static_cast<std::int64_t>(std::llround((t_s_ + stepSize()) * 1e9)));
   return t;
 }
 

@@ -13,6 +13,12 @@ Mat3 rotation(const Vec3& theta);
 /// E(theta) with omega = E(theta) * theta_dot (base-frame angular velocity of the XYZ angles).
 Mat3 angularVelocityMap(const Vec3& theta);
 
+/// theta_dot = E(theta)^-1 omega in closed form (det E = cos beta; the XYZ angles' singularity
+/// at beta = +-90 deg is far outside the workspace).
+Vec3 angleRates(const Vec3& theta, const Vec3& omega);
+/// The same from E(theta) itself (its entries hold the sines and cosines: no trigonometry).
+Vec3 angleRates(const Mat3& E, const Vec3& omega);
+
 /// Immutable model: constructed once from checked parameters; algorithms take it by const ref.
 class Model {
  public:
@@ -28,6 +34,7 @@ class Model {
 /// Per-pose kinematic quantities, filled by inverseKinematics(). Preallocated by the caller.
 struct KinematicsData {
   Mat3 R = Mat3::Identity();  ///< platform orientation
+  Mat3 E = Mat3::Identity();  ///< angularVelocityMap() of the pose's angles
   LegVectors Ra{};            ///< R a_i [m], base frame
   LegVectors l{};             ///< leg vectors B_i -> A_i [m]
   LegVectors s{};             ///< unit leg directions
@@ -51,16 +58,22 @@ struct FkResult {
   FkStatus status = FkStatus::kNonFinite;
   int iterations = 0;
   double residual_m = 0;  ///< max |L(x) - L*| at the last iterate [m]
-  double rcond = 0;  ///< reciprocal condition estimate of dL/dx where checked (the last iterate)
+  double rcond = 0;       ///< reciprocal 1-norm condition of dL/dx where checked (the last iterate;
+                          ///< exact when converged, an estimate on a near-singular iterate)
   /// The converged pose; all NaN unless status == kConverged, so it cannot be used by mistake.
   Vec6 pose = Vec6::Constant(std::numeric_limits<double>::quiet_NaN());
   bool converged() const { return status == FkStatus::kConverged; }
 };
 
 /// Newton-Raphson on the pose from the warm start `guess`; `kin` holds the last iterate's
-/// kinematics on return (valid for the pose when converged). No allocation.
+/// kinematics on return (valid for the pose when converged), and `jacobian_inverse`, where given
+/// and converged, (dL/dx)^-1 with dL/dx = H^T blockdiag(I, E(theta)) at the pose: pose rates
+/// from leg rates, and with its transpose H^-1 products, without another factorisation. The
+/// converged pose's condition check is exact in the 1-norm (it needs that inverse anyway). No
+/// allocation.
 FkResult forwardKinematics(const Model& model, const Vec6& L_target, const Vec6& guess,
-                           const FkOptions& options, KinematicsData& kin);
+                           const FkOptions& options, KinematicsData& kin,
+                           Mat6* jacobian_inverse = nullptr);
 
 /// forwardKinematics from `first`, and where that fails from `fallback` (e.g. the last pose
 /// measured, then home: a pose left far away or not finite after a fault). The result of the

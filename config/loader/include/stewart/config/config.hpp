@@ -91,8 +91,11 @@ enum class PlantMode { kRealtime, kLockstep };
 /// emulated drives' timeouts and quick stop.
 struct PlantConfig {
   PlantMode mode = PlantMode::kRealtime;
-  bool bus_timing = false;                  ///< delay drive frames by their bit times
-  double substep_s = 1e-4;                  ///< RK4 substep [s]
+  bool bus_timing = false;  ///< delay drive frames by their bit times
+  double substep_s = 5e-4;  ///< RK4 substep of smooth motion [s]
+  /// RK4 substep while a quick stop ramp, a brake, an end stop or a rest pad acts or is within
+  /// reach of the next substep (non-smooth forces) [s]; the file's default is substep_s
+  double contact_substep_s = 1e-4;
   double actuator_time_constant_s = 5e-4;   ///< first-order force lag [s]; 0 = none
   int sync_timeout_periods = 3;             ///< SYNC loss after this many 0x1006 periods
   int rpdo_timeout_periods = 3;             ///< RPDO loss after this many SYNCs without one

@@ -1,7 +1,8 @@
 // Computed Torque Control in leg-length space with one-period-ahead prediction, the portable
 // core of the controller: time and measurements are passed in, nothing is read, and step()
 // allocates nothing. f = A_hat(L) w + B_hat(L, Ldot), w = Lddot_d + K_P (L_d - L) + K_D (Ldot_d -
-// Ldot), with A_hat, B_hat of the nominal model at the state predicted for the next SYNC.
+// Ldot), with A_hat, B_hat of the nominal model at the state predicted for the next SYNC. One
+// tick evaluates one FK and one set of dynamics (docs/control.md "One tick").
 #pragma once
 
 #include <cstdint>
@@ -36,7 +37,7 @@ struct CtcOutput {
   Vec6 L_ref_m = Vec6::Zero();       ///< reference at the next SYNC
   Vec6 L_pred_m = Vec6::Zero();      ///< predicted lengths at the next SYNC
   Vec6 Ldot_est_m_s = Vec6::Zero();  ///< estimated leg velocities now
-  Vec6 pose = Vec6::Zero();          ///< measured pose (FK) now
+  Vec6 pose = Vec6::Zero();          ///< measured pose now: one Newton step from the predicted pose
   int fk_iterations = 0;
   bool saturated = false;  ///< a force or rate limit was applied this step
 };
@@ -52,13 +53,25 @@ class CtcController {
   const CtcConfig& config() const { return cfg_; }
 
  private:
+  /// H^-1 b and H^-T b at the predicted state, from the FK's inverse of dL/dx = H^T Tm,
+  /// Tm = blockdiag(I, E): H^-T b = Tm (dL/dx)^-1 b, H^-1 b = (dL/dx)^-T Tm^T b.
+  Vec6 solveHT(const Vec6& b) const;
+  Vec6 solveH(const Vec6& b) const;
+
   const model::Model& model_;
   CtcConfig cfg_;
   LegObserver observer_;
+  /// The dynamics at the state predicted for the next SYNC (J, eta, (dH/dt)^T twist and the
+  /// factorisation of J): where this tick's force acts, and next tick the state it starts from.
   model::DynamicsData d_;
-  model::KinematicsData kin_;
-  Vec6 pose_ = Vec6::Zero();
+  model::Mat6 jac_inv_ = model::Mat6::Identity();  ///< (dL/dx)^-1 at d_'s pose (from its FK)
+  model::KinematicsData ref_kin_;                  ///< the reference's kinematics
+  Vec6 pose_next_ = Vec6::Zero();                  ///< d_'s pose
   Vec6 force_in_flight_ = Vec6::Zero();
+  /// The last tick's w and its force before the limits: at d_'s state that force gives exactly
+  /// Lddot = w, the limited one w + A^-1 (f_in_flight - f_law).
+  Vec6 w_last_ = Vec6::Zero(), f_law_last_ = Vec6::Zero();
+  bool w_valid_ = false;
 };
 
 }  // namespace stewart::control

@@ -79,17 +79,24 @@ class Plant {
 
  private:
   void onSync(std::uint8_t counter, std::int64_t now_ns);
+  /// The next substep's length: plant.substep_s for smooth motion, plant.contact_substep_s while
+  /// a non-smooth force acts or can start within one substep (stop ramps, brakes, end stops,
+  /// rest pads).
+  double stepSize() const;
+  /// Integrates exactly to plant time t_end_s in equal substeps of at most stepSize().
+  void advanceTo(double t_end_s);
   void substep(double h_s);
   void applyEvents(double t_s, std::int64_t now_ns);
   /// Takes the drives' commands; a leg entering a stop starts its ramp from its present state.
   void takeCommands();
   /// True while leg i follows its drive's quick stop ramp (a stop, the brake not yet closed).
   bool followsRamp(std::size_t i) const;
-  /// Leg i's actuator force outside the ramp: its lagged target, none, or on a closed brake
-  /// what it held when the brake closed [N].
-  double actuatorForce(int i) const;
-  /// Actuators (outside the ramps), slipping brakes and end stops [N].
-  Vec6 legForces(const model::DynamicsData& d) const;
+  /// Leg i's actuator force at plant time t_s within the substep outside the ramp: its target
+  /// through the first-order lag (exact: f(t) = target + (f0 - target) exp(-(t - t0) / tau)),
+  /// none, or on a closed brake what it held when the brake closed [N].
+  double actuatorForce(int i, double t_s) const;
+  /// Actuators (outside the ramps), slipping brakes and end stops at plant time t_s [N].
+  Vec6 legForces(const model::DynamicsData& d, double t_s) const;
   /// The forces of the constrained legs given the other leg forces `f` and the wrench `w` [N]:
   /// legs on their quick stop ramp follow it up to the drive's force limit, holding brakes keep
   /// their leg length up to the holding force (solved together in joint space). `saturated`
@@ -112,7 +119,10 @@ class Plant {
   std::vector<bool> event_started_, event_ended_;
 
   model::State x_;
-  model::DynamicsData d_;
+  model::DynamicsData d_;  ///< the dynamics at x_ with models_[d_model_]
+  std::size_t d_model_ = 0;
+  double substep_t0_s_ = 0;         ///< the start of the substep being integrated [s]
+  Vec6 f_substep0_ = Vec6::Zero();  ///< the actuators' forces at that start [N]
   double t_s_ = 0;
   bool released_ = false, cycle_ = false;
   std::int64_t release_ns_ = 0, now_ns_ = 0;
