@@ -157,6 +157,15 @@ void inverseKinematics(const Model& model, const Vec6& pose, KinematicsData& kin
   }
 }
 
+Vec6 legLengths(const Model& model, const Vec6& pose) {
+  const Parameters& p = model.params();
+  const Mat3 R = rotation(pose.tail<3>());
+  const Vec3 pos = pose.head<3>();
+  Vec6 L;
+  for (int i = 0; i < kLegs; ++i) L(i) = (pos + R * p.a[i] - p.b[i]).norm();
+  return L;
+}
+
 const char* toString(FkStatus status) {
   switch (status) {
     case FkStatus::kConverged: return "converged";

@@ -2,6 +2,9 @@
 // observer's poles, trajectories and their refusal, the controller's fault reporting, and one
 // controller step allocating nothing.
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <vector>
 #include <unistd.h>
 
 #include <Eigen/Eigenvalues>
@@ -84,6 +87,49 @@ TEST(Observer, ErrorPolesAreWhereTheGainsPutThem) {
     obs.correct(0.5 * a * t * t);
     EXPECT_LT((obs.velocity() - a * t).cwiseAbs().maxCoeff(), 1e-12);
   }
+}
+
+TEST(Observer, TheDisturbanceStatesPolesAreWhereTheGainsPutThemAndItConvergesAtThatRate) {
+  const double T = 0.002, w = 200.0, wd = 40.0;
+  const auto g = observerGains(w, T, wd);
+  ASSERT_GT(g.k_disturbance, 0.0);
+  Eigen::Matrix3d F, KC = Eigen::Matrix3d::Zero();
+  F << 1, T, 0.5 * T * T, 0, 1, T, 0, 0, 1;
+  KC.col(0) << g.k_position, g.k_velocity, g.k_disturbance;
+  // The a-posteriori error evolves with (I - K C) F: eigenvalues p, p and p_d.
+  const Eigen::Matrix3d E = (Eigen::Matrix3d::Identity() - KC) * F;
+  const Eigen::Vector3d ev = Eigen::EigenSolver<Eigen::Matrix3d>(E).eigenvalues().real();
+  std::vector<double> got(ev.data(), ev.data() + 3);
+  std::sort(got.begin(), got.end());
+  // A double pole is sensitive (error ~ sqrt(eps)): 1e-6 on p, 1e-9 on the simple p_d.
+  EXPECT_NEAR(got[0], std::exp(-w * T), 1e-6);
+  EXPECT_NEAR(got[1], std::exp(-w * T), 1e-6);
+  EXPECT_NEAR(got[2], std::exp(-wd * T), 1e-9);
+  // A constant unmodelled acceleration d (the model predicts none): the estimate's error decays
+  // as p_d^k once the faster poles have died out, so after k cycles it is within
+  // C p_d^k, C from the first 50 cycles' worst ratio (a same-run constant, not a picked one),
+  // down to round-off: the measurements reach 0.5 |d| t^2 = 3 m, each rounded by eps 3 m, which
+  // the gain k3 turns into k3 eps 3 m per cycle (times 100 for the sum over the decay).
+  LegObserver obs(g, T);
+  obs.reset(Vec6::Zero());
+  const Vec6 d = Vec6::LinSpaced(-0.5, 1.5);
+  const double pd = std::exp(-wd * T);
+  double C = 0;
+  for (int k = 1; k <= 1000; ++k) {
+    obs.predict(Vec6::Zero());
+    const double t = k * T;
+    obs.correct(0.5 * d * t * t);
+    const double err = (obs.disturbance() - d).cwiseAbs().maxCoeff();
+    const double roundoff = 100.0 * g.k_disturbance * 2.2e-16 * 3.0;
+    if (k <= 50) C = std::max(C, err / std::pow(pd, k));
+    else EXPECT_LE(err, 1.01 * C * std::pow(pd, k) + roundoff) << "cycle " << k;
+  }
+  EXPECT_LT((obs.disturbance() - d).cwiseAbs().maxCoeff(), 1e-9);  // converged: 1e-9 m/s^2
+  // Without a disturbance state the observer is the two-state one, bit for bit.
+  const auto g2 = observerGains(w, T, 0.0), g0 = observerGains(w, T);
+  EXPECT_EQ(g2.k_position, g0.k_position);
+  EXPECT_EQ(g2.k_velocity, g0.k_velocity);
+  EXPECT_EQ(g2.k_disturbance, 0.0);
 }
 
 class ControllerTest : public ::testing::Test {

@@ -49,6 +49,8 @@ TEST_F(ModelTest, RotationIsXyzProductAndEMapsAngleRatesAndAngleRatesInvertsIt) 
 TEST_F(ModelTest, HomeLegLengthsMatchTheDesign) {
   KinematicsData kin;
   inverseKinematics(model_, params_.home, kin);
+  EXPECT_LT((legLengths(model_, params_.home) - kin.L).cwiseAbs().maxCoeff(), 1e-15);
+  inverseKinematics(model_, params_.home, kin);
   Vec6 expected;
   expected << 0.6124, 0.4659, 0.4207, 0.7662, 0.5371, 0.4940;  // docs/model.md, 4 decimals
   EXPECT_LT((kin.L - expected).cwiseAbs().maxCoeff(), 0.5e-4);

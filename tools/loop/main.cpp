@@ -34,6 +34,7 @@ struct Options {
   double omega_r = -1, xi = -1, duration = 2.0, rate = -1;
   double circle_radius = 0.02, circle_period = 2.0, circle_ramp = 1.0, step_z = 0.005;
   double force_z = 0.0, force_at = 0.5, payload = 0.0, substep = 1e-4, step_at = 0.2;
+  double disturbance_omega = -1;
   bool ideal_encoder = false, ideal_force = false, predict = true;
 };
 
@@ -62,6 +63,9 @@ Options parse(int argc, char** argv) {
   app.add_option("--payload-kg", o.payload, "added to the plant's (true) platform mass [kg]")
       ->check(kFinite);
   app.add_option("--substep", o.substep, "plant integration step [s]")->check(kPositive);
+  app.add_option("--disturbance-omega", o.disturbance_omega,
+                 "disturbance observer pole [rad/s], 0 off (default: the rig's)")
+      ->check(stewart::cli::kNonNegative);
   bool ideal_wire = false;
   app.add_flag("--ideal-wire", ideal_wire, "no encoder or force quantization");
   app.add_flag("--ideal-encoder", o.ideal_encoder, "no encoder quantization");
@@ -98,6 +102,13 @@ int run(const Options& o) {
   // The law's settings as the controller derives them from the rig file (gains from the design).
   control::CtcConfig cc = controller::settingsFor(rig).ctc;
   cc.predict = o.predict;
+  cc.actuator_time_constant_s = 0.0;  // the bare dynamics here have no actuator lag to shape for
+  if (o.disturbance_omega >= 0) {
+    if (o.disturbance_omega >= cc.observer_omega_rad_s)
+      usage("--disturbance-omega must be below the observer's " +
+            std::to_string(cc.observer_omega_rad_s) + " rad/s");
+    cc.disturbance_omega_rad_s = o.disturbance_omega;
+  }
 
   const Vec6 home = rig.nominal.home;
   std::unique_ptr<control::Trajectory> traj;

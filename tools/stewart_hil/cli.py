@@ -8,12 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from .budget import BudgetError
 from .build import BuildError
 from .model import ModelCommandError
 from .netns import NetnsError
 from .paths import RESULTS_DIR, MissingBinaryError, binary
 from .report import LogError
 from .rig import RigError
+from .sweep import SweepError
 from .vcan import VcanError
 from .vm import VmError
 
@@ -128,6 +130,36 @@ def _parser() -> argparse.ArgumentParser:
     busload.add_argument("--tpdo2-every", type=int, default=1, help="TPDO2 every n-th SYNC")
     busload.add_argument("--heartbeat-ms", type=float, default=100.0)
     busload.add_argument("--ceiling", type=float, default=70.0, help="budget ceiling [%%]")
+    bud = sub.add_parser(
+        "budget", help="the circle's tracking error budget, effect by effect (SIL)"
+    )
+    bud.add_argument("--outer-loop", choices=["lqr", "pd"], default="lqr")
+    bud.add_argument("--rate", type=float, default=500.0, help="SYNC rate [Hz]")
+    swp = sub.add_parser("sweep", help="many SIL runs over a grid or random sample, in parallel")
+    swp.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=V1,V2,...",
+        help="a grid axis: a rig-file key, payload_kg, inertia_scale, trajectory, "
+        "outer_loop or duration_s (repeat for more axes)",
+    )
+    swp.add_argument(
+        "--range",
+        action="append",
+        default=[],
+        metavar="NAME=LO:HI",
+        help="a sampled parameter (with --samples)",
+    )
+    swp.add_argument("--samples", type=int, default=0, help="random runs over the --range's")
+    swp.add_argument("--seed", type=int, default=1, help="seed of the random sample")
+    swp.add_argument("--jobs", type=int, help="local processes (default: all cores)")
+    swp.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="submit to the Dask distributed scheduler at ADDRESS (tcp://host:port)",
+    )
+    swp.add_argument("--out", help="output directory (default: results/sweep/<time>)")
     paper = sub.add_parser("paper", help="regenerate the seed paper's experiments (SIL)")
     paper.add_argument("--out", help="output directory (default: results/paper)")
     bench = sub.add_parser("bench", help="build the release preset and run the benchmarks")
@@ -270,6 +302,22 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print(vcan_down(args.iface))
             return 0
+        if args.command == "sweep":
+            from .sweep import run_sweep
+
+            return run_sweep(
+                args.param,
+                args.range,
+                args.samples,
+                args.seed,
+                args.jobs,
+                args.cluster,
+                Path(args.out) if args.out else None,
+            )
+        if args.command == "budget":
+            from .budget import run_budget
+
+            return run_budget(args.outer_loop, args.rate)
         if args.command == "paper":
             from .paper import run_paper
 
@@ -331,6 +379,8 @@ def main(argv: list[str] | None = None) -> int:
         NetnsError,
         RigError,
         LogError,
+        SweepError,
+        BudgetError,
     ) as e:
         print(f"stewart-hil: error: {e}", file=sys.stderr)
         return 2

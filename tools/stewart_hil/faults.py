@@ -59,6 +59,7 @@ RIG_500HZ = {
     for k, v in {
         "rate_hz": _RIG["control"]["rate_hz"],
         "observer_omega_rad_s": _RIG["control"]["observer_omega_rad_s"],
+        "disturbance_observer_omega_rad_s": 0.0,  # as GUEST_RT (rig.py)
         "substep_s": _RIG["plant"]["substep_s"],
         "drive_response_s": _RIG["controller"]["drive_response_s"],
         "missing_tpdo_cycles": _RIG["supervisor"]["missing_tpdo_cycles"],

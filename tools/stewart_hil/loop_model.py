@@ -29,7 +29,9 @@ class Loop:
         from k = 0; the state of the loop:
           true:      x_{k+1} = Phi x_k + Gamma (u_{k-1} + d)          (u_{k-1}: force in flight)
           observer:  xh_k = xb_k + K (e_k - xb_k[0]),  xb_{k+1} = Phi xh_k + Gamma u_{k-1}
-          law:       u_k = -K_P xb_{k+1}[0] - K_D xb_{k+1}[1]          (acts over [k+1, k+2])
+          law:       u_k = -(K_P (xb_{k+1}[0] + T/2 xb_{k+1}[1]) + K_D xb_{k+1}[1]) / s
+                     s = 1 + K_P T^2/8 + K_D T/2  (acts over [k+1, k+2]; the errors at the middle
+                     of that period under u_k itself, ctc.cpp)
         """
         T = self.period_s
         Phi = np.array([[1.0, T], [0.0, 1.0]])
@@ -43,7 +45,8 @@ class Loop:
             out[k] = x[0]
             xh = xb + np.array([k1, k2]) * (x[0] - xb[0])
             xb_next = Phi @ xh + Gam * u_prev
-            u = -self.kp * xb_next[0] - self.kd * xb_next[1]
+            s = 1.0 + self.kp * T * T / 8.0 + self.kd * T / 2.0
+            u = -(self.kp * (xb_next[0] + 0.5 * T * xb_next[1]) + self.kd * xb_next[1]) / s
             x = Phi @ x + Gam * (u_prev + 1.0)
             xb, u_prev = xb_next, u
         return out

@@ -18,11 +18,17 @@ from . import model
 from .loop_model import Loop, step_metrics
 from .paths import RESULTS_DIR, binary
 
+# The paper's controllers without the disturbance observer (as the paper has them), and LQR with
+# it at the rig's default pole (config/rig.toml).
+NO_DOB = ["--disturbance-omega", "0"]
 CONTROLLERS = {
-    "LQR (Q = diag(160000, 253), R = 0.1)": ["--outer-loop", "lqr"],
-    "PD printed (w = 35, xi = 0.5: K_D = 35)": ["--outer-loop", "pd", "--xi", "0.5"],
-    "PD corrected (w = 35, xi = 1: K_D = 70)": ["--outer-loop", "pd", "--xi", "1"],
+    "LQR (Q = diag(160000, 253), R = 0.1)": ["--outer-loop", "lqr", *NO_DOB],
+    "PD printed (w = 35, xi = 0.5: K_D = 35)": ["--outer-loop", "pd", "--xi", "0.5", *NO_DOB],
+    "PD corrected (w = 35, xi = 1: K_D = 70)": ["--outer-loop", "pd", "--xi", "1", *NO_DOB],
 }
+DOB_NAME = "LQR + disturbance observer (rig default)"
+DOB = ["--outer-loop", "lqr"]
+PAYLOAD = ["--payload-kg", "2"]  # at the platform COG, in the plant only
 CIRCLE = [
     "--trajectory",
     "circle",
@@ -160,8 +166,10 @@ def run_paper(out_dir: Path | None = None) -> Path:
 
     # (b) the circle, (c) the 5 N z-step
     rows_b, rows_c, circles, steps = [], [], {}, {}
-    for name, args in CONTROLLERS.items():
-        tag = args[1] + (args[3].replace(".", "") if len(args) > 3 else "")
+    dob_omega = rig["control"]["disturbance_observer_omega_rad_s"]
+    for name, args in {**CONTROLLERS, DOB_NAME: DOB}.items():
+        tag = args[1] + (args[3].replace(".", "") if args[2] == "--xi" else "")
+        tag += "_dob" if args is DOB else ""
         s = _sil(CIRCLE + args, out / f"circle_{tag}.csv")
         circles[name] = _read(out / f"circle_{tag}.csv")
         e = _legs(circles[name], "e")
@@ -175,11 +183,28 @@ def run_paper(out_dir: Path | None = None) -> Path:
         g = Loop(
             s["kp"], s["kd"], 1 / rig["control"]["rate_hz"], rig["control"]["observer_omega_rad_s"]
         )
+        if args is DOB:  # the loop model has no disturbance state
+            rows_c.append(f"| {name} | {m['final'] * 1e6:.1f} | | | | |")
+            continue
         resp = g.disturbance_response(751)
         mm = step_metrics(np.arange(751) / rig["control"]["rate_hz"], resp, 0.0)
         rows_c.append(
             f"| {name} | {m['final'] * 1e6:.1f} | {100 * m['overshoot']:.1f} | "
             f"{m['settling_s']:.3f} | {100 * mm['overshoot']:.1f} | {mm['settling_s']:.3f} |"
+        )
+    # (d) a payload the nominal model does not know: LQR with and without the observer.
+    rows_d = []
+    for name, args in {
+        next(iter(CONTROLLERS)): CONTROLLERS[next(iter(CONTROLLERS))],
+        DOB_NAME: DOB,
+    }.items():
+        tag = "payload_" + ("dob" if args is DOB else "lqr")
+        s = _sil(CIRCLE + args + PAYLOAD, out / f"circle_{tag}.csv")
+        e = _legs(_read(out / f"circle_{tag}.csv"), "e")
+        tail = e[-len(e) // 5 :]
+        rows_d.append(
+            f"| {name} | {np.sqrt(np.mean(e**2)) * 1e6:.2f} | {np.abs(e).max() * 1e6:.2f} | "
+            f"{np.abs(tail.mean(axis=0)).max() * 1e6:.2f} |"
         )
     lines += [
         "## (b) Circle: radius 10 mm in the horizontal plane through home, period 2 s, "
@@ -199,6 +224,15 @@ def run_paper(out_dir: Path | None = None) -> Path:
         "model settling [s] |",
         "|---|---:|---:|---:|---:|---:|",
         *rows_c,
+        "",
+        f"With the disturbance observer (pole {dob_omega:g} rad/s) the step force's offset is "
+        "cancelled: the observer estimates it as an unmodelled leg acceleration.",
+        "",
+        "## (d) Circle with a 2 kg payload at the platform COG the controller does not know",
+        "",
+        "| controller | RMS joint error [um] | max [um] | mean error, last 1 s [um] |",
+        "|---|---:|---:|---:|",
+        *rows_d,
         "",
     ]
     _plots(out, pulse, pulse0, circles, steps)

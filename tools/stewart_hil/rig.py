@@ -44,6 +44,9 @@ REPORT_ENV = "STEWART_HIL_REPORT"  # "host": the guest's run leaves the report t
 GUEST_RT = {
     "rate_hz": "50.0",
     "observer_omega_rad_s": "50.0",
+    # No disturbance observer in the guest's realtime runs: the fault catalog's bounds and its
+    # measured reactions (docs/reliability.md) were derived and measured without one.
+    "disturbance_observer_omega_rad_s": "0.0",
     "substep_s": "2.0e-3",
     # The same 2 ms near contacts, stops and brakes: finer steps there would take the TCG
     # guest's plant more CPU than a 20 ms period has during every quick stop.

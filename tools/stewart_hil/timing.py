@@ -293,6 +293,7 @@ def timing_config(rate_hz: float, fd: bool, out: Path, priority: int = PRIORITY)
     values = {
         "rate_hz": repr(float(rate_hz)),
         "observer_omega_rad_s": repr(float(min(200.0, rate_hz))),
+        "disturbance_observer_omega_rad_s": "0.0",  # below omega_o at every rate; timing only
         "drive_response_s": repr(max(T / 2 - bus_s, 0.00025)),
         "missing_tpdo_cycles": "100000",
         "implausible_position_cycles": "100000",

@@ -334,6 +334,11 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     cfg.drive.max_force_per_mille = static_cast<std::uint16_t>(
         t.integer("max_force_per_mille", 1, 65535, "0x6072, per-mille of the rated force"));
     cfg.drive.max_speed_m_per_s = t.number("max_speed_m_per_s", "rated leg speed, m/s");
+    cfg.drive.force_time_constant_s =
+        t.number("force_time_constant_s", 5e-4, "the drive's force loop lag as modelled, s");
+    if (!(cfg.drive.force_time_constant_s >= 0.0) || cfg.drive.force_time_constant_s > 1.0)
+      t.fail("force_time_constant_s", root["drive"]["force_time_constant_s"].node(),
+             "must be in [0, 1] s");
     if (!(cfg.drive.max_speed_m_per_s > 0.0))
       t.fail("max_speed_m_per_s", root["drive"]["max_speed_m_per_s"].node(), "must be > 0 m/s");
     cfg.drive.quick_stop_deceleration_m_per_s2 =
@@ -437,6 +442,22 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
       t.fail("observer_omega_rad_s", root["control"]["observer_omega_rad_s"].node(),
              "omega_o T must be <= 2 (the observer's poles exp(-omega_o T) would be below 0.14)");
     }
+    cfg.control.disturbance_observer_omega_rad_s = t.number(
+        "disturbance_observer_omega_rad_s", 0.0, "disturbance observer's pole, rad/s; 0 off");
+    if (const double wd = cfg.control.disturbance_observer_omega_rad_s;
+        !(wd >= 0.0) || wd >= cfg.control.observer_omega_rad_s)
+      t.fail("disturbance_observer_omega_rad_s",
+             root["control"]["disturbance_observer_omega_rad_s"].node(),
+             "must be in [0, observer_omega_rad_s) rad/s (0: off; slower than the velocity "
+             "observer)");
+    cfg.control.fk_tolerance_m =
+        t.number("fk_tolerance_m", 1e-12, "forward kinematics' leg residual, m");
+    if (!(cfg.control.fk_tolerance_m > 0.0) || cfg.control.fk_tolerance_m > 1e-6)
+      t.fail("fk_tolerance_m", root["control"]["fk_tolerance_m"].node(), "must be in (0, 1e-6] m");
+    if (t.has("force_quantiser"))
+      cfg.control.error_feedback_quantiser =
+          t.string("force_quantiser", {"error_feedback", "round"},
+                   "per-mille rounding of the command") == "error_feedback";
     const std::string loop = t.string("outer_loop", {"pd", "lqr"}, "outer-loop design");
     cfg.control.outer_loop = loop == "pd" ? OuterLoop::kPd : OuterLoop::kLqr;
     {

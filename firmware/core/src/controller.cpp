@@ -85,6 +85,9 @@ Settings settingsFor(const config::RigConfig& rig) {
   cc.max_force_N = rig.drive.maxForceN();
   cc.observer_omega_rad_s = rig.control.observer_omega_rad_s;
   cc.max_force_rate_N_per_s = rig.control.max_force_rate_N_per_s;
+  cc.actuator_time_constant_s = rig.drive.force_time_constant_s;
+  cc.fk.tolerance_m = rig.control.fk_tolerance_m;
+  cc.disturbance_omega_rad_s = rig.control.disturbance_observer_omega_rad_s;
   if (rig.control.outer_loop == config::OuterLoop::kPd) {
     cc.gains = control::pdGains(rig.control.pd.omega_r_rad_s, rig.control.pd.xi);
   } else {
@@ -118,6 +121,7 @@ Settings settingsFor(const config::RigConfig& rig) {
   s.rated_force_N = rig.drive.rated_force_N;
   s.max_force_per_mille =
       static_cast<std::int16_t>(std::min<int>(rig.drive.max_force_per_mille, 32767));
+  s.error_feedback_quantiser = rig.control.error_feedback_quantiser;
   s.home = rig.nominal.home;
   s.stop_slowdown_s = c.stop_slowdown_s;
   // The TPDO deadline from the bus budget: SYNC and the six TPDO1 at their worst-case frame
@@ -440,22 +444,31 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
     default: break;
   }
   r.state = state_;
-  // Quantise to what the drive applies: per-mille of the rated force, limited by 0x6072.
+  // Quantise to what the drive applies: per-mille of the rated force, limited by 0x6072. While
+  // the law runs, with error feedback: the residual of each rounding is added to the next
+  // command, so the applied force's running sum stays within half a quantum of the law's and
+  // the rounding error is a first difference (shaped away from the low frequencies the
+  // platform responds to; docs/control.md "Error budget").
+  const bool law = state_ == RunState::kRunning || (state_ == RunState::kStopping && slowing_);
+  if (!law || !s_.error_feedback_quantiser) quant_error_N_.setZero();
   for (int i = 0; i < 6; ++i) {
-    const double pm = std::clamp(std::round(f(i) / s_.rated_force_N * 1000.0),
+    const double want = f(i) + quant_error_N_(i);
+    const double pm = std::clamp(std::round(want / s_.rated_force_N * 1000.0),
                                  -static_cast<double>(s_.max_force_per_mille),
                                  static_cast<double>(s_.max_force_per_mille));
     r.force_per_mille[static_cast<std::size_t>(i)] = static_cast<std::int16_t>(pm);
     r.force_N(i) = pm * s_.rated_force_N / 1000.0;
+    // At 0x6072's limit the excess is not carried (it would wind up): at most half a quantum.
+    const double half_quantum_N = 0.5 * s_.rated_force_N / 1000.0;
+    if (law && s_.error_feedback_quantiser)
+      quant_error_N_(i) = std::clamp(want - r.force_N(i), -half_quantum_N, half_quantum_N);
   }
   r.controlword = cwd;
   if (state_ == RunState::kRunning || state_ == RunState::kEnabling ||
       (state_ == RunState::kStopping && slowing_))
     f_last_ = r.force_N;
-  // The prediction keeps the unquantised command (docs/controller.md): predicting with the
-  // quantised one tracks the circle better (rms 3.0 instead of 4.1 um at 500 Hz,
-  // docs/controller.md) but the law then answers its own rounding error and the command dithers by
-  // up to +-1 N at rest.
+  // The prediction keeps the unquantised command (docs/controller.md): the error feedback
+  // makes the applied force's mean the law's without the law answering its own rounding.
   master_.sendRpdos(r.controlword, r.force_per_mille);
   return r;
 }

@@ -45,6 +45,9 @@ struct KinematicsData {
 /// Leg vectors, lengths and H at `pose` (seed eq. 1 with the closure l_i = p + R a_i - b_i).
 void inverseKinematics(const Model& model, const Vec6& pose, KinematicsData& kin);
 
+/// The leg lengths alone at `pose` [m] (inverseKinematics' L, without H).
+Vec6 legLengths(const Model& model, const Vec6& pose);
+
 struct FkOptions {
   int max_iterations = 30;
   double tolerance_m = 1e-12;  ///< stop when max |L(x) - L*| is below this [m]

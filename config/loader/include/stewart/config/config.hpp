@@ -49,6 +49,9 @@ struct DriveConfig {
   std::uint16_t max_force_per_mille = 0;           ///< 0x6072, per-mille of the rated force
   double quick_stop_deceleration_m_per_s2 = 20.0;  ///< 0x6085 (sent in increments/s^2) [m/s^2]
   double max_speed_m_per_s = 0.5;  ///< the actuator's rated leg speed (0x6080 as m/s) [m/s]
+  /// The drive's force loop as a first-order lag (data sheet) as the controller models it [s];
+  /// 0: not modelled. The plant's own is plant.actuator_time_constant_s.
+  double force_time_constant_s = 5e-4;
   double maxForceN() const { return rated_force_N * max_force_per_mille / 1000.0; }
 };
 
@@ -78,8 +81,13 @@ struct LqrDesign {
 struct ControlConfig {
   double rate_hz = 500.0;               ///< SYNC rate [Hz]
   double observer_omega_rad_s = 200.0;  ///< velocity observer error poles at exp(-omega T)
+  /// The disturbance observer's error pole at exp(-omega T) [rad/s]; 0: off
+  double disturbance_observer_omega_rad_s = 0.0;
   double max_force_rate_N_per_s = 2e5;  ///< rate limit of each commanded force [N/s]
   double max_cond_H = 200.0;            ///< trajectories with a worse-conditioned H are refused
+  /// Per-mille rounding with error feedback (the residual carried to the next cycle) or plain.
+  bool error_feedback_quantiser = true;
+  double fk_tolerance_m = 1e-12;  ///< forward kinematics stops below this leg residual [m]
   OuterLoop outer_loop = OuterLoop::kLqr;
   PdDesign pd;
   LqrDesign lqr;

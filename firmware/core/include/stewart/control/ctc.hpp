@@ -18,10 +18,16 @@ struct CtcConfig {
   double period_s = 0.002;              ///< SYNC period T [s]
   OuterLoopGains gains;                 ///< from pdGains() or lqrGains()
   double observer_omega_rad_s = 200.0;  ///< observer error poles at exp(-omega_o T)
+  /// Disturbance observer's error pole at exp(-omega_d T) [rad/s]; 0: none. The law cancels the
+  /// estimated unmodelled leg acceleration (zero steady-state error under a constant one).
+  double disturbance_omega_rad_s = 0.0;
   double max_force_N = 1500.0;          ///< |f_i| limit (0x6072 x 0x6076)
   double max_force_rate_N_per_s = 2e5;  ///< |df_i/dt| limit of the command
   model::FkOptions fk;
   bool predict = true;  ///< false: no delay compensation (for comparisons only)
+  /// The drives' force loop as a first-order lag [s] (0: not modelled): commands are shaped so
+  /// the force's mean over each period is the law's.
+  double actuator_time_constant_s = 0.0;
 };
 
 enum class CtcStatus : std::uint8_t {
@@ -33,11 +39,12 @@ const char* toString(CtcStatus s);
 
 struct CtcOutput {
   CtcStatus status = CtcStatus::kOk;
-  Vec6 force_N = Vec6::Zero();       ///< command for the next SYNC (valid only if kOk)
-  Vec6 L_ref_m = Vec6::Zero();       ///< reference at the next SYNC
-  Vec6 L_pred_m = Vec6::Zero();      ///< predicted lengths at the next SYNC
-  Vec6 Ldot_est_m_s = Vec6::Zero();  ///< estimated leg velocities now
-  Vec6 pose = Vec6::Zero();          ///< measured pose now: one Newton step from the predicted pose
+  Vec6 force_N = Vec6::Zero();           ///< command for the next SYNC (valid only if kOk)
+  Vec6 L_ref_m = Vec6::Zero();           ///< reference at the middle of the next period
+  Vec6 L_pred_m = Vec6::Zero();          ///< predicted lengths at the next SYNC
+  Vec6 Ldot_est_m_s = Vec6::Zero();      ///< estimated leg velocities now
+  Vec6 disturbance_m_s2 = Vec6::Zero();  ///< estimated unmodelled leg accelerations now
+  Vec6 pose = Vec6::Zero();  ///< measured pose now: one Newton step from the predicted pose
   int fk_iterations = 0;
   bool saturated = false;  ///< a force or rate limit was applied this step
 };
@@ -61,16 +68,21 @@ class CtcController {
   const model::Model& model_;
   CtcConfig cfg_;
   LegObserver observer_;
-  /// The dynamics at the state predicted for the next SYNC (J, eta, (dH/dt)^T twist and the
-  /// factorisation of J): where this tick's force acts, and next tick the state it starts from.
+  /// The dynamics at the state predicted for the middle of the next period (J, eta, (dH/dt)^T
+  /// twist, and where a limit cut the force J's factorisation): where this tick's force acts,
+  /// and next tick what its prediction starts from.
   model::DynamicsData d_;
   model::Mat6 jac_inv_ = model::Mat6::Identity();  ///< (dL/dx)^-1 at d_'s pose (from its FK)
   model::KinematicsData ref_kin_;                  ///< the reference's kinematics
-  Vec6 pose_next_ = Vec6::Zero();                  ///< d_'s pose
-  Vec6 force_in_flight_ = Vec6::Zero();
+  Vec6 pose_mid_ = Vec6::Zero();                   ///< d_'s pose
+  Vec6 cmd_in_flight_ = Vec6::Zero();              ///< the command acting over this period [N]
+  Vec6 actuator_start_ = Vec6::Zero();   ///< the actuator's force at this period's start [N]
+  Vec6 mean_in_flight_ = Vec6::Zero();   ///< its mean force over this period [N]
+  double lag_decay_ = 0, lag_mean_ = 0;  ///< exp(-T/tau) and (tau/T)(1 - exp(-T/tau))
   /// The last tick's w and its force before the limits: at d_'s state that force gives exactly
   /// Lddot = w, the limited one w + A^-1 (f_in_flight - f_law).
   Vec6 w_last_ = Vec6::Zero(), f_law_last_ = Vec6::Zero();
+  Vec6 w_model_last_ = Vec6::Zero();  ///< w less the estimated disturbance: what f_law gives
   bool w_valid_ = false;
 };
 

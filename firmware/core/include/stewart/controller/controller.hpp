@@ -28,6 +28,9 @@ struct Settings {
   double encoder_resolution_m = 1e-7;  ///< one count of 0x6064 [m]
   double rated_force_N = 500;          ///< 0x6076 [N]
   std::int16_t max_force_per_mille = 3000;
+  /// Round each command to per-mille with the last cycle's residual added (error feedback: the
+  /// per-mille steps average to the law's force) instead of plainly.
+  bool error_feedback_quantiser = true;
   Vec6 home = Vec6::Zero();            ///< the pose the drives are enabled at [m, rad]
   std::int64_t period_ns = 2'000'000;  ///< SYNC period T [ns]
   /// TPDOs are due this long after SYNC (realtime): the worst-case bus time of SYNC + six TPDO1
@@ -175,6 +178,8 @@ class Controller {
   std::int64_t traj_origin_grid_ = 0;  ///< t = 0 of the active trajectory
   int phase_cycles_ = 0;               ///< cycles spent in the current enabling or stopping phase
   Vec6 f_hold_ = Vec6::Zero(), f_last_ = Vec6::Zero(), L_pred_ = Vec6::Zero();
+  /// The quantiser's carried rounding error [N] (error feedback while the law runs).
+  Vec6 quant_error_N_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
   std::array<std::uint32_t, 6> emcys_seen_{};
   std::array<std::uint32_t, 6> tpdo_frames_seen_{};

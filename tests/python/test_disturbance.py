@@ -1,0 +1,87 @@
+"""The disturbance observer in the SIL (docs/control.md "Disturbance observer"): with a payload of
++-2 kg and every inertia +-10 % in the plant only, the circle tracks within 20 um rms and the
+error at rest converges to within one encoder count, with no supervisor reaction; without the
+observer the same runs miss both by far (the test can fail); and the frozen encoder of
+config/scenarios/faults.toml is still caught as a stale position with the observer on."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stewart_hil.paths import CONFIG_DIR, binary, write_rig_variant
+from stewart_hil.sweep import write_true_model
+
+COUNT_M = 1e-7  # drive.encoder_resolution_m of config/rig.toml
+CIRCLE_RMS_M = 20e-6  # issue 18's goal under the mismatch
+OMEGA_D = "40.0"  # config/rig.toml's disturbance observer pole [rad/s]
+
+
+def _sil(tmp: Path, omega_d: str, payload: float, inertia: float, *args: str) -> tuple[dict, Path]:
+    tmp.mkdir(parents=True, exist_ok=True)
+    write_true_model(tmp, payload, inertia)
+    cfg = write_rig_variant(
+        tmp, {"disturbance_observer_omega_rad_s": omega_d, "true": '"true.toml"'}
+    )
+    csv = tmp / "run.csv"
+    r = subprocess.run(
+        [str(binary("stewart-sil")), "--config", str(cfg), "--csv", str(csv), *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout), csv
+
+
+def _rest_error_counts(csv: Path, after_s: float) -> np.ndarray:
+    """Per leg, the mean of L_ref(k-1) - L(k) over running cycles after `after_s` [counts]."""
+    a = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding=None)
+    L = np.column_stack([a[f"L{i}"] for i in range(1, 7)])
+    R = np.column_stack([a[f"L_ref{i}"] for i in range(1, 7)])
+    ok = [
+        k
+        for k in range(1, len(a))
+        if a["state"][k] == "running" and a["state"][k - 1] == "running" and a["t_s"][k] > after_s
+    ]
+    assert len(ok) > 100
+    return np.array([R[k - 1] - L[k] for k in ok]).mean(axis=0) / COUNT_M
+
+
+@pytest.mark.parametrize("payload,inertia", [(2.0, 1.1), (-2.0, 0.9)])
+def test_the_observer_removes_a_payload_and_inertia_error(tmp_path, payload, inertia):
+    circle = ["--trajectory", "circle", "--duration", "4"]
+    hold = ["--trajectory", "hold", "--duration", "4"]
+    on, _ = _sil(tmp_path / "c_on", OMEGA_D, payload, inertia, *circle)
+    assert not on["reaction"] and on["state"] == "stopped", on
+    assert on["rms_error_m"] <= CIRCLE_RMS_M, on
+    rest_on, csv = _sil(tmp_path / "h_on", OMEGA_D, payload, inertia, *hold)
+    assert not rest_on["reaction"], rest_on
+    # After 3.5 s: 140 time constants of the slowest pole exp(-40 T) have passed.
+    assert np.abs(_rest_error_counts(csv, 3.5)).max() <= 1.0
+    # Without the observer: the payload's sag stays (hundreds of um), so both bounds fail.
+    off, _ = _sil(tmp_path / "c_off", "0.0", payload, inertia, *circle)
+    assert off["rms_error_m"] > 10 * CIRCLE_RMS_M, off
+    _, csv_off = _sil(tmp_path / "h_off", "0.0", payload, inertia, *hold)
+    assert np.abs(_rest_error_counts(csv_off, 3.5)).max() > 100.0
+
+
+def test_the_frozen_encoder_is_still_caught_with_the_observer_on(tmp_path):
+    r, _ = _sil(
+        tmp_path,
+        OMEGA_D,
+        0.0,
+        1.0,
+        "--scenario",
+        str(CONFIG_DIR / "scenarios" / "faults.toml"),
+        "--trajectory",
+        "circle",
+        "--duration",
+        "4",
+    )
+    assert r["reaction"] and r["cause"] == "stale position", r
+    # faults.toml freezes node 2 at 1.0 s; the stale check needs 10 cycles (20 ms) of it.
+    assert r["latched_cycle"] - r["run_start_cycle"] <= (1.0 + 0.1) * 500
