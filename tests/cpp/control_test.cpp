@@ -2,14 +2,13 @@
 // observer's poles, trajectories and their refusal, the controller's fault reporting, and one
 // controller step allocating nothing.
 #include <gtest/gtest.h>
-
-#include <algorithm>
-#include <vector>
 #include <unistd.h>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <vector>
 
 #include "stewart/control/ctc.hpp"
 #include "stewart/control/riccati.hpp"
@@ -121,8 +120,10 @@ TEST(Observer, TheDisturbanceStatesPolesAreWhereTheGainsPutThemAndItConvergesAtT
     obs.correct(0.5 * d * t * t);
     const double err = (obs.disturbance() - d).cwiseAbs().maxCoeff();
     const double roundoff = 100.0 * g.k_disturbance * 2.2e-16 * 3.0;
-    if (k <= 50) C = std::max(C, err / std::pow(pd, k));
-    else EXPECT_LE(err, 1.01 * C * std::pow(pd, k) + roundoff) << "cycle " << k;
+    if (k <= 50)
+      C = std::max(C, err / std::pow(pd, k));
+    else
+      EXPECT_LE(err, 1.01 * C * std::pow(pd, k) + roundoff) << "cycle " << k;
   }
   EXPECT_LT((obs.disturbance() - d).cwiseAbs().maxCoeff(), 1e-9);  // converged: 1e-9 m/s^2
   // Without a disturbance state the observer is the two-state one, bit for bit.

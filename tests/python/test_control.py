@@ -28,6 +28,17 @@ from stewart_hil.paths import CONFIG_DIR
 LQR = (1264.911064, 71.1324267)  # K_P, K_D from Q = diag(160000, 253), R = 0.1 (asserted in C++)
 PD = (1225.0, 70.0)
 PD_PRINTED = (1225.0, 35.0)
+# The loop model (tools/stewart_hil/loop_model.py) has no disturbance state: the comparisons
+# with it run without the disturbance observer the rig file turns on.
+NO_DOB = ["--disturbance-omega", "0"]
+T_S = 0.002  # the rig's period [s]
+
+
+# The law's errors are taken at the period's midpoint, implicit in w (ctc.cpp): a length error
+# enters w with K_P / S, a velocity error with (K_D + K_P T/2) / S.
+def law_gains(kp: float, kd: float, T: float = T_S) -> tuple[float, float]:
+    s = 1.0 + kp * T * T / 8.0 + kd * T / 2.0
+    return kp / s, (kd + kp * T / 2.0) / s
 
 
 def sil(*args: str, csv_path: Path | None = None, config: Path | None = None) -> dict:
@@ -103,6 +114,7 @@ def test_exact_model_short_period_follows_the_characteristic_equation(tmp_path, 
         "--ideal-wire",
         "--duration",
         "0.5",
+        *NO_DOB,
         csv_path=out,
         config=fast_rig,
     )
@@ -122,9 +134,11 @@ def test_exact_model_short_period_follows_the_characteristic_equation(tmp_path, 
 @pytest.mark.parametrize(
     "name, gains, args",
     [
-        ("lqr", LQR, ["--outer-loop", "lqr"]),
-        ("pd", PD, ["--outer-loop", "pd"]),
-        ("pd-printed", PD_PRINTED, ["--outer-loop", "pd", "--xi", "0.5"]),
+        # Without the disturbance observer: the loop model has no disturbance state (with it the
+        # step force's offset is cancelled, tests/python/test_disturbance.py).
+        ("lqr", LQR, ["--outer-loop", "lqr", *NO_DOB]),
+        ("pd", PD, ["--outer-loop", "pd", *NO_DOB]),
+        ("pd-printed", PD_PRINTED, ["--outer-loop", "pd", "--xi", "0.5", *NO_DOB]),
     ],
 )
 def test_force_step_matches_the_discrete_time_loop_model(tmp_path, name, gains, args):
@@ -181,7 +195,7 @@ def test_payload_mismatch_error_is_larger_and_within_the_derived_bound(tmp_path)
     # every 20th cycle with both models at the run's own state and demand.
     exact = tmp_path / "exact.csv"
     heavy = tmp_path / "heavy.csv"
-    base = ["--trajectory", "circle", "--circle-radius", "0.01", "--duration", "4"]
+    base = ["--trajectory", "circle", "--circle-radius", "0.01", "--duration", "4", *NO_DOB]
     e0 = sil(*base, csv_path=exact)
     e1 = sil(*base, "--payload-kg", "4", csv_path=heavy)
     assert e1["max_error_m"] > e0["max_error_m"]
@@ -232,10 +246,11 @@ def test_commanded_force_noise_from_the_encoder_is_within_its_quantization_bound
     # quantised and ideal (forces unquantised in both). Bound: a measurement error |nu| <= q/2
     # reaches the predicted length and velocity through the observer with l1 gains G_L, G_V
     # (sum of |impulse response| of the observer error system), and the force through
-    # |A_hat|_row (K_P G_L + K_D G_V) q/2, A_hat's largest absolute row sum on the circle.
+    # |A_hat|_row (K_P' G_L + K_D' G_V) q/2, A_hat's largest absolute row sum on the circle,
+    # K_P', K_D' the law's gains on the predicted length and velocity (law_gains).
     q = 1e-7
     runs = {}
-    for name, extra in (("quantised", []), ("ideal", ["--ideal-encoder"])):
+    for name, extra in (("quantised", NO_DOB), ("ideal", ["--ideal-encoder", *NO_DOB])):
         path = tmp_path / f"{name}.csv"
         sil(
             "--trajectory",
@@ -261,7 +276,7 @@ def test_commanded_force_noise_from_the_encoder_is_within_its_quantization_bound
         p = Phi @ x  # the prediction the law uses
         gl, gv = gl + abs(p[0]), gv + abs(p[1])
         x = E @ x
-    kp, kd = LQR
+    kp, kd = law_gains(*LQR)
     d = runs["ideal"]
     A_row = 0.0
     for k in range(0, len(d["t"]), 100):
@@ -273,7 +288,7 @@ def test_commanded_force_noise_from_the_encoder_is_within_its_quantization_bound
     assert np.abs(noise).max() > 0.0  # quantization really reached the command
     # At rest the counts do not change: no encoder noise on the command at all.
     rest = {}
-    for name, extra in (("quantised", []), ("ideal", ["--ideal-encoder"])):
+    for name, extra in (("quantised", NO_DOB), ("ideal", ["--ideal-encoder", *NO_DOB])):
         path = tmp_path / f"rest-{name}.csv"
         sil("--trajectory", "hold", "--duration", "1", "--ideal-force", *extra, csv_path=path)
         rest[name] = legs(read_csv(path), "f_cmd")

@@ -34,6 +34,8 @@ def test_paper_regenerates_everything(tmp_path):
     summary = (tmp_path / "summary.md").read_text()
     assert "3 are unstable" in summary  # caveat (a): the open loop diverges
     assert "gravity off" in summary
-    assert summary.count("| LQR") == 2 and summary.count("| PD printed") == 2
+    # LQR in (b) and (c), LQR + the disturbance observer in both, and both again in (d).
+    assert summary.count("| LQR (") == 3 and summary.count("| PD printed") == 2
+    assert summary.count("| LQR + disturbance observer") == 3
     assert "K_D = 35" in summary and "K_D = 70" in summary  # caveat (b): both PD gains
     print(f"stewart-hil paper took {elapsed:.1f} s in this build")

@@ -168,7 +168,7 @@ def run_paper(out_dir: Path | None = None) -> Path:
     rows_b, rows_c, circles, steps = [], [], {}, {}
     dob_omega = rig["control"]["disturbance_observer_omega_rad_s"]
     for name, args in {**CONTROLLERS, DOB_NAME: DOB}.items():
-        tag = args[1] + (args[3].replace(".", "") if args[2] == "--xi" else "")
+        tag = args[1] + (args[3].replace(".", "") if "--xi" in args else "")
         tag += "_dob" if args is DOB else ""
         s = _sil(CIRCLE + args, out / f"circle_{tag}.csv")
         circles[name] = _read(out / f"circle_{tag}.csv")

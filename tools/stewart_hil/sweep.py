@@ -107,13 +107,14 @@ def write_true_model(out: Path, payload_kg: float, inertia_scale: float) -> None
     """config/paper.toml with the platform mass + payload_kg and every inertia scaled."""
     text = (CONFIG_DIR / "paper.toml").read_text()
 
-    def scaled(m: re.Match) -> str:
-        return re.sub(r"-?\d+\.?\d*(?:e-?\d+)?", lambda x: repr(float(x[0]) * inertia_scale), m[0])
+    def scaled(m: re.Match) -> str:  # the numbers of the matrix, not the key's "m2"
+        num = r"-?\d+\.?\d*(?:e-?\d+)?"
+        return m[1] + re.sub(num, lambda x: repr(float(x[0]) * inertia_scale), m[2])
 
     text = re.sub(
         r"(?m)^mass_kg = ([0-9.]+)", lambda m: f"mass_kg = {float(m[1]) + payload_kg}", text
     )
-    text = re.sub(r"(?s)inertia_kg_m2 = \[.*?\n\]", scaled, text, count=1)
+    text = re.sub(r"(?s)(\ninertia_kg_m2 = )(\[.*?\n\])", scaled, text, count=1)
     text = re.sub(
         r"(?m)^(lower|upper)_inertia_kg_m2 = ([0-9.e-]+)",
         lambda m: f"{m[1]}_inertia_kg_m2 = {float(m[2]) * inertia_scale!r}",
