@@ -6,6 +6,7 @@
 #include <Eigen/SVD>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 
@@ -243,9 +244,11 @@ FkResult forwardKinematicsWithFallback(const Model& model, const Vec6& L_target,
 }
 
 double conditionNumber(const Mat6& H) {
-  const Eigen::JacobiSVD<Mat6> svd(H);
-  const Vec6 sv = svd.singularValues();
-  return sv(0) / sv(5);
+  // From the eigenvalues of H^T H (the squared singular values), cheaper than a Jacobi SVD: the
+  // smallest is accurate to about eps cond^2 relative, 1e-11 at the trajectory check's 200.
+  const Eigen::SelfAdjointEigenSolver<Mat6> es(H.transpose() * H, Eigen::EigenvaluesOnly);
+  const double lo = es.eigenvalues()(0), hi = es.eigenvalues()(5);
+  return lo > 0.0 ? std::sqrt(hi / lo) : std::numeric_limits<double>::infinity();
 }
 
 }  // namespace stewart::model

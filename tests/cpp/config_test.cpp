@@ -148,7 +148,7 @@ TEST_F(ConfigTest, RigRefusesAHomePoseOutsideTheStrokeAndBadEnums) {
   EXPECT_NE(e.reason().find("unknown key"), std::string::npos);
   e = refusal(write("mode.toml", replaced(rig, "mode = \"realtime\"", "mode = \"fast\"")), true);
   EXPECT_EQ(e.key(), "plant.mode");
-  e = refusal(write("sub.toml", replaced(rig, "\nsubstep_s = 5.0e-4", "\nsubstep_s = 0.01")), true);
+  e = refusal(write("sub.toml", replaced(rig, "\nsubstep_s = 7.0e-4", "\nsubstep_s = 0.01")), true);
   EXPECT_EQ(e.key(), "plant.substep_s");
   EXPECT_NE(e.reason().find("1/control.rate_hz"), std::string::npos) << e.what();
   e = refusal(write("contact.toml",

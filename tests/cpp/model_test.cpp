@@ -5,6 +5,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
+#include <Eigen/SVD>
 
 #include "stewart/model/integrator.hpp"
 #include "test_util.hpp"
@@ -57,6 +58,13 @@ TEST_F(ModelTest, HomeLegLengthsMatchTheDesign) {
   const double cond = conditionNumber(kin.H);
   EXPECT_GT(cond, 50.0);  // docs/model.md: cond H = 57.7 at home
   EXPECT_LT(cond, 65.0);
+  // The eigenvalue route agrees with the singular values (relative error ~ eps cond^2).
+  for (int n = 0; n < 20; ++n) {
+    inverseKinematics(model_, sampler_.pose(), kin);
+    const Eigen::JacobiSVD<Mat6> svd(kin.H);
+    const double ref = svd.singularValues()(0) / svd.singularValues()(5);
+    EXPECT_NEAR(conditionNumber(kin.H), ref, 1e-9 * ref * ref);
+  }
 }
 
 TEST_F(ModelTest, ForwardKinematicsInvertsInverseKinematics) {

@@ -61,12 +61,19 @@ def test_the_observer_removes_a_payload_and_inertia_error(tmp_path, payload, ine
     rest_on, csv = _sil(tmp_path / "h_on", OMEGA_D, payload, inertia, *hold)
     assert not rest_on["reaction"], rest_on
     # After 3.5 s: 140 time constants of the slowest pole exp(-40 T) have passed.
-    assert np.abs(_rest_error_counts(csv, 3.5)).max() <= 1.0
+    rest = np.abs(_rest_error_counts(csv, 3.5)).max()
+    print(
+        f"payload {payload:+} kg, inertia x{inertia}: circle rms {on['rms_error_m'] * 1e6:.2f} um"
+    )
+    print(f"  mean rest error, worst leg: {rest:.2f} counts with the observer")
+    assert rest <= 1.0
     # Without the observer: the payload's sag stays (hundreds of um), so both bounds fail.
     off, _ = _sil(tmp_path / "c_off", "0.0", payload, inertia, *circle)
     assert off["rms_error_m"] > 10 * CIRCLE_RMS_M, off
     _, csv_off = _sil(tmp_path / "h_off", "0.0", payload, inertia, *hold)
-    assert np.abs(_rest_error_counts(csv_off, 3.5)).max() > 100.0
+    rest_off = np.abs(_rest_error_counts(csv_off, 3.5)).max()
+    print(f"  without: circle rms {off['rms_error_m'] * 1e6:.2f} um, rest {rest_off:.0f} counts")
+    assert rest_off > 100.0
 
 
 def test_the_frozen_encoder_is_still_caught_with_the_observer_on(tmp_path):

@@ -193,32 +193,38 @@ std::string checkTrajectory(const model::Model& model, const Trajectory& traj, d
     const double t = static_cast<double>(k) * dt_s;
     const Reference r = traj.at(t);
     model::computeDynamics(model, r.pose, r.twist, d);
+    // The message's start, written only for a refusal (every period it took longer than the
+    // check itself).
     std::ostringstream os;
-    os << traj.describe() << ": at t = " << t << " s";
-    if (const std::string w = traj.where(t); !w.empty()) os << " (" << w << ")";
-    os << ", ";
+    auto at = [&]() -> std::ostringstream& {
+      os << traj.describe() << ": at t = " << t << " s";
+      if (const std::string w = traj.where(t); !w.empty()) os << " (" << w << ")";
+      os << ", ";
+      return os;
+    };
     for (int i = 0; i < model::kLegs; ++i) {
       if (d.kin.L(i) < lim.min_length_m(i) || d.kin.L(i) > lim.max_length_m(i)) {
-        os << "leg " << i + 1 << " is " << d.kin.L(i) << " m, outside its stroke ["
-           << lim.min_length_m(i) << ", " << lim.max_length_m(i) << "] m";
+        at() << "leg " << i + 1 << " is " << d.kin.L(i) << " m, outside its stroke ["
+             << lim.min_length_m(i) << ", " << lim.max_length_m(i) << "] m";
         return os.str();
       }
     }
     int leg = 0;
     if (const double v = d.Ldot.cwiseAbs().maxCoeff(&leg); !(v <= lim.max_speed_m_per_s)) {
-      os << "leg " << leg + 1 << " moves at " << v << " m/s, above the actuator's "
-         << lim.max_speed_m_per_s << " m/s (drive.max_speed_m_per_s)";
+      at() << "leg " << leg + 1 << " moves at " << v << " m/s, above the actuator's "
+           << lim.max_speed_m_per_s << " m/s (drive.max_speed_m_per_s)";
       return os.str();
     }
     const double cond = model::conditionNumber(d.kin.H);
     if (cond > lim.max_cond_H) {
-      os << "cond(H) = " << cond << " exceeds " << lim.max_cond_H << " (near a singularity)";
+      at() << "cond(H) = " << cond << " exceeds " << lim.max_cond_H << " (near a singularity)";
       return os.str();
     }
     const Vec6 f = model::inverseDynamics(d, r.twist_dot);
     const double fmax = f.cwiseAbs().maxCoeff();
     if (!(fmax <= lim.max_force_N)) {
-      os << "the model needs " << fmax << " N, above the maximum force " << lim.max_force_N << " N";
+      at() << "the model needs " << fmax << " N, above the maximum force " << lim.max_force_N
+           << " N";
       return os.str();
     }
   }

@@ -119,17 +119,28 @@ ObjectDictionary::ObjectDictionary(std::uint8_t node) : node_(node) {
             [](const OdEntry& a, const OdEntry& b) {
               return a.index != b.index ? a.index < b.index : a.sub < b.sub;
             });
+  static_assert(kEntries < 255 && kSlots > kEntries);
+  for (std::size_t i = 0; i < count_; ++i) {
+    std::size_t s = slotOf(entries_[i].index, entries_[i].sub);
+    while (slots_[s] != 0) s = (s + 1) % kSlots;
+    slots_[s] = static_cast<std::uint8_t>(i + 1);
+  }
   resetAll();
 }
 
+std::size_t ObjectDictionary::slotOf(std::uint16_t index, std::uint8_t sub) {
+  // Fibonacci hashing of the 24-bit key: its top 8 bits.
+  const std::uint32_t key = (std::uint32_t{index} << 8) | sub;
+  return static_cast<std::size_t>((key * 2654435769u) >> 24);
+}
+
 OdEntry* ObjectDictionary::find(std::uint16_t index, std::uint8_t sub) {
-  const auto end = entries_.begin() + static_cast<std::ptrdiff_t>(count_);
-  const auto it =
-      std::lower_bound(entries_.begin(), end, std::pair{index, sub},
-                       [](const OdEntry& e, const std::pair<std::uint16_t, std::uint8_t>& k) {
-                         return e.index != k.first ? e.index < k.first : e.sub < k.second;
-                       });
-  return it != end && it->index == index && it->sub == sub ? &*it : nullptr;
+  for (std::size_t s = slotOf(index, sub);; s = (s + 1) % kSlots) {
+    const std::uint8_t at = slots_[s];
+    if (at == 0) return nullptr;
+    OdEntry& e = entries_[at - 1u];
+    if (e.index == index && e.sub == sub) return &e;
+  }
 }
 
 const OdEntry* ObjectDictionary::find(std::uint16_t index, std::uint8_t sub) const {

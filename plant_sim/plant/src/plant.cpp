@@ -141,15 +141,13 @@ bool Plant::followsRamp(std::size_t i) const {
   return cmd_[i].mode == drive::ForceCommand::Mode::kStop && !brake_[i].closed;
 }
 
-double Plant::actuatorForce(int i, double t_s) const {
+double Plant::actuatorForce(int i, double lag_decay) const {
   const auto ui = static_cast<std::size_t>(i);
   switch (cmd_[ui].mode) {
     case drive::ForceCommand::Mode::kOff: return 0.0;
     case drive::ForceCommand::Mode::kTarget: {
-      const double tau = rig_.plant.actuator_time_constant_s;
-      if (tau == 0.0) return cmd_[ui].target_N;
       const double target = cmd_[ui].target_N;
-      return target + (f_substep0_(i) - target) * std::exp(-(t_s - substep_t0_s_) / tau);
+      return target + (f_substep0_(i) - target) * lag_decay;
     }
     case drive::ForceCommand::Mode::kStop:
       // On its ramp the constraint gives the force (constraintForces); on a closed brake the
@@ -161,10 +159,14 @@ double Plant::actuatorForce(int i, double t_s) const {
 
 Vec6 Plant::legForces(const model::DynamicsData& d, double t_s) const {
   const config::PlantConfig& pc = rig_.plant;
+  // The lag's decay since the substep's start, the same for every leg (tau = 0: none; the
+  // targets are then the forces, set at the substep's start).
+  const double tau = pc.actuator_time_constant_s;
+  const double decay = tau > 0.0 ? std::exp(-(t_s - substep_t0_s_) / tau) : 0.0;
   Vec6 f;
   for (int i = 0; i < 6; ++i) {
     const Brake& b = brake_[static_cast<std::size_t>(i)];
-    double fi = actuatorForce(i, t_s);
+    double fi = actuatorForce(i, decay);
     if (b.closed && b.slipping) fi -= b.slip_dir * pc.brake_holding_force_N;
     // Mechanical end stops: spring and damper while beyond either end, pushing only.
     const double lo = rig_.legs.zero_length_m(i), hi = lo + rig_.legs.stroke_m(i);

@@ -55,7 +55,8 @@ class ObjectDictionary {
 
   explicit ObjectDictionary(std::uint8_t node);
 
-  /// nullptr if the object or subindex does not exist (binary search: entries are sorted).
+  /// nullptr if the object or subindex does not exist (a hash of index and subindex into a
+  /// fixed open-addressing table; the entries themselves stay sorted for entries()).
   OdEntry* find(std::uint16_t index, std::uint8_t sub);
   const OdEntry* find(std::uint16_t index, std::uint8_t sub) const;
   bool hasIndex(std::uint16_t index) const;
@@ -75,8 +76,11 @@ class ObjectDictionary {
   std::uint8_t node() const { return node_; }
 
  private:
+  static constexpr std::size_t kSlots = 256;  ///< > 2 kEntries: short probe runs
+  static std::size_t slotOf(std::uint16_t index, std::uint8_t sub);
   std::array<OdEntry, kEntries> entries_{};
   std::size_t count_ = 0;
+  std::array<std::uint8_t, kSlots> slots_{};  ///< entry position + 1; 0: empty
   std::uint8_t node_;
 };
 

@@ -91,10 +91,10 @@ class Plant {
   void takeCommands();
   /// True while leg i follows its drive's quick stop ramp (a stop, the brake not yet closed).
   bool followsRamp(std::size_t i) const;
-  /// Leg i's actuator force at plant time t_s within the substep outside the ramp: its target
-  /// through the first-order lag (exact: f(t) = target + (f0 - target) exp(-(t - t0) / tau)),
-  /// none, or on a closed brake what it held when the brake closed [N].
-  double actuatorForce(int i, double t_s) const;
+  /// Leg i's actuator force within the substep outside the ramp: its target through the
+  /// first-order lag (exact: f(t) = target + (f0 - target) exp(-(t - t0) / tau), `lag_decay` the
+  /// exponential at that time), none, or on a closed brake what it held when the brake closed [N].
+  double actuatorForce(int i, double lag_decay) const;
   /// Actuators (outside the ramps), slipping brakes and end stops at plant time t_s [N].
   Vec6 legForces(const model::DynamicsData& d, double t_s) const;
   /// The forces of the constrained legs given the other leg forces `f` and the wrench `w` [N]:
