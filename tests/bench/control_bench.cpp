@@ -124,6 +124,22 @@ void BM_PlantPeriod(benchmark::State& state) {
 }
 BENCHMARK(BM_PlantPeriod);
 
+// The yardstick of issue 18's goals, in the same program run as the figures above: one 6x6 LU
+// (as model_bench's BM_Lu6). Goals: BM_CtcStepCircle <= 12 x, BM_PlantPeriod <= 100 x this.
+void BM_Lu6(benchmark::State& state) {
+  model::KinematicsData kin;
+  model::Vec6 x = paperModel().params().home;
+  x.head<3>() += model::Vec3(0.01, -0.02, 0.015);
+  x.tail<3>() += model::Vec3(0.03, -0.02, 0.05);
+  model::inverseKinematics(paperModel(), x, kin);
+  Eigen::PartialPivLU<model::Mat6> lu;
+  for (auto _ : state) {
+    lu.compute(kin.H.transpose());
+    benchmark::DoNotOptimize(lu);
+  }
+}
+BENCHMARK(BM_Lu6);
+
 }  // namespace
 
 BENCHMARK_MAIN();

@@ -33,5 +33,10 @@ def test_the_budget_adds_up_within_its_scatter():
     # The scatter resolves the lines: it is a small part of the nominal.
     assert sigma < 0.1 * n, (sigma, n)
     by_name = {m.name: m for m in b["measures"]}
-    for name in ("lag not modelled by the controller", "plain rounding instead of error feedback"):
-        assert by_name[name].rms_m > n + 3.0 * sigma, (name, by_name[name].rms_m, n, sigma)
+    rounding = by_name["plain rounding instead of error feedback"].rms_m
+    assert rounding > n + 3.0 * sigma, (rounding, n, sigma)
+    # The lag model's worth shows without the disturbance observer, which otherwise takes up
+    # much of the lag's effect (docs/control.md "Error budget").
+    off = by_name["disturbance observer off"].rms_m
+    lag = by_name["disturbance observer off, lag not modelled"].rms_m
+    assert lag > off + 3.0 * sigma, (lag, off, sigma)

@@ -35,10 +35,14 @@ EFFECTS: dict[str, dict[str, str]] = {
 }
 # What the controller does about them, switched off one at a time (the lines above then show
 # the cost of not doing it).
+NO_DOB = {"disturbance_observer_omega_rad_s": "0.0"}
 MEASURES: dict[str, dict[str, str]] = {
     "lag not modelled by the controller": {"force_time_constant_s": "0.0"},
     "plain rounding instead of error feedback": {"force_quantiser": '"round"'},
     "FK to 1e-9 m": {"fk_tolerance_m": "1.0e-9"},
+    # The disturbance observer takes up part of what the lag model does: both without it.
+    "disturbance observer off": NO_DOB,
+    "disturbance observer off, lag not modelled": {**NO_DOB, "force_time_constant_s": "0.0"},
 }
 
 
@@ -94,24 +98,25 @@ def sil(
     return out
 
 
-def measure(outer_loop: str = "lqr", rate_hz: float = 500.0) -> dict:
-    """The nominal run, one run per effect off, the floor (all off) and one per measure off."""
-    nominal = sil({}, outer_loop, rate_hz)
+def measure(outer_loop: str = "lqr", rate_hz: float = 500.0, radius_m: float = RADIUS_M) -> dict:
+    """The nominal run, one run per effect off, the floor (all off) and one per measure off,
+    on the circle of `radius_m` (the scatter's runs differ from it by parts in 1e9)."""
+    nominal = sil({}, outer_loop, rate_hz, radius_m=radius_m)
     runs = [nominal["rms_error_m"]]
     for k in range(1, SCATTER_RUNS):
-        runs.append(sil({}, outer_loop, rate_hz, radius_m=RADIUS_M * (1 + k * 1e-9))["rms_error_m"])
+        runs.append(sil({}, outer_loop, rate_hz, radius_m=radius_m * (1 + k * 1e-9))["rms_error_m"])
     mean = sum(runs) / len(runs)
     scatter = math.sqrt(sum((r - mean) ** 2 for r in runs) / (len(runs) - 1))
     effects = []
     every: dict[str, str] = {}
     for name, values in EFFECTS.items():
-        r = sil(values, outer_loop, rate_hz)
+        r = sil(values, outer_loop, rate_hz, radius_m=radius_m)
         effects.append(Line(name, r["rms_error_m"], r["max_error_m"]))
         every.update(values)
-    floor = sil(every, outer_loop, rate_hz)
+    floor = sil(every, outer_loop, rate_hz, radius_m=radius_m)
     measures = []
     for name, values in MEASURES.items():
-        r = sil(values, outer_loop, rate_hz)
+        r = sil(values, outer_loop, rate_hz, radius_m=radius_m)
         measures.append(Line(name, r["rms_error_m"], r["max_error_m"]))
     n = nominal["rms_error_m"]
     shares = [e.share_m(n) for e in effects]
