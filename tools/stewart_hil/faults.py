@@ -61,6 +61,7 @@ RIG_500HZ = {
         "observer_omega_rad_s": _RIG["control"]["observer_omega_rad_s"],
         "disturbance_observer_omega_rad_s": 0.0,  # as GUEST_RT (rig.py)
         "substep_s": _RIG["plant"]["substep_s"],
+        "contact_substep_s": _RIG["plant"]["contact_substep_s"],
         "drive_response_s": _RIG["controller"]["drive_response_s"],
         "missing_tpdo_cycles": _RIG["supervisor"]["missing_tpdo_cycles"],
     }.items()

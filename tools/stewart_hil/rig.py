@@ -30,6 +30,12 @@ LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 # raises that in the guest).
 LOGGER_RCVBUF = 16 << 20
 LOGGER_PROBE = "STEWART_LOGGER_PROBE"  # published until the logger has written it
+# The lockstep rig's pace in the TCG guest: at least this long between SYNCs [ms]. lcm-logger's
+# LCM library queues at most 2000 received messages (1 MB) for its writer; before 2026-12-17 a
+# lockstep cycle took 9.3-10.2 ms there (docs/benchmarks.md) and the log kept every message;
+# with the cheaper plant it took about a third of that, and one CI run's log lost 35 frames and
+# 4 telemetry messages. 10 ms is the pace the logger was seen to keep.
+GUEST_LOCKSTEP_MIN_PERIOD_MS = 10.0
 REPORT_ENV = "STEWART_HIL_REPORT"  # "host": the guest's run leaves the report to the host
 
 
@@ -342,6 +348,8 @@ def _run_here(o: RunOptions) -> int:
         procs.append(plant)
         _wait_for(plant_err, "6 drives on", plant, "stewart-plant", 20.0)
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--clock", clock]
+        if clock == "lockstep" and os.environ.get("STEWART_HIL_GUEST") == "1":
+            ctl_cmd += ["--lockstep-min-period-ms", repr(GUEST_LOCKSTEP_MIN_PERIOD_MS)]
         ctl_cmd += ["--trajectory", o.trajectory, "--outer-loop", o.outer_loop]
         ctl_cmd += ["--duration", repr(float(o.duration_s)), "--lcm", url]
         ctl_cmd += ["--csv", str(out / "controller.csv")]

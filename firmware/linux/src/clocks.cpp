@@ -46,8 +46,17 @@ control::CycleTiming WallClock::next() {
 }
 
 control::CycleTiming LockstepClock::next() {
+  if (min_spacing_ns_ > 0 && last_ns_ != 0) {
+    const std::int64_t at = last_ns_ + min_spacing_ns_;
+    timespec ts{};
+    ts.tv_sec = static_cast<time_t>(at / 1'000'000'000);
+    ts.tv_nsec = static_cast<long>(at % 1'000'000'000);
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+    }
+  }
   control::CycleTiming t;
   t.start_ns = t.deadline_ns = monotonicNs();
+  last_ns_ = t.start_ns;
   return t;
 }
 

@@ -53,6 +53,7 @@ struct Options {
                    outer_loop, clock = "realtime";
   std::string lcm, csv, fault_record = "fault-record.csv";
   double duration_s = 0, rate_hz = -1;
+  double lockstep_min_period_ms = 0;
   double progress_s = 0;  ///< wall time between progress lines [s]; 0: none
   int cpu = -2;           ///< -2: the config's
   controller::TrajectoryOptions traj;
@@ -78,6 +79,10 @@ Options parse(int argc, char** argv) {
                  "stewart-plant --mode lockstep: deterministic, equal to stewart-sil)")
       ->check(CLI::IsMember({"realtime", "lockstep"}))
       ->capture_default_str();
+  app.add_option("--lockstep-min-period-ms", o.lockstep_min_period_ms,
+                 "in lockstep, at least this long between SYNCs [ms] (0: none): a pace the "
+                 "telemetry's consumers keep up with")
+      ->check(stewart::cli::kNonNegative);
   app.add_option("--lcm", o.lcm, "telemetry on channel CONTROLLER_STATUS (udpm:// needs ttl=0)")
       ->check(stewart::cli::kLocalLcmUrl);
   app.add_option("--fault-record", o.fault_record,
@@ -390,7 +395,7 @@ int run(const Options& o) {
   std::unique_ptr<control::CycleClock> clock;
   const std::int64_t first = monotonicNs() + T;
   if (lockstep)
-    clock = std::make_unique<linux_rt::LockstepClock>();
+    clock = std::make_unique<linux_rt::LockstepClock>(std::llround(o.lockstep_min_period_ms * 1e6));
   else
     clock = std::make_unique<linux_rt::WallClock>(T, first);
   const bool counter = linux_rt::allocationCounterLinked();

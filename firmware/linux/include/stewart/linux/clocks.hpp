@@ -29,10 +29,16 @@ class WallClock final : public control::CycleClock {
   std::uint64_t overruns_ = 0;
 };
 
+/// SYNC k+1 as soon as cycle k is done, but not sooner than `min_spacing_ns` after SYNC k (0:
+/// no floor): a pace for the consumers of the rig's telemetry, e.g. a logger in a slow guest.
 class LockstepClock final : public control::CycleClock {
  public:
+  explicit LockstepClock(std::int64_t min_spacing_ns = 0) : min_spacing_ns_(min_spacing_ns) {}
   control::CycleTiming next() override;
   bool lockstep() const override { return true; }
+
+ private:
+  std::int64_t min_spacing_ns_, last_ns_ = 0;
 };
 
 }  // namespace stewart::linux_rt
