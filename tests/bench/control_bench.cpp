@@ -50,6 +50,8 @@ void BM_CtcStepCircle(benchmark::State& state) {
   const auto& m = paperModel();
   control::CtcConfig cfg;
   cfg.gains = control::pdGains(35, 1);
+  cfg.actuator_time_constant_s = 5e-4;  // config/rig.toml's drive.force_time_constant_s
+  cfg.disturbance_omega_rad_s = 40.0;   // and its disturbance observer
   control::CtcController c(m, cfg);
   model::DynamicsData d;
   const control::CircleTrajectory circle(m.params().home, 0.01, 2.0, 1.0);

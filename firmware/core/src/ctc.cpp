@@ -66,7 +66,7 @@ CtcOutput CtcController::step(const Vec6& L_measured_m, double t_k_s, const Traj
   if (!w_valid_) {
     d_.J_llt.compute(d_.J);
     Lddot_now = model::jointAccelerations(d_, mean_in_flight_);
-  } else if (mean_in_flight_ != f_law_last_) {
+  } else if (limited_last_) {  // unlimited, the mean equals f_law (to rounding)
     d_.J_llt.compute(d_.J);
     const Vec6 cut = mean_in_flight_ - f_law_last_;
     Lddot_now = w_model_last_ + d_.kin.H.transpose() * d_.J_llt.solve(d_.kin.H * cut);
@@ -156,6 +156,7 @@ CtcOutput CtcController::step(const Vec6& L_measured_m, double t_k_s, const Traj
   const Vec6 f_out =
       f_rate.cwiseMax(Vec6::Constant(-cfg_.max_force_N)).cwiseMin(Vec6::Constant(cfg_.max_force_N));
   out.saturated = (f_out - f_cmd).cwiseAbs().maxCoeff() > 0.0;
+  limited_last_ = out.saturated;
   out.force_N = f_out;
   actuator_start_ = a_1;
   cmd_in_flight_ = f_out;

@@ -84,6 +84,7 @@ class CtcController {
   Vec6 w_last_ = Vec6::Zero(), f_law_last_ = Vec6::Zero();
   Vec6 w_model_last_ = Vec6::Zero();  ///< w less the estimated disturbance: what f_law gives
   bool w_valid_ = false;
+  bool limited_last_ = false;  ///< a limit cut the last command
 };
 
 }  // namespace stewart::control
