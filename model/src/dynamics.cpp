@@ -34,7 +34,7 @@ inline LegRate legRate(const KinematicsData& k, int i, const Vec3& v, const Vec3
   r.w_x_Ra = w.cross(Ra);
   const Vec3 v_A = v + r.w_x_Ra;  // [m/s] velocity of A_i
   r.Ldot = s.dot(v_A);
-  r.s_dot = (v_A - r.Ldot * s) / k.L(i);
+  r.s_dot = (v_A - r.Ldot * s) * (1.0 / k.L(i));  // one division, not three
   r.Hdot_T_twist = r.s_dot.dot(v) + (r.w_x_Ra.cross(s) + Ra.cross(r.s_dot)).dot(w);
   return r;
 }
@@ -74,6 +74,7 @@ void computeTaskSpaceTerms(const Model& model, const Vec6& twist, DynamicsData& 
   // m_u - c_i), so G_i^T M_i G_i = c_i G_i^T G_i + beta_i h_i h_i^T with h_i = G_i^T s_i the
   // column i of H, and G_i^T G_i = [I, -[Ra]x; [Ra]x, |Ra|^2 I - Ra Ra^T]: summed as scalars,
   // vectors and one 3x3 instead of six 6x6 triple products.
+  const double kappa_0 = p.m_d * p.r_d * p.r_d + p.I_d + p.I_u;  // [kg m^2] kappa less m_u's
   double sum_c = 0;
   Vec3 sum_c_Ra = Vec3::Zero();
   Mat3 sum_c_RaRa = Mat3::Zero();
@@ -81,7 +82,7 @@ void computeTaskSpaceTerms(const Model& model, const Vec6& twist, DynamicsData& 
   for (int i = 0; i < kLegs; ++i) {
     const Vec3& s = k.s[i];
     const Vec3& Ra = k.Ra[i];
-    const double L = k.L(i);
+    const double L = k.L(i), inv_L = 1.0 / L;  // [m], [1/m]: the loop's only division
     const LegRate lr = legRate(k, i, v, w);
     const double Ldot = lr.Ldot;
     const Vec3& s_dot = lr.s_dot;
@@ -92,16 +93,16 @@ void computeTaskSpaceTerms(const Model& model, const Vec6& twist, DynamicsData& 
     d.Hdot_T_twist(i) = lr.Hdot_T_twist;
 
     const double upper = L - p.r_u;  // [m] upper COG distance from B_i
-    const double kappa = p.m_d * p.r_d * p.r_d + p.I_d + p.m_u * upper * upper + p.I_u;
-    const double c_i = kappa / (L * L);
+    const double kappa = kappa_0 + p.m_u * upper * upper;
+    const double c_i = kappa * inv_L * inv_L;
     beta(i) = p.m_u - c_i;
 
     const Vec3 tau_g = (p.m_d * p.r_d + p.m_u * upper) * s.cross(g_vec);
     const Vec3 tau_f = -p.c_s * w_leg - p.c_s * (w_leg - w);
-    const Vec3 moment = tau_g + (tau_f - s * s.dot(tau_f)) +
-                        2.0 * Ldot * (kappa / L - p.m_u * upper) * s.cross(s_dot);
+    const Vec3 moment =
+        tau_g + (tau_f - s * s.dot(tau_f)) + 2.0 * Ldot * (kappa * inv_L - p.m_u * upper) * w_leg;
     const Vec3 c = s * (p.c_p * Ldot - p.m_u * g_vec.dot(s) + p.m_u * p.r_u * s_dot.squaredNorm()) -
-                   moment.cross(s) / L;
+                   moment.cross(s) * inv_L;
     const Vec3 q = w.cross(lr.w_x_Ra);
     const Vec3 bias = c_i * q + (beta(i) * s.dot(q)) * s + c;  // M_i q + c: leg force bias [N]
 
@@ -116,7 +117,12 @@ void computeTaskSpaceTerms(const Model& model, const Vec6& twist, DynamicsData& 
   d.J.topRightCorner<3, 3>() -= sum_x;
   d.J.bottomLeftCorner<3, 3>() += sum_x;
   d.J.bottomRightCorner<3, 3>() += sum_c_RaRa;
-  d.J.noalias() += k.H * beta.asDiagonal() * k.H.transpose();
+  // + H diag(beta) H^T, symmetric: the lower triangle's 21 entries, then mirrored.
+  for (int col = 0; col < 6; ++col) {
+    const Vec6 beta_h = beta.cwiseProduct(k.H.row(col).transpose());  // beta_i H(col, i)
+    for (int row = col; row < 6; ++row) d.J(row, col) += k.H.row(row).dot(beta_h);
+  }
+  d.J.triangularView<Eigen::StrictlyUpper>() = d.J.transpose();
 }
 
 void computeDynamics(const Model& model, const Vec6& pose, const Vec6& twist, DynamicsData& d,

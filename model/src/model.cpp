@@ -152,7 +152,7 @@ void inverseKinematics(const Model& model, const Vec6& pose, KinematicsData& kin
     kin.Ra[i] = kin.R * p.a[i];
     kin.l[i] = pos + kin.Ra[i] - p.b[i];
     kin.L(i) = kin.l[i].norm();
-    kin.s[i] = kin.l[i] / kin.L(i);
+    kin.s[i] = kin.l[i] * (1.0 / kin.L(i));  // one division, not three
     kin.H.col(i).head<3>() = kin.s[i];
     kin.H.col(i).tail<3>() = kin.Ra[i].cross(kin.s[i]);
   }
@@ -178,26 +178,46 @@ const char* toString(FkStatus status) {
 }
 
 FkResult forwardKinematics(const Model& model, const Vec6& L_target, const Vec6& guess,
-                           const FkOptions& options, KinematicsData& kin, Mat6* jacobian_inverse) {
+                           const FkOptions& options, KinematicsData& kin, Mat6* jacobian_inverse,
+                           const Mat6* first_step_inverse) {
   FkResult result;
   const Vec6 target = L_target;  // L_target may alias kin.L, which every iterate overwrites
   Vec6 x = guess;
   Eigen::PartialPivLU<Mat6> lu;
   Mat6 Jx;
+  double chord_from_m = -1.0;  // the guess's residual where the first step was a chord step [m]
   for (int it = 0;; ++it) {
     inverseKinematics(model, x, kin);
-    const Vec6 r = kin.L - target;
+    Vec6 r = kin.L - target;
     result.iterations = it;
     result.residual_m = r.cwiseAbs().maxCoeff();
+    if (it == 1 && chord_from_m >= 0.0 && !(result.residual_m < chord_from_m)) {
+      // The given inverse was not near enough to reduce the residual: Newton from the guess.
+      x = guess;
+      inverseKinematics(model, x, kin);
+      r = kin.L - target;
+      result.residual_m = r.cwiseAbs().maxCoeff();
+    }
     if (!x.allFinite() || !std::isfinite(result.residual_m)) {
       result.status = FkStatus::kNonFinite;
       return result;
     }
+    const bool converged = result.residual_m <= options.tolerance_m;
     // dL/dx = H^T blockdiag(I, E(theta)): the pose uses XYZ angles, H^T maps twists.
     Jx.leftCols<3>() = kin.H.topRows<3>().transpose();
     Jx.rightCols<3>().noalias() = kin.H.bottomRows<3>().transpose() * kin.E;
+    if (!converged && it == 0 && first_step_inverse != nullptr && options.max_iterations > 0) {
+      // No factorisation at the guess: the Newton step dx = (dL/dx)^-1 r by two terms of the
+      // Neumann series in D = I - M dL/dx, M the given inverse: dx = M r + M (r - dL/dx M r),
+      // whose error is D^2 dx. One period of motion changes dL/dx by parts in 1e4 on the
+      // circle, so |D^2| ~ 1e-8: the step is Newton's to far below the FK tolerance (three
+      // products instead of a factorisation). The next iterate is checked as usual.
+      const Vec6 dx0 = *first_step_inverse * r;
+      x -= dx0 + *first_step_inverse * (r - Jx * dx0);
+      chord_from_m = result.residual_m;
+      continue;
+    }
     lu.compute(Jx);
-    const bool converged = result.residual_m <= options.tolerance_m;
     if (converged) {
       // The condition at the converged pose, exactly: 1 / (|dL/dx|_1 |(dL/dx)^-1|_1).
       // Column by column: Eigen's matrix right-hand side takes its blocked dynamic-size path.

@@ -6,6 +6,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
+#include <cstdio>
 
 #include "stewart/model/integrator.hpp"
 #include "test_util.hpp"
@@ -102,6 +103,55 @@ TEST_F(ModelTest, ForwardKinematicsFallsBackToASecondStart) {
   r = forwardKinematicsWithFallback(model_, kin.L, x, nan, FkOptions{}, kin_fk);
   ASSERT_TRUE(r.converged());
   EXPECT_LE(r.iterations, 1);
+}
+
+TEST_F(ModelTest, ForwardKinematicsChordFirstStepIsNewtonsAndFallsBackWhenFarOff) {
+  // The controller's case: the first step taken with the inverse of the pose one period (2 ms)
+  // back. Its error is D^2 dx with D = I - M dL/dx: the relative change of dL/dx over the
+  // period's motion (|dx| / L, L ~ 0.5 m) times the condition of dL/dx. With a guess 0.1 um off
+  // (the circle's, a T^2/2 ~ 0.2 um; Newton's own quadratic term |dx|^2 / L ~ 1e-14 m):
+  // - the circle's speed (31 mm/s, 63 um per period), D ~ 1e-4 cond: one iterate, as Newton;
+  // - drive.max_speed_m_per_s (0.5 m/s per axis, 1 mm per period): D ~ 2e-3 cond, D^2 dx can
+  //   exceed 1e-12 m, so it may take one iterate more than Newton, never more than that.
+  for (const double speed_m_s : {0.031, 0.5}) {
+    int more = 0;
+    for (int n = 0; n < 50; ++n) {
+      const Vec6 x_last = sampler_.pose();
+      const Vec6 x = x_last + 2e-3 * sampler_.twist(speed_m_s, speed_m_s);
+      KinematicsData kin, kin_fk;
+      inverseKinematics(model_, x_last, kin);
+      Mat6 inv_last;
+      ASSERT_TRUE(
+          forwardKinematics(model_, kin.L, x_last, FkOptions{}, kin_fk, &inv_last).converged());
+      inverseKinematics(model_, x, kin);
+      const Vec6 guess = x + Vec6::Constant(1e-7);
+      Mat6 inv_newton, inv_chord;
+      const FkResult newton =
+          forwardKinematics(model_, kin.L, guess, FkOptions{}, kin_fk, &inv_newton);
+      const FkResult chord =
+          forwardKinematics(model_, kin.L, guess, FkOptions{}, kin_fk, &inv_chord, &inv_last);
+      ASSERT_TRUE(newton.converged() && chord.converged());
+      EXPECT_LE(chord.iterations, newton.iterations + (speed_m_s > 0.1 ? 1 : 0)) << speed_m_s;
+      more += chord.iterations - newton.iterations;
+      EXPECT_LT((chord.pose - x).cwiseAbs().maxCoeff(), 1e-10);
+      // The inverse and the condition are those of the converged pose: a factorisation there.
+      EXPECT_LT((inv_chord - inv_newton).cwiseAbs().maxCoeff(), 1e-9 * inv_newton.norm());
+      EXPECT_NEAR(chord.rcond, newton.rcond, 1e-9 * newton.rcond);
+    }
+    std::printf("speed %.3f m/s: %d of 50 took one iterate more than Newton\n", speed_m_s, more);
+  }
+  // An inverse from far away (here the negated one) makes the residual grow: the solver starts
+  // again from the guess with Newton steps and converges to the same pose.
+  KinematicsData kin, kin_fk;
+  const Vec6 x = params_.home + (Vec6() << 0.01, -0.01, -0.02, 0.05, 0.03, -0.04).finished();
+  inverseKinematics(model_, x, kin);
+  Mat6 inv;
+  ASSERT_TRUE(forwardKinematics(model_, kin.L, x, FkOptions{}, kin_fk, &inv).converged());
+  const Mat6 wrong = -inv;
+  const FkResult r =
+      forwardKinematics(model_, kin.L, params_.home, FkOptions{}, kin_fk, nullptr, &wrong);
+  ASSERT_TRUE(r.converged()) << toString(r.status);
+  EXPECT_LT((r.pose - x).cwiseAbs().maxCoeff(), 1e-10);
 }
 
 TEST_F(ModelTest, ForwardKinematicsNeverReturnsAnUnconvergedPose) {

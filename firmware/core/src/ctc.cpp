@@ -88,12 +88,13 @@ CtcOutput CtcController::step(const Vec6& L_measured_m, double t_k_s, const Traj
       w_valid_ ? (L_next + 0.5 * T * Ld_next + 0.125 * T * T * w_last_).eval() : L_next;
   const Vec6 Ld_mid = w_valid_ ? (Ld_next + 0.5 * T * w_last_).eval() : Ld_next;
   // 3. The only FK: the pose at t_m, warm-started one period on from the last one along its
-  //    twist. A failure is reported, never replaced.
+  //    twist, its first step taken with the last tick's inverse (one period of motion back, no
+  //    factorisation at the guess). A failure is reported, never replaced.
   Vec6 guess = pose_mid_;
   guess.head<3>() += T * d_.twist.head<3>();
   guess.tail<3>() += T * model::angleRates(d_.kin.E, d_.twist.tail<3>());
-  const model::FkResult fk =
-      model::forwardKinematics(model_, L_mid, guess, cfg_.fk, d_.kin, &jac_inv_);
+  const model::FkResult fk = model::forwardKinematics(model_, L_mid, guess, cfg_.fk, d_.kin,
+                                                      &jac_inv_, w_valid_ ? &jac_inv_ : nullptr);
   out.fk_iterations = fk.iterations;
   if (!fk.converged()) {
     out.status = CtcStatus::kFkFailed;

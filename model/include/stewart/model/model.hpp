@@ -72,11 +72,16 @@ struct FkResult {
 /// kinematics on return (valid for the pose when converged), and `jacobian_inverse`, where given
 /// and converged, (dL/dx)^-1 with dL/dx = H^T blockdiag(I, E(theta)) at the pose: pose rates
 /// from leg rates, and with its transpose H^-1 products, without another factorisation. The
-/// converged pose's condition check is exact in the 1-norm (it needs that inverse anyway). No
-/// allocation.
+/// converged pose's condition check is exact in the 1-norm (it needs that inverse anyway).
+/// `first_step_inverse`, where given, is an approximate (dL/dx)^-1 near `guess` (the last call's
+/// `jacobian_inverse` one period of motion back) that takes the first step in place of a
+/// factorisation at the guess (a chord step); the iterates after it are Newton steps, and the
+/// converged pose's inverse and condition are exact either way. It may alias `jacobian_inverse`.
+/// No allocation.
 FkResult forwardKinematics(const Model& model, const Vec6& L_target, const Vec6& guess,
                            const FkOptions& options, KinematicsData& kin,
-                           Mat6* jacobian_inverse = nullptr);
+                           Mat6* jacobian_inverse = nullptr,
+                           const Mat6* first_step_inverse = nullptr);
 
 /// forwardKinematics from `first`, and where that fails from `fallback` (e.g. the last pose
 /// measured, then home: a pose left far away or not finite after a fault). The result of the
