@@ -394,13 +394,18 @@ TEST(Controller, SafeStopSlowsDownUnderTheLawThenQuickStopsDrivesAtRestOntoTheir
   EXPECT_EQ(rg.ctl().state(), RunState::kStopped) << rg.ctl().error();
   EXPECT_LE(q, bound);
   EXPECT_GE(q, at_rest);
-  // From the ramps' start on the legs moved by a few encoder counts at most (they were still:
-  // a ramp from 50 um/s at 5 m/s^2 is 0.25 nm long), and they are held. Without the disturbance
-  // observer they moved less than one count here; with it (the rig file's default) 2.4 counts,
-  // which is not explained yet (stewart-sil's stop excursion after 4 s of circle is 0.24-0.25 um
-  // with and without it): 3 counts is the measured value's ceiling, not a derived bound.
+  // From the ramps' start on the legs move by much less than one encoder count, and are held.
+  // They are still to within the velocity jitter of the 0.5 N force quantum: on the lightest
+  // joint-space mass (6.8 kg at home, docs/plant.md) one quantum changes a leg's speed by
+  // q T / m = 0.15 mm/s per period. From there a ramp at 0x6085 is v^2 / 2a < 1 nm long, and
+  // where the ramps of the six legs ask more than 0x6072 gives in the heavy direction the
+  // drives saturate for the ramps' few microseconds and the velocity constraint takes the error
+  // back at one e-fold per contact substep h: a distance of about v h = 15 nm. Both well below
+  // one count (0.1 um). (Measured: 6 nm, with and without the disturbance observer. Before the
+  // ramp's end ended a substep, RK4's stages sampled the ramp's deceleration past its end and a
+  // leg at rest moved 0.24 um, 2.4 counts: this bound fails that plant.)
   const plant::Truth t = rg.sim->plant().truth();
-  EXPECT_LT((t.L - L_at_qs).cwiseAbs().maxCoeff(), 3.0 * r.drive.encoder_resolution_m);
+  EXPECT_LT((t.L - L_at_qs).cwiseAbs().maxCoeff(), r.drive.encoder_resolution_m);
   for (const plant::BrakeState b : t.brake) EXPECT_EQ(b, plant::BrakeState::kHolding);
   rg.sim->idle(1'000'000);
   for (int n = 1; n <= 6; ++n) {

@@ -401,9 +401,11 @@ TEST(Plant, AQuickStoppedLegFollowsItsRampExactlyThenItsBrakeHolds) {
   EXPECT_LE(k, bound);
   EXPECT_EQ(rg.plant().stats().stop_saturations, 0u);
   // It stops at its ramp's distance v0^2 / (2 a) from where the stop began (the drive tracks
-  // its velocity ramp): to within the integrator's error, taken as one encoder count; then the
-  // brake holds it there, carrying the leg's force, while the others hold the platform.
-  EXPECT_NEAR(excursion, v0 * v0 / (2 * a), r.drive.encoder_resolution_m) << "v0 " << v0;
+  // its velocity ramp), to round-off: the ramp's end ends a substep, so every substep's
+  // acceleration is constant or smooth, which RK4 integrates exactly or to h^4 (with the end
+  // inside a substep its stages sampled a deceleration the leg no longer had: 4.6e-9 m here).
+  // Then the brake holds it there, carrying the leg's force, while the others hold the platform.
+  EXPECT_NEAR(excursion, v0 * v0 / (2 * a), 1e-12) << "v0 " << v0;
   const Truth stopped = rg.plant().truth();
   EXPECT_EQ(stopped.brake[0], BrakeState::kHolding);
   for (int j = 0; j < 250; ++j) rg.cycle({cw::kDisableVoltage, 0x0F, 0x0F, 0x0F, 0x0F, 0x0F}, pm);

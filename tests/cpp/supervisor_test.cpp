@@ -119,6 +119,28 @@ TEST(Supervisor, StalePositionNeedsPredictedMotionARestingPlatformIsFine) {
   EXPECT_EQ(s.verdict().cause, fault::kStalePosition);
 }
 
+TEST(Supervisor, StalePositionAlsoWhenOnlyTheReferenceMoves) {
+  // The disturbance observer's case: the prediction has taken the frozen count up and stands
+  // still, the reference goes on. A reference step of more than stale_motion_m per cycle under
+  // a frozen count is stale; one of less is not (the tracking error may take it up).
+  for (const double step_m : {2e-5, 4e-5}) {
+    SupervisorConfig cfg;
+    cfg.stale_motion_m = 3e-5;
+    Supervisor s(cfg, kMin, kMax);
+    bool reacted = false;
+    for (int c = 0; c <= cfg.cycles[2]; ++c) {
+      SupervisorInput in = good();
+      in.L_reference_m = kL;
+      in.L_reference_m(1) += step_m * c;
+      reacted = s.step(c, in).react;
+      if (step_m > cfg.stale_motion_m) {
+        EXPECT_EQ(reacted, c == cfg.cycles[2]) << c;
+      }
+    }
+    EXPECT_EQ(reacted, step_m > cfg.stale_motion_m) << step_m;
+  }
+}
+
 TEST(Supervisor, FaultRecordKeepsTheLastCyclesInOrder) {
   SupervisorConfig cfg;
   cfg.record_cycles = 4;

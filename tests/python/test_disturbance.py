@@ -92,3 +92,23 @@ def test_the_frozen_encoder_is_still_caught_with_the_observer_on(tmp_path):
     assert r["reaction"] and r["cause"] == "stale position", r
     # faults.toml freezes node 2 at 1.0 s; the stale check needs 10 cycles (20 ms) of it.
     assert r["latched_cycle"] - r["run_start_cycle"] <= (1.0 + 0.1) * 500
+
+
+def test_a_frozen_encoder_at_speed_is_caught_as_early_with_the_observer_as_without(tmp_path):
+    """Node 3 frozen at 1.7 s, the circle at full speed. The observer takes a frozen count up as
+    a disturbance within a few periods, so its prediction soon moves less than stale_motion_m
+    (30 um) per cycle; the reference does not, and is the stale check's second witness. Node 3's
+    reference moves 30.0 um in the freeze's first cycle and 30.2-32 um in the next ten
+    (`stewart-sil --csv`, L_ref3), so it flags every frozen cycle from the second on: with the
+    observer the reaction latches at most one cycle after the run without it. (With the
+    prediction as the only witness it latched 9 cycles later, after 5.2 mm instead of 0.39 mm.)"""
+    scenario = tmp_path / "freeze.toml"
+    scenario.write_text(
+        '[[event]]\nat_s = 1.7\nkind = "freeze_encoder"\nnode = 3\nduration_s = 1.0\n'
+    )
+    args = ["--scenario", str(scenario), "--trajectory", "circle", "--duration", "3"]
+    on, _ = _sil(tmp_path / "on", OMEGA_D, 0.0, 1.0, *args)
+    off, _ = _sil(tmp_path / "off", "0.0", 0.0, 1.0, *args)
+    for r in (on, off):
+        assert r["reaction"] and r["cause"] == "stale position", r
+    assert off["latched_cycle"] <= on["latched_cycle"] <= off["latched_cycle"] + 1, (on, off)

@@ -341,6 +341,11 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
     const double e = s_.supervisor.max_prediction_error_m;
     L_law = L_pred_ + (r.L_m - L_pred_).cwiseMax(-e).cwiseMin(e);
   }
+  // A cycle the supervisor doubted (any fault present, within its tolerance or not) teaches the
+  // disturbance observer nothing: with a frozen count it learned a disturbance that stopped the
+  // leg and the law pushed the leg 2.8 mm in the 10 cycles to the stale check's reaction
+  // (0.35 mm without the observer; docs/control.md "Disturbance observer").
+  ctc_.holdDisturbance(supervisor_.verdict().faults != 0);
   const control::CtcOutput out = ctc_.step(L_law, t_traj, *active_);
   r.fk_iterations = out.fk_iterations;
   r.saturated = out.saturated;
@@ -356,12 +361,14 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   in.force_saturated = ok && out.saturated;
   in.L_predicted_m = L_pred_;
   in.prediction_valid = prediction_valid_;
+  in.L_reference_m = L_ref_sync_;
   const control::SupervisorVerdict v = supervisor_.step(r.cycle, in);
   r.faults = v.faults;
   r.cause = v.cause;
   if (ok) {
     L_pred_ = out.L_pred_m;
     prediction_valid_ = true;
+    L_ref_sync_ = out.L_ref_m;
   } else {
     prediction_valid_ = false;
   }

@@ -53,7 +53,7 @@ CtcOutput CtcController::step(const Vec6& L_measured_m, double t_k_s, const Traj
   CtcOutput out;
   const double T = cfg_.period_s;
   // 1. Velocity: correct the observer with this SYNC's lengths.
-  observer_.correct(L_measured_m);
+  observer_.correct(L_measured_m, hold_disturbance_);
   out.Ldot_est_m_s = observer_.velocity();
   out.disturbance_m_s2 = observer_.disturbance();
   // 2. Predict to SYNC k+1 with the force in flight (sent last cycle, acting from this SYNC):

@@ -34,11 +34,11 @@ void LegObserver::reset(const Vec6& L_m) {
   D_.setZero();
 }
 
-void LegObserver::correct(const Vec6& L_measured_m) {
+void LegObserver::correct(const Vec6& L_measured_m, bool hold_disturbance) {
   const Vec6 innovation = L_measured_m - L_;
   L_ += g_.k_position * innovation;
   Ld_ += g_.k_velocity * innovation;
-  if (g_.k_disturbance != 0.0) D_ += g_.k_disturbance * innovation;
+  if (g_.k_disturbance != 0.0 && !hold_disturbance) D_ += g_.k_disturbance * innovation;
 }
 
 void LegObserver::predict(const Vec6& Lddot_m_s2) {

@@ -51,14 +51,27 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
     if (in.prediction_valid) {
       const Vec6 err = (in.L_m - in.L_predicted_m).cwiseAbs();
       if (err.maxCoeff() > cfg_.max_prediction_error_m) f |= fault::kImplausiblePosition;
+      // A count frozen while the leg should move: by the prediction, or by the reference. The
+      // prediction alone is not enough with a disturbance observer: a frozen count reads as a
+      // disturbance stopping the leg, the observer takes it up within a few periods and its
+      // prediction stops moving, while the law, asked for w - d, pushes the leg harder (a frozen
+      // encoder on the circle was caught 9 cycles later, after 5 mm instead of 0.4 mm). A healthy
+      // leg follows its reference to within a tracking error that changes by far less than
+      // stale_motion_m per cycle, so a reference moving that much moves the count.
       bool stale = false;
       for (int i = 0; i < 6; ++i) {
         const bool frozen = have_last_ && in.L_m(i) == last_L_(i);
-        const bool should_move = std::abs(in.L_predicted_m(i) - last_L_(i)) > cfg_.stale_motion_m;
+        const bool should_move =
+            std::abs(in.L_predicted_m(i) - last_L_(i)) > cfg_.stale_motion_m ||
+            (have_last_ref_ && std::abs(in.L_reference_m(i) - last_ref_(i)) > cfg_.stale_motion_m);
         stale_count_[i] = frozen && should_move ? stale_count_[i] + 1 : 0;
         stale = stale || stale_count_[i] > 0;
       }
       if (stale) f |= fault::kStalePosition;
+      last_ref_ = in.L_reference_m;
+      have_last_ref_ = true;
+    } else {
+      have_last_ref_ = false;
     }
     last_L_ = in.L_m;
     have_last_ = true;
@@ -90,6 +103,7 @@ bool Supervisor::reset() {
   verdict_ = SupervisorVerdict{};
   std::fill(std::begin(count_), std::end(count_), 0);
   std::fill(std::begin(stale_count_), std::end(stale_count_), 0);
+  have_last_ref_ = false;
   return true;
 }
 

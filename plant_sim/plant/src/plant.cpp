@@ -178,8 +178,8 @@ Vec6 Plant::legForces(const model::DynamicsData& d, double t_s) const {
   return f;
 }
 
-Vec6 Plant::constraintForces(const model::DynamicsData& d, double t_s, const Vec6& f, const Vec6& w,
-                             std::array<bool, 6>* saturated) const {
+Vec6 Plant::constraintForces(const model::DynamicsData& d, double t_s, double ramp_from_s,
+                             const Vec6& f, const Vec6& w, std::array<bool, 6>* saturated) const {
   // Joint space: A Lddot + B = f + lambda + H^-1 w. A constrained leg i follows a reference
   // (L_r, v_r, a_r): a leg on its drive's quick stop ramp (the drive's loop, idealised as much
   // faster than the platform: exact tracking up to its force limit 0x6072), or a holding brake
@@ -202,7 +202,7 @@ Vec6 Plant::constraintForces(const model::DynamicsData& d, double t_s, const Vec
       const double tau = std::max(0.0, t_s - s.t0_s);
       const double tau_r = std::min(tau, s.rampEnd() - s.t0_s);
       v_r = s.v0_m_per_s - dir * s.decel_m_per_s2 * tau_r;
-      a_r = tau < s.rampEnd() - s.t0_s ? -dir * s.decel_m_per_s2 : 0.0;
+      a_r = s.rampEnd() > ramp_from_s + 1e-12 ? -dir * s.decel_m_per_s2 : 0.0;
       limit(i) = cmd_[u].max_force_N;
     } else if (brake_[u].closed && !brake_[u].slipping) {
       L_r = brake_[u].lock_m;
@@ -292,7 +292,7 @@ void Plant::afterSubstep() {
   // The constraint forces at the new state: the actuators' forces on their ramps, the brakes'.
   std::array<bool, 6> saturated{};
   const Vec6 f = legForces(d_, t_s_);
-  const Vec6 lambda = constraintForces(d_, t_s_, f, wrench_ + padWrench(d_), &saturated);
+  const Vec6 lambda = constraintForces(d_, t_s_, t_s_, f, wrench_ + padWrench(d_), &saturated);
   for (std::size_t i = 0; i < 6; ++i) {
     Brake& b = brake_[i];
     const int ii = static_cast<int>(i);
@@ -375,9 +375,21 @@ double Plant::stepSize() const {
   return pc.substep_s;
 }
 
+double Plant::nextRampEnd() const {
+  double t = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < 6; ++i) {
+    if (followsRamp(i) && stop_[i].rampEnd() > t_s_ + 1e-12) t = std::min(t, stop_[i].rampEnd());
+  }
+  return t;
+}
+
 void Plant::advanceTo(double t_end_s) {
   while (t_end_s - t_s_ > 1e-12) {
-    const double left = t_end_s - t_s_;
+    // A ramp's end ends a substep: its deceleration steps to zero there, and RK4's stages
+    // sampled across that step would integrate a deceleration the leg never had (h/6 of it from
+    // the first stage alone: 20 m/s^2 for a ramp of 0.1 us in a 0.1 ms substep gave a leg at
+    // rest 0.33 mm/s, which the velocity constraint then took a millisecond to remove).
+    const double left = std::min(t_end_s, nextRampEnd()) - t_s_;
     const int n = std::max(1, static_cast<int>(std::ceil(left / stepSize() - 1e-9)));
     substep(left / n);
   }
@@ -415,7 +427,8 @@ void Plant::substep(double h) {
       m, x_, t_s_, h,
       [&](double t, const model::DynamicsData& dd) {
         Vec6 f = legForces(dd, t);
-        if (constrained) f += constraintForces(dd, t, f, wrench_ + padWrench(dd), nullptr);
+        if (constrained)
+          f += constraintForces(dd, t, substep_t0_s_, f, wrench_ + padWrench(dd), nullptr);
         return f;
       },
       [&](double) { return (wrench_ + padWrench(d_)).eval(); }, parts, d_);

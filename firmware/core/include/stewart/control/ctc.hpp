@@ -57,6 +57,10 @@ class CtcController {
   /// One SYNC: the lengths sampled at t_k [m], the reference trajectory; returns the force to
   /// apply from SYNC k+1. No allocation.
   CtcOutput step(const Vec6& L_measured_m, double t_k_s, const Trajectory& reference);
+  /// While held (from the next step on), the disturbance estimate keeps its value instead of
+  /// learning from the measurements: for cycles the supervisor doubts (a frozen count would
+  /// otherwise read as a disturbance stopping the leg, and the law would push against it).
+  void holdDisturbance(bool held) { hold_disturbance_ = held; }
   const CtcConfig& config() const { return cfg_; }
 
  private:
@@ -85,6 +89,7 @@ class CtcController {
   Vec6 w_model_last_ = Vec6::Zero();  ///< w less the estimated disturbance: what f_law gives
   bool w_valid_ = false;
   bool limited_last_ = false;  ///< a limit cut the last command
+  bool hold_disturbance_ = false;
 };
 
 }  // namespace stewart::control

@@ -29,8 +29,9 @@ class LegObserver {
   LegObserver(const ObserverGains& gains, double period_s) : g_(gains), T_(period_s) {}
   /// Starts at rest at the measured lengths [m].
   void reset(const Vec6& L_m);
-  /// Corrects the a-priori estimate with the measurement of this SYNC [m].
-  void correct(const Vec6& L_measured_m);
+  /// Corrects the a-priori estimate with the measurement of this SYNC [m]; with
+  /// `hold_disturbance` the disturbance estimate keeps its value.
+  void correct(const Vec6& L_measured_m, bool hold_disturbance = false);
   /// Propagates one period with the leg accelerations [m/s^2] the model predicts over it (plus
   /// the estimated disturbance).
   void predict(const Vec6& Lddot_m_s2);

@@ -78,6 +78,9 @@ struct SupervisorInput {
   Vec6 L_m = Vec6::Zero();            ///< measured leg lengths [m]
   Vec6 L_predicted_m = Vec6::Zero();  ///< last cycle's prediction for this SYNC [m]
   bool prediction_valid = false;      ///< false on the first cycle
+  /// The reference's leg lengths at this SYNC [m] (valid with the prediction): the stale check's
+  /// second witness of motion, which no estimate of the measurements can talk away.
+  Vec6 L_reference_m = Vec6::Zero();
 };
 
 struct SupervisorVerdict {
@@ -117,6 +120,8 @@ class Supervisor {
   Vec6 last_L_ = Vec6::Zero();
   bool have_last_ = false;
   int stale_count_[6] = {};
+  Vec6 last_ref_ = Vec6::Zero();  ///< the reference at the last SYNC with a prediction [m]
+  bool have_last_ref_ = false;
   std::uint16_t last_faults_ = 0;
   SupervisorVerdict verdict_;
   std::vector<FaultRecordEntry> ring_;  ///< sized once in the constructor

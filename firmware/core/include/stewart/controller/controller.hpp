@@ -178,6 +178,7 @@ class Controller {
   std::int64_t traj_origin_grid_ = 0;  ///< t = 0 of the active trajectory
   int phase_cycles_ = 0;               ///< cycles spent in the current enabling or stopping phase
   Vec6 f_hold_ = Vec6::Zero(), f_last_ = Vec6::Zero(), L_pred_ = Vec6::Zero();
+  Vec6 L_ref_sync_ = Vec6::Zero();  ///< the reference at this SYNC (last tick's L_ref_m) [m]
   /// The quantiser's carried rounding error [N] (error feedback while the law runs).
   Vec6 quant_error_N_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
