@@ -58,7 +58,8 @@ struct SupervisorConfig {
   /// Consecutive faulty cycles after which each kind leads to the reaction (index = bit number).
   int cycles[fault::kKinds] = {2, 2, 10, 1, 1, 1, 1, 25, 1, 1, 2, 1, 1, 2};
   double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible
-  double stale_motion_m = 1e-6;  ///< predicted motion per cycle that a frozen count contradicts
+  /// Predicted or reference motion per cycle that a frozen count contradicts [m].
+  double stale_motion_m = 1e-6;
   Reaction reaction = Reaction::kQuickStop;
   int record_cycles = 500;  ///< length of the fault record
 };
