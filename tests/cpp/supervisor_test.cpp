@@ -115,6 +115,9 @@ TEST(Supervisor, StalePositionNeedsPredictedMotionARestingPlatformIsFine) {
     in.L_predicted_m(3) = kL(3) + 1e-5;
     const SupervisorVerdict v = s.step(100 + c, in);
     EXPECT_EQ(v.react, c == cfg.cycles[2]) << c;
+    // Stale by the prediction alone: the controller keeps the count (a prediction it made from
+    // its own prediction must not keep a leg off its measurement).
+    EXPECT_EQ(s.frozenUnderReference(), 0) << c;
   }
   EXPECT_EQ(s.verdict().cause, fault::kStalePosition);
 }
@@ -133,6 +136,8 @@ TEST(Supervisor, StalePositionAlsoWhenOnlyTheReferenceMoves) {
       in.L_reference_m = kL;
       in.L_reference_m(1) += step_m * c;
       reacted = s.step(c, in).react;
+      // The legs the controller runs on its prediction: frozen while the reference moves.
+      EXPECT_EQ(s.frozenUnderReference(), c > 0 && step_m > cfg.stale_motion_m ? 0b10 : 0) << c;
       if (step_m > cfg.stale_motion_m) {
         EXPECT_EQ(reacted, c == cfg.cycles[2]) << c;
       }

@@ -340,6 +340,16 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   if (prediction_valid_) {
     const double e = s_.supervisor.max_prediction_error_m;
     L_law = L_pred_ + (r.L_m - L_pred_).cwiseMax(-e).cwiseMin(e);
+    // A leg whose count stood still last cycle while its reference moved by more than
+    // stale_motion_m runs on the prediction, as a leg without its TPDO does, until the count
+    // moves again or the stale check reacts. Fed the frozen count, the law saw the leg fall
+    // behind by one period's motion more each cycle and pushed it: node 3 frozen at speed moved
+    // the platform 0.39 mm in the stop without the disturbance observer, 1.49 mm with it
+    // (docs/control.md "Disturbance observer"). The reference decides, not the prediction, so
+    // the prediction this makes cannot hold the leg in that state.
+    const std::uint8_t stale = supervisor_.frozenUnderReference();
+    for (int i = 0; i < 6; ++i)
+      if ((stale >> i) & 1u) L_law(i) = L_pred_(i);
   }
   // A cycle the supervisor doubted (any fault present, within its tolerance or not) teaches the
   // disturbance observer nothing: with a frozen count it learned a disturbance that stopped the

@@ -59,19 +59,24 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
       // leg follows its reference to within a tracking error that changes by far less than
       // stale_motion_m per cycle, so a reference moving that much moves the count.
       bool stale = false;
+      frozen_under_reference_ = 0;
       for (int i = 0; i < 6; ++i) {
         const bool frozen = have_last_ && in.L_m(i) == last_L_(i);
+        const bool reference_moves =
+            have_last_ref_ && std::abs(in.L_reference_m(i) - last_ref_(i)) > cfg_.stale_motion_m;
         const bool should_move =
-            std::abs(in.L_predicted_m(i) - last_L_(i)) > cfg_.stale_motion_m ||
-            (have_last_ref_ && std::abs(in.L_reference_m(i) - last_ref_(i)) > cfg_.stale_motion_m);
+            std::abs(in.L_predicted_m(i) - last_L_(i)) > cfg_.stale_motion_m || reference_moves;
         stale_count_[i] = frozen && should_move ? stale_count_[i] + 1 : 0;
         stale = stale || stale_count_[i] > 0;
+        if (frozen && reference_moves)
+          frozen_under_reference_ = static_cast<std::uint8_t>(frozen_under_reference_ | (1u << i));
       }
       if (stale) f |= fault::kStalePosition;
       last_ref_ = in.L_reference_m;
       have_last_ref_ = true;
     } else {
       have_last_ref_ = false;
+      frozen_under_reference_ = 0;
     }
     last_L_ = in.L_m;
     have_last_ = true;
@@ -104,6 +109,7 @@ bool Supervisor::reset() {
   std::fill(std::begin(count_), std::end(count_), 0);
   std::fill(std::begin(stale_count_), std::end(stale_count_), 0);
   have_last_ref_ = false;
+  frozen_under_reference_ = 0;
   return true;
 }
 

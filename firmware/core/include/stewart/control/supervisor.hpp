@@ -110,6 +110,10 @@ class Supervisor {
   bool reset();
   bool latched() const { return verdict_.react; }
   const SupervisorVerdict& verdict() const { return verdict_; }
+  /// Bit i-1: leg i's count was frozen in the last step while the reference moved by more than
+  /// stale_motion_m (the reference alone decides, not the prediction: a controller that runs
+  /// such a leg on its prediction must not be able to keep itself in that state).
+  std::uint8_t frozenUnderReference() const { return frozen_under_reference_; }
   /// The last record_cycles cycles, oldest first (copied into `out`, which must hold them).
   std::size_t record(FaultRecordEntry* out, std::size_t capacity) const;
   const SupervisorConfig& config() const { return cfg_; }
@@ -123,6 +127,7 @@ class Supervisor {
   int stale_count_[6] = {};
   Vec6 last_ref_ = Vec6::Zero();  ///< the reference at the last SYNC with a prediction [m]
   bool have_last_ref_ = false;
+  std::uint8_t frozen_under_reference_ = 0;
   std::uint16_t last_faults_ = 0;
   SupervisorVerdict verdict_;
   std::vector<FaultRecordEntry> ring_;  ///< sized once in the constructor
