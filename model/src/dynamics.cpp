@@ -117,7 +117,7 @@ void computeTaskSpaceTerms(const Model& model, const Vec6& twist, DynamicsData& 
   d.J.topRightCorner<3, 3>() -= sum_x;
   d.J.bottomLeftCorner<3, 3>() += sum_x;
   d.J.bottomRightCorner<3, 3>() += sum_c_RaRa;
-  // + H diag(beta) H^T, symmetric: the lower triangle's 21 entries, then mirrored.
+  // + H diag(beta) H^T: the lower triangle's 21 entries, mirrored (J exactly symmetric).
   for (int col = 0; col < 6; ++col) {
     const Vec6 beta_h = beta.cwiseProduct(k.H.row(col).transpose());  // beta_i H(col, i)
     for (int row = col; row < 6; ++row) d.J(row, col) += k.H.row(row).dot(beta_h);

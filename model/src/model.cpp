@@ -209,9 +209,10 @@ FkResult forwardKinematics(const Model& model, const Vec6& L_target, const Vec6&
     if (!converged && it == 0 && first_step_inverse != nullptr && options.max_iterations > 0) {
       // No factorisation at the guess: the Newton step dx = (dL/dx)^-1 r by two terms of the
       // Neumann series in D = I - M dL/dx, M the given inverse: dx = M r + M (r - dL/dx M r),
-      // whose error is D^2 dx. One period of motion changes dL/dx by parts in 1e4 on the
-      // circle, so |D^2| ~ 1e-8: the step is Newton's to far below the FK tolerance (three
-      // products instead of a factorisation). The next iterate is checked as usual.
+      // whose error is D^2 dx. |D| is the relative change of dL/dx over one period's motion
+      // (parts in 1e4 on the circle) times its condition: the step is Newton's to below the FK
+      // tolerance there (three products instead of a factorisation); at the drives' top speed
+      // it may need one iterate more (model_test). The next iterate is checked as usual.
       const Vec6 dx0 = *first_step_inverse * r;
       x -= dx0 + *first_step_inverse * (r - Jx * dx0);
       chord_from_m = result.residual_m;

@@ -343,18 +343,18 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
     // A leg whose count stood still last cycle while its reference moved by more than
     // stale_motion_m runs on the prediction, as a leg without its TPDO does, until the count
     // moves again or the stale check reacts. Fed the frozen count, the law saw the leg fall
-    // behind by one period's motion more each cycle and pushed it: node 3 frozen at speed moved
-    // the platform 0.39 mm in the stop without the disturbance observer, 1.49 mm with it
-    // (docs/control.md "Disturbance observer"). The reference decides, not the prediction, so
-    // the prediction this makes cannot hold the leg in that state.
+    // behind by one period's motion more each cycle and pushed it: node 2 frozen at speed moved
+    // the platform 0.99 mm in the stop without the disturbance observer and 1.75 mm with it; on
+    // its prediction 0.16 and 0.22 mm (docs/control.md "Disturbance observer"). The reference
+    // decides, not the prediction, so the prediction this makes cannot hold the leg there.
     const std::uint8_t stale = supervisor_.frozenUnderReference();
     for (int i = 0; i < 6; ++i)
       if ((stale >> i) & 1u) L_law(i) = L_pred_(i);
   }
   // A cycle the supervisor doubted (any fault present, within its tolerance or not) teaches the
-  // disturbance observer nothing: with a frozen count it learned a disturbance that stopped the
-  // leg and the law pushed the leg 2.8 mm in the 10 cycles to the stale check's reaction
-  // (0.35 mm without the observer; docs/control.md "Disturbance observer").
+  // disturbance observer nothing: from a frozen count it learned a disturbance that stopped the
+  // leg, and the law, asked for w - d, pushed against it (docs/control.md "Disturbance
+  // observer"). It does not wind up at the force limit either.
   ctc_.holdDisturbance(supervisor_.verdict().faults != 0);
   const control::CtcOutput out = ctc_.step(L_law, t_traj, *active_);
   r.fk_iterations = out.fk_iterations;
