@@ -73,6 +73,20 @@ void BM_DynamicsTaskSpace(benchmark::State& state) {
 }
 BENCHMARK(BM_DynamicsTaskSpace);
 
+// The controller tick's one dynamics evaluation: J, eta and (dH/dt)^T twist on kinematics FK
+// already computed (docs/control.md "One tick"): no IK, no factorisation.
+void BM_TaskSpaceTerms(benchmark::State& state) {
+  DynamicsData d;
+  inverseKinematics(paperModel(), testPose(), d.kin);
+  const Vec6 v = (Vec6() << 0.1, -0.05, 0.08, 0.2, -0.1, 0.3).finished();
+  for (auto _ : state) {
+    computeTaskSpaceTerms(paperModel(), v, d);
+    benchmark::DoNotOptimize(d.J);
+    benchmark::DoNotOptimize(d.eta);
+  }
+}
+BENCHMARK(BM_TaskSpaceTerms);
+
 void BM_ForwardKinematicsPlusDynamics(benchmark::State& state) {
   DynamicsData d;
   KinematicsData kin;

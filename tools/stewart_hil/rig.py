@@ -39,6 +39,11 @@ GUEST_LOCKSTEP_MIN_PERIOD_MS = 10.0
 REPORT_ENV = "STEWART_HIL_REPORT"  # "host": the guest's run leaves the report to the host
 
 
+def in_guest() -> bool:
+    """True inside the test guest (stewart_hil.vm sets STEWART_HIL_GUEST=1 there)."""
+    return os.environ.get("STEWART_HIL_GUEST") == "1"
+
+
 # The realtime settings of the test guest (rig-file keys; tests/python/test_hil_*.py, the fault
 # catalog). 50 Hz in the guest: the controller's tick takes up to ~7 ms there and the plant's
 # physics catch-up delays its TPDOs by up to ~8 ms (docs/controller.md); at 100 Hz cycles overran.
@@ -348,7 +353,7 @@ def _run_here(o: RunOptions) -> int:
         procs.append(plant)
         _wait_for(plant_err, "6 drives on", plant, "stewart-plant", 20.0)
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--clock", clock]
-        if clock == "lockstep" and os.environ.get("STEWART_HIL_GUEST") == "1":
+        if clock == "lockstep" and in_guest():
             ctl_cmd += ["--lockstep-min-period-ms", repr(GUEST_LOCKSTEP_MIN_PERIOD_MS)]
         ctl_cmd += ["--trajectory", o.trajectory, "--outer-loop", o.outer_loop]
         ctl_cmd += ["--duration", repr(float(o.duration_s)), "--lcm", url]

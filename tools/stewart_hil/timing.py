@@ -33,7 +33,17 @@ import numpy as np
 from . import canlog, cyclictest, report
 from .busload import busload
 from .paths import RESULTS_DIR, ROOT, bin_dir, binary, write_rig_variant
-from .rig import IFACE, LCM_URL, RigError, _settle, _stop, _wait_for, start_bridge, start_logger
+from .rig import (
+    IFACE,
+    LCM_URL,
+    RigError,
+    _settle,
+    _stop,
+    _wait_for,
+    in_guest,
+    start_bridge,
+    start_logger,
+)
 
 PRIORITY = 80  # the controller's SCHED_FIFO priority (config controller.fifo_priority)
 STALL_PRIORITY = 90  # the negative control's, above the controller's
@@ -273,10 +283,6 @@ def false_alarm_report(points: list[Point], k: float = K_P99) -> str:
         f" max {max(p.overruns for p in ran)}"
     )
     return "\n".join(lines)
-
-
-def in_guest() -> bool:
-    return os.environ.get("STEWART_HIL_GUEST") == "1"
 
 
 def timing_config(rate_hz: float, fd: bool, out: Path, priority: int = PRIORITY) -> Path:
