@@ -1,6 +1,6 @@
 // Unit tests of firmware/core: gains from the paper's design values, the Riccati solver, the
-// observer's poles, trajectories and their refusal, the controller's fault reporting, and one
-// controller step allocating nothing.
+// observer's poles, trajectories and their refusal, the controller's fault reporting, a held
+// force, and one controller step allocating nothing.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -265,6 +265,47 @@ TEST_F(ControllerTest, CommandsRespectTheForceAndRateLimits) {
     EXPECT_LE((out.force_N - prev).cwiseAbs().maxCoeff(), 20.0 + 1e-9);
     EXPECT_TRUE(out.saturated);
     prev = out.force_N;
+  }
+}
+
+TEST_F(ControllerTest, AHeldForceIsTheCommandInFlightAndItsPredictionKnowsIt) {
+  // Two controllers fed the same lengths (pinned at home under a 1 mm step: the law pushes);
+  // the second holds its force at step 3. Held, it returns the command in flight, unflagged.
+  // One step later both are corrected with the same lengths from the same a-priori estimate,
+  // so their predictions for the SYNC after differ only by the held force's effect over one
+  // period: T^2/2 A^-1 (f_held - f_law), A^-1 = H^T J^-1 H at the law's state (home here, to
+  // within the um of motion the law predicts: a relative difference of order 1e-4).
+  CtcController a = started(), b = started();
+  Vec6 delta = Vec6::Zero();
+  delta(2) = 0.001;
+  const StepTrajectory step(params_.home, delta, 0.0, 0.0);
+  const double T = cfg_.period_s;
+  Vec6 f_prev = Vec6::Zero(), f_law = Vec6::Zero(), f_held = Vec6::Zero();
+  for (int k = 0; k < 5; ++k) {
+    b.holdForce(k == 3);
+    const CtcOutput oa = a.step(home_.L, k * T, step), ob = b.step(home_.L, k * T, step);
+    ASSERT_EQ(oa.status, CtcStatus::kOk);
+    ASSERT_EQ(ob.status, CtcStatus::kOk);
+    EXPECT_FALSE(ob.saturated) << k;
+    if (k < 3) {
+      EXPECT_EQ(ob.force_N, oa.force_N) << k;
+    }
+    if (k == 3) {
+      EXPECT_EQ(ob.force_N, f_prev) << "held: the command in flight";
+      EXPECT_GT((oa.force_N - f_prev).cwiseAbs().maxCoeff(), 1.0) << "the law would change it";
+      f_law = oa.force_N;
+      f_held = ob.force_N;
+    }
+    if (k == 4) {
+      DynamicsData d;
+      staticForces(model_, params_.home, d);
+      const Vec6 dL = 0.5 * T * T * (jointAccelerations(d, f_held) - jointAccelerations(d, f_law));
+      const Vec6 got = ob.L_pred_m - oa.L_pred_m;
+      EXPECT_GT(dL.cwiseAbs().maxCoeff(), 1e-8);
+      EXPECT_LT((got - dL).cwiseAbs().maxCoeff(), 1e-3 * dL.cwiseAbs().maxCoeff())
+          << got.transpose();
+    }
+    f_prev = oa.force_N;
   }
 }
 

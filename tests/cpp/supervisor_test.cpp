@@ -124,26 +124,52 @@ TEST(Supervisor, StalePositionNeedsPredictedMotionARestingPlatformIsFine) {
 
 TEST(Supervisor, StalePositionAlsoWhenOnlyTheReferenceMoves) {
   // The disturbance observer's case: the prediction has taken the frozen count up and stands
-  // still, the reference goes on. A reference step of more than stale_motion_m per cycle under
-  // a frozen count is stale; one of less is not (the tracking error may take it up).
-  for (const double step_m : {2e-5, 4e-5}) {
+  // still, the reference goes on. A reference step of more than stale_reference_motion_m per
+  // cycle under a frozen count is stale; one of less is not (the tracking error may take it up).
+  for (const double step_m : {2e-6, 8e-6}) {
     SupervisorConfig cfg;
-    cfg.stale_motion_m = 3e-5;
+    cfg.stale_motion_m = 3e-5;  // the prediction's witness is not what moves here
+    cfg.stale_reference_motion_m = 5e-6;
     Supervisor s(cfg, kMin, kMax);
     bool reacted = false;
     for (int c = 0; c <= cfg.cycles[2]; ++c) {
       SupervisorInput in = good();
       in.L_reference_m = kL;
       in.L_reference_m(1) += step_m * c;
+      // Asked before the step (as the controller does before its law), doubt() says what the
+      // step then records, and changes nothing.
+      const MeasurementDoubt before = s.doubt(in);
+      EXPECT_EQ(s.doubt(in).frozen_under_reference, before.frozen_under_reference);
       reacted = s.step(c, in).react;
       // The legs the controller runs on its prediction: frozen while the reference moves.
-      EXPECT_EQ(s.frozenUnderReference(), c > 0 && step_m > cfg.stale_motion_m ? 0b10 : 0) << c;
-      if (step_m > cfg.stale_motion_m) {
+      const int expected = c > 0 && step_m > cfg.stale_reference_motion_m ? 0b10 : 0;
+      EXPECT_EQ(before.frozen_under_reference, expected) << c;
+      EXPECT_EQ(s.frozenUnderReference(), expected) << c;
+      EXPECT_EQ(before.implausible, 0) << c;
+      if (step_m > cfg.stale_reference_motion_m) {
         EXPECT_EQ(reacted, c == cfg.cycles[2]) << c;
       }
     }
-    EXPECT_EQ(reacted, step_m > cfg.stale_motion_m) << step_m;
+    EXPECT_EQ(reacted, step_m > cfg.stale_reference_motion_m) << step_m;
   }
+}
+
+TEST(Supervisor, DoubtNamesTheImplausibleLegBeforeTheStepCountsIt) {
+  SupervisorConfig cfg;
+  Supervisor s(cfg, kMin, kMax);
+  s.step(0, good());
+  SupervisorInput in = good();
+  in.L_m(4) += 1.5 * cfg.max_prediction_error_m;  // leg 5 jumps
+  const MeasurementDoubt d = s.doubt(in);
+  EXPECT_EQ(d.implausible, 0b10000);
+  EXPECT_TRUE(d.any());
+  EXPECT_EQ(s.step(1, in).faults, fault::kImplausiblePosition);
+  in.tpdo_missing = 0b1;  // a cycle without all six lengths tests none of them
+  EXPECT_FALSE(s.doubt(in).any());
+  SupervisorInput first = good();
+  first.prediction_valid = false;  // nor one without a prediction
+  first.L_m(4) += 1.0;
+  EXPECT_FALSE(s.doubt(first).any());
 }
 
 TEST(Supervisor, FaultRecordKeepsTheLastCyclesInOrder) {

@@ -98,12 +98,11 @@ def test_a_frozen_encoder_at_speed_is_caught_as_early_with_the_observer_as_witho
     """Node 3 frozen at 1.7 s (cycle 855), the circle at full speed. The observer takes a frozen
     count up as a disturbance within a few periods, so its prediction soon moves less than
     stale_motion_m (30 um) per cycle; the reference does not, and is the stale check's second
-    witness. Node 3's reference moves 26.6 um per cycle at the freeze and passes 30 um from cycle
-    872 on (`stewart-sil --csv`, L_ref3), so the reference alone latches at 881 with or without
-    the observer; the prediction can only start the run of stale cycles earlier (without the
-    observer it also flagged 871: 880). So with the observer the reaction latches at most one
-    cycle after the run without it. (With the prediction as the only witness it latched 9 cycles
-    later still, after 5.2 mm instead of 0.39 mm.)"""
+    witness: node 3's reference moves 26.6 um per cycle at the freeze (`stewart-sil --csv`,
+    L_ref3), above stale_reference_motion_m (5 um), so the reference alone latches at 864 with
+    or without the observer, and the prediction can only start the run of stale cycles earlier.
+    So with the observer the reaction latches at most one cycle after the run without it. (With
+    the prediction as the only witness it latched at 889, after 4.3 mm instead of 0.11 mm.)"""
     scenario = tmp_path / "freeze.toml"
     scenario.write_text(
         '[[event]]\nat_s = 1.7\nkind = "freeze_encoder"\nnode = 3\nduration_s = 1.0\n'

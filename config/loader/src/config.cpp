@@ -552,7 +552,10 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     s.tx_refused_cycles = cycles("tx_refused_cycles");
     s.max_prediction_error_m = t.number("max_prediction_error_m", "implausibility bound, m");
     s.stale_motion_m = t.number("stale_motion_m", "predicted motion a frozen count contradicts, m");
-    for (const char* key : {"max_prediction_error_m", "stale_motion_m"}) {
+    s.stale_reference_motion_m =
+        t.number("stale_reference_motion_m", "reference motion a frozen count contradicts, m");
+    for (const char* key :
+         {"max_prediction_error_m", "stale_motion_m", "stale_reference_motion_m"}) {
       const double v = *root["supervisor"][key].value<double>();
       if (!(v > 0.0)) t.fail(key, root["supervisor"][key].node(), "must be > 0");
     }
@@ -625,6 +628,7 @@ constexpr std::pair<ScenarioEvent::Kind, const char*> kEventKinds[] = {
     {ScenarioEvent::Kind::kPayload, "payload"},
     {ScenarioEvent::Kind::kMuteHeartbeat, "mute_heartbeat"},
     {ScenarioEvent::Kind::kFreezeEncoder, "freeze_encoder"},
+    {ScenarioEvent::Kind::kEncoderJump, "encoder_jump"},
     {ScenarioEvent::Kind::kDropTpdo, "drop_tpdo"},
     {ScenarioEvent::Kind::kDriveFault, "drive_fault"},
     {ScenarioEvent::Kind::kSto, "sto"},
@@ -668,7 +672,7 @@ Scenario loadScenario(const std::filesystem::path& file) {
     if (e.at_s < 0.0) t.fail("at_s", tt.get("at_s"), "must be >= 0 s");
     const std::string kind = t.string("kind",
                                       {"wrench", "payload", "mute_heartbeat", "freeze_encoder",
-                                       "drop_tpdo", "drive_fault", "sto"},
+                                       "encoder_jump", "drop_tpdo", "drive_fault", "sto"},
                                       "what happens");
     for (const auto& [kk, name] : kEventKinds)
       if (kind == name) e.kind = kk;
@@ -690,6 +694,11 @@ Scenario loadScenario(const std::filesystem::path& file) {
         t.fail("duration_s", tt.get("duration_s"), "a payload stays on: no duration_s");
     } else {
       e.node = static_cast<int>(t.integer("node", 1, 6, "drive node id"));
+      if (e.kind == K::kEncoderJump) {
+        e.jump_m = t.number("jump_m", "offset of the reported length (0x6064), m");
+        if (!(e.jump_m != 0.0 && std::abs(e.jump_m) <= 1.0))
+          t.fail("jump_m", tt.get("jump_m"), "must be non-zero and within +-1 m");
+      }
       if (e.kind == K::kDriveFault) {
         if (t.has("code"))
           e.code = static_cast<std::uint16_t>(t.integer("code", 1, 0xFFFF, "EMCY error code"));

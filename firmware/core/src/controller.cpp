@@ -113,6 +113,7 @@ Settings settingsFor(const config::RigConfig& rig) {
   std::copy(std::begin(cycles), std::end(cycles), std::begin(sc.cycles));
   sc.max_prediction_error_m = sv.max_prediction_error_m;
   sc.stale_motion_m = sv.stale_motion_m;
+  sc.stale_reference_motion_m = sv.stale_reference_motion_m;
   sc.reaction = sv.safe_hold ? control::Reaction::kSafeHold : control::Reaction::kQuickStop;
   sc.record_cycles = sv.record_cycles;
 
@@ -329,33 +330,46 @@ void Controller::enabling(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
 void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   CycleRecord& r = record_;
   const double t_traj = static_cast<double>(grid_index_ - traj_origin_grid_) * s_.ctc.period_s;
+  // The supervisor's tests of this cycle's lengths, before the law uses them (the same input
+  // its step below gets, but for the law's results).
+  control::SupervisorInput in = supervisorInput();
+  in.L_predicted_m = L_pred_;
+  in.prediction_valid = prediction_valid_;
+  in.L_reference_m = L_ref_sync_;
+  const control::MeasurementDoubt doubt = supervisor_.doubt(in);
   // The law takes each length at most max_prediction_error_m from the one-cycle prediction
-  // (the supervisor's implausibility bound): a corrupted jump then moves it by that much, not by
-  // the jump, until the supervisor reacts. Fed the raw value, one corrupted 6.6 mm jump made it
-  // command the force limit and the platform moved by centimetres before the second implausible
-  // cycle latched. Taking the prediction instead was worse for a true return after a stale
-  // TPDO (1.04 mm from a prediction made from stale data): the prediction, never corrected,
-  // stayed off and the supervisor reacted to a fault within its tolerance.
+  // (the supervisor's implausibility bound), so that the observer learns no more than that from
+  // a length that is wrong; in a cycle with an implausible length the law's force is not sent
+  // either: the command in flight goes on (CtcController::holdForce). Fed the raw value, one
+  // corrupted 6.6 mm jump made the law command the force limit and the platform moved by
+  // centimetres before the second implausible cycle latched; with the clamp alone still one
+  // force-limited period (16 mm in the stop at 50 Hz, 0.12 mm at 500 Hz: `stewart-sil
+  // --scenario` with an encoder_jump, docs/control.md "Doubted lengths"). Taking the prediction
+  // instead of the clamp was worse for a true return after a stale TPDO (1.04 mm from a
+  // prediction made from stale data): the prediction, never corrected, stayed off and the
+  // supervisor reacted to a fault within its tolerance.
   Vec6 L_law = r.L_m;
   if (prediction_valid_) {
     const double e = s_.supervisor.max_prediction_error_m;
     L_law = L_pred_ + (r.L_m - L_pred_).cwiseMax(-e).cwiseMin(e);
-    // A leg whose count stood still last cycle while its reference moved by more than
-    // stale_motion_m runs on the prediction, as a leg without its TPDO does, until the count
-    // moves again or the stale check reacts. Fed the frozen count, the law saw the leg fall
-    // behind by one period's motion more each cycle and pushed it: node 2 frozen at speed moved
-    // the platform 0.99 mm in the stop without the disturbance observer and 1.75 mm with it; on
-    // its prediction 0.16 and 0.22 mm (docs/control.md "Disturbance observer"). The reference
-    // decides, not the prediction, so the prediction this makes cannot hold the leg there.
-    const std::uint8_t stale = supervisor_.frozenUnderReference();
+    // A leg whose count stands still while its reference moved by more than
+    // stale_reference_motion_m since the last SYNC runs on the prediction, as a leg without its
+    // TPDO does, until the count moves again or the stale check reacts, from its first frozen cycle
+    // on. Fed the frozen count, the law saw the leg fall behind by one period's motion more each
+    // cycle and pushed it: node 2 frozen at speed moved the platform 0.99 mm in the stop without
+    // the disturbance observer and 1.75 mm with it; on its prediction 0.16 and 0.22 mm
+    // (docs/control.md "Disturbance observer").
     for (int i = 0; i < 6; ++i)
-      if ((stale >> i) & 1u) L_law(i) = L_pred_(i);
+      if ((doubt.frozen_under_reference >> i) & 1u) L_law(i) = L_pred_(i);
   }
-  // A cycle the supervisor doubted (any fault present, within its tolerance or not) teaches the
-  // disturbance observer nothing: from a frozen count it learned a disturbance that stopped the
-  // leg, and the law, asked for w - d, pushed against it (docs/control.md "Disturbance
-  // observer"). It does not wind up at the force limit either.
-  ctc_.holdDisturbance(supervisor_.verdict().faults != 0);
+  // A cycle the supervisor doubted (any fault present, within its tolerance or not, a length
+  // doubted now, a TPDO missing now) teaches the disturbance observer nothing: from a frozen
+  // count it learned a disturbance that stopped the leg, and the law, asked for w - d, pushed
+  // against it (docs/control.md "Disturbance observer"). It does not wind up at the force limit
+  // either. (So a leg run on its prediction is run the same whether its count froze or its TPDO
+  // was lost.)
+  ctc_.holdDisturbance(supervisor_.verdict().faults != 0 || doubt.any() || r.tpdo_missing != 0);
+  ctc_.holdForce(doubt.implausible != 0);
   const control::CtcOutput out = ctc_.step(L_law, t_traj, *active_);
   r.fk_iterations = out.fk_iterations;
   r.saturated = out.saturated;
@@ -366,12 +380,8 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
     r.Ldot_est_m_s = out.Ldot_est_m_s;
     r.pose = out.pose;
   }
-  control::SupervisorInput in = supervisorInput();
   in.fk_ok = ok;
   in.force_saturated = ok && out.saturated;
-  in.L_predicted_m = L_pred_;
-  in.prediction_valid = prediction_valid_;
-  in.L_reference_m = L_ref_sync_;
   const control::SupervisorVerdict v = supervisor_.step(r.cycle, in);
   r.faults = v.faults;
   r.cause = v.cause;

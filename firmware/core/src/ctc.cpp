@@ -154,10 +154,12 @@ CtcOutput CtcController::step(const Vec6& L_measured_m, double t_k_s, const Traj
   const Vec6 lo = cmd_in_flight_ - Vec6::Constant(df_max);
   const Vec6 hi = cmd_in_flight_ + Vec6::Constant(df_max);
   const Vec6 f_rate = f_cmd.cwiseMax(lo).cwiseMin(hi);
-  const Vec6 f_out =
+  const Vec6 f_limited =
       f_rate.cwiseMax(Vec6::Constant(-cfg_.max_force_N)).cwiseMin(Vec6::Constant(cfg_.max_force_N));
-  out.saturated = (f_out - f_cmd).cwiseAbs().maxCoeff() > 0.0;
-  limited_last_ = out.saturated;
+  out.saturated = !hold_force_ && (f_limited - f_cmd).cwiseAbs().maxCoeff() > 0.0;
+  // Held: the command in flight goes on; to the prediction that is a cut like a limit's.
+  const Vec6 f_out = hold_force_ ? cmd_in_flight_ : f_limited;
+  limited_last_ = (f_out - f_cmd).cwiseAbs().maxCoeff() > 0.0;
   out.force_N = f_out;
   actuator_start_ = a_1;
   cmd_in_flight_ = f_out;

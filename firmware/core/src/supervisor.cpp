@@ -45,38 +45,32 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
   if (in.tx_refused) f |= fault::kTxRefused;
   if (!in.fk_ok) f |= fault::kFkFailed;
   if (in.force_saturated) f |= fault::kForceLimit;
+  const MeasurementDoubt doubted = doubt(in);
+  frozen_under_reference_ = doubted.frozen_under_reference;
   if (positions) {
     for (int i = 0; i < 6; ++i)
       if (in.L_m(i) < min_(i) || in.L_m(i) > max_(i)) f |= fault::kStrokeLimit;
     if (in.prediction_valid) {
-      const Vec6 err = (in.L_m - in.L_predicted_m).cwiseAbs();
-      if (err.maxCoeff() > cfg_.max_prediction_error_m) f |= fault::kImplausiblePosition;
+      if (doubted.implausible) f |= fault::kImplausiblePosition;
       // A count frozen while the leg should move: by the prediction, or by the reference. The
       // prediction alone is not enough with a disturbance observer: a frozen count reads as a
       // disturbance stopping the leg, the observer takes it up within a few periods and its
       // prediction stops moving, while the law, asked for w - d, pushes the leg harder (a frozen
-      // encoder on the circle was caught 9 cycles later, after 5 mm instead of 0.4 mm). A healthy
-      // leg follows its reference to within a tracking error that changes by far less than
-      // stale_motion_m per cycle, so a reference moving that much moves the count.
+      // encoder on the circle was caught 9 cycles later, after 5 mm instead of 0.4 mm); the
+      // reference's witness is doubt()'s frozen_under_reference.
       bool stale = false;
-      frozen_under_reference_ = 0;
       for (int i = 0; i < 6; ++i) {
         const bool frozen = have_last_ && in.L_m(i) == last_L_(i);
-        const bool reference_moves =
-            have_last_ref_ && std::abs(in.L_reference_m(i) - last_ref_(i)) > cfg_.stale_motion_m;
-        const bool should_move =
-            std::abs(in.L_predicted_m(i) - last_L_(i)) > cfg_.stale_motion_m || reference_moves;
+        const bool should_move = std::abs(in.L_predicted_m(i) - last_L_(i)) > cfg_.stale_motion_m ||
+                                 ((doubted.frozen_under_reference >> i) & 1u) != 0;
         stale_count_[i] = frozen && should_move ? stale_count_[i] + 1 : 0;
         stale = stale || stale_count_[i] > 0;
-        if (frozen && reference_moves)
-          frozen_under_reference_ = static_cast<std::uint8_t>(frozen_under_reference_ | (1u << i));
       }
       if (stale) f |= fault::kStalePosition;
       last_ref_ = in.L_reference_m;
       have_last_ref_ = true;
     } else {
       have_last_ref_ = false;
-      frozen_under_reference_ = 0;
     }
     last_L_ = in.L_m;
     have_last_ = true;
@@ -101,6 +95,22 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
   else
     head_ = (head_ + 1) % ring_.size();
   return verdict_;
+}
+
+MeasurementDoubt Supervisor::doubt(const SupervisorInput& in) const {
+  MeasurementDoubt d;
+  if (in.tpdo_missing != 0 || !in.prediction_valid) return d;
+  for (int i = 0; i < 6; ++i) {
+    const auto bit = static_cast<std::uint8_t>(1u << i);
+    if (std::abs(in.L_m(i) - in.L_predicted_m(i)) > cfg_.max_prediction_error_m)
+      d.implausible |= bit;
+    // (A healthy leg follows its reference to within a tracking error that changes by far less
+    // than stale_reference_motion_m per cycle, so a reference moving that much moves the count.)
+    if (have_last_ && in.L_m(i) == last_L_(i) && have_last_ref_ &&
+        std::abs(in.L_reference_m(i) - last_ref_(i)) > cfg_.stale_reference_motion_m)
+      d.frozen_under_reference |= bit;
+  }
+  return d;
 }
 
 bool Supervisor::reset() {

@@ -117,6 +117,11 @@ void Plant::applyEvents(double t_s, std::int64_t now_ns) {
                                         rig_.drive.encoder_resolution_m);
         break;
       }
+      case K::kEncoderJump:
+        jump_counts_[static_cast<std::size_t>(e.node - 1)] =
+            on ? static_cast<std::int32_t>(std::lround(e.jump_m / rig_.drive.encoder_resolution_m))
+               : 0;
+        break;
       case K::kDriveFault:
         if (on) dr->raiseFault(e.code, now_ns);
         break;
@@ -468,8 +473,11 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
   for (std::size_t i = 0; i < 6; ++i) {
     const int ii = static_cast<int>(i);
     drive::Sample s;
-    s.position = frozen_[i] ? frozen_count_[i]
-                            : encoderCount(d_.kin.L(ii), rig_.legs.zero_length_m(ii), res);
+    // A jump is in the drive's 0x6064 (its TPDO and its software position limits see it); the
+    // quick stop's ramp, the drive's own loop in this model, follows the true length.
+    s.position = (frozen_[i] ? frozen_count_[i]
+                             : encoderCount(d_.kin.L(ii), rig_.legs.zero_length_m(ii), res)) +
+                 jump_counts_[i];
     s.velocity = static_cast<std::int32_t>(
         std::clamp(std::round(d_.Ldot(ii) / res), -2147483648.0, 2147483647.0));
     const double rated_N = drives_[i].od().get(drive::obj::kRatedForce) / 1000.0;

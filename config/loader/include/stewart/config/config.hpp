@@ -141,9 +141,10 @@ struct SupervisorSettings {
   int stroke_limit_cycles = 1, force_limit_cycles = 25;
   int drive_nmt_cycles = 1, foreign_sync_cycles = 1, conflicting_tpdo_cycles = 2;
   int drive_disabled_cycles = 1, bus_down_cycles = 1, tx_refused_cycles = 2;
-  double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible [m]
-  double stale_motion_m = 1e-6;          ///< predicted motion a frozen count contradicts [m]
-  int record_cycles = 500;               ///< fault record length [cycles]
+  double max_prediction_error_m = 1e-3;    ///< |L - L_predicted| beyond this is implausible [m]
+  double stale_motion_m = 1e-6;            ///< predicted motion a frozen count contradicts [m]
+  double stale_reference_motion_m = 1e-6;  ///< reference motion a frozen count contradicts [m]
+  int record_cycles = 500;                 ///< fault record length [cycles]
 };
 
 /// The whole rig: the controller's nominal model and the plant's true one, legs, drives, bus,
@@ -181,6 +182,7 @@ struct ScenarioEvent {
     kPayload,        ///< a point mass added to the platform
     kMuteHeartbeat,  ///< a drive stops producing heartbeats
     kFreezeEncoder,  ///< a drive's position actual value stops changing
+    kEncoderJump,    ///< a drive's position actual value reported off by `jump_m`
     kDropTpdo,       ///< a drive stops sending its TPDOs
     kDriveFault,     ///< a drive raises a fault (EMCY with `code`, fault reaction)
     kSto,            ///< safe torque off: a drive's power stage off, no fault, no EMCY
@@ -193,6 +195,7 @@ struct ScenarioEvent {
   double mass_kg = 0;                          ///< kPayload
   model::Vec3 offset_m = model::Vec3::Zero();  ///< kPayload: position, platform frame [m]
   std::uint16_t code = 0x5000;                 ///< kDriveFault: EMCY error code
+  double jump_m = 0;                           ///< kEncoderJump: offset of 0x6064 [m]
   int line = 0;                                ///< line in the scenario file
 };
 

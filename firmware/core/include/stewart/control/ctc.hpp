@@ -46,7 +46,7 @@ struct CtcOutput {
   Vec6 disturbance_m_s2 = Vec6::Zero();  ///< estimated unmodelled leg accelerations now
   Vec6 pose = Vec6::Zero();  ///< measured pose now: one Newton step from the predicted pose
   int fk_iterations = 0;
-  bool saturated = false;  ///< a force or rate limit was applied this step
+  bool saturated = false;  ///< a force or rate limit was applied this step (not when held)
 };
 
 class CtcController {
@@ -61,6 +61,11 @@ class CtcController {
   /// learning from the measurements: for cycles the supervisor doubts (a frozen count would
   /// otherwise read as a disturbance stopping the leg, and the law would push against it).
   void holdDisturbance(bool held) { hold_disturbance_ = held; }
+  /// While held (from the next step on), the step returns the command in flight again instead
+  /// of the law's (which it still computes, and its prediction takes the difference as a cut):
+  /// for a cycle whose lengths the law must not act on, e.g. one implausible by the supervisor's
+  /// test. Not reported as saturated.
+  void holdForce(bool held) { hold_force_ = held; }
   const CtcConfig& config() const { return cfg_; }
 
  private:
@@ -90,6 +95,7 @@ class CtcController {
   bool w_valid_ = false;
   bool limited_last_ = false;  ///< a limit cut the last command
   bool hold_disturbance_ = false;
+  bool hold_force_ = false;
 };
 
 }  // namespace stewart::control

@@ -58,8 +58,11 @@ struct SupervisorConfig {
   /// Consecutive faulty cycles after which each kind leads to the reaction (index = bit number).
   int cycles[fault::kKinds] = {2, 2, 10, 1, 1, 1, 1, 25, 1, 1, 2, 1, 1, 2};
   double max_prediction_error_m = 1e-3;  ///< |L - L_predicted| beyond this is implausible
-  /// Predicted or reference motion per cycle that a frozen count contradicts [m].
+  /// Predicted motion per cycle that a frozen count contradicts [m].
   double stale_motion_m = 1e-6;
+  /// Reference motion per cycle that a frozen count contradicts [m]: a healthy leg's count
+  /// changes by the reference's change plus its tracking error's.
+  double stale_reference_motion_m = 1e-6;
   Reaction reaction = Reaction::kQuickStop;
   int record_cycles = 500;  ///< length of the fault record
 };
@@ -92,6 +95,19 @@ struct SupervisorVerdict {
   std::int64_t latched_cycle = -1;
 };
 
+/// What one cycle's measurement says before the law uses it: the tests step() makes of the
+/// lengths, leg by leg (bit i-1: leg i), from the same input.
+struct MeasurementDoubt {
+  /// |L - L_predicted| > max_prediction_error_m: a length the law must not act on.
+  std::uint8_t implausible = 0;
+  /// The count stood still since the last SYNC while the reference moved by more than
+  /// stale_reference_motion_m: the leg runs on its prediction. The reference alone decides, not the
+  /// prediction: a controller that runs such a leg on its prediction must not be able to keep
+  /// itself in that state.
+  std::uint8_t frozen_under_reference = 0;
+  bool any() const { return (implausible | frozen_under_reference) != 0; }
+};
+
 struct FaultRecordEntry {
   std::int64_t cycle = 0;
   std::uint16_t faults = 0;
@@ -105,14 +121,15 @@ class Supervisor {
 
   /// One cycle; `cycle` is the SYNC count.
   SupervisorVerdict step(std::int64_t cycle, const SupervisorInput& in);
+  /// The length tests of step() on `in` (L_m, L_predicted_m, prediction_valid, L_reference_m,
+  /// tpdo_missing) without changing any state: what the controller needs before its law runs.
+  MeasurementDoubt doubt(const SupervisorInput& in) const;
   /// The explicit fault reset: clears the latch and the counters (the drives need their own
   /// fault reset too); returns false while a fault is still present in the last cycle.
   bool reset();
   bool latched() const { return verdict_.react; }
   const SupervisorVerdict& verdict() const { return verdict_; }
-  /// Bit i-1: leg i's count was frozen in the last step while the reference moved by more than
-  /// stale_motion_m (the reference alone decides, not the prediction: a controller that runs
-  /// such a leg on its prediction must not be able to keep itself in that state).
+  /// doubt()'s frozen_under_reference of the last step.
   std::uint8_t frozenUnderReference() const { return frozen_under_reference_; }
   /// The last record_cycles cycles, oldest first (copied into `out`, which must hold them).
   std::size_t record(FaultRecordEntry* out, std::size_t capacity) const;

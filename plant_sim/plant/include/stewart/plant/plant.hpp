@@ -154,6 +154,7 @@ class Plant {
   double h_s_ = 1e-4;  ///< the substep being integrated (the brake constraint's time scale) [s]
   std::array<bool, 6> frozen_{};
   std::array<std::int32_t, 6> frozen_count_{};
+  std::array<std::int32_t, 6> jump_counts_{};  ///< encoder_jump: added to the reported 0x6064
   PlantStats stats_;
 };
 
