@@ -2,8 +2,11 @@
 #include "stewart/can/busload.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <stdexcept>
+
+#include "stewart/can/frame.hpp"
 
 namespace stewart::can {
 
@@ -28,6 +31,13 @@ FdBits fdFrameBits(int len) {
   // ESI + DLC (5), data, dynamic stuffing of those, stuff count (4), CRC, fixed stuff bits.
   const int data = 5 + 8 * n + (4 + 8 * n) / 4 + 4 + crc + (4 + crc + 3) / 4;
   return {nominal, data};
+}
+
+std::int64_t frameTimeNs(const Frame& f, double nominal_bps, double data_bps) {
+  const double s =
+      f.fd ? fdFrameSeconds(f.len, nominal_bps, f.brs && data_bps > 0.0 ? data_bps : nominal_bps)
+           : classicFrameBits(f.len) / nominal_bps;
+  return static_cast<std::int64_t>(std::llround(s * 1e9));
 }
 
 double fdFrameSeconds(int len, double nominal_bps, double data_bps) {

@@ -1,7 +1,8 @@
 // stewart-faultbridge's core between two in-memory buses (the controller's, the plant's): it
 // forwards everything unchanged without rules, each action does what docs/reliability.md says
 // inside its SYNC window and nowhere else, seeded randomness repeats, injections keep their rate,
-// and a broken rules file is refused with its line and key.
+// the modelled bus arbitrates and takes each frame's bit time (a babbling idiot starves it), and
+// a broken rules file is refused with its line and key.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -243,6 +244,72 @@ TEST(FaultBridge, SeededProbabilityRepeatsAndHasItsRate) {
   EXPECT_NEAR(static_cast<double>(drops), 1000.0, 5 * 27.4);
 }
 
+TEST(FaultBridge, TheModelledBusTakesEachFramesBitTimeAndArbitratesByIdentifier) {
+  Rig rg(rulesFrom("bus_bitrate_bps = 1000000\n", "bus"));
+  // 55 + 10 n bits at 1 Mbit/s: a 6-byte TPDO1 115 us, an 8-byte frame 135 us, a SYNC 55 us.
+  rg.fromPlant(frame(0x183, {1, 2, 3, 4, 5, 6}));
+  EXPECT_TRUE(rg.atController().empty()) << "on the bus for 115 us";
+  rg.advance(114'999);
+  EXPECT_TRUE(rg.atController().empty());
+  rg.advance(1);
+  ASSERT_EQ(rg.atController().size(), 1u);
+  // While 0x183 is on the bus, 0x200 and then 0x080 begin to wait: 0x080 wins the next
+  // arbitration though it came later; both directions share the one bus.
+  rg.fromPlant(frame(0x183, {1, 2, 3, 4, 5, 6}));
+  rg.advance(10'000);
+  rg.fromController(frame(0x203, {0, 0, 0, 0, 0, 0, 0, 0}));
+  rg.advance(10'000);
+  rg.sync();
+  rg.advance(95'000);  // 0x183 ends at 115 us
+  EXPECT_EQ(rg.atController().size(), 1u);
+  EXPECT_TRUE(rg.atPlant().empty());
+  rg.advance(55'000);  // the SYNC: 55 us
+  auto p = rg.atPlant();
+  ASSERT_EQ(p.size(), 1u);
+  EXPECT_EQ(p[0].id, 0x080u);
+  rg.advance(134'999);
+  EXPECT_TRUE(rg.atPlant().empty());
+  rg.advance(1);  // 0x203: 135 us after the SYNC
+  p = rg.atPlant();
+  ASSERT_EQ(p.size(), 1u);
+  EXPECT_EQ(p[0].id, 0x203u);
+  EXPECT_EQ(rg.bridge().stats().bus_frames, 4u);
+  EXPECT_EQ(rg.bridge().stats().bus_busy_ns, 115'000 + 115'000 + 55'000 + 135'000);
+  EXPECT_EQ(rg.bridge().stats().bus_wait_max_ns, 160'000) << "0x203: from 10 us to 170 us";
+}
+
+TEST(FaultBridge, AFullRateBabblerOnTheModelledBusLetsNothingButNmtThrough) {
+  Rig rg(
+      rulesFrom("bus_bitrate_bps = 1000000\n[[rule]]\nname = \"babbler\"\n"
+                "direction = \"to_controller\"\naction = \"inject\"\nid = 0x001\n"
+                "data = [0]\nfull_rate = true\nfrom_sync = 1\nuntil_sync = 2\n",
+                "babbler"));
+  rg.sync();  // SYNC 1 opens the window: the babbler wins the arbitration against it
+  rg.fromPlant(frame(0x181, {1, 2, 3, 4, 5, 6}));
+  rg.fromController(frame(0x000, {0x01, 0x00}));     // NMT start: the one identifier below 0x001
+  for (int k = 0; k < 100; ++k) rg.advance(10'000);  // 1 ms
+  const auto c = rg.atController();
+  const auto p = rg.atPlant();
+  // The first babbler frame (65 us), then NMT (75 us), then babbler frames back to back.
+  ASSERT_EQ(p.size(), 1u);
+  EXPECT_EQ(p[0].id, 0x000u);
+  EXPECT_EQ(c.size(), (1'000'000 - 75'000) / 65'000);
+  for (const Frame& f : c) EXPECT_EQ(f.id, 0x001u);
+  EXPECT_EQ(rg.log.size(), 1u) << "one injection published per window";
+  EXPECT_EQ(rg.bridge().stats().applied[0], c.size()) << "counted as they are carried";
+  rg.sync();  // SYNC 2 closes the window; it waits behind the babbler's last frame and SYNC 1
+  (void)rg.atController();
+  for (int k = 0; k < 100; ++k) rg.advance(10'000);
+  const auto after = rg.atPlant();
+  ASSERT_EQ(after.size(), 2u) << "the two SYNCs waited";
+  EXPECT_EQ(after[0].id, 0x080u);
+  EXPECT_EQ(after[1].id, 0x080u);
+  const auto back = rg.atController();  // the babbler's frame that was on the bus, the TPDO
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[0].id, 0x001u);
+  EXPECT_EQ(back[1].id, 0x181u) << "then the TPDO, after the SYNCs (higher identifier)";
+}
+
 TEST(FaultBridge, ABrokenRulesFileIsRefusedWithItsLineAndKey) {
   const std::pair<std::string, std::string> cases[] = {
       {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"explode\"\n", "action"},
@@ -263,6 +330,14 @@ TEST(FaultBridge, ABrokenRulesFileIsRefusedWithItsLineAndKey) {
       {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"reorder\"\nmax_hold_us = "
        "0\n",
        "max_hold_us"},
+      {"[[rule]]\ndirection = \"to_plant\"\naction = \"inject\"\nid = 1\ndata = [0]\n"
+       "full_rate = true\n",
+       "full_rate"},  // no modelled bus
+      {"bus_bitrate_bps = 1000000\n[[rule]]\ndirection = \"to_plant\"\naction = \"inject\"\n"
+       "id = 1\ndata = [0]\nfull_rate = true\nrate_hz = 10\n",
+       "rate_hz"},
+      {"bus_bitrate_bps = 5\n", "bus_bitrate_bps"},
+      {"bus_data_bitrate_bps = 2000000\n", "bus_data_bitrate_bps"},
   };
   int k = 0;
   for (const auto& [text, key] : cases) {

@@ -152,6 +152,7 @@ int main(int argc, char** argv) {
                o.plant.c_str(), rules.rules.size(),
                o.rules.empty() ? "" : (" from " + o.rules).c_str());
   Latency lat;
+  const std::int64_t t_start = clockNs(CLOCK_MONOTONIC);
   const std::int64_t t_end =
       o.duration_s > 0 ? clockNs(CLOCK_MONOTONIC) + static_cast<std::int64_t>(o.duration_s * 1e9)
                        : std::numeric_limits<std::int64_t>::max();
@@ -161,9 +162,11 @@ int main(int argc, char** argv) {
     const std::int64_t now = clockNs(CLOCK_MONOTONIC);
     if (now >= t_end) break;
     const std::int64_t next = std::min(bridge.nextDeadline(), t_end);
-    const int timeout_ms =
-        static_cast<int>(std::clamp<std::int64_t>((next - now) / 1'000'000, 0, 100));
-    const int rc = ::poll(fds.data(), fds.size(), timeout_ms);
+    // To the nanosecond: the modelled bus ends a frame every 65-135 us at 1 Mbit/s.
+    const std::int64_t wait_ns = std::clamp<std::int64_t>(next - now, 0, 100'000'000);
+    const timespec timeout{static_cast<time_t>(wait_ns / 1'000'000'000),
+                           static_cast<long>(wait_ns % 1'000'000'000)};
+    const int rc = ::ppoll(fds.data(), fds.size(), &timeout, nullptr);
     if (rc < 0 && errno != EINTR) {
       std::perror("stewart-faultbridge: error: poll");
       return 1;
@@ -189,7 +192,7 @@ int main(int argc, char** argv) {
                        {"line", r.line},
                        {"applied", st.applied[k]}});
   }
-  const nlohmann::ordered_json j = {
+  nlohmann::ordered_json j = {
       {"controller", o.ctrl},
       {"plant", o.plant},
       {"syncs", st.syncs},
@@ -206,6 +209,15 @@ int main(int argc, char** argv) {
         {"max", lat.max_us}}},
       {"rules", applied},
   };
+  if (rules.bus_bitrate_bps > 0) {
+    const double elapsed_s = static_cast<double>(clockNs(CLOCK_MONOTONIC) - t_start) / 1e9;
+    j["bus"] = {{"bitrate_bps", rules.bus_bitrate_bps},
+                {"frames", st.bus_frames},
+                {"overflow", st.bus_overflow},
+                {"load", static_cast<double>(st.bus_busy_ns) / 1e9 / elapsed_s},
+                {"wait_max_us", static_cast<double>(st.bus_wait_max_ns) / 1e3},
+                {"queue_max", st.bus_queue_max}};
+  }
   std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';
   return 0;
 }

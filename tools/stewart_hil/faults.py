@@ -44,6 +44,10 @@ _RIG = tomllib.loads((CONFIG_DIR / "rig.toml").read_text())  # the keys RT does 
 T_S = 1.0 / float(RT["rate_hz"])  # the cycle [s]
 N_MISSING = int(RT["missing_tpdo_cycles"])
 AT_SYNC = 60  # bridge rules start at the bridge's 60th SYNC: 1.1 s after the law took over
+# Case 21's bus: config/rig.toml's 1 Mbit/s (bus.nominal_bitrate_bps), and the drives' SYNC
+# watchdog of the default rig (plant.sync_timeout_periods), which GUEST_RT turns off.
+BABBLE_BUS_BPS = int(_RIG["bus"]["nominal_bitrate_bps"])
+BABBLE_SYNC_TIMEOUT = int(_RIG["plant"]["sync_timeout_periods"])
 DRIVE_HB_TIMEOUT_S = _RIG["controller"]["drive_heartbeat_timeout_ms"] / 1000.0
 STALE_CYCLES = _RIG["supervisor"]["stale_position_cycles"]
 IMPLAUSIBLE_CYCLES = _RIG["supervisor"]["implausible_position_cycles"]
@@ -148,6 +152,8 @@ class Expect:
     # The drives react on their own (their consumer of the master's heartbeat, 0x6007): each
     # times out once, quick stops, closes its brake and disables.
     drives_react: bool = False
+    # each of the six drives' counters in the plant summary >= value (e.g. sync_timeouts)
+    drive_counters: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -318,8 +324,9 @@ def _cases() -> list[Case]:
                 "value is one period behind, at most 0.6 mm on the circle (legs at up to "
                 "30 mm/s), < max_prediction_error_m; the "
                 "true one after it can be just over 1 mm from a prediction made from the stale "
-                "ones (1.04 mm seen): one implausible cycle, the law takes it clamped to 1 mm "
-                "and the next prediction is close again"
+                "ones (1.04 mm seen): one implausible cycle, in which the command in flight goes "
+                "on and the observer takes the length clamped to 1 mm; the next prediction is "
+                "close again"
             ),
             _rule(
                 "node 3 TPDO1 held",
@@ -535,6 +542,39 @@ def _cases() -> list[Case]:
                     ("restarted", CAN_ERR_RESTARTED, [], AT_SYNC + 20),
                 )
             ),
+        ),
+        Case(
+            "21",
+            "babbling idiot on 0x001 at full rate",
+            f"a third node's 0x001 at every arbitration from SYNC {AT_SYNC} to {AT_SYNC + 10} "
+            f"on the bus the bridge models ({BABBLE_BUS_BPS // 1000} kbit/s, arbitration by "
+            "identifier, worst-case bit times); the drives' SYNC watchdog on "
+            f"({BABBLE_SYNC_TIMEOUT} periods)",
+            Expect(
+                "missing TPDO",
+                (N_MISSING - 1, N_MISSING),
+                "0x001 wins every arbitration but NMT's (0x000), so from the SYNC that opens the "
+                "window no SYNC, RPDO or TPDO gets onto the bus: the six TPDOs of that SYNC are "
+                f"the first missing (+{N_MISSING - 1} for missing_tpdo_cycles = {N_MISSING}), or "
+                "those of the one before where they were still waiting (+1). The reaction's "
+                "quick stop cannot get through either: each drive's SYNC watchdog "
+                f"(sync_timeout_periods = {BABBLE_SYNC_TIMEOUT}) quick stops it on its own; "
+                "after the window the waiting frames go out in identifier order",
+                drive_counters={"sync_timeouts": 1},
+            ),
+            f"bus_bitrate_bps = {BABBLE_BUS_BPS}\n"
+            + _rule(
+                "babbling idiot",
+                "to_controller",
+                "inject",
+                id=0x001,
+                data=[0],
+                full_rate=True,
+                from_sync=AT_SYNC,
+                until_sync=AT_SYNC + 10,
+            ),
+            rig={"sync_timeout_periods": str(BABBLE_SYNC_TIMEOUT)},
+            clock="realtime",  # bus time is wall-clock time
         ),
         Case(
             "22",
@@ -1124,6 +1164,10 @@ def _check(r: Result) -> None:
         held_still = r.plant.get("brake_slips", 0) == 0
         if held_still and r.plant.get("brake_hold_drift_max_m", 1.0) >= 1e-8:
             r.problems.append(f"brake hold drift {r.plant.get('brake_hold_drift_max_m')} m")
+    for k, v in e.drive_counters.items():
+        drives = r.plant.get("drives", [])
+        if len(drives) != 6 or any(int(d.get(k, 0)) < v for d in drives):
+            r.problems.append(f"not every drive counted {k} >= {v}: {drives}")
     if not js:
         if not (r.case.signal and r.case.signal[:2] == ("controller", signal.SIGKILL)):
             r.problems.append("the controller printed no summary")

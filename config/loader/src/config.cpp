@@ -750,6 +750,16 @@ FaultRules loadFaultRules(const std::filesystem::path& file) {
   fr.file = file;
   if (top.has("seed"))
     fr.seed = static_cast<std::uint64_t>(top.integer("seed", 0, INT64_MAX, "random seed"));
+  if (top.has("bus_bitrate_bps"))
+    fr.bus_bitrate_bps = static_cast<std::uint32_t>(
+        top.integer("bus_bitrate_bps", 10'000, 1'000'000, "the modelled bus's bitrate, bit/s"));
+  if (top.has("bus_data_bitrate_bps")) {
+    if (fr.bus_bitrate_bps == 0)
+      top.fail("bus_data_bitrate_bps", root.get("bus_data_bitrate_bps"),
+               "needs bus_bitrate_bps (the modelled bus)");
+    fr.bus_data_bitrate_bps = static_cast<std::uint32_t>(top.integer(
+        "bus_data_bitrate_bps", 10'000, 8'000'000, "the modelled bus's FD data bitrate, bit/s"));
+  }
   eachTable(top, "rule", file.string(), [&](TableReader& t, const toml::table& tt) {
     FaultRule r;
     r.line = lineOf(tt);
@@ -819,9 +829,21 @@ FaultRules loadFaultRules(const std::filesystem::path& file) {
             r.inject_error ? t.integer("id", 1, 0x1FFFFFFF, "the error frame's class bits")
                            : t.integer("id", 0, 0x7FF, "the frame's COB-ID"));
         r.inject_data = intList(t, tt, "data", 0, 255, 8, "the frame's bytes");
-        r.rate_hz = t.number("rate_hz", "frames per second");
-        if (!(r.rate_hz > 0.0 && r.rate_hz <= 20000.0))
-          t.fail("rate_hz", tt.get("rate_hz"), "must be in (0, 20000] Hz");
+        if (t.has("full_rate"))
+          r.full_rate = t.boolean("full_rate", "a frame at every arbitration");
+        if (r.full_rate) {
+          if (fr.bus_bitrate_bps == 0)
+            t.fail("full_rate", tt.get("full_rate"),
+                   "needs bus_bitrate_bps: only a modelled bus has arbitrations to win");
+          if (r.inject_error)
+            t.fail("full_rate", tt.get("full_rate"), "error frames are not sent on the bus");
+          if (t.has("rate_hz"))
+            t.fail("rate_hz", tt.get("rate_hz"), "give rate_hz or full_rate = true, not both");
+        } else {
+          r.rate_hz = t.number("rate_hz", "frames per second");
+          if (!(r.rate_hz > 0.0 && r.rate_hz <= 20000.0))
+            t.fail("rate_hz", tt.get("rate_hz"), "must be in (0, 20000] Hz");
+        }
         if (r.direction == FaultRule::Direction::kBoth)
           t.fail("direction", tt.get("direction"),
                  "an injection goes one way: to_plant or "

@@ -9,13 +9,7 @@
 namespace stewart::plant {
 
 std::int64_t frameTimeNs(const can::Frame& f, const config::BusConfig& bus) {
-  const double nominal = bus.nominal_bitrate_bps;
-  double s = 0;
-  if (f.fd)
-    s = can::fdFrameSeconds(f.len, nominal, f.brs ? bus.data_bitrate_bps : nominal);
-  else
-    s = can::classicFrameBits(f.len) / nominal;
-  return static_cast<std::int64_t>(std::llround(s * 1e9));
+  return can::frameTimeNs(f, bus.nominal_bitrate_bps, bus.data_bitrate_bps);
 }
 
 can::SendStatus BusTimedTransport::send(const can::Frame& frame) {

@@ -1,15 +1,20 @@
 // The rules applied to each frame in file order: the first matching rule whose window is open
 // and whose coin (probability, seeded) comes up acts; the others see nothing of that frame.
+// With a bus bitrate, what leaves the rules goes onto the modelled bus (serveBus).
 #include "stewart/faultbridge/bridge.hpp"
 
 #include <algorithm>
 #include <limits>
 
+#include "stewart/can/busload.hpp"
 #include "stewart/can/codec.hpp"
 
 namespace stewart::faultbridge {
 namespace {
 constexpr std::size_t kDelayCapacity = 8192;
+// Frames waiting for the modelled bus. A real node's queue is shorter (a Linux CAN device's
+// txqueuelen is 10 by default); a frame beyond this is dropped and counted.
+constexpr std::size_t kBusQueueCapacity = 1024;
 constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
 using A = config::FaultRule::Action;
 using D = config::FaultRule::Direction;
@@ -29,6 +34,11 @@ Bridge::Bridge(const config::FaultRules& rules, can::Transport& controller, can:
   }
   next_inject_.assign(rules_.rules.size(), -1);
   stats_.applied.assign(rules_.rules.size(), 0);
+  bus_ = rules_.bus_bitrate_bps > 0;
+  bus_nominal_bps_ = rules_.bus_bitrate_bps;
+  bus_data_bps_ = rules_.bus_data_bitrate_bps > 0 ? rules_.bus_data_bitrate_bps : bus_nominal_bps_;
+  bus_queue_.reserve(kBusQueueCapacity);
+  babbling_.assign(rules_.rules.size(), false);
 }
 
 bool Bridge::active(const config::FaultRule& r) const {
@@ -42,7 +52,94 @@ bool Bridge::matches(const config::FaultRule& r, bool to_plant, const can::Frame
   return f.id >= r.id_lo && f.id <= r.id_hi && !f.extended && active(r);
 }
 
-void Bridge::send(bool to_plant, const can::Frame& f) {
+void Bridge::send(bool to_plant, const can::Frame& f, std::int64_t now_ns, int rule) {
+  if (!bus_ || f.error) {  // an error frame is the kernel's report to one side, not bus traffic
+    transmit(to_plant, f);
+    return;
+  }
+  if (bus_queue_.size() >= kBusQueueCapacity) {
+    ++stats_.bus_overflow;
+    return;
+  }
+  bus_queue_.push_back(Queued{now_ns, bus_order_++, to_plant, rule, f});
+  stats_.bus_queue_max = std::max<std::uint64_t>(stats_.bus_queue_max, bus_queue_.size());
+  serveBus(now_ns);
+}
+
+void Bridge::serveBus(std::int64_t now_ns) {
+  if (!bus_) return;
+  // A full-rate injection (a babbling idiot) has a frame waiting from its window's opening on,
+  // and again the moment each of its frames has gone: it takes part in every arbitration.
+  for (std::size_t k = 0; k < rules_.rules.size(); ++k) {
+    const config::FaultRule& r = rules_.rules[k];
+    if (!r.full_rate) continue;
+    const bool open = active(r);
+    if (open && !babbling_[k] && on_injection_)  // published once per window, counted per frame
+      on_injection_(Injection{now_ns, static_cast<int>(k), r.direction == D::kToPlant, r.inject_id,
+                              stats_.syncs});
+    if (open && !babbling_[k]) next_inject_[k] = now_ns;  // waiting since
+    babbling_[k] = open;
+  }
+  for (;;) {
+    if (on_bus_) {
+      if (bus_free_ns_ > now_ns) return;
+      on_bus_ = false;
+      ++stats_.bus_frames;
+      const int rule = on_bus_frame_.rule;
+      if (rule >= 0 && rules_.rules[static_cast<std::size_t>(rule)].full_rate)
+        ++stats_.applied[static_cast<std::size_t>(rule)];
+      transmit(on_bus_frame_.to_plant, on_bus_frame_.f);
+    }
+    // The next arbitration: when the bus is free and a frame waits; the lowest identifier
+    // wins, the earlier arrival among equal ones.
+    std::int64_t start = kNever;
+    for (const Queued& q : bus_queue_) start = std::min(start, q.since_ns);
+    for (std::size_t k = 0; k < babbling_.size(); ++k)
+      if (babbling_[k]) start = std::min(start, next_inject_[k]);
+    if (start == kNever) return;
+    start = std::max(start, bus_free_ns_);
+    if (start > now_ns) return;
+    std::size_t best = bus_queue_.size();
+    for (std::size_t i = 0; i < bus_queue_.size(); ++i) {
+      const Queued& q = bus_queue_[i];
+      if (q.since_ns > start) continue;
+      if (best == bus_queue_.size() || q.f.id < bus_queue_[best].f.id ||
+          (q.f.id == bus_queue_[best].f.id && q.order < bus_queue_[best].order))
+        best = i;
+    }
+    int babbler = -1;
+    for (std::size_t k = 0; k < babbling_.size(); ++k) {
+      const config::FaultRule& r = rules_.rules[k];
+      if (!babbling_[k] || next_inject_[k] > start) continue;
+      const bool beats_queue = best == bus_queue_.size() || r.inject_id < bus_queue_[best].f.id;
+      if (beats_queue &&
+          (babbler < 0 || r.inject_id < rules_.rules[static_cast<std::size_t>(babbler)].inject_id))
+        babbler = static_cast<int>(k);
+    }
+    if (babbler >= 0) {
+      const config::FaultRule& r = rules_.rules[static_cast<std::size_t>(babbler)];
+      can::Frame f;
+      f.id = r.inject_id;
+      f.len = static_cast<std::uint8_t>(r.inject_data.size());
+      for (std::size_t j = 0; j < r.inject_data.size(); ++j)
+        f.data[j] = static_cast<std::uint8_t>(r.inject_data[j]);
+      on_bus_frame_ = Queued{next_inject_[static_cast<std::size_t>(babbler)], 0,
+                             r.direction == D::kToPlant, babbler, f};
+    } else {
+      on_bus_frame_ = bus_queue_[best];
+      bus_queue_.erase(bus_queue_.begin() + static_cast<std::ptrdiff_t>(best));
+    }
+    const std::int64_t duration =
+        can::frameTimeNs(on_bus_frame_.f, bus_nominal_bps_, bus_data_bps_);
+    stats_.bus_wait_max_ns = std::max(stats_.bus_wait_max_ns, start - on_bus_frame_.since_ns);
+    stats_.bus_busy_ns += duration;
+    bus_free_ns_ = start + duration;
+    on_bus_ = true;
+    if (babbler >= 0) next_inject_[static_cast<std::size_t>(babbler)] = bus_free_ns_;
+  }
+}
+
+void Bridge::transmit(bool to_plant, const can::Frame& f) {
   can::Transport& out = to_plant ? plant_ : ctrl_;
   if (out.send(f) == can::SendStatus::kOk) {
     ++stats_.forwarded[to_plant ? 0 : 1];
@@ -85,13 +182,13 @@ void Bridge::onFrame(Side from, const can::Frame& in, std::int64_t now_ns) {
         break;
       case A::kDuplicate:
         applied(rule, to_plant, f.id, now_ns);
-        send(to_plant, f);
+        send(to_plant, f, now_ns);
         break;
       case A::kHold:
         // A stale frame: the last one of this COB-ID goes out again instead of the new one.
         if (have_last_[to_plant][f.id]) {
           applied(rule, to_plant, f.id, now_ns);
-          send(to_plant, last_[to_plant][f.id]);
+          send(to_plant, last_[to_plant][f.id], now_ns);
           return;
         }
         break;
@@ -127,10 +224,10 @@ void Bridge::onFrame(Side from, const can::Frame& in, std::int64_t now_ns) {
     }
     break;  // one rule per frame
   }
-  send(to_plant, f);
+  send(to_plant, f, now_ns);
   if (holding_[to_plant]) {
     holding_[to_plant] = false;
-    send(to_plant, held_[to_plant]);
+    send(to_plant, held_[to_plant], now_ns);
   }
 }
 
@@ -140,19 +237,19 @@ void Bridge::poll(std::int64_t now_ns) {
                    [](const Pending& a, const Pending& b) { return a.due_ns < b.due_ns; });
   std::size_t n = 0;
   while (n < delayed_.size() && delayed_[n].due_ns <= now_ns) {
-    send(delayed_[n].to_plant, delayed_[n].f);
+    send(delayed_[n].to_plant, delayed_[n].f, now_ns);
     ++n;
   }
   delayed_.erase(delayed_.begin(), delayed_.begin() + static_cast<std::ptrdiff_t>(n));
   for (int d = 0; d < 2; ++d) {
     if (holding_[d] && held_due_ns_[d] <= now_ns) {
       holding_[d] = false;
-      send(d != 0, held_[d]);
+      send(d != 0, held_[d], now_ns);
     }
   }
   for (std::size_t k = 0; k < rules_.rules.size(); ++k) {
     const config::FaultRule& r = rules_.rules[k];
-    if (r.action != A::kInject) continue;
+    if (r.action != A::kInject || r.full_rate) continue;  // full rate: serveBus
     if (!active(r)) {
       next_inject_[k] = -1;
       continue;
@@ -169,10 +266,11 @@ void Bridge::poll(std::int64_t now_ns) {
         f.data[j] = static_cast<std::uint8_t>(r.inject_data[j]);
       const bool to_plant = r.direction == D::kToPlant;
       applied(static_cast<int>(k), to_plant, f.id, now_ns);
-      send(to_plant, f);
+      send(to_plant, f, now_ns, static_cast<int>(k));
       next_inject_[k] += period_ns;
     }
   }
+  serveBus(now_ns);
 }
 
 std::int64_t Bridge::nextDeadline() const {
@@ -181,8 +279,15 @@ std::int64_t Bridge::nextDeadline() const {
   for (int d = 0; d < 2; ++d)
     if (holding_[d]) t = std::min(t, held_due_ns_[d]);
   for (std::size_t k = 0; k < rules_.rules.size(); ++k)
-    if (rules_.rules[k].action == A::kInject && next_inject_[k] >= 0)
+    if (rules_.rules[k].action == A::kInject && !rules_.rules[k].full_rate && next_inject_[k] >= 0)
       t = std::min(t, next_inject_[k]);
+  if (on_bus_) {
+    t = std::min(t, bus_free_ns_);
+  } else {
+    for (const Queued& q : bus_queue_) t = std::min(t, std::max(q.since_ns, bus_free_ns_));
+    for (std::size_t k = 0; k < babbling_.size(); ++k)
+      if (babbling_[k]) t = std::min(t, std::max(next_inject_[k], bus_free_ns_));
+  }
   return t;
 }
 

@@ -17,6 +17,12 @@ int fdPayloadLength(int len);
 /// Worst-case duration [s] of a CAN FD frame with bit-rate switch: arbitration and frame end at
 /// `nominal_bps`, data phase at `data_bps` (spec.md gives the bit counts).
 double fdFrameSeconds(int len, double nominal_bps, double data_bps);
+struct Frame;
+/// Worst-case transmission time of `f` [ns]: classic (55 + 10 n) bits at `nominal_bps`; FD
+/// with bit-rate switch: arbitration at the nominal rate, data phase at `data_bps` (0 or
+/// without BRS: the nominal rate).
+std::int64_t frameTimeNs(const Frame& f, double nominal_bps, double data_bps);
+
 /// Worst-case bits of a CAN FD frame: {at the nominal rate, at the data rate}.
 struct FdBits {
   int nominal;

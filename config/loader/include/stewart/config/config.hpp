@@ -239,12 +239,20 @@ struct FaultRule {
   std::vector<int> inject_data;
   std::int64_t max_hold_us = 20'000;  ///< kReorder: a held frame goes out at the latest then
   double rate_hz = 0;                 ///< kInject: how often [Hz]
-  int line = 0;                       ///< line in the rules file
+  /// kInject on a modelled bus (FaultRules::bus_bitrate_bps): a frame pending at every
+  /// arbitration while the window is open (a babbling idiot), instead of rate_hz
+  bool full_rate = false;
+  int line = 0;  ///< line in the rules file
 };
 
 struct FaultRules {
   std::filesystem::path file;
   std::uint64_t seed = 1;
+  /// > 0: the bridge is the one bus both sides share, at this bitrate [bit/s]: every frame it
+  /// forwards or injects waits for the bus and wins or loses its arbitration by identifier, and
+  /// leaves when its worst-case bit time has passed. 0: frames are forwarded as they come.
+  std::uint32_t bus_bitrate_bps = 0;
+  std::uint32_t bus_data_bitrate_bps = 0;  ///< CAN FD data phase [bit/s]; 0: the nominal
   std::vector<FaultRule> rules;
 };
 

@@ -1,7 +1,9 @@
 // stewart-faultbridge's core: joins the controller's and the plant's CAN interfaces, forwards
 // every frame both ways, and applies the rules of a fault file (drop, delay, duplicate, hold,
-// corrupt, truncate, flags, inject, reorder) in a SYNC-counted window. Written against
-// can::Transport; time is passed in (CLOCK_MONOTONIC ns). docs/reliability.md describes the rules.
+// corrupt, truncate, flags, inject, reorder) in a SYNC-counted window; with a bus bitrate it is
+// also the one bus both sides share (arbitration by identifier, worst-case bit times). Written
+// against can::Transport; time is passed in (CLOCK_MONOTONIC ns). docs/reliability.md describes
+// the rules.
 #pragma once
 
 #include <cstdint>
@@ -31,6 +33,12 @@ struct BridgeStats {
   std::uint64_t send_failures = 0, delay_overflow = 0;
   std::int64_t syncs = 0;              ///< SYNCs from the controller side
   std::vector<std::uint64_t> applied;  ///< per rule
+  // The modelled bus (FaultRules::bus_bitrate_bps > 0):
+  std::uint64_t bus_frames = 0;      ///< frames it carried (forwarded and injected)
+  std::uint64_t bus_overflow = 0;    ///< frames dropped: its queue was full
+  std::int64_t bus_busy_ns = 0;      ///< time it was transmitting
+  std::int64_t bus_wait_max_ns = 0;  ///< longest a frame waited for it (arbitration lost)
+  std::uint64_t bus_queue_max = 0;   ///< most frames waiting at once
 };
 
 class Bridge {
@@ -51,8 +59,13 @@ class Bridge {
  private:
   bool active(const config::FaultRule& r) const;
   bool matches(const config::FaultRule& r, bool to_plant, const can::Frame& f) const;
-  void send(bool to_plant, const can::Frame& f);
+  /// Out to a side: at once, or onto the modelled bus (queued at `now_ns`, `rule` >= 0 for an
+  /// injection, counted when it is carried).
+  void send(bool to_plant, const can::Frame& f, std::int64_t now_ns, int rule = -1);
+  void transmit(bool to_plant, const can::Frame& f);
   void applied(int rule, bool to_plant, std::uint32_t id, std::int64_t now_ns);
+  /// The modelled bus up to `now_ns`: ends the frame on the bus, arbitrates the next.
+  void serveBus(std::int64_t now_ns);
 
   config::FaultRules rules_;
   can::Transport& ctrl_;
@@ -73,6 +86,22 @@ class Bridge {
   can::Frame held_[2]{};
   bool holding_[2] = {false, false};
   std::int64_t held_due_ns_[2] = {0, 0};
+  // The modelled bus: frames waiting (capacity fixed at construction), the one on the bus.
+  struct Queued {
+    std::int64_t since_ns;
+    std::uint64_t order;  ///< arrival order: ties of identifier go to the earlier
+    bool to_plant;
+    int rule;  ///< an injection's rule, else -1
+    can::Frame f;
+  };
+  bool bus_ = false;
+  double bus_nominal_bps_ = 0, bus_data_bps_ = 0;
+  std::vector<Queued> bus_queue_;
+  std::uint64_t bus_order_ = 0;
+  bool on_bus_ = false;
+  Queued on_bus_frame_{};
+  std::int64_t bus_free_ns_ = 0;  ///< the end of the last transmission
+  std::vector<bool> babbling_;    ///< per full-rate rule: its window was open at the last check
   BridgeStats stats_;
 };
 
