@@ -31,7 +31,16 @@ import numpy as np
 
 from .paths import CONFIG_DIR, RESULTS_DIR, ROOT, binary, import_lcm_types, write_rig_variant
 from .report import FAULTS
-from .rig import GUEST_RT_SLOW_PEER, _settle, _stop, _wait_for, start_faultbridge, start_logger
+from .rig import (
+    GUEST_LOCKSTEP_MIN_PERIOD_MS,
+    GUEST_RT_SLOW_PEER,
+    _settle,
+    _stop,
+    _wait_for,
+    in_guest,
+    start_faultbridge,
+    start_logger,
+)
 
 IFACE, PLANT_IFACE = "vcan0", "vcan1"
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -904,6 +913,15 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
         ctl_cmd += ["--trajectory", c.trajectory, "--duration", repr(c.duration_s)]
         ctl_cmd += ["--clock", c.clock]
+        if c.clock == "lockstep" and in_guest():
+            # The guest's lockstep pace (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS: lcm-logger keeps every
+            # truth message at it). Unpaced, the next SYNC followed the sixth TPDO within the
+            # tick's compute time, and where the bridge was preempted between a TPDO and its
+            # duplicate (case 10) the duplicate crossed that SYNC and was taken as the next
+            # cycle's TPDO1 (TPDO1 carries no SYNC counter): the controller then ran one SYNC
+            # behind, and when the plant's frames caught up, two in one cycle were a conflict
+            # (case 10 reacted so once in 10 runs, 17 cycles after its window).
+            ctl_cmd += ["--lockstep-min-period-ms", repr(GUEST_LOCKSTEP_MIN_PERIOD_MS)]
         ctl_cmd += ["--csv", str(out / "controller.csv")]
         ctl_cmd += ["--fault-record", str(out / "fault-record.csv")]
         ctl = _start("controller", ctl_cmd, out)
