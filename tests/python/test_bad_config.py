@@ -33,6 +33,13 @@ CASES = [
         "missing key", "rig", (r"^rate_hz = .*\n", ""), ("control.rate_hz", "missing"), line=False
     ),
     Case(
+        "reference witness missing",
+        "rig",
+        (r"^stale_reference_motion_m = .*\n", ""),
+        ("supervisor.stale_reference_motion_m", "missing"),
+        line=False,
+    ),
+    Case(
         "unknown key (typo)", "rig", (r"^rate_hz = ", "rate_hz = 500.0\nrate_Hz = "), ("rate_Hz",)
     ),
     Case("wrong type", "rig", (r"^rate_hz = [^\n#]*", 'rate_hz = "fast" '), ("control.rate_hz",)),
@@ -211,6 +218,13 @@ CASES = [
         ("event[0].duration_s",),
         text='[[event]]\nat_s = 1\nkind = "payload"\nmass_kg = 2.0\n'
         "offset_m = [0, 0, 0]\nduration_s = 1\n",
+    ),
+    Case(
+        "encoder jump of zero",
+        "scenario",
+        None,
+        ("event[0].jump_m", "non-zero"),
+        text='[[event]]\nat_s = 1\nkind = "encoder_jump"\nnode = 2\njump_m = 0.0\n',
     ),
 ]
 
