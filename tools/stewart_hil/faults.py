@@ -916,11 +916,12 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
         if c.clock == "lockstep" and in_guest():
             # The guest's lockstep pace (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS: lcm-logger keeps every
             # truth message at it). Unpaced, the next SYNC followed the sixth TPDO within the
-            # tick's compute time, and where the bridge was preempted between a TPDO and its
-            # duplicate (case 10) the duplicate crossed that SYNC and was taken as the next
-            # cycle's TPDO1 (TPDO1 carries no SYNC counter): the controller then ran one SYNC
-            # behind, and when the plant's frames caught up, two in one cycle were a conflict
-            # (case 10 reacted so once in 10 runs, 17 cycles after its window).
+            # tick's compute time, so a duplicate the bridge sent late (case 10) could cross that
+            # SYNC and be taken as the next cycle's TPDO1 (TPDO1 carries no SYNC counter); the
+            # controller then runs one SYNC behind, and when the plant's frames catch up, two in
+            # one cycle are a conflict. Case 10 reacted so once in 5 unpaced runs (2026-12-17,
+            # 17 cycles after its window; its cycles 70-80 took 4.0 ms instead of 5.2 ms: the
+            # controller no longer waited for the plant).
             ctl_cmd += ["--lockstep-min-period-ms", repr(GUEST_LOCKSTEP_MIN_PERIOD_MS)]
         ctl_cmd += ["--csv", str(out / "controller.csv")]
         ctl_cmd += ["--fault-record", str(out / "fault-record.csv")]
