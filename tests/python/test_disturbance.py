@@ -7,12 +7,11 @@ config/scenarios/faults.toml is still caught as a stale position with the observ
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-from stewart_hil.paths import CONFIG_DIR, binary, write_rig_variant
+from stewart_hil.paths import CONFIG_DIR, run_sil_variant
 from stewart_hil.sweep import write_true_model
 
 COUNT_M = 1e-7  # drive.encoder_resolution_m of config/rig.toml
@@ -23,16 +22,9 @@ OMEGA_D = "40.0"  # config/rig.toml's disturbance observer pole [rad/s]
 def _sil(tmp: Path, omega_d: str, payload: float, inertia: float, *args: str) -> tuple[dict, Path]:
     tmp.mkdir(parents=True, exist_ok=True)
     write_true_model(tmp, payload, inertia)
-    cfg = write_rig_variant(
-        tmp, {"disturbance_observer_omega_rad_s": omega_d, "true": '"true.toml"'}
-    )
+    values = {"disturbance_observer_omega_rad_s": omega_d, "true": '"true.toml"'}
     csv = tmp / "run.csv"
-    r = subprocess.run(
-        [str(binary("stewart-sil")), "--config", str(cfg), "--csv", str(csv), *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = run_sil_variant(tmp, values, ["--csv", str(csv), *args], timeout_s=300)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout), csv
 

@@ -7,12 +7,11 @@ fault."""
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-from stewart_hil.paths import binary, write_rig_variant
+from stewart_hil.paths import run_sil_variant
 from stewart_hil.rig import GUEST_RT_SLOW_PEER
 
 COUNT_M = 1e-7  # drive.encoder_resolution_m of config/rig.toml
@@ -20,14 +19,13 @@ AT_S = 1.7  # on the circle at full speed (its ramp ends at 1 s)
 
 
 def _sil(tmp: Path, values: dict[str, str], scenario: str | None) -> tuple[dict, np.ndarray]:
-    cfg = write_rig_variant(tmp, values)
+    tmp.mkdir(parents=True, exist_ok=True)
     csv = tmp / "run.csv"
-    cmd = [str(binary("stewart-sil")), "--config", str(cfg), "--csv", str(csv)]
-    cmd += ["--trajectory", "circle", "--duration", "3"]
+    args = ["--csv", str(csv), "--trajectory", "circle", "--duration", "3"]
     if scenario is not None:
         (tmp / "scenario.toml").write_text(scenario)
-        cmd += ["--scenario", str(tmp / "scenario.toml")]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        args += ["--scenario", str(tmp / "scenario.toml")]
+    r = run_sil_variant(tmp, values, args, timeout_s=300)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout), np.genfromtxt(
         csv, delimiter=",", names=True, dtype=None, encoding=None

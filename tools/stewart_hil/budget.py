@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .paths import binary, write_rig_variant
+from .paths import run_sil_variant
 
 # Each effect and the rig-file keys that switch it off (values as TOML text).
 EFFECTS: dict[str, dict[str, str]] = {
@@ -72,24 +71,10 @@ def sil(
     radius_m: float = RADIUS_M,
 ) -> dict:
     """One stewart-sil circle on config/rig.toml with `values` replaced; its JSON summary."""
+    args = ["--trajectory", "circle", "--outer-loop", outer_loop, "--rate", repr(rate_hz)]
+    args += ["--duration", repr(duration_s), "--circle-radius", repr(radius_m)]
     with tempfile.TemporaryDirectory() as d:
-        cfg = write_rig_variant(Path(d), values)
-        cmd = [
-            str(binary("stewart-sil")),
-            "--config",
-            str(cfg),
-            "--trajectory",
-            "circle",
-            "--outer-loop",
-            outer_loop,
-            "--rate",
-            repr(rate_hz),
-            "--duration",
-            repr(duration_s),
-            "--circle-radius",
-            repr(radius_m),
-        ]
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        r = run_sil_variant(Path(d), values, args, timeout_s=300)
     if r.returncode != 0:
         raise BudgetError(f"stewart-sil with {values}: exit {r.returncode}: {r.stderr.strip()}")
     out = json.loads(r.stdout)

@@ -6,6 +6,7 @@ One variable, STEWART_HIL_BIN, names the bin/ directory of the build under test;
 from __future__ import annotations
 
 import os
+import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -68,6 +69,21 @@ def write_rig_variant(out_dir: Path, values: dict[str, str]) -> Path:
     path = out_dir / "rig.toml"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def run_sil_variant(
+    out_dir: Path,
+    values: dict[str, str],
+    args: list[str],
+    sil: str | None = None,
+    timeout_s: float = 600.0,
+) -> subprocess.CompletedProcess[str]:
+    """stewart-sil (`sil`, default the build under test's) on config/rig.toml with `values`
+    replaced, written to out_dir (write_rig_variant; a file the variant names, e.g. a true
+    model, must be there), with `args`; the finished process, its stdout the JSON summary."""
+    cfg = write_rig_variant(out_dir, values)
+    cmd = [sil or str(binary("stewart-sil")), "--config", str(cfg), *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
 
 
 def restore_stop_signals() -> None:

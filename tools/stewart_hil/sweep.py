@@ -19,14 +19,13 @@ import math
 import os
 import random
 import re
-import subprocess
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from . import progress
-from .paths import CONFIG_DIR, RESULTS_DIR, binary, write_rig_variant
+from .paths import CONFIG_DIR, RESULTS_DIR, binary, run_sil_variant
 
 RUN_KEYS = {"trajectory": "circle", "outer_loop": "lqr", "duration_s": "4.0"}
 MODEL_KEYS = ("payload_kg", "inertia_scale")
@@ -136,19 +135,9 @@ def run_one(params: dict[str, str], sil_path: str) -> dict:
                 float(params.get("inertia_scale", 1.0)),
             )
             rig["true"] = '"true.toml"'
-        cfg = write_rig_variant(Path(d), rig)
-        cmd = [
-            sil_path,
-            "--config",
-            str(cfg),
-            "--trajectory",
-            run["trajectory"],
-            "--outer-loop",
-            run["outer_loop"],
-            "--duration",
-            run["duration_s"],
-        ]
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        args = ["--trajectory", run["trajectory"], "--outer-loop", run["outer_loop"]]
+        args += ["--duration", run["duration_s"]]
+        r = run_sil_variant(Path(d), rig, args, sil=sil_path)
     if r.returncode not in (0, 1):
         return {"row": {**params, "state": "refused", "cause": r.stderr.strip()}, "summary": {}}
     summary = json.loads(r.stdout)
