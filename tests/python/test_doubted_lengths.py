@@ -18,10 +18,15 @@ COUNT_M = 1e-7  # drive.encoder_resolution_m of config/rig.toml
 AT_S = 1.7  # on the circle at full speed (its ramp ends at 1 s)
 
 
-def _sil(tmp: Path, values: dict[str, str], scenario: str | None) -> tuple[dict, np.ndarray]:
+def _sil(
+    tmp: Path,
+    values: dict[str, str],
+    scenario: str | None,
+    run: tuple[str, ...] = ("--trajectory", "circle", "--duration", "3"),
+) -> tuple[dict, np.ndarray]:
     tmp.mkdir(parents=True, exist_ok=True)
     csv = tmp / "run.csv"
-    args = ["--csv", str(csv), "--trajectory", "circle", "--duration", "3"]
+    args = ["--csv", str(csv), *run]
     if scenario is not None:
         (tmp / "scenario.toml").write_text(scenario)
         args += ["--scenario", str(tmp / "scenario.toml")]
@@ -34,6 +39,77 @@ def _sil(tmp: Path, values: dict[str, str], scenario: str | None) -> tuple[dict,
 
 def _legs(a: np.ndarray, name: str) -> np.ndarray:
     return np.column_stack([a[f"{name}{i}"] for i in range(1, 7)])
+
+
+REFERENCE_MOTION_M = 5e-6  # config/rig.toml's supervisor.stale_reference_motion_m
+PAYLOAD = '[[event]]\nat_s = 0.5\nkind = "payload"\nmass_kg = 2.0\noffset_m = [0.05, 0.0, 0.0]\n'
+
+
+@pytest.mark.parametrize(
+    "name,values,scenario,run,circle",
+    [
+        ("circle, LQR, observer", {}, None, ("--trajectory", "circle", "--duration", "4"), True),
+        (
+            "circle, LQR, no observer",
+            {"disturbance_observer_omega_rad_s": "0.0"},
+            None,
+            ("--trajectory", "circle", "--duration", "4"),
+            True,
+        ),
+        (
+            "circle, PD",
+            {},
+            None,
+            ("--trajectory", "circle", "--outer-loop", "pd", "--duration", "4"),
+            True,
+        ),
+        (
+            "circle, 50 Hz guest",
+            dict(GUEST_RT_SLOW_PEER),
+            None,
+            ("--trajectory", "circle", "--duration", "4"),
+            True,
+        ),
+        ("payload onset", {}, PAYLOAD, ("--trajectory", "circle", "--duration", "4"), False),
+        (
+            "payload onset, no observer",
+            {"disturbance_observer_omega_rad_s": "0.0"},
+            PAYLOAD,
+            ("--trajectory", "circle", "--duration", "4"),
+            False,
+        ),
+        ("step", {}, None, ("--trajectory", "step", "--duration", "2"), False),
+    ],
+)
+def test_a_healthy_count_is_not_taken_for_a_frozen_one_twice_in_a_row(
+    tmp_path, name, values, scenario, run, circle
+):
+    """docs/control.md "Doubted lengths": the derivation of stale_reference_motion_m. A healthy
+    count changes by the reference's change plus its tracking error's, so it stands still under
+    a reference moving more than 5 um only where the tracking error changes by as much in one
+    cycle: never on the circle (at 500 and at the guest's 50 Hz), for one cycle at a payload's
+    onset or in a reference step. Such a cycle runs the leg on its prediction once; the stale
+    check needs 10 in a row, so none may follow another."""
+    r, a = _sil(
+        tmp_path, {"stale_reference_motion_m": repr(REFERENCE_MOTION_M), **values}, scenario, run
+    )
+    assert not r["reaction"], r
+    L, R = _legs(a, "L"), _legs(a, "L_ref")
+    running = a["state"] == "running"
+    # The reference at SYNC k is the row before's (each row records the one for the next SYNC).
+    k = np.array([j for j in range(3, len(a)) if running[j - 3 : j + 1].all()])
+    d_ref = R[k - 1] - R[k - 2]
+    d_count = L[k] - L[k - 1]
+    flagged = (d_count == 0) & (np.abs(d_ref) > REFERENCE_MOTION_M)
+    in_a_row = flagged[1:] & flagged[:-1] & (np.diff(k) == 1)[:, None]
+    print(
+        f"{name}: tracking error's largest change per cycle "
+        f"{np.abs(d_ref - d_count).max() * 1e6:.2f} um; counts standing still under a reference "
+        f"moving > 5 um: {int(flagged.sum())} leg-cycles"
+    )
+    assert not in_a_row.any()
+    if circle:
+        assert not flagged.any()
 
 
 @pytest.mark.parametrize("node", [2, 3])

@@ -32,12 +32,11 @@ import numpy as np
 from .paths import CONFIG_DIR, RESULTS_DIR, ROOT, binary, import_lcm_types, write_rig_variant
 from .report import FAULTS
 from .rig import (
-    GUEST_LOCKSTEP_MIN_PERIOD_MS,
     GUEST_RT_SLOW_PEER,
     _settle,
     _stop,
     _wait_for,
-    in_guest,
+    lockstep_pace_args,
     start_faultbridge,
     start_logger,
 )
@@ -913,16 +912,15 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
         ctl_cmd += ["--trajectory", c.trajectory, "--duration", repr(c.duration_s)]
         ctl_cmd += ["--clock", c.clock]
-        if c.clock == "lockstep" and in_guest():
-            # The guest's lockstep pace (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS: lcm-logger keeps every
-            # truth message at it). Unpaced, the next SYNC followed the sixth TPDO within the
-            # tick's compute time, so a duplicate the bridge sent late (case 10) could cross that
-            # SYNC and be taken as the next cycle's TPDO1 (TPDO1 carries no SYNC counter); the
-            # controller then runs one SYNC behind, and when the plant's frames catch up, two in
-            # one cycle are a conflict. Case 10 reacted so once in 5 unpaced runs (2026-12-17,
-            # 17 cycles after its window; its cycles 70-80 took 4.0 ms instead of 5.2 ms: the
-            # controller no longer waited for the plant).
-            ctl_cmd += ["--lockstep-min-period-ms", repr(GUEST_LOCKSTEP_MIN_PERIOD_MS)]
+        # The guest's lockstep pace (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS: lcm-logger keeps every
+        # truth message at it). Unpaced, the next SYNC followed the sixth TPDO within the
+        # tick's compute time, so a duplicate the bridge sent late (case 10) could cross that
+        # SYNC and be taken as the next cycle's TPDO1 (TPDO1 carries no SYNC counter); the
+        # controller then runs one SYNC behind, and when the plant's frames catch up, two in
+        # one cycle are a conflict. Case 10 reacted so once in 5 unpaced runs (2026-12-17,
+        # 17 cycles after its window; its cycles 70-80 took 4.0 ms instead of 5.2 ms: the
+        # controller no longer waited for the plant).
+        ctl_cmd += lockstep_pace_args(c.clock)
         ctl_cmd += ["--csv", str(out / "controller.csv")]
         ctl_cmd += ["--fault-record", str(out / "fault-record.csv")]
         ctl = _start("controller", ctl_cmd, out)

@@ -44,6 +44,14 @@ def in_guest() -> bool:
     return os.environ.get("STEWART_HIL_GUEST") == "1"
 
 
+def lockstep_pace_args(clock: str) -> list[str]:
+    """stewart-controller's arguments for the guest's lockstep pace (GUEST_LOCKSTEP_MIN_PERIOD_MS):
+    none outside the guest or in realtime."""
+    if clock == "lockstep" and in_guest():
+        return ["--lockstep-min-period-ms", repr(GUEST_LOCKSTEP_MIN_PERIOD_MS)]
+    return []
+
+
 # The realtime settings of the test guest (rig-file keys; tests/python/test_hil_*.py, the fault
 # catalog). 50 Hz in the guest: the controller's tick takes up to ~7 ms there and the plant's
 # physics catch-up delays its TPDOs by up to ~8 ms (docs/controller.md); at 100 Hz cycles overran.
@@ -353,8 +361,7 @@ def _run_here(o: RunOptions) -> int:
         procs.append(plant)
         _wait_for(plant_err, "6 drives on", plant, "stewart-plant", 20.0)
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--clock", clock]
-        if clock == "lockstep" and in_guest():
-            ctl_cmd += ["--lockstep-min-period-ms", repr(GUEST_LOCKSTEP_MIN_PERIOD_MS)]
+        ctl_cmd += lockstep_pace_args(clock)
         ctl_cmd += ["--trajectory", o.trajectory, "--outer-loop", o.outer_loop]
         ctl_cmd += ["--duration", repr(float(o.duration_s)), "--lcm", url]
         ctl_cmd += ["--csv", str(out / "controller.csv")]
