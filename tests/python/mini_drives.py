@@ -56,8 +56,15 @@ class MiniDrives:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        # The thread serves what is queued before it stops (see _run): in the guest a late Python
+        # thread can be many cycles behind the master, whose last frames are already in the
+        # socket's queue when the master exits. Stopping at once cut 12 of a run's 244 SYNCs off
+        # the record (CI, 2026-12-17). The queue holds at most the receive buffer, a few
+        # thousand frames at about 1 ms each in the guest: 60 s is ample, and an unfinished
+        # drain fails here rather than as a wrong count later.
         self._stop.set()
-        self._thread.join(timeout=5)
+        self._thread.join(timeout=60)
+        assert not self._thread.is_alive(), "mini drives: the receive queue did not drain in 60 s"
 
     def _send(self, cob: int, data: bytes) -> None:
         self.bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
@@ -67,8 +74,10 @@ class MiniDrives:
         self._send(0x700 + d.node, bytes([0x00]))
 
     def _run(self) -> None:
-        while not self._stop.is_set():
+        while True:
             msg = self.bus.recv(timeout=0.005)
+            if msg is None and self._stop.is_set():
+                break  # stopped, and the queue is empty: every frame sent before is recorded
             now = time.monotonic()
             for d in self.drives.values():
                 period_ms = d.od.get((0x1017, 0), 0)
