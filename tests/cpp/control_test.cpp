@@ -6,6 +6,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <filesystem>
 #include <fstream>
 #include <vector>
@@ -307,6 +308,38 @@ TEST_F(ControllerTest, AHeldForceIsTheCommandInFlightAndItsPredictionKnowsIt) {
     }
     f_prev = oa.force_N;
   }
+}
+
+TEST_F(ControllerTest, ACoastCarriesTheLastPredictionOnAtItsAccelerations) {
+  // On the circle, fed its own predictions as measurements (a plant that does what the model
+  // says). After a step, coast(m) is the a-priori estimate carried m more periods at the
+  // period's accelerations: c(m) = L1 + m T V1 + (m T)^2 / 2 a, quadratic in m with second
+  // difference T^2 a, the same for every m (here a != 0: the circle accelerates); c(0) is the
+  // step's prediction. The step after a coast, fed the coasted lengths at the late SYNC, runs.
+  CtcController c = started();
+  const CircleTrajectory circle(params_.home, 0.01, 2.0, 1.0);
+  const double T = cfg_.period_s;
+  Vec6 L = home_.L;
+  CtcOutput out;
+  for (int k = 0; k < 400; ++k) {  // into the circle's ramp: moving and accelerating
+    out = c.step(L, k * T, circle);
+    ASSERT_EQ(out.status, CtcStatus::kOk) << k;
+    L = out.L_pred_m;
+  }
+  std::array<Vec6, 4> cm;
+  cm[0] = out.L_pred_m;
+  for (int m = 1; m < 4; ++m) {
+    CtcController copy = c;
+    cm[static_cast<std::size_t>(m)] = copy.coast(m);
+  }
+  EXPECT_EQ(CtcController(c).coast(0), cm[0]);
+  const Vec6 d2 = cm[2] - 2.0 * cm[1] + cm[0], d3 = cm[3] - 2.0 * cm[2] + cm[1];
+  EXPECT_GT(d2.cwiseAbs().maxCoeff(), 1e-12) << "the circle accelerates";
+  EXPECT_LT((d3 - d2).cwiseAbs().maxCoeff(), 1e-15) << d2.transpose() << "\n" << d3.transpose();
+  EXPECT_GT((cm[3] - cm[0]).cwiseAbs().maxCoeff(), 1e-7) << "the legs move on";
+  CtcController late = c;
+  const Vec6 L_late = late.coast(3);
+  EXPECT_EQ(late.step(L_late, (400 + 3) * T, circle).status, CtcStatus::kOk);
 }
 
 TEST_F(ControllerTest, OneControllerStepAllocatesNothing) {

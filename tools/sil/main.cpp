@@ -26,7 +26,7 @@ using namespace stewart;
 
 struct Options {
   std::string config = config::shippedConfigFile("rig.toml").string(), scenario,
-              trajectory = "hold", outer_loop, csv;
+              trajectory = "hold", outer_loop, csv, stall;
   double duration_s = 2.0, rate_hz = -1;
   controller::TrajectoryOptions traj;
 };
@@ -45,12 +45,53 @@ Options parse(int argc, char** argv) {
   stewart::cli::addRunFlags(app, {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s,
                                   o.rate_hz, o.traj.circle_radius_m, o.traj.circle_period_s});
   app.add_option("--scenario", o.scenario, "plant scenario (docs/plant.md)");
+  app.add_option("--stall", o.stall,
+                 "AT_S:PERIODS[:NODES]: after the cycle at AT_S s of the run the controller "
+                 "misses PERIODS grid points while the platform moves on, and in the cycle after "
+                 "it the TPDO1 of each node in NODES (digits 1-6, e.g. 3456) comes after the "
+                 "deadline: a stall of the whole rig (docs/control.md \"Stalls\")");
   stewart::cli::parse(app, argc, argv);
   if (!(o.duration_s > 0)) usage("--duration must be > 0");
   return o;
 }
 
+struct Stall {
+  double at_s = -1.0;  ///< run time of the cycle after which the stall begins [s]; < 0: none
+  int periods = 0;
+  std::uint8_t late_nodes = 0;  ///< bit n-1: node n's TPDO1 late in the cycle after the stall
+};
+
+Stall parseStall(const std::string& text) {
+  Stall st;
+  if (text.empty()) return st;
+  const auto bad = [&](const std::string& why) {
+    usage("--stall '" + text + "': " + why + " (expected AT_S:PERIODS[:NODES], e.g. 1.7:3:3456)");
+  };
+  const std::size_t a = text.find(':');
+  if (a == std::string::npos) bad("no PERIODS");
+  const std::size_t b = text.find(':', a + 1);
+  char* end = nullptr;
+  const std::string at = text.substr(0, a);
+  st.at_s = std::strtod(at.c_str(), &end);
+  if (at.empty() || *end != '\0' || !(st.at_s >= 0.0)) bad("AT_S must be a time >= 0 s");
+  const std::string n = text.substr(a + 1, b == std::string::npos ? std::string::npos : b - a - 1);
+  const long periods = std::strtol(n.c_str(), &end, 10);
+  if (n.empty() || *end != '\0' || periods < 0 || periods > 1000)
+    bad("PERIODS must be an integer 0..1000");
+  st.periods = static_cast<int>(periods);
+  if (b != std::string::npos) {
+    const std::string nodes = text.substr(b + 1);
+    if (nodes.empty()) bad("NODES is empty");
+    for (char c : nodes) {
+      if (c < '1' || c > '6') bad(std::string("node '") + c + "' is not 1..6");
+      st.late_nodes |= static_cast<std::uint8_t>(1u << (c - '1'));
+    }
+  }
+  return st;
+}
+
 int run(const Options& o) {
+  const Stall stall = parseStall(o.stall);
   config::RigConfig rig = config::loadRigConfig(o.config);
   if (o.rate_hz > 0) rig.control.rate_hz = o.rate_hz;
   if (!o.outer_loop.empty())
@@ -80,7 +121,7 @@ int run(const Options& o) {
   sim.boot();
   double sum_e2 = 0, max_e = 0, peak_f = 0;
   long n_e = 0, cycles = 0, saturated = 0;
-  bool stop_sent = false;
+  bool stop_sent = false, stalled = false;
   // The platform from the cycle the stop was asked for (or the reaction began) to the end:
   // how far its origin [m] and orientation [rad] moved (plant truth).
   model::Vec6 pose_at_stop = model::Vec6::Zero();
@@ -104,6 +145,11 @@ int run(const Options& o) {
       const model::Vec6 dp = sim.plant().state().pose - pose_at_stop;
       stop_move_m = std::max(stop_move_m, dp.head<3>().norm());
       stop_turn_rad = std::max(stop_turn_rad, dp.tail<3>().cwiseAbs().maxCoeff());
+    }
+    if (!stalled && stall.at_s >= 0.0 && r.state == controller::RunState::kRunning &&
+        r.t_s >= stall.at_s) {
+      sim.stall(stall.periods, stall.late_nodes);
+      stalled = true;
     }
     if (!stop_sent && (r.t_s >= o.duration_s || r.state == controller::RunState::kReacting)) {
       ctl.requestStop();
@@ -141,6 +187,7 @@ int run(const Options& o) {
       {"brake_closings", ps.brake_closings},
       {"brake_slips", ps.brake_slips},
   };
+  if (stall.at_s >= 0.0) j["stalled_periods"] = stalled ? stall.periods : 0;
   for (const auto& [name, n] : controller::anomalyCounts(ctl.master().counters())) j[name] = n;
   j["wall_s"] = wall;
   std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';

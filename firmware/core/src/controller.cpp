@@ -191,7 +191,21 @@ void Controller::beginCycle(std::int64_t now_ns, std::int64_t grid_index) {
   master_.sendSync(now_ns);
   // A skipped period (an overrun) invalidates the one-period prediction: the platform moved for
   // more than T since the last SYNC, so plausibility cannot be judged against it this cycle.
-  if (grid_index - grid_index_ != 1) prediction_valid_ = false;
+  // The law still needs a length for a leg whose TPDO is missing: the estimate carried over the
+  // skipped periods under the force the drives kept applying (CtcController::coast), not the
+  // last length received, which is that many periods old while the other legs' are new. Fed
+  // such a mix after a stall (`stewart-sil --stall`, docs/control.md "Stalls"), the law
+  // commanded the force limit.
+  const std::int64_t skipped = grid_index - grid_index_ - 1;
+  prediction_coasted_ = false;
+  if (skipped != 0) {
+    const bool law = state_ == RunState::kRunning || (state_ == RunState::kStopping && slowing_);
+    if (skipped > 0 && prediction_valid_ && law) {
+      L_pred_ = ctc_.coast(static_cast<int>(skipped));
+      prediction_coasted_ = true;
+    }
+    prediction_valid_ = false;
+  }
   grid_index_ = grid_index;
   record_.cycle = static_cast<std::int64_t>(master_.counters().syncs);
   record_.sync_ns = now_ns;
@@ -236,8 +250,9 @@ void Controller::measure() {
       r.tpdo_last_after_sync_ns = std::max(r.tpdo_last_after_sync_ns, d.tpdo_ns - r.sync_ns);
     } else {
       r.tpdo_missing |= bit;
-      // Within the supervisor's tolerance the law runs on the one-cycle prediction.
-      if (prediction_valid_) r.L_m(n - 1) = L_pred_(n - 1);
+      // Within the supervisor's tolerance the law runs on the one-cycle prediction (or, after
+      // skipped periods, the estimate carried over them).
+      if (prediction_valid_ || prediction_coasted_) r.L_m(n - 1) = L_pred_(n - 1);
     }
     if (d.heartbeat_lost) r.heartbeat_lost |= bit;
     if (d.nmt_lost) r.nmt_lost |= bit;

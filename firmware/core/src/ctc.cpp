@@ -49,6 +49,23 @@ Vec6 CtcController::solveH(const Vec6& b) const {
   return jac_inv_.transpose() * y;
 }
 
+Vec6 CtcController::coast(int periods) {
+  // The period's leg accelerations held on: the prediction's own model of the period, which
+  // the loop has been realising (with the model's error the feedback removes, and no
+  // disturbance estimate in the guest's settings). Measured against the nominal model's forward
+  // dynamics under the force in flight, which is closer to the physics of a free flight but
+  // carries the model's bias without the disturbance observer, it gave the next commands the
+  // smaller jumps: after 3 missed periods at 50 Hz no force-limited cycle against one
+  // (`stewart-sil --stall 1.7:3:3456`, docs/control.md "Stalls").
+  const double T = cfg_.period_s;
+  for (int k = 0; k < periods; ++k) {
+    observer_.predict(Lddot_predicted_);
+    pose_mid_.head<3>() += T * d_.twist.head<3>();
+    pose_mid_.tail<3>() += T * model::angleRates(d_.kin.E, d_.twist.tail<3>());
+  }
+  return observer_.length();
+}
+
 CtcOutput CtcController::step(const Vec6& L_measured_m, double t_k_s, const Trajectory& reference) {
   CtcOutput out;
   const double T = cfg_.period_s;
@@ -75,6 +92,7 @@ CtcOutput CtcController::step(const Vec6& L_measured_m, double t_k_s, const Traj
   }
   const Vec6 L_now = observer_.length(), Ld_now = observer_.velocity();
   observer_.predict(Lddot_now);  // the a-priori estimate for the next SYNC
+  Lddot_predicted_ = Lddot_now;
   const Vec6 L_next = cfg_.predict ? observer_.length() : L_now;
   const Vec6 Ld_next = cfg_.predict ? observer_.velocity() : Ld_now;
   out.L_pred_m = L_next;

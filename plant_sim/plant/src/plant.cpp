@@ -450,6 +450,11 @@ void Plant::substep(double h) {
         "the plant's state is no longer finite at t = " + std::to_string(t_s_) + " s (diverged)");
 }
 
+void Plant::coast(double dt_s) {
+  if (!lockstep_) throw std::logic_error("Plant::coast is for a lockstep plant");
+  if (released_ && dt_s > 0.0) advanceTo(t_s_ + dt_s);
+}
+
 void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
   ++stats_.syncs;
   if (released_) {

@@ -1,5 +1,9 @@
 #include "stewart/sil/sil_rig.hpp"
 
+#include <stdexcept>
+
+#include "stewart/can/messages.hpp"
+
 namespace stewart::sil {
 
 SilRig::SilRig(const config::RigConfig& rig, const config::Scenario& scenario,
@@ -20,8 +24,14 @@ void SilRig::pump() {
       moved = true;
     }
     while (ctrl_ep_.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
-      ctl_.onFrame(f, now_);
       moved = true;
+      const int node = static_cast<int>(f.id) - static_cast<int>(can::cob::kTpdo1);
+      if (late_tpdo_nodes_ != 0 && !f.rtr && !f.extended && node >= 1 && node <= 6 &&
+          ((late_tpdo_nodes_ >> (node - 1)) & 1u)) {
+        late_.push_back(f);
+        continue;
+      }
+      ctl_.onFrame(f, now_);
     }
   }
 }
@@ -46,11 +56,26 @@ void SilRig::idle(std::int64_t dt_ns) {
   tick(now_ + dt_ns);
 }
 
+void SilRig::stall(int periods, std::uint8_t late_tpdo_nodes) {
+  if (periods < 0) throw std::invalid_argument("SilRig::stall: periods must be >= 0");
+  const std::int64_t T_ns = ctl_.settings().period_ns;
+  plant_.coast(static_cast<double>(periods) * static_cast<double>(T_ns) * 1e-9);
+  tick(now_ + periods * T_ns);
+  grid_ += periods;
+  late_tpdo_nodes_ = late_tpdo_nodes;
+}
+
 const controller::CycleRecord& SilRig::cycle() {
   tick(now_ + (grid_ == 0 ? 0 : ctl_.settings().period_ns));
   ctl_.beginCycle(now_, grid_++);
   pump();
   const controller::CycleRecord& r = ctl_.endCycle(now_);
+  if (late_tpdo_nodes_ != 0) {
+    // The held-back TPDOs arrive now, after the law and before the next SYNC.
+    late_tpdo_nodes_ = 0;
+    for (const can::Frame& f : late_) ctl_.onFrame(f, now_);
+    late_.clear();
+  }
   pump();
   return r;
 }

@@ -66,6 +66,13 @@ class CtcController {
   /// for a cycle whose lengths the law must not act on, e.g. one implausible by the supervisor's
   /// test. Not reported as saturated.
   void holdForce(bool held) { hold_force_ = held; }
+  /// `periods` more periods pass before the next step's SYNC (that SYNC comes late: the
+  /// controller missed grid points). The drives keep applying the force in flight until that
+  /// SYNC (a drive takes a new target only at a SYNC): the a-priori estimate is carried over the
+  /// extra periods with the leg accelerations of the period it was predicted for, and the FK's
+  /// warm start with it. Returns the lengths estimated for that SYNC [m]. Only after a step that
+  /// returned kOk. No allocation.
+  Vec6 coast(int periods);
   const CtcConfig& config() const { return cfg_; }
 
  private:
@@ -91,7 +98,8 @@ class CtcController {
   /// The last tick's w and its force before the limits: at d_'s state that force gives exactly
   /// Lddot = w, the limited one w + A^-1 (f_in_flight - f_law).
   Vec6 w_last_ = Vec6::Zero(), f_law_last_ = Vec6::Zero();
-  Vec6 w_model_last_ = Vec6::Zero();  ///< w less the estimated disturbance: what f_law gives
+  Vec6 w_model_last_ = Vec6::Zero();     ///< w less the estimated disturbance: what f_law gives
+  Vec6 Lddot_predicted_ = Vec6::Zero();  ///< the last prediction's leg accelerations [m/s^2]
   bool w_valid_ = false;
   bool limited_last_ = false;  ///< a limit cut the last command
   bool hold_disturbance_ = false;

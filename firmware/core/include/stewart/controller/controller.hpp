@@ -182,6 +182,7 @@ class Controller {
   /// The quantiser's carried rounding error [N] (error feedback while the law runs).
   Vec6 quant_error_N_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
+  bool prediction_coasted_ = false;  ///< L_pred_ carried over skipped periods (beginCycle)
   std::array<std::uint32_t, 6> emcys_seen_{};
   std::array<std::uint32_t, 6> tpdo_frames_seen_{};
   /// Per node, bit k: the cycle k cycles ago had no TPDO1 that a late one has not made up for

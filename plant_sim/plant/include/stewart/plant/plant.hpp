@@ -59,6 +59,10 @@ class Plant {
   /// Timers of the drives; in realtime also the physics up to `now_ns`.
   void poll(std::int64_t now_ns);
   std::int64_t nextDeadline() const;
+  /// Lockstep only: `dt_s` of physics pass without a SYNC, each drive keeping the target it
+  /// applies (a controller that stalled between two SYNCs while the platform moved on; the SIL's
+  /// SilRig::stall). Before release nothing moves.
+  void coast(double dt_s);
 
   bool released() const { return released_; }
   /// True once after each SYNC (for publishing the truth).

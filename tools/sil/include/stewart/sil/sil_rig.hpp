@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 #include "stewart/can/memory_bus.hpp"
 #include "stewart/controller/controller.hpp"
@@ -25,6 +26,12 @@ class SilRig {
   const controller::CycleRecord& cycle();
   /// Simulated time passes without SYNC (e.g. to let a heartbeat time out) [ns].
   void idle(std::int64_t dt_ns);
+  /// A stall of the whole rig, as the TCG guest has them: the controller misses `periods` grid
+  /// points (its next cycle() sends the SYNC that many periods late and counts the skip) while
+  /// the platform moves on under the targets the drives apply; in that next cycle the TPDO1 of
+  /// each node in `late_tpdo_nodes` (bit n-1 for node n) misses the deadline and reaches the
+  /// controller after the cycle's law, before the SYNC after it (a plant catching up).
+  void stall(int periods, std::uint8_t late_tpdo_nodes);
 
   controller::Controller& controller() { return ctl_; }
   plant::Plant& plant() { return plant_; }
@@ -40,6 +47,8 @@ class SilRig {
   plant::Plant plant_;
   controller::Controller ctl_;
   std::int64_t now_ = 0, grid_ = 0;
+  std::uint8_t late_tpdo_nodes_ = 0;  ///< stall(): TPDO1s held back in the next cycle
+  std::vector<can::Frame> late_;      ///< the frames held back
 };
 
 }  // namespace stewart::sil
