@@ -310,6 +310,32 @@ TEST(FaultBridge, AFullRateBabblerOnTheModelledBusLetsNothingButNmtThrough) {
   EXPECT_EQ(back[1].id, 0x181u) << "then the TPDO, after the SYNCs (higher identifier)";
 }
 
+TEST(FaultBridge, ABridgeBehindItsBusStillReadsTheSyncThatClosesTheWindow) {
+  // The bridge did not run for 100 ms with a babbler's window open (a stalled guest): the
+  // modelled bus owes 1538 frames of 65 us. One call carries at most 16 of them, so the bridge
+  // reads its inputs again within 16 frames of work, and the SYNC that closes the window ends
+  // the babbling there, however far behind the model is; then the SYNCs that waited go out.
+  Rig rg(
+      rulesFrom("bus_bitrate_bps = 1000000\n[[rule]]\nname = \"babbler\"\n"
+                "direction = \"to_controller\"\naction = \"inject\"\nid = 0x001\n"
+                "data = [0]\nfull_rate = true\nfrom_sync = 1\nuntil_sync = 2\n",
+                "behind"));
+  rg.sync();
+  rg.advance(100'000'000);
+  EXPECT_LE(rg.atController().size(), 16u) << "one call's frames";
+  rg.advance(0);
+  EXPECT_LE(rg.atController().size(), 16u);
+  rg.sync();  // SYNC 2: the window closes at the next arbitration
+  for (int k = 0; k < 10; ++k) rg.advance(100'000);  // 1 ms: the SYNCs' bit times pass
+  const auto after = rg.atController();
+  ASSERT_LE(after.size(), 1u) << "at most the babbler's frame that was on the bus";
+  const auto p = rg.atPlant();
+  ASSERT_EQ(p.size(), 2u) << "the two SYNCs, behind the babbler";
+  EXPECT_EQ(p[0].id, 0x080u);
+  EXPECT_EQ(p[1].id, 0x080u);
+  EXPECT_LE(rg.bridge().stats().applied[0], 33u);
+}
+
 TEST(FaultBridge, ABrokenRulesFileIsRefusedWithItsLineAndKey) {
   const std::pair<std::string, std::string> cases[] = {
       {"[[rule]]\ndirection = \"to_plant\"\ncob_id = 0x201\naction = \"explode\"\n", "action"},

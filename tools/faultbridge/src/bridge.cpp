@@ -16,6 +16,13 @@ constexpr std::size_t kDelayCapacity = 8192;
 // txqueuelen is 10 by default); a frame beyond this is dropped and counted.
 constexpr std::size_t kBusQueueCapacity = 1024;
 constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
+// Frames the modelled bus carries per call before the bridge reads its inputs again: 16 frames
+// are 1.0-2.2 ms of bus at 1 Mbit/s. Without a limit a bridge that cannot send a frame in its
+// bit time (the TCG guest takes longer than a babbler's 65 us per send) caught up on ever longer
+// backlogs and read nothing in between: the SYNC that closes a window was counted seconds late,
+// and case 21's babbler ran for 7 s instead of its 10 SYNCs (105 376 frames, the plant starved
+// of SYNCs from then on; docs/reliability.md).
+constexpr int kBusFramesPerServe = 16;
 using A = config::FaultRule::Action;
 using D = config::FaultRule::Direction;
 }  // namespace
@@ -80,9 +87,9 @@ void Bridge::serveBus(std::int64_t now_ns) {
     if (open && !babbling_[k]) next_inject_[k] = now_ns;  // waiting since
     babbling_[k] = open;
   }
-  for (;;) {
+  for (int carried = 0;; ++carried) {
     if (on_bus_) {
-      if (bus_free_ns_ > now_ns) return;
+      if (bus_free_ns_ > now_ns || carried >= kBusFramesPerServe) return;
       on_bus_ = false;
       ++stats_.bus_frames;
       const int rule = on_bus_frame_.rule;
