@@ -20,7 +20,6 @@ import math
 import os
 import signal
 import subprocess
-import tempfile
 import threading
 import time
 import tomllib
@@ -29,7 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .paths import CONFIG_DIR, RESULTS_DIR, ROOT, binary, import_lcm_types, write_rig_variant
+from .paths import (
+    CONFIG_DIR,
+    RESULTS_DIR,
+    ROOT,
+    binary,
+    import_lcm_types,
+    use_mpl_config_dir,
+    write_rig_variant,
+)
 from .report import FAULTS
 from .rig import (
     GUEST_RT_SLOW_PEER,
@@ -1225,7 +1232,7 @@ def _plot(
     sync_ns: np.ndarray,
     cyc: np.ndarray,
 ) -> None:
-    os.environ.setdefault("MPLCONFIGDIR", tempfile.mkdtemp(prefix="mpl-"))
+    use_mpl_config_dir()
     import matplotlib
 
     matplotlib.use("Agg")

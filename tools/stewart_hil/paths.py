@@ -12,6 +12,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = ROOT / "config"
 RESULTS_DIR = ROOT / "results"
+# Matplotlib's config and font cache, kept across processes and mounted writable in the test
+# guest (vm.run_in_vm): a fresh directory per process made each one build the font cache, 57 s
+# of a `stewart-hil run` in the TCG guest (docs/benchmarks.md).
+MPL_CONFIG_DIR = ROOT / ".cache" / "matplotlib"
 PRESET_DIRS = {"default": "build", "asan": "build-asan", "release": "build-release"}
 
 
@@ -52,6 +56,37 @@ def import_lcm_types() -> object:
     if path not in sys.path:
         sys.path.insert(0, path)
     return importlib.import_module("stewart_lcm")
+
+
+def use_mpl_config_dir() -> None:
+    """Sets MPLCONFIGDIR to MPL_CONFIG_DIR unless it is set; a temporary directory where that
+    cannot be written (a read-only clone), as matplotlib would make with a warning."""
+    if os.environ.get("MPLCONFIGDIR"):
+        return
+    try:
+        MPL_CONFIG_DIR.mkdir(parents=True, exist_ok=True)
+        writable = os.access(MPL_CONFIG_DIR, os.W_OK)
+    except OSError:
+        writable = False
+    if writable:
+        os.environ["MPLCONFIGDIR"] = str(MPL_CONFIG_DIR)
+    else:
+        import tempfile
+
+        os.environ["MPLCONFIGDIR"] = tempfile.mkdtemp(prefix="mpl-")
+
+
+def warm_mpl_cache() -> None:
+    """Builds matplotlib's font cache in MPL_CONFIG_DIR here, where it takes seconds, before a
+    guest whose processes would each take a minute for it (no-op once it exists)."""
+    import sys
+
+    if list(MPL_CONFIG_DIR.glob("fontlist-*.json")):
+        return
+    MPL_CONFIG_DIR.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "MPLCONFIGDIR": str(MPL_CONFIG_DIR)}
+    cmd = [sys.executable, "-c", "import matplotlib.font_manager"]
+    subprocess.run(cmd, env=env, capture_output=True, timeout=300, check=False)
 
 
 def write_rig_variant(out_dir: Path, values: dict[str, str]) -> Path:

@@ -14,13 +14,12 @@ import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from . import progress, report
-from .paths import RESULTS_DIR, ROOT, bin_dir, binary
+from .paths import RESULTS_DIR, ROOT, bin_dir, binary, use_mpl_config_dir
 
 IFACE = "vcan0"
 PLANT_IFACE = "vcan1"  # the plant's bus when stewart-faultbridge sits between (--faults)
@@ -336,7 +335,7 @@ def _run_here(o: RunOptions) -> int:
     clock = "realtime" if o.clock == "auto" else o.clock
     out = Path(o.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    os.environ.setdefault("MPLCONFIGDIR", tempfile.mkdtemp(prefix="mpl-"))
+    use_mpl_config_dir()
     url = os.environ.get("LCM_DEFAULT_URL", LCM_URL)
     if not url.endswith("ttl=0"):
         raise RigError(f"LCM URL {url} must end with ttl=0 (nothing may leave this machine)")

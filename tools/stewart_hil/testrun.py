@@ -147,7 +147,10 @@ def _tier(preset: str, tally: Tally, python: str, pytest_args: list[str]) -> Non
     env = dict(os.environ)
     env["STEWART_HIL_BIN"] = str(build_dir / "bin")
     env["STEWART_HIL_PRESET"] = preset
-    args = ["-m", "not hil", *pytest_args]
+    # One pytest-xdist worker per core: the unit tier's tests are independent (each in its own
+    # tmp_path) and most of their time is one single-threaded stewart-sil or pip at a time. On
+    # this 2-core machine: 89 s instead of 170 s (docs/benchmarks.md).
+    args = ["-m", "not hil", "-n", "auto", *pytest_args]
     run_pytest(f"pytest [{preset}]", reports / "pytest.xml", tally, python, args, env)
 
 

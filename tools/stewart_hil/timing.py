@@ -23,7 +23,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -32,7 +31,7 @@ import numpy as np
 
 from . import canlog, cyclictest, report
 from .busload import busload
-from .paths import RESULTS_DIR, ROOT, bin_dir, binary, write_rig_variant
+from .paths import RESULTS_DIR, ROOT, bin_dir, binary, use_mpl_config_dir, write_rig_variant
 from .rig import (
     IFACE,
     LCM_URL,
@@ -812,7 +811,7 @@ def run_timing(
         cmd += ["--repeat", str(repeat), "--stall-every", str(stall_every)]
         cmd += ["--baseline", baseline]
         return run_in_vm(cmd, rwdirs=[out])
-    os.environ.setdefault("MPLCONFIGDIR", tempfile.mkdtemp(prefix="mpl-"))
+    use_mpl_config_dir()
     points = []
     for rate in rates:
         for loaded in (False, True) if load else (False,):

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from . import progress
-from .paths import ROOT
+from .paths import MPL_CONFIG_DIR, ROOT, warm_mpl_cache
 
 KERNEL_DIR = ROOT / ".cache" / "vm-kernel"
 HIL_ENV = ROOT / "tools" / "vm" / "hil-env.sh"
@@ -65,7 +65,9 @@ def _env() -> dict[str, str]:
 
 
 def _command(cmd: list[str], rwdirs: list[Path], kvm: bool, memory: str, cpus: int) -> list[str]:
-    guest = shlex.join(["env", "STEWART_HIL_GUEST=1", "bash", str(HIL_ENV), *cmd])
+    guest = shlex.join(
+        ["env", "STEWART_HIL_GUEST=1", f"MPLCONFIGDIR={MPL_CONFIG_DIR}", "bash", str(HIL_ENV), *cmd]
+    )
     argv = [_vng(), "--run", str(kernel_image()), "--force-9p", "--memory", memory]
     argv += ["--cpus", str(cpus), "--cwd", str(Path.cwd())]
     if not kvm:
@@ -185,7 +187,8 @@ def run_in_vm(
 ) -> int:
     """Runs `cmd` in the guest and returns its exit code; raises VmError on a boot failure."""
     use_kvm = kvm == "on" or (kvm == "auto" and kvm_works())
-    argv = _command(cmd, rwdirs or [], use_kvm, memory, cpus)
+    warm_mpl_cache()  # the guest's processes share it (paths.MPL_CONFIG_DIR)
+    argv = _command(cmd, [*(rwdirs or []), MPL_CONFIG_DIR], use_kvm, memory, cpus)
     if not quiet:
         print(
             f"stewart-hil vm: booting {kernel_image().name} ({'KVM' if use_kvm else 'TCG'})",
