@@ -414,6 +414,29 @@ TEST(Controller, SafeStopSlowsDownUnderTheLawThenQuickStopsDrivesAtRestOntoTheir
   }
 }
 
+TEST(Controller, AReactionDuringTheSlowdownStillEndsTheStop) {
+  // The stop is asked for once. Node 4's TPDOs lost from 0.21 s, inside the slowdown (it lasts
+  // stop_slowdown_s plus the settling time, > 0.1 s): the supervisor reacts after
+  // missing_tpdo_cycles, the drives are quick stopped, and the stop then ends as any other
+  // (drives disabled, NMT pre-operational), with the reaction kept in the verdict; it used to
+  // stay reacting until a fault reset.
+  config::RigConfig r = rig();
+  Rig rg(r, "[[event]]\nat_s = 0.21\nkind = \"drop_tpdo\"\nnode = 4\nduration_s = 0.05\n",
+         "slowdown");
+  for (int k = 0; k < 100; ++k) rg.cycle();  // running to 0.2 s at 500 Hz
+  ASSERT_EQ(rg.ctl().state(), RunState::kRunning);
+  rg.ctl().requestStop();
+  bool reacted = false;
+  for (int k = 0; k < 2000 && !rg.ctl().finished(); ++k) {
+    const CycleRecord& c = rg.cycle();
+    reacted = reacted || c.faults != 0;
+    EXPECT_NE(c.state, RunState::kReacting) << c.cycle;
+  }
+  EXPECT_TRUE(reacted);
+  EXPECT_EQ(rg.ctl().state(), RunState::kStopped) << rg.ctl().error();
+  EXPECT_EQ(rg.ctl().supervisor().verdict().cause, fault::kMissingTpdo);
+}
+
 TEST(Controller, FaultRecordHoldsTheLastCyclesUpToTheLatch) {
   config::RigConfig r = rig();
   r.supervisor.record_cycles = 50;

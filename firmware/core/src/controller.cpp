@@ -452,11 +452,19 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
     }
     case RunState::kStopping: {
       if (slowing_) {
-        // The controlled slowdown: the law and the supervisor as in running (a reaction there:
-        // kReacting, quick stop from here on), for the reference's slowdown and the settling
-        // time of the outer loop after it.
+        // The controlled slowdown: the law and the supervisor as in running, for the
+        // reference's slowdown and the settling time of the outer loop after it. A reaction
+        // there quick stops the drives (running() commanded it) and the stop goes on from
+        // there, quick stopped: the stop was asked for once, and a rig left reacting waited
+        // for a fault reset nobody sends (a `stewart-hil run` in the guest ran on for 150 s
+        // after its 0.5 s, 2026-12-17).
         running(cwd, f);
-        if (state_ != RunState::kStopping) break;
+        if (state_ == RunState::kReacting) {
+          state_ = RunState::kStopping;
+          slowing_ = false;
+          phase_cycles_ = 0;
+          break;
+        }
         if (--slowdown_cycles_ <= 0) {
           slowing_ = false;
           phase_cycles_ = 0;
