@@ -13,8 +13,8 @@ ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = ROOT / "config"
 RESULTS_DIR = ROOT / "results"
 # Matplotlib's config and font cache, kept across processes and mounted writable in the test
-# guest (vm.run_in_vm): a fresh directory per process made each one build the font cache, 57 s
-# of a `stewart-hil run` in the TCG guest (docs/benchmarks.md).
+# guest (vm.run_in_vm): a fresh directory per process made each one build the font cache, 30 s
+# of each guest process that imports matplotlib (81.8 s instead of 52.2 s, docs/benchmarks.md).
 MPL_CONFIG_DIR = ROOT / ".cache" / "matplotlib"
 PRESET_DIRS = {"default": "build", "asan": "build-asan", "release": "build-release"}
 
@@ -78,7 +78,7 @@ def use_mpl_config_dir() -> None:
 
 def warm_mpl_cache() -> None:
     """Builds matplotlib's font cache in MPL_CONFIG_DIR here, where it takes seconds, before a
-    guest whose processes would each take a minute for it (no-op once it exists)."""
+    guest whose processes would each take half a minute for it (no-op once it exists)."""
     import sys
 
     if list(MPL_CONFIG_DIR.glob("fontlist-*.json")):
