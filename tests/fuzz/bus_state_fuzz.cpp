@@ -11,8 +11,10 @@
 //   controller: every commanded force within +-0x6072; no enable command (shutdown, switch on,
 //   enable operation) once it reacted or stopped; no drive of the plant enabled except through
 //   the sequence; no exception (a diverging plant throws).
-//   bus_state_fuzz --target drive|controller [--seconds S] [--executions N] [--min-executions N]
-//                  [--seed N]   (runs S seconds, or until N executions if given first)
+//   bus_state_fuzz --target drive|controller [--executions N] [--seconds S] [--min-executions N]
+//                  [--seed N]
+// Runs until N executions (a seeded run: the same inputs on every machine) or S seconds, whichever
+// comes first; with only one of the two given, only that one ends the run (no limit at all: 10 s).
 // Prints "executions: N"; exits 1 on a violation or below the minimum execution count, 2 on usage.
 #include <chrono>
 #include <cstdio>
@@ -274,7 +276,7 @@ int usage(const char* msg) {
 
 int main(int argc, char** argv) {
   std::string target;
-  double seconds = 10;
+  double seconds = -1;  // < 0: not given
   long min_exec = 0, max_exec = -1;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -294,27 +296,37 @@ int main(int argc, char** argv) {
       return usage(("unknown flag " + a).c_str());
   }
   if (target != "drive" && target != "controller") return usage("--target drive|controller");
+  if (seconds < 0 && max_exec < 0) seconds = 10;
   g_rng.seed(g_seed);
-  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  const auto start = std::chrono::steady_clock::now();
+  const auto end = start + std::chrono::duration<double>(seconds);
+  auto more = [&](long executions) {
+    if (max_exec >= 0 && executions >= max_exec) return false;
+    return seconds < 0 || std::chrono::steady_clock::now() < end;
+  };
   long executions = 0;
   try {
     if (target == "drive") {
       DriveTarget t;
-      while (std::chrono::steady_clock::now() < end && (max_exec < 0 || executions < max_exec)) {
-        for (int j = 0; j < 1000; ++j, ++g_step, ++executions) t.step();
+      while (more(executions)) {
+        for (int j = 0; j < 1000 && (max_exec < 0 || executions < max_exec); ++j, ++g_step)
+          t.step(), ++executions;
       }
     } else {
       const config::RigConfig rig =
           config::loadRigConfig(std::string(STEWART_CONFIG_DIR) + "/rig.toml");
       ControllerTarget t(rig);
-      while (std::chrono::steady_clock::now() < end && (max_exec < 0 || executions < max_exec)) {
-        for (int j = 0; j < 100; ++j, ++g_step) executions += t.step();
+      while (more(executions)) {
+        for (int j = 0; j < 100 && (max_exec < 0 || executions < max_exec); ++j, ++g_step)
+          executions += t.step();
       }
     }
   } catch (const std::exception& e) {
     violation(std::string("exception: ") + e.what());
   }
-  std::printf("executions: %ld\n", executions);
+  const double elapsed_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("executions: %ld in %.1f s (seed %llu)\n", executions, elapsed_s, g_seed);
   if (executions < min_exec) {
     std::printf("below the minimum of %ld executions\n", min_exec);
     return 1;

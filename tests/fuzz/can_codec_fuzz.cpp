@@ -1,8 +1,11 @@
 // Random and replay fuzz driver for the C++ CAN decoders (gcc, no libFuzzer needed): replays the
 // corpus in can_protocol/fuzz/corpus, then mutates it and generates random frames for a bounded
-// time. Every input goes through decode() and each specific decoder; any decoded message must
-// re-encode to the very same frame. Run under ASan+UBSan by the asan preset's ctest.
-//   can_codec_fuzz --corpus DIR [--seconds S] [--min-executions N] [--seed N]
+// number of executions or a bounded time. Every input goes through decode() and each specific
+// decoder; any decoded message must re-encode to the very same frame. Run under ASan+UBSan by the
+// asan preset's ctest.
+//   can_codec_fuzz --corpus DIR [--executions N] [--seconds S] [--min-executions N] [--seed N]
+// Runs until N executions (seeded: the same inputs on every machine) or S seconds, whichever comes
+// first; with only one of the two given only that one ends the run (neither: 5 s).
 // Prints "executions: N"; exits 1 on a property failure or below the minimum execution count.
 #include <chrono>
 #include <cstdio>
@@ -63,8 +66,8 @@ void check(const Frame& f) {
 
 int main(int argc, char** argv) {
   std::string corpus;
-  double seconds = 5.0;
-  long long min_execs = 0;
+  double seconds = -1;  // < 0: not given
+  long long min_execs = 0, max_execs = -1;
   unsigned long long seed = 1;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
@@ -74,6 +77,8 @@ int main(int argc, char** argv) {
       seconds = std::atof(argv[i + 1]);
     else if (a == "--min-executions")
       min_execs = std::atoll(argv[i + 1]);
+    else if (a == "--executions")
+      max_execs = std::atoll(argv[i + 1]);
     else if (a == "--seed")
       seed = std::strtoull(argv[i + 1], nullptr, 0);
     else {
@@ -97,10 +102,13 @@ int main(int argc, char** argv) {
     check(f);
     ++execs;
   }
+  if (seconds < 0 && max_execs < 0) seconds = 5.0;
   std::mt19937_64 rng(seed);
-  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-  while (std::chrono::steady_clock::now() < end) {
-    for (int batch = 0; batch < 4096; ++batch, ++execs) {
+  const auto start = std::chrono::steady_clock::now();
+  const auto end = start + std::chrono::duration<double>(seconds);
+  auto below_count = [&] { return max_execs < 0 || execs < max_execs; };
+  while (below_count() && (seconds < 0 || std::chrono::steady_clock::now() < end)) {
+    for (int batch = 0; batch < 4096 && below_count(); ++batch, ++execs) {
       Frame f;
       const std::uint64_t r = rng();
       if (!seeds.empty() && (r & 3) != 0) {  // mutate a seed: 3 in 4
@@ -134,8 +142,10 @@ int main(int argc, char** argv) {
       check(f);
     }
   }
+  const double elapsed_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::printf("executions: %lld (corpus %zu, %.1f s, seed %llu), property failures: %ld\n", execs,
-              seeds.size(), seconds, seed, g_failures);
+              seeds.size(), elapsed_s, seed, g_failures);
   if (g_failures > 0) return 1;
   if (execs < min_execs) {
     std::fprintf(stderr, "can_codec_fuzz: error: %lld executions, below the minimum %lld\n", execs,
