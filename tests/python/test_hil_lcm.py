@@ -74,7 +74,7 @@ def logged_run(tmp_path_factory):
     mon = DropCountingMonitor()
     try:
         cmd = [sys.executable, "-m", "stewart_hil.cli", "run", "--clock", "lockstep"]
-        cmd += ["--duration", "0.3", "--out", str(out)]
+        cmd += ["--duration", "0.3", "--out", str(out), "--no-plots"]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
         assert r.returncode == 0, r.stdout + r.stderr
         seen = mon.drain()

@@ -22,7 +22,7 @@ def test_run_takes_the_native_path_where_the_kernel_has_vcan(tmp_path):
     out = tmp_path / "run"
     try:
         cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "stewart_hil.cli", "run"]
-        cmd += ["--clock", "lockstep", "--duration", "0.3", "--out", str(out)]
+        cmd += ["--clock", "lockstep", "--duration", "0.3", "--out", str(out), "--no-plots"]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
     finally:
         subprocess.run(["ip", "netns", "del", ns], check=False)

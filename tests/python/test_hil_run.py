@@ -65,7 +65,7 @@ def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(tmp_pat
     )
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "stewart_hil.cli", "run", "--clock", "lockstep"]
-    cmd += ["--duration", "0.5", "--faults", str(rules), "--out", str(out)]
+    cmd += ["--duration", "0.5", "--faults", str(rules), "--out", str(out), "--no-plots"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
     assert r.returncode == 0, r.stdout + r.stderr
     fb = json.loads((out / "faultbridge.json").read_text())
@@ -75,6 +75,9 @@ def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(tmp_pat
     assert ctl["state"] == "stopped" and not ctl["reaction"]
     assert 0 < applied <= ctl["cycles"] - 99
     assert f"fault bridge: node 1 TPDO1 late x{applied}" in r.stdout
+    # --no-plots: the same summary and log, no PNG (the first test checks the plots).
+    assert (out / "summary.md").stat().st_size > 0 and not list(out.glob("*.png"))
+    assert "(no plots: --no-plots)" in r.stdout
     log = lcm.EventLog(str(out / "rig.lcmlog"), "r")
     injections = [ev for ev in log if ev.channel == "FAULT_INJECTION"]
     assert len(injections) == applied

@@ -57,6 +57,20 @@ def known_events(tmp_path: Path) -> list[tuple[int, str, bytes]]:
     return events
 
 
+def test_report_without_plots_writes_the_same_summary_and_no_png(tmp_path):
+    log = tmp_path / "rig.lcmlog"
+    write_log(log)
+    with_plots = report.report(log, tmp_path / "with")
+    without = report.report(log, tmp_path / "without", plots=False)
+    assert without == with_plots
+    assert (tmp_path / "without" / "summary.json").read_text() == (
+        tmp_path / "with" / "summary.json"
+    ).read_text()
+    assert not list((tmp_path / "without").glob("*.png"))
+    assert list((tmp_path / "with").glob("*.png"))
+    assert "![" not in (tmp_path / "without" / "summary.md").read_text()
+
+
 def test_report_of_a_known_log_gives_the_known_figures(tmp_path):
     log = tmp_path / "rig.lcmlog"
     write_log(log)

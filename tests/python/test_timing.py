@@ -34,7 +34,7 @@ def _report(pt: timing.Point, verdicts: list[timing.Verdict]) -> str:
 
 def test_timing_is_within_the_same_run_baseline(tmp_path):
     require_hil_env()
-    pt = timing.run_point(RATE_HZ, False, False, DURATION_S, tmp_path)
+    pt = timing.run_point(RATE_HZ, False, False, DURATION_S, tmp_path, plot=False)
     verdicts = timing.evaluate(pt)
     print(_report(pt, verdicts))
     assert pt.cycles >= 0.9 * DURATION_S * RATE_HZ, pt.cycles
@@ -44,7 +44,9 @@ def test_timing_is_within_the_same_run_baseline(tmp_path):
 
 def test_the_negative_control_makes_the_timing_checks_fail(tmp_path):
     require_hil_env()
-    pt = timing.run_point(RATE_HZ, False, False, DURATION_S, tmp_path, stall_every=STALL_EVERY)
+    pt = timing.run_point(
+        RATE_HZ, False, False, DURATION_S, tmp_path, stall_every=STALL_EVERY, plot=False
+    )
     verdicts = {v.check: v for v in timing.evaluate(pt)}
     print(_report(pt, list(verdicts.values())))
     latency = next(v for k, v in verdicts.items() if k.startswith("p99 wake-up latency"))

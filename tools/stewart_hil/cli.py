@@ -58,6 +58,11 @@ def _parser() -> argparse.ArgumentParser:
         help="fault rules (docs/reliability.md): the plant on vcan1, stewart-faultbridge between",
     )
     run.add_argument("--out", type=Path, help="output directory (default: results/run/<time>)")
+    run.add_argument(
+        "--no-plots",
+        action="store_true",
+        help="summary, log and CSV without the PNGs (a minute less per run in the TCG guest)",
+    )
     flt = sub.add_parser(
         "faults", help="the fault catalog: each case injected, measured, one table and plots"
     )
@@ -234,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
                     scenario=args.scenario,
                     faults=args.faults,
                     out=args.out,
+                    plots=not args.no_plots,
                 )
             )
         if args.command == "faults":

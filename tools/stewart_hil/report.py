@@ -400,20 +400,20 @@ def export(
     return done
 
 
-def report(log: Path, out: Path | None = None) -> dict:
-    """Reads `log`, writes summary.json, summary.md and PNG plots into `out` (default: the
-    log's directory) and returns the summary."""
+def report(log: Path, out: Path | None = None, plots: bool = True) -> dict:
+    """Reads `log`, writes summary.json, summary.md and (with `plots`) PNG plots into `out`
+    (default: the log's directory) and returns the summary."""
     s = read_log(log)
     out = out or log.parent
     out.mkdir(parents=True, exist_ok=True)
     cycles = canlog.cycles(s.frames) if s.frames is not None else None
     summary = summarize(s, cycles)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plots = _plots(s, out) if s.has_telemetry else []
-    if cycles is not None:
-        plots += canlog.plots(cycles, out, lockstep=s.lockstep)
+    pngs = _plots(s, out) if s.has_telemetry and plots else []
+    if cycles is not None and plots:
+        pngs += canlog.plots(cycles, out, lockstep=s.lockstep)
     md = ["# Rig run", "", f"Log: `{log}`", "", "```", summary_text(summary), "```", ""]
     md += _table(summary)
-    md += [f"![{p.stem}]({p.name})" for p in plots]
+    md += [f"![{p.stem}]({p.name})" for p in pngs]
     (out / "summary.md").write_text("\n".join(md) + "\n")
     return summary

@@ -108,6 +108,9 @@ class RunOptions:
     faults: Path | None = None
     out: Path | None = None
     animate_s: float | None = None  # render the first S seconds of the platform (report)
+    # The report's PNGs. Off, the run writes the same summary, log and CSV: matplotlib's import
+    # and rendering are most of a short run's report in the TCG guest (docs/benchmarks.md).
+    plots: bool = True
 
 
 def _here() -> bool:
@@ -128,6 +131,8 @@ def _args(o: RunOptions) -> list[str]:
         a += ["--faults", str(Path(o.faults).resolve())]
     if o.out:
         a += ["--out", str(Path(o.out).resolve())]
+    if not o.plots:
+        a += ["--no-plots"]
     return a
 
 
@@ -155,7 +160,7 @@ def run_rig(o: RunOptions) -> int:
     out.mkdir(parents=True, exist_ok=True)
     rc = run_in_vm([*cmd, *_args(o)], rwdirs=[RESULTS_DIR.resolve(), out.resolve()])
     # The report reads only the run's files: here it takes seconds, in the TCG guest minutes.
-    return finish(out.resolve(), bool(o.faults), o.animate_s) if rc == 0 else rc
+    return finish(out.resolve(), bool(o.faults), o.animate_s, o.plots) if rc == 0 else rc
 
 
 def _wait_for(path: Path, text: str, proc: subprocess.Popen, name: str, timeout_s: float) -> None:
@@ -328,7 +333,7 @@ def _run_in_netns(o: RunOptions) -> int:
     except NetnsError as e:
         raise RigError(str(e)) from e
     # As from the guest: the report (and the animation, which is no flag of `run`) here.
-    return finish(out, bool(o.faults), o.animate_s) if rc == 0 else rc
+    return finish(out, bool(o.faults), o.animate_s, o.plots) if rc == 0 else rc
 
 
 def _run_here(o: RunOptions) -> int:
@@ -394,18 +399,19 @@ def _run_here(o: RunOptions) -> int:
         )
     if os.environ.get(REPORT_ENV) == "host":
         return 0
-    return finish(out, bool(o.faults), o.animate_s)
+    return finish(out, bool(o.faults), o.animate_s, o.plots)
 
 
-def finish(out: Path, faults: bool, animate_s: float | None = None) -> int:
+def finish(out: Path, faults: bool, animate_s: float | None = None, plots: bool = True) -> int:
     """The report of a finished run from its directory (log and the processes' summaries),
-    printed; where the processes ran (the guest) need not be where this runs."""
+    printed; where the processes ran (the guest) need not be where this runs. `plots`: also the
+    PNGs."""
     log = out / "rig.lcmlog"
     process = json.loads((out / "controller.json").read_text())
     bridged = json.loads((out / "can2lcm.json").read_text())
     t0 = time.monotonic()
     print(f"stewart-hil run: the report from {log.name} ...", flush=True)
-    summary = report.report(log, out)
+    summary = report.report(log, out, plots=plots)
     print(f"stewart-hil run: report done in {time.monotonic() - t0:.0f} s", flush=True)
     print(report.summary_text(summary))
     print(
@@ -444,5 +450,5 @@ def finish(out: Path, faults: bool, animate_s: float | None = None) -> int:
             f"animation of the first {animate_s:g} s: {path.name} ({time.monotonic() - t0:.0f} s)"
         )
     where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
-    print(f"log, CSV, summary and plots: {where}")
+    print(f"log, CSV, summary{' and plots' if plots else ' (no plots: --no-plots)'}: {where}")
     return 0

@@ -471,6 +471,7 @@ def run_point(
     stall_every: int = 0,
     repeat: int = 0,
     baseline: str = "traffic",
+    plot: bool = True,
 ) -> Point:
     """Measures one point (see the module's docstring) in three sessions: the baseline's first
     half, the controller's run, the baseline's second half. With `baseline` "traffic" each
@@ -481,7 +482,7 @@ def run_point(
     `stall_every` > 0 adds the negative control to the run: stewart-stall spins 1.5 periods
     on the controller's CPU every that many periods plus 0.37 of one, so that the stall's phase
     sweeps the controller's period (a fixed phase could always end a stall just after a
-    deadline and hide it in a short latency)."""
+    deadline and hide it in a short latency). `plot`: also histograms.png."""
     if baseline not in BASELINES:
         raise RigError(f"baseline must be one of {', '.join(BASELINES)}, got {baseline!r}")
     env = "TCG guest" if in_guest() else "native"
@@ -558,7 +559,8 @@ def run_point(
     bridged = json.loads((run_dir / "can2lcm.json").read_text())
     plant_js = json.loads((run_dir / "plant.json").read_text() or "{}")
     _fill(pt, js, bridged, plant_js, base, run_dir / "timing.lcmlog", b)
-    _plot(pt, base, d / "histograms.png")
+    if plot:  # matplotlib's import alone takes about a minute in the TCG guest
+        _plot(pt, base, d / "histograms.png")
     (d / "point.json").write_text(json.dumps(_public(pt), indent=2) + "\n")
     return pt
 
