@@ -10,11 +10,17 @@ import os
 import re
 import subprocess
 import sys
+import tomllib
 
 import pytest
-from stewart_hil import report
+from stewart_hil import report, rig
 
 pytestmark = pytest.mark.hil
+
+
+def ctl_config_value(path, key: str) -> float:
+    """A [controller] value of a rig file."""
+    return tomllib.loads(path.read_text())["controller"][key]
 
 
 def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
@@ -49,6 +55,10 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
     assert re.match(r"rig: +\d+ % \(t [0-9.]+ of 0.5 s\), cycle \d+, ", shown[0]), shown[0]
     # The lockstep run says so instead of showing wake-up latencies of zero.
     assert printed["clock"] == "lockstep" and "lockstep: no wake-up latency" in r.stdout
+    # In the TCG guest its wall-time watchdogs outlast the guest's freezes (rig.GUEST_LOCKSTEP).
+    if rig.in_guest():
+        assert "lockstep in the TCG guest: config/rig.toml with" in r.stdout, r.stdout
+        assert ctl_config_value(out / "guest-lockstep" / "rig.toml", "sdo_timeout_s") == 2.0
 
 
 def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(tmp_path, lcm_url):

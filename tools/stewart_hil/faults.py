@@ -227,7 +227,7 @@ def _cases() -> list[Case]:
             "2",
             "TPDO1 of one drive lost for good",
             f"drop node 2's TPDO1 from SYNC 60 on ({N_MISSING} cycles: the reaction's; in "
-            "lockstep each missing TPDO costs its 1 s wait)",
+            "lockstep each missing TPDO costs its 2 s wait)",
             Expect(
                 "missing TPDO",
                 (N_MISSING - 1, N_MISSING - 1),
@@ -611,7 +611,7 @@ def _cases() -> list[Case]:
                 from_sync=AT_SYNC,
                 until_sync=AT_SYNC + 1,
             ),
-            # a reset drive sends no TPDOs: lockstep would wait 1 s in each remaining cycle
+            # a reset drive sends no TPDOs: lockstep would wait 2 s in each remaining cycle
             clock="realtime",
         ),
         Case(

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import progress, report
-from .paths import RESULTS_DIR, ROOT, bin_dir, binary, use_mpl_config_dir
+from .paths import RESULTS_DIR, ROOT, bin_dir, binary, use_mpl_config_dir, write_rig_variant
 
 IFACE = "vcan0"
 PLANT_IFACE = "vcan1"  # the plant's bus when stewart-faultbridge sits between (--faults)
@@ -35,6 +35,21 @@ LOGGER_PROBE = "STEWART_LOGGER_PROBE"  # published until the logger has written 
 # with the cheaper plant it took about a third of that, and one CI run's log lost 35 frames and
 # 4 telemetry messages. 10 ms is the pace the logger was seen to keep.
 GUEST_LOCKSTEP_MIN_PERIOD_MS = 10.0
+# The heartbeat times of a lockstep run in the guest (rig-file keys). Lockstep takes the guest's
+# timing out of the cycle, but the heartbeats are wall time, and the TCG guest at times freezes
+# whole (its longest freeze seen: 996 ms, a truth gap of the realtime soak of 2026-12-17): with
+# config/rig.toml's 200 ms consumer time (0x1016) every drive reacted, and with its 250 ms
+# drive timeout the master declared a drive lost. Reproduced by stopping the whole guest from
+# outside (qemu SIGSTOP for 0.6 s every 4.6 s, lockstep runs of 3 s, docs/reliability.md): one
+# run reacted with EMCY (every drive's consumer timed out), one with "drive heartbeat lost";
+# with 1.2 s freezes, one boot failed on the 0.5 s SDO timeout. Twice the longest freeze: 2 s for
+# all three. A real loss still shows, 2 s later; the catalog's heartbeat cases use their own
+# settings (faults.RT). The enable and stop timeouts count cycles, which a freeze does not run.
+GUEST_LOCKSTEP = {
+    "drive_consumer_time_ms": "2000",
+    "drive_heartbeat_timeout_ms": "2000",
+    "sdo_timeout_s": "2.0",
+}
 REPORT_ENV = "STEWART_HIL_REPORT"  # "host": the guest's run leaves the report to the host
 
 
@@ -345,6 +360,11 @@ def _run_here(o: RunOptions) -> int:
     if not url.endswith("ttl=0"):
         raise RigError(f"LCM URL {url} must end with ttl=0 (nothing may leave this machine)")
     config = ["--config", str(o.config)] if o.config else []
+    if clock == "lockstep" and in_guest() and not o.config:
+        cfg = write_rig_variant(out / "guest-lockstep", GUEST_LOCKSTEP)
+        config = ["--config", str(cfg)]
+        times = ", ".join(f"{k} {v}" for k, v in GUEST_LOCKSTEP.items())
+        print(f"stewart-hil run: lockstep in the TCG guest: config/rig.toml with {times}")
     log = out / "rig.lcmlog"
     procs: list[subprocess.Popen] = []
     try:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from .faults import IFACE, LCM_URL
 from .paths import RESULTS_DIR, binary, import_lcm_types, write_rig_variant
-from .rig import GUEST_RT, RigError, _settle, _stop, _wait_for, start_logger
+from .rig import GUEST_LOCKSTEP, GUEST_RT, RigError, _settle, _stop, _wait_for, start_logger
 
 T_S = 1.0 / float(GUEST_RT["rate_hz"])  # the cycle [s]
 # A gap between two truth messages that shows a stall: the plant publishes once per SYNC, so a
@@ -169,7 +169,9 @@ def run_soak(
         raise RigError(f"the soak needs {IFACE} (tools/vm/hil-env.sh)")
     out.mkdir(parents=True, exist_ok=True)
     res = SoakResult(duration_s, clock)
-    cfg = write_rig_variant(out, GUEST_RT)
+    # Lockstep: the guest's heartbeat times too (rig.GUEST_LOCKSTEP: a whole-guest freeze must
+    # not read as a lost drive when the cycle itself waits for the plant).
+    cfg = write_rig_variant(out, {**GUEST_RT, **(GUEST_LOCKSTEP if clock == "lockstep" else {})})
     url = os.environ.get("LCM_DEFAULT_URL", LCM_URL)
     log = out / "soak.lcmlog"
     procs: list[subprocess.Popen] = [start_logger(log, url)]

@@ -403,7 +403,10 @@ int run(const Options& o) {
   std::int64_t grid = 0, last_sync = 0, last_sync_sent = 0;
   std::uint64_t overruns = 0;
   bool stop_requested = false;
-  constexpr std::int64_t kLockstepWaitNs = 1'000'000'000;  // a TPDO later than 1 s is missing
+  // Lockstep: a TPDO later than 2 s after its SYNC is missing. Twice the longest freeze of the
+  // TCG test guest seen (996 ms), which stops the plant and the controller alike; a dead plant
+  // is still found in missing_tpdo_cycles cycles, 2 s of wall time each.
+  constexpr std::int64_t kLockstepWaitNs = 2'000'000'000;
   while (!ctl.finished()) {
     const control::CycleTiming ct = clock->next();
     linux_rt::TickAllocationScope tick;
