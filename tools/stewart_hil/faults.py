@@ -63,6 +63,7 @@ AT_SYNC = 60  # bridge rules start at the bridge's 60th SYNC: 1.1 s after the la
 # watchdog of the default rig (plant.sync_timeout_periods), which GUEST_RT turns off.
 BABBLE_BUS_BPS = int(_RIG["bus"]["nominal_bitrate_bps"])
 BABBLE_SYNC_TIMEOUT = int(_RIG["plant"]["sync_timeout_periods"])
+RPDO_TIMEOUT = int(_RIG["plant"]["rpdo_timeout_periods"])  # the drives' RPDO watchdog [SYNCs]
 DRIVE_HB_TIMEOUT_S = _RIG["controller"]["drive_heartbeat_timeout_ms"] / 1000.0
 STALE_CYCLES = _RIG["supervisor"]["stale_position_cycles"]
 IMPLAUSIBLE_CYCLES = _RIG["supervisor"]["implausible_position_cycles"]
@@ -640,13 +641,17 @@ def _cases() -> list[Case]:
             "a tbf queue on vcan0 (8 kbit/s, 64 byte burst) from 1.2 s for 0.2 s: sends beyond "
             "it are refused",
             Expect(
-                "frames not sent",
-                (1, TX_REFUSED_CYCLES + 2),
+                "frames not sent|EMCY",
+                (1, max(TX_REFUSED_CYCLES + 2, 2 + RPDO_TIMEOUT + 1)),
                 "the burst and the queue hold 8 frames (64 + 10 bytes: 4 + 4 frames of 16 "
                 "bytes), a cycle needs 13 (the controller's SYNC and 6 RPDOs, the bridge's 6 "
                 "TPDO1s): the first refusal comes in the next cycle or the one after (+1..+2), "
                 "is seen there (a SYNC) or in the cycle after (an RPDO, +1), and the reaction "
-                f"follows tx_refused_cycles = {TX_REFUSED_CYCLES} in a row (+1): +1..+4",
+                f"follows tx_refused_cycles = {TX_REFUSED_CYCLES} in a row (+1): +1..+4; or a "
+                "drive whose RPDOs were refused quick stops first on its own watchdog "
+                f"(rpdo_timeout_periods = {RPDO_TIMEOUT} SYNCs after the first refusal, "
+                "+1..+2) and its EMCY is seen in the cycle after (+1): up to "
+                f"+{2 + RPDO_TIMEOUT + 1}",
                 counters={"tx_refused": 1},
             ),
             action=(
@@ -669,6 +674,16 @@ def _cases() -> list[Case]:
                 0.2,
                 ["tc", "qdisc", "del", "dev", IFACE, "root"],
             ),
+            # The drives' own watchdogs of the default rig (config/rig.toml: no SYNC, or no RPDO
+            # while enabled, for 3 periods: quick stop + EMCY), which GUEST_RT turns off: with
+            # the controller's sends refused its quick stop reaches some drives and not others,
+            # and without them a drive that gets none holds its last force for the rest of the
+            # window (5 runs on 2026-12-17: 0.25 to 71 mm of excursion, 1 to 27 cycles to safe;
+            # with them 4 runs: 136 to 177 um, 1 cycle, one the drives' EMCY first).
+            rig={
+                "sync_timeout_periods": str(BABBLE_SYNC_TIMEOUT),
+                "rpdo_timeout_periods": str(RPDO_TIMEOUT),
+            },
             clock="realtime",  # a rate limit is wall-clock time
         ),
         Case(
