@@ -68,6 +68,43 @@ def test_late_tpdos_after_a_stall_run_on_the_estimate_carried_over_it(tmp_path, 
     assert late["max_error_m"] <= on_time["max_error_m"] + err.max(), (late, on_time)
 
 
+# GUEST_RT's tolerance for TPDOs missing in a row (supervisor.missing_tpdo_cycles).
+N_MISSING = int(GUEST_RT["missing_tpdo_cycles"])
+
+
+@pytest.mark.parametrize("late_cycles", [N_MISSING - 1, N_MISSING])
+def test_stalls_back_to_back_count_toward_the_missing_tpdo_tolerance(tmp_path, late_cycles):
+    # A stall of 3 periods, then stalls of 0 periods: the same four TPDOs late in `late_cycles`
+    # cycles in a row. The carried estimate is no measurement: within the tolerance no reaction,
+    # at it the missing-TPDO reaction, in the cycle the last late one makes N_MISSING in a row.
+    stalls = [f"{AT_S}:3:{LATE}"] + [f"{AT_S}:0:{LATE}"] * (late_cycles - 1)
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    csv = tmp_path / "run.csv"
+    args = ["--trajectory", "circle", "--duration", "3", "--csv", str(csv)]
+    for st in stalls:
+        args += ["--stall", st]
+    r = run_sil_variant(tmp_path, dict(GUEST_RT), args, timeout_s=300)
+    assert r.returncode == 0, r.stderr
+    js = json.loads(r.stdout)
+    a = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding=None)
+    late = np.flatnonzero(a["tpdo_missing"] == sum(1 << i for i in LATE_LEGS))
+    k = int(late[0])
+    assert list(late[:late_cycles]) == list(range(k, k + late_cycles)), late
+    assert js["stalled_periods"] == 3 and js["stalls"] == late_cycles, js
+    if late_cycles < N_MISSING:
+        assert not js["reaction"], js
+    else:
+        assert js["reaction"] and js["cause"] == "missing TPDO", js
+        assert js["latched_cycle"] == int(a["cycle"][k + N_MISSING - 1]), js
+
+
+def test_a_stall_before_the_one_given_before_it_is_refused(tmp_path):
+    args = ["--duration", "0.1", "--stall", "1.7:3", "--stall", "1.6:1"]
+    r = run_sil_variant(tmp_path, {}, args, timeout_s=60)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "--stall '1.6:1': AT_S is before the --stall given before it" in r.stderr, r.stderr
+
+
 @pytest.mark.parametrize(
     "text,why",
     [

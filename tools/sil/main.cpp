@@ -9,6 +9,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "stewart/cli/cli.hpp"
 #include "stewart/config/config.hpp"
@@ -26,7 +27,8 @@ using namespace stewart;
 
 struct Options {
   std::string config = config::shippedConfigFile("rig.toml").string(), scenario,
-              trajectory = "hold", outer_loop, csv, stall;
+              trajectory = "hold", outer_loop, csv;
+  std::vector<std::string> stalls;  ///< --stall, in the order given
   double duration_s = 2.0, rate_hz = -1;
   controller::TrajectoryOptions traj;
 };
@@ -45,11 +47,13 @@ Options parse(int argc, char** argv) {
   stewart::cli::addRunFlags(app, {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s,
                                   o.rate_hz, o.traj.circle_radius_m, o.traj.circle_period_s});
   app.add_option("--scenario", o.scenario, "plant scenario (docs/plant.md)");
-  app.add_option("--stall", o.stall,
+  app.add_option("--stall", o.stalls,
                  "AT_S:PERIODS[:NODES]: after the cycle at AT_S s of the run the controller "
                  "misses PERIODS grid points while the platform moves on, and in the cycle after "
                  "it the TPDO1 of each node in NODES (digits 1-6, e.g. 3456) comes after the "
-                 "deadline: a stall of the whole rig (docs/control.md \"Stalls\")");
+                 "deadline: a stall of the whole rig (docs/control.md \"Stalls\"). Repeatable, "
+                 "AT_S not decreasing: each stall after the cycle that ended the one before, so "
+                 "the same AT_S twice gives two stalls back to back");
   stewart::cli::parse(app, argc, argv);
   if (!(o.duration_s > 0)) usage("--duration must be > 0");
   return o;
@@ -91,7 +95,12 @@ Stall parseStall(const std::string& text) {
 }
 
 int run(const Options& o) {
-  const Stall stall = parseStall(o.stall);
+  std::vector<Stall> stalls;
+  for (const std::string& text : o.stalls) {
+    stalls.push_back(parseStall(text));
+    if (stalls.size() > 1 && stalls.back().at_s < stalls[stalls.size() - 2].at_s)
+      usage("--stall '" + text + "': AT_S is before the --stall given before it");
+  }
   config::RigConfig rig = config::loadRigConfig(o.config);
   if (o.rate_hz > 0) rig.control.rate_hz = o.rate_hz;
   if (!o.outer_loop.empty())
@@ -121,7 +130,9 @@ int run(const Options& o) {
   sim.boot();
   double sum_e2 = 0, max_e = 0, peak_f = 0;
   long n_e = 0, cycles = 0, saturated = 0;
-  bool stop_sent = false, stalled = false;
+  bool stop_sent = false;
+  std::size_t next_stall = 0;  // stalls[next_stall] is the next to come
+  int stalled_periods = 0;
   // The platform from the cycle the stop was asked for (or the reaction began) to the end:
   // how far its origin [m] and orientation [rad] moved (plant truth).
   model::Vec6 pose_at_stop = model::Vec6::Zero();
@@ -146,10 +157,11 @@ int run(const Options& o) {
       stop_move_m = std::max(stop_move_m, dp.head<3>().norm());
       stop_turn_rad = std::max(stop_turn_rad, dp.tail<3>().cwiseAbs().maxCoeff());
     }
-    if (!stalled && stall.at_s >= 0.0 && r.state == controller::RunState::kRunning &&
-        r.t_s >= stall.at_s) {
-      sim.stall(stall.periods, stall.late_nodes);
-      stalled = true;
+    if (next_stall < stalls.size() && r.state == controller::RunState::kRunning &&
+        r.t_s >= stalls[next_stall].at_s) {
+      sim.stall(stalls[next_stall].periods, stalls[next_stall].late_nodes);
+      stalled_periods += stalls[next_stall].periods;
+      ++next_stall;
     }
     if (!stop_sent && (r.t_s >= o.duration_s || r.state == controller::RunState::kReacting)) {
       ctl.requestStop();
@@ -187,7 +199,10 @@ int run(const Options& o) {
       {"brake_closings", ps.brake_closings},
       {"brake_slips", ps.brake_slips},
   };
-  if (stall.at_s >= 0.0) j["stalled_periods"] = stalled ? stall.periods : 0;
+  if (!stalls.empty()) {
+    j["stalled_periods"] = stalled_periods;
+    j["stalls"] = next_stall;
+  }
   for (const auto& [name, n] : controller::anomalyCounts(ctl.master().counters())) j[name] = n;
   j["wall_s"] = wall;
   std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';

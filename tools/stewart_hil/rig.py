@@ -35,7 +35,7 @@ LOGGER_PROBE = "STEWART_LOGGER_PROBE"  # published until the logger has written 
 # with the cheaper plant it took about a third of that, and one CI run's log lost 35 frames and
 # 4 telemetry messages. 10 ms is the pace the logger was seen to keep.
 GUEST_LOCKSTEP_MIN_PERIOD_MS = 10.0
-# The heartbeat times of a lockstep run in the guest (rig-file keys). Lockstep takes the guest's
+# The wall-time watchdogs of a lockstep run in the guest (rig-file keys). Lockstep takes the guest's
 # timing out of the cycle, but the heartbeats are wall time, and the TCG guest at times freezes
 # whole (its longest freeze seen: 996 ms, a truth gap of the realtime soak of 2026-12-17): with
 # config/rig.toml's 200 ms consumer time (0x1016) every drive reacted, and with its 250 ms
