@@ -61,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--no-plots",
         action="store_true",
-        help="summary, log and CSV without the PNGs (a minute less per run in the TCG guest)",
+        help="summary, log and CSV without the PNGs (about 100 s less per run in the TCG guest)",
     )
     flt = sub.add_parser(
         "faults", help="the fault catalog: each case injected, measured, one table and plots"

@@ -568,11 +568,14 @@ def _cases() -> list[Case]:
             f"({BABBLE_SYNC_TIMEOUT} periods)",
             Expect(
                 "missing TPDO",
-                (N_MISSING - 1, N_MISSING),
+                (N_MISSING - 2, N_MISSING),
                 "0x001 wins every arbitration but NMT's (0x000), so from the SYNC that opens the "
                 "window no SYNC, RPDO or TPDO gets onto the bus: the six TPDOs of that SYNC are "
                 f"the first missing (+{N_MISSING - 1} for missing_tpdo_cycles = {N_MISSING}), or "
-                "those of the one before where they were still waiting (+1). The reaction's "
+                "those of the one before where they were still waiting (+1); -1 where TPDOs the "
+                "guest itself made late in the cycle before the window begin the run of missing "
+                "cycles (2026-12-17: nodes 4-6 17.2 ms after SYNC, past the 16 ms deadline, at the "
+                "window's SYNC - 1, latched 1 cycle early). The reaction's "
                 "quick stop cannot get through either: each drive's SYNC watchdog "
                 f"(sync_timeout_periods = {BABBLE_SYNC_TIMEOUT}) quick stops it on its own; "
                 "after the window the waiting frames go out in identifier order",
