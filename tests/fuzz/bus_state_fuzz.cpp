@@ -23,6 +23,7 @@
 #include <random>
 #include <string>
 
+#include "run_budget.hpp"
 #include "stewart/can/cia402.hpp"
 #include "stewart/can/codec.hpp"
 #include "stewart/can/memory_bus.hpp"
@@ -296,37 +297,27 @@ int main(int argc, char** argv) {
       return usage(("unknown flag " + a).c_str());
   }
   if (target != "drive" && target != "controller") return usage("--target drive|controller");
-  if (seconds < 0 && max_exec < 0) seconds = 10;
   g_rng.seed(g_seed);
-  const auto start = std::chrono::steady_clock::now();
-  const auto end = start + std::chrono::duration<double>(seconds);
-  auto more = [&](long executions) {
-    if (max_exec >= 0 && executions >= max_exec) return false;
-    return seconds < 0 || std::chrono::steady_clock::now() < end;
-  };
+  const fuzz::RunBudget budget(max_exec, seconds, 10.0);
   long executions = 0;
   try {
     if (target == "drive") {
       DriveTarget t;
-      while (more(executions)) {
-        for (int j = 0; j < 1000 && (max_exec < 0 || executions < max_exec); ++j, ++g_step)
-          t.step(), ++executions;
-      }
+      while (budget.more(executions))
+        for (int j = 0; j < 1000 && budget.belowCount(executions); ++j, ++g_step, ++executions)
+          t.step();
     } else {
       const config::RigConfig rig =
           config::loadRigConfig(std::string(STEWART_CONFIG_DIR) + "/rig.toml");
       ControllerTarget t(rig);
-      while (more(executions)) {
-        for (int j = 0; j < 100 && (max_exec < 0 || executions < max_exec); ++j, ++g_step)
+      while (budget.more(executions))
+        for (int j = 0; j < 100 && budget.belowCount(executions); ++j, ++g_step)
           executions += t.step();
-      }
     }
   } catch (const std::exception& e) {
     violation(std::string("exception: ") + e.what());
   }
-  const double elapsed_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::printf("executions: %ld in %.1f s (seed %llu)\n", executions, elapsed_s, g_seed);
+  std::printf("executions: %ld in %.1f s (seed %llu)\n", executions, budget.elapsedS(), g_seed);
   if (executions < min_exec) {
     std::printf("below the minimum of %ld executions\n", min_exec);
     return 1;

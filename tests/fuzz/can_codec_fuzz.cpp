@@ -7,7 +7,6 @@
 // Runs until N executions (seeded: the same inputs on every machine) or S seconds, whichever comes
 // first; with only one of the two given only that one ends the run (neither: 5 s).
 // Prints "executions: N"; exits 1 on a property failure or below the minimum execution count.
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -16,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "run_budget.hpp"
 #include "stewart/can/codec.hpp"
 
 namespace {
@@ -102,13 +102,10 @@ int main(int argc, char** argv) {
     check(f);
     ++execs;
   }
-  if (seconds < 0 && max_execs < 0) seconds = 5.0;
   std::mt19937_64 rng(seed);
-  const auto start = std::chrono::steady_clock::now();
-  const auto end = start + std::chrono::duration<double>(seconds);
-  auto below_count = [&] { return max_execs < 0 || execs < max_execs; };
-  while (below_count() && (seconds < 0 || std::chrono::steady_clock::now() < end)) {
-    for (int batch = 0; batch < 4096 && below_count(); ++batch, ++execs) {
+  const stewart::fuzz::RunBudget budget(max_execs, seconds, 5.0);
+  while (budget.more(execs)) {
+    for (int batch = 0; batch < 4096 && budget.belowCount(execs); ++batch, ++execs) {
       Frame f;
       const std::uint64_t r = rng();
       if (!seeds.empty() && (r & 3) != 0) {  // mutate a seed: 3 in 4
@@ -142,10 +139,8 @@ int main(int argc, char** argv) {
       check(f);
     }
   }
-  const double elapsed_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::printf("executions: %lld (corpus %zu, %.1f s, seed %llu), property failures: %ld\n", execs,
-              seeds.size(), elapsed_s, seed, g_failures);
+              seeds.size(), budget.elapsedS(), seed, g_failures);
   if (g_failures > 0) return 1;
   if (execs < min_execs) {
     std::fprintf(stderr, "can_codec_fuzz: error: %lld executions, below the minimum %lld\n", execs,
