@@ -41,31 +41,73 @@ def _legs(a: np.ndarray, name: str) -> np.ndarray:
 def test_late_tpdos_after_a_stall_run_on_the_estimate_carried_over_it(tmp_path, periods):
     on_time, a = _sil(tmp_path / "on-time", f"{AT_S}:{periods}")
     late, b = _sil(tmp_path / "late", f"{AT_S}:{periods}:{LATE}")
+    every, c = _sil(tmp_path / "all-late", f"{AT_S}:{periods}:123456")
     # The runs differ only from the late cycle on: bit for bit the same before it.
     k = int(np.flatnonzero(b["tpdo_missing"] != 0)[0])
     assert b["tpdo_missing"][k] == sum(1 << i for i in LATE_LEGS)
+    assert c["tpdo_missing"][k] == 0x3F
     assert np.diff(b["t_s"][k - 1 : k + 1])[0] == pytest.approx((periods + 1) * 0.02)
-    La, Lb = _legs(a, "L"), _legs(b, "L")
-    assert np.array_equal(La[:k], Lb[:k])
-    # The late legs' lengths the law ran on against the measured ones of the on-time run (the
-    # truth at that SYNC to the 0.1 um count). The last length received, which the law took
-    # before, is off by the leg's whole motion over the gap, (periods + 1) T v; the carried
-    # estimate only by what the period's accelerations miss over it, second order in the gap:
-    # measured 0.023-0.074 of the motion at 1-4 missed periods. The bound, a quarter, separates
-    # the two (the last length is off by all of it) with 3.4 times the worst measured.
-    truth, carried, stale = La[k, LATE_LEGS], Lb[k, LATE_LEGS], Lb[k - 1, LATE_LEGS]
+    La, Lb, Lc = _legs(a, "L"), _legs(b, "L"), _legs(c, "L")
+    assert np.array_equal(La[:k], Lb[:k]) and np.array_equal(La[:k], Lc[:k])
+    # In a cycle with a TPDO missing the law runs every leg on the estimate, the measured ones
+    # too (a consistent state, not a mix of new and carried lengths: fed the mix, two such
+    # cycles in a row gave a force-limited command, docs/control.md "Stalls"), so its command is
+    # the one of the run whose six TPDOs were all late, bit for bit.
+    assert np.array_equal(_legs(b, "f_cmd")[k], _legs(c, "f_cmd")[k])
+    # The carried estimate (every leg's, from the all-late run) against the measured lengths of
+    # the on-time run (the truth at that SYNC to the 0.1 um count). The last length received,
+    # which the law took before, is off by the leg's whole motion over the gap, (periods + 1) T
+    # v; the carried estimate only by what the period's accelerations miss over it, second order
+    # in the gap: measured 0.023-0.074 of a late leg's motion at 1-4 missed periods, and every
+    # leg's error 0.03-0.10 of the largest leg motion (leg 1, near a turning point of the
+    # circle, moves 50-180 um, so its own ratio says nothing). The bound, a quarter, separates
+    # the two (the last length is off by all of it) with 2.7 times the worst measured.
+    truth, carried, stale = La[k], Lc[k], La[k - 1]
     motion, err = np.abs(truth - stale), np.abs(carried - truth)
+    ratio_late = np.max(err[LATE_LEGS] / motion[LATE_LEGS])
     print(
         f"{periods} missed: motion over the gap {motion.max() * 1e6:.0f} um, carried estimate "
-        f"off by {err.max() * 1e6:.1f} um, at most {np.max(err / motion):.3f} of a leg's motion"
+        f"off by {err.max() * 1e6:.1f} um ({err.max() / motion.max():.3f} of the largest "
+        f"motion), at most {ratio_late:.3f} of a late leg's motion"
     )
-    assert np.all(err <= 0.25 * motion), (err, motion)
+    assert ratio_late <= 0.25, (err, motion)
+    assert err.max() <= 0.25 * motion.max(), (err, motion)
     # The outcome: no reaction, no force-limited cycle (the soak's stop began with two), and the
-    # tracking error within the on-time run's plus the estimate's error (a length wrong by e for
-    # one cycle moves a critically damped loop by less than e).
-    assert not late["reaction"], late
-    assert late["saturated_cycles"] == 0, late
-    assert late["max_error_m"] <= on_time["max_error_m"] + err.max(), (late, on_time)
+    # tracking error within the on-time run's plus the estimate's error (every leg's length wrong
+    # by at most e for one cycle moves a critically damped loop by less than e).
+    for run in (late, every):
+        assert not run["reaction"], run
+        assert run["saturated_cycles"] == 0, run
+        assert run["max_error_m"] <= on_time["max_error_m"] + err.max(), (run, on_time)
+
+
+# Stalls back to back (the same AT_S again: the next stall right after the cycle that ended the
+# one before), two late cycles in a row, within the tolerance below. Fed a mix of measured and
+# carried lengths, each of these gave one force-limited command in the cycle the late legs came
+# back (leg 6 at -1500 N where the cycles around it had -1123 N; the realtime soak met such a
+# chain and ended in a stop of centimetres, docs/reliability.md "Soak").
+@pytest.mark.parametrize(
+    "stalls",
+    [
+        [f"{AT_S}:3:{LATE}", f"{AT_S}:0:{LATE}"],
+        [f"{AT_S}:3:{LATE}", f"{AT_S}:3:{LATE}"],
+    ],
+)
+def test_two_late_cycles_in_a_row_give_no_force_limited_command(tmp_path, stalls):
+    csv = tmp_path / "run.csv"
+    args = ["--trajectory", "circle", "--duration", "3", "--csv", str(csv)]
+    for st in stalls:
+        args += ["--stall", st]
+    r = run_sil_variant(tmp_path, dict(GUEST_RT), args, timeout_s=300)
+    assert r.returncode == 0, r.stderr
+    js = json.loads(r.stdout)
+    a = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding=None)
+    assert np.count_nonzero(a["tpdo_missing"]) == 2, a["tpdo_missing"]
+    assert not js["reaction"], js
+    assert js["saturated_cycles"] == 0, js
+    # The largest command stays that of the run without a stall: the circle's own peak.
+    base, _ = _sil(tmp_path / "no-stall", f"{AT_S}:0")
+    assert js["peak_force_N"] == base["peak_force_N"], (js, base)
 
 
 # GUEST_RT's tolerance for TPDOs missing in a row (supervisor.missing_tpdo_cycles).

@@ -367,16 +367,23 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   if (prediction_valid_) {
     const double e = s_.supervisor.max_prediction_error_m;
     L_law = L_pred_ + (r.L_m - L_pred_).cwiseMax(-e).cwiseMin(e);
-    // A leg whose count stands still while its reference moved by more than
-    // stale_reference_motion_m since the last SYNC runs on the prediction, as a leg without its
-    // TPDO does, until the count moves again or the stale check reacts, from its first frozen cycle
-    // on. Fed the frozen count, the law saw the leg fall behind by one period's motion more each
-    // cycle and pushed it: node 2 frozen at speed moved the platform 0.99 mm in the stop without
-    // the disturbance observer and 1.75 mm with it; on its prediction 0.16 and 0.22 mm
-    // (docs/control.md "Disturbance observer").
-    for (int i = 0; i < 6; ++i)
-      if ((doubt.frozen_under_reference >> i) & 1u) L_law(i) = L_pred_(i);
   }
+  // A leg without a length the law can take: its TPDO missing, or its count standing still while
+  // its reference moved by more than stale_reference_motion_m since the last SYNC (until the
+  // count moves again or the stale check reacts, from its first frozen cycle on; fed the frozen
+  // count, the law saw the leg fall behind by one period's motion more each cycle and pushed it:
+  // node 2 frozen at speed moved the platform 0.99 mm in the stop without the disturbance
+  // observer and 1.75 mm with it, on its prediction 0.16 and 0.22 mm, docs/control.md
+  // "Disturbance observer"). Then every leg runs on the estimate (the one-cycle prediction, or
+  // after skipped periods the estimate carried over them), the measured ones too: one
+  // consistent state of the platform, not a mix of new and predicted lengths, whose forward
+  // kinematics is a pose the platform never had. Fed the mix, two such cycles in a row after a
+  // stall gave a force-limited command (the realtime soak met a chain of them and ended in a
+  // stop of 14 cm; `stewart-sil --stall`, docs/control.md "Stalls"). The measured lengths still
+  // go to the supervisor.
+  if ((r.tpdo_missing != 0 || doubt.frozen_under_reference != 0) &&
+      (prediction_valid_ || prediction_coasted_))
+    L_law = L_pred_;
   // A cycle the supervisor doubted (any fault present, within its tolerance or not, a length
   // doubted now, a TPDO missing now) teaches the disturbance observer nothing: from a frozen
   // count it learned a disturbance that stopped the leg, and the law, asked for w - d, pushed
