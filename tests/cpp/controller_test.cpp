@@ -64,8 +64,9 @@ TEST(ControllerSettings, TpdoDeadlineIsTheBusTimeOfSyncAndSixTpdosPlusTheDriveRe
   const Settings s = settingsFor(rig());
   EXPECT_EQ(s.master.period_us, 2000u);
   EXPECT_EQ(s.master.rated_force_mN, 500'000u);
-  EXPECT_EQ(s.master.limit_min[0], 100'000);  // (0.36 - 0.35) m / 0.1 um
-  EXPECT_EQ(s.master.limit_max[5], 4'900'000);
+  // 0x607D: the stroke limits widened by legs.drive_limit_margin_m (5 mm) toward the end stops.
+  EXPECT_EQ(s.master.limit_min[0], 50'000);     // (0.36 - 0.005 - 0.35) m / 0.1 um
+  EXPECT_EQ(s.master.limit_max[5], 4'950'000);  // (0.84 + 0.005 - 0.35) m / 0.1 um
 }
 
 TEST(Controller, EnablesInFourSyncsAndHoldsHomeWithoutFaults) {

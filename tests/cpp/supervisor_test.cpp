@@ -105,6 +105,61 @@ TEST(Supervisor, LatchedUntilAnExplicitResetWhichWaitsForTheFaultToGo) {
   EXPECT_FALSE(s.step(5, good()).react);
 }
 
+// The way back after a stop that left leg 3 below its stroke limit (0.36 m): resetForReturn
+// takes the stroke limit as the only fault, and while the way back lasts the leg may move in,
+// not out by more than the tolerance from the furthest-in length it has had; the other legs keep
+// their limits; once every leg is inside (or the cycles are up) the limits are the limits.
+TEST(Supervisor, TheWayBackAllowsALegOutsideToMoveInwardsOnly) {
+  constexpr double kTol = 1e-3;
+  auto at = [](double L3) {
+    SupervisorInput in = good();
+    in.L_m(2) = L3;
+    in.prediction_valid = false;  // as in the reacting state
+    return in;
+  };
+  Supervisor s(SupervisorConfig{}, kMin, kMax);
+  EXPECT_TRUE(s.step(0, at(0.357)).react);
+  SupervisorInput also = at(0.357);
+  also.emcy = 1;
+  s.step(1, also);
+  EXPECT_FALSE(s.resetForReturn(at(0.357).L_m, kTol, 100)) << "another fault present";
+  EXPECT_FALSE(s.reset()) << "the stroke limit is present";
+  s.step(2, at(0.357));
+  ASSERT_TRUE(s.resetForReturn(at(0.357).L_m, kTol, 100));
+  EXPECT_FALSE(s.latched());
+  EXPECT_EQ(s.step(3, at(0.3565)).faults, 0) << "within the tolerance outwards";
+  EXPECT_EQ(s.step(4, at(0.358)).faults, 0) << "inwards";
+  EXPECT_EQ(s.step(5, at(0.3595)).faults, 0);
+  EXPECT_EQ(s.step(6, at(0.3586)).faults, 0) << "0.9 mm back out from 0.3595";
+  EXPECT_EQ(s.step(7, at(0.3584)).faults, fault::kStrokeLimit) << "1.1 mm back out";
+  EXPECT_TRUE(s.latched());
+
+  // Another leg going out during the way back is a fault at once.
+  Supervisor t(SupervisorConfig{}, kMin, kMax);
+  t.step(0, at(0.357));
+  ASSERT_TRUE(t.resetForReturn(at(0.357).L_m, kTol, 100));
+  SupervisorInput other = at(0.357);
+  other.L_m(0) = 0.8405;
+  EXPECT_EQ(t.step(1, other).faults, fault::kStrokeLimit);
+
+  // Back inside: leg 3 has its limit again.
+  Supervisor u(SupervisorConfig{}, kMin, kMax);
+  u.step(0, at(0.357));
+  ASSERT_TRUE(u.resetForReturn(at(0.357).L_m, kTol, 100));
+  EXPECT_EQ(u.step(1, at(0.3601)).faults, 0);
+  EXPECT_EQ(u.returnCycles(), 0);
+  EXPECT_EQ(u.step(2, at(0.3599)).faults, fault::kStrokeLimit);
+
+  // The cycles are up with the leg still outside: a fault.
+  Supervisor v(SupervisorConfig{}, kMin, kMax);
+  v.step(0, at(0.357));
+  ASSERT_TRUE(v.resetForReturn(at(0.357).L_m, kTol, 3));
+  EXPECT_EQ(v.step(1, at(0.357)).faults, 0);
+  EXPECT_EQ(v.step(2, at(0.357)).faults, 0);
+  EXPECT_EQ(v.step(3, at(0.357)).faults, 0);
+  EXPECT_EQ(v.step(4, at(0.357)).faults, fault::kStrokeLimit);
+}
+
 TEST(Supervisor, StalePositionNeedsPredictedMotionARestingPlatformIsFine) {
   SupervisorConfig cfg;
   Supervisor s(cfg, kMin, kMax);

@@ -164,6 +164,18 @@ CASES = [
         ("controller.stop_slowdown_s",),
     ),
     Case(
+        "drives' limits beyond the end stops",
+        "rig",
+        (r"^drive_limit_margin_m = [^\n#]*", "drive_limit_margin_m = 0.02 "),
+        ("legs.drive_limit_margin_m", "inside the mechanical stroke"),
+    ),
+    Case(
+        "way back faster than the actuator",
+        "rig",
+        (r"^return_speed_m_per_s = [^\n#]*", "return_speed_m_per_s = 0.8 "),
+        ("controller.return_speed_m_per_s", "drive.max_speed_m_per_s"),
+    ),
+    Case(
         "missing parameter file",
         "rig",
         (r'^nominal = "paper.toml"', 'nominal = "absent.toml"'),

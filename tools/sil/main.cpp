@@ -29,6 +29,7 @@ struct Options {
   std::string config = config::shippedConfigFile("rig.toml").string(), scenario,
               trajectory = "hold", outer_loop, csv;
   std::vector<std::string> stalls;  ///< --stall, in the order given
+  std::vector<double> resets_s;     ///< --fault-reset, run times [s], not decreasing
   double duration_s = 2.0, rate_hz = -1;
   controller::TrajectoryOptions traj;
 };
@@ -54,7 +55,17 @@ Options parse(int argc, char** argv) {
                  "deadline: a stall of the whole rig (docs/control.md \"Stalls\"). Repeatable, "
                  "AT_S not decreasing: each stall after the cycle that ended the one before, so "
                  "the same AT_S twice gives two stalls back to back");
+  app.add_option("--fault-reset", o.resets_s,
+                 "AT_S: the fault reset (SIGUSR1 of stewart-controller) in the first cycle at or "
+                 "after AT_S s of the run; repeatable, not decreasing. With it a reaction does "
+                 "not end the run: the safe stop comes at --duration. The JSON's `resets` says "
+                 "what each did")
+      ->check(CLI::NonNegativeNumber);
   stewart::cli::parse(app, argc, argv);
+  for (std::size_t i = 1; i < o.resets_s.size(); ++i)
+    if (o.resets_s[i] < o.resets_s[i - 1])
+      usage("--fault-reset " + std::to_string(o.resets_s[i]) +
+            ": before the --fault-reset given before it");
   if (!(o.duration_s > 0)) usage("--duration must be > 0");
   return o;
 }
@@ -137,11 +148,23 @@ int run(const Options& o) {
   // how far its origin [m] and orientation [rad] moved (plant truth).
   model::Vec6 pose_at_stop = model::Vec6::Zero();
   double stop_move_m = 0, stop_turn_rad = 0;
+  std::size_t next_reset = 0;
+  bool reset_taken = false;  // the tracking error is the trajectory's only before
+  nlohmann::ordered_json resets = nlohmann::ordered_json::array();
+  nlohmann::ordered_json reactions = nlohmann::ordered_json::array();
+  bool was_reacting = false;
   while (!ctl.finished()) {
     const controller::CycleRecord& r = sim.cycle();
     ++cycles;
     if (csv) controller::writeCsvRow(csv, r);
-    if (r.state == controller::RunState::kRunning) {
+    const bool reacting = r.state == controller::RunState::kReacting;
+    if (reacting && !was_reacting) {
+      const auto& v = ctl.supervisor().verdict();
+      reactions.push_back(
+          {{"cycle", v.latched_cycle}, {"cause", v.cause ? control::faultName(v.cause) : ""}});
+    }
+    was_reacting = reacting;
+    if (r.state == controller::RunState::kRunning && !reset_taken) {
       // The error at this SYNC: the reference at t_k (the record's is for t_k+1).
       model::KinematicsData kin;
       model::inverseKinematics(nominal, traj->at(r.t_s).pose, kin);
@@ -163,7 +186,17 @@ int run(const Options& o) {
       stalled_periods += stalls[next_stall].periods;
       ++next_stall;
     }
-    if (!stop_sent && (r.t_s >= o.duration_s || r.state == controller::RunState::kReacting)) {
+    while (next_reset < o.resets_s.size() && r.t_s >= o.resets_s[next_reset]) {
+      const bool ok = ctl.resetFaults();
+      reset_taken = reset_taken || ok;
+      resets.push_back({{"at_s", r.t_s},
+                        {"cycle", r.cycle},
+                        {"accepted", ok},
+                        {"message", ok ? ctl.resetNote() : ctl.resetRefusal()}});
+      ++next_reset;
+    }
+    const bool stop_on_reaction = o.resets_s.empty() && r.state == controller::RunState::kReacting;
+    if (!stop_sent && (r.t_s >= o.duration_s || stop_on_reaction)) {
       ctl.requestStop();
       stop_sent = true;
       pose_at_stop = sim.plant().state().pose;
@@ -199,6 +232,10 @@ int run(const Options& o) {
       {"brake_closings", ps.brake_closings},
       {"brake_slips", ps.brake_slips},
   };
+  if (!o.resets_s.empty()) {
+    j["reactions"] = reactions;  // each, where a reset may have cleared the one above
+    j["resets"] = resets;
+  }
   if (!stalls.empty()) {
     j["stalled_periods"] = stalled_periods;
     j["stalls"] = next_stall;

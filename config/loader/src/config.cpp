@@ -360,6 +360,8 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     cfg.legs.min_length_m = t.vector<6>("min_length_m", "shortest allowed leg length, m");
     cfg.legs.max_length_m = t.vector<6>("max_length_m", "longest allowed leg length, m");
     cfg.legs.stroke_m = t.vector<6>("stroke_m", "mechanical stroke from the zero length, m");
+    cfg.legs.drive_limit_margin_m = t.number(
+        "drive_limit_margin_m", 0.0, "the drives' 0x607D this far outside the stroke limits, m");
     const toml::node* node = root["legs"]["max_length_m"].node();
     for (int i = 0; i < model::kLegs; ++i) {
       const double lo = cfg.legs.min_length_m(i), hi = cfg.legs.max_length_m(i);
@@ -373,6 +375,13 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
                "leg " + std::to_string(i + 1) +
                    ": the limits [min_length_m, max_length_m] must lie inside the mechanical "
                    "stroke [zero_length_m, zero_length_m + stroke_m]");
+      }
+      const double margin = cfg.legs.drive_limit_margin_m;
+      if (!(margin >= 0.0) || lo - margin < z || hi + margin > z + stroke) {
+        t.fail("drive_limit_margin_m", root["legs"]["drive_limit_margin_m"].node(),
+               "leg " + std::to_string(i + 1) +
+                   ": must be >= 0 m and keep the drives' limits [min_length_m - margin, "
+                   "max_length_m + margin] inside the mechanical stroke");
       }
       // 0x6064 is an i32 count: the stroke must fit at the configured resolution.
       const double span = std::max(std::abs(lo - cfg.legs.zero_length_m(i)),
@@ -511,6 +520,11 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     c.enable_timeout_s = positive("enable_timeout_s", "enable sequence limit, s");
     c.stop_timeout_s = positive("stop_timeout_s", "safe stop limit, s");
     c.stop_slowdown_s = positive("stop_slowdown_s", "requested stop's slowdown to rest, s");
+    c.return_speed_m_per_s =
+        t.number("return_speed_m_per_s", 0.02, "peak leg speed of the way back, m/s");
+    if (!(c.return_speed_m_per_s > 0.0 && c.return_speed_m_per_s <= cfg.drive.max_speed_m_per_s))
+      t.fail("return_speed_m_per_s", root["controller"]["return_speed_m_per_s"].node(),
+             "must be > 0 and at most drive.max_speed_m_per_s");
     c.fifo_priority =
         static_cast<int>(t.integer("fifo_priority", 0, 99, "SCHED_FIFO priority; 0 none"));
     c.cpu = static_cast<int>(t.integer("cpu", -1, 1023, "CPU of the control thread; -1 none"));

@@ -76,8 +76,11 @@ Settings settingsFor(const config::RigConfig& rig) {
       static_cast<std::uint32_t>(std::llround(rig.drive.quick_stop_deceleration_m_per_s2 / res));
   for (std::size_t i = 0; i < master::kDrives; ++i) {
     const int k = static_cast<int>(i);
-    m.limit_min[i] = counts(rig.legs.min_length_m(k), rig.legs.zero_length_m(k), res);
-    m.limit_max[i] = counts(rig.legs.max_length_m(k), rig.legs.zero_length_m(k), res);
+    // The drives' limits, wider than the supervisor's by the margin: a stop that overshoots a
+    // stroke limit by less leaves a drive that can be enabled again for the way back.
+    const double margin = rig.legs.drive_limit_margin_m;
+    m.limit_min[i] = counts(rig.legs.min_length_m(k) - margin, rig.legs.zero_length_m(k), res);
+    m.limit_max[i] = counts(rig.legs.max_length_m(k) + margin, rig.legs.zero_length_m(k), res);
   }
 
   control::CtcConfig& cc = s.ctc;
@@ -125,6 +128,7 @@ Settings settingsFor(const config::RigConfig& rig) {
   s.error_feedback_quantiser = rig.control.error_feedback_quantiser;
   s.home = rig.nominal.home;
   s.stop_slowdown_s = c.stop_slowdown_s;
+  s.return_speed_m_per_s = c.return_speed_m_per_s;
   // The TPDO deadline from the bus budget: SYNC and the six TPDO1 at their worst-case frame
   // times (spec.md "Bus budget", classic or FD), serialized, plus the drive's response.
   const can::BusLoad bl = can::busLoad(busLoadInputFor(rig));
@@ -559,6 +563,7 @@ void Controller::requestStop() {
 
 bool Controller::resetFaults() {
   refusal_[0] = '\0';
+  note_[0] = '\0';
   if (state_ != RunState::kReacting) {
     std::snprintf(refusal_, sizeof refusal_, "fault reset ignored: nothing latched (%s)",
                   toString(state_));
@@ -599,17 +604,92 @@ bool Controller::resetFaults() {
                   f_hold(leg), leg + 1, s_.ctc.max_force_N);
     return false;
   }
-  if (!supervisor_.reset()) {
+  const bool beyond = supervisor_.verdict().faults == control::fault::kStrokeLimit;
+  if (beyond) {
+    if (!beginReturn(fk.pose)) return false;
+  } else if (!supervisor_.reset()) {
+    std::snprintf(refusal_, sizeof refusal_, "fault reset refused: a fault is still present (0x%X)",
+                  supervisor_.verdict().faults);
+    return false;
+  } else {
+    hold_ = control::HoldTrajectory(fk.pose);
+    active_ = &hold_;
+  }
+  record_.pose = fk.pose;
+  f_last_ = f_hold;
+  state_ = RunState::kEnabling;
+  phase_cycles_ = 0;
+  return true;
+}
+
+bool Controller::beginReturn(const Vec6& pose) {
+  const Vec6& L = record_.L_m;
+  const config::LegConfig& legs = s_.legs;
+  // The drives fault at once when enabled beyond their software limits (0x607D): from there
+  // nothing under control brings a leg back, the brakes hold it.
+  for (int i = 0; i < 6; ++i) {
+    const double lo = legs.min_length_m(i) - legs.drive_limit_margin_m;
+    const double hi = legs.max_length_m(i) + legs.drive_limit_margin_m;
+    if (L(i) < lo || L(i) > hi) {
+      std::snprintf(refusal_, sizeof refusal_,
+                    "fault reset refused: leg %d at %.4f m is beyond the drives' limits [%.4f, "
+                    "%.4f] m (0x607D): no way back under control, the brakes hold it",
+                    i + 1, L(i), lo, hi);
+      return false;
+    }
+  }
+  // Home, on a quintic (StepTrajectory) whose duration gives the legs a peak speed of about
+  // return_speed_m_per_s: 15/8 of the mean speed, the quintic's peak (for the largest leg
+  // motion, of the straight line in leg space the small pose change is close to); at least 1 s.
+  model::KinematicsData home;
+  model::inverseKinematics(model_, s_.home, home);
+  const double dL = (home.L - L).cwiseAbs().maxCoeff();
+  const double move_s = std::max(1.0, 1.875 * dL / s_.return_speed_m_per_s);
+  // The way there within the drives' limits and their force (statics: at these speeds the
+  // accelerations are of order dL / move_s^2, a few mm/s^2), checked at 32 points.
+  const control::StepTrajectory way(pose, s_.home - pose, 0.0, move_s);
+  model::DynamicsData d;
+  model::KinematicsData kin;
+  for (int k = 0; k <= 32; ++k) {
+    const Vec6 p = way.at(move_s * k / 32.0).pose;
+    model::inverseKinematics(model_, p, kin);
+    const Vec6 f = model::staticForces(model_, p, d);
+    int leg = 0;
+    const double fmax = f.cwiseAbs().maxCoeff(&leg);
+    bool stroke_ok = true;
+    for (int i = 0; i < 6; ++i)
+      stroke_ok = stroke_ok && kin.L(i) >= legs.min_length_m(i) - legs.drive_limit_margin_m &&
+                  kin.L(i) <= legs.max_length_m(i) + legs.drive_limit_margin_m;
+    if (!stroke_ok || !(fmax <= s_.ctc.max_force_N)) {
+      std::snprintf(refusal_, sizeof refusal_,
+                    "fault reset refused: the way back home leaves the drives' %s %.0f%% of the "
+                    "way (leg %d)",
+                    stroke_ok ? "force limit" : "limits", 100.0 * k / 32.0, leg + 1);
+      return false;
+    }
+  }
+  // The supervisor: a leg outside may move inwards, by no more than the implausibility bound
+  // outwards, for the enable sequence, the move and the loop's settling (4 / sqrt(K_P)).
+  const double T = s_.ctc.period_s;
+  const double settle_s = 4.0 / std::sqrt(std::max(s_.ctc.gains.kp, 1e-9));
+  const int cycles =
+      s_.enable_timeout_cycles + static_cast<int>(std::ceil((move_s + settle_s) / T));
+  if (!supervisor_.resetForReturn(L, s_.supervisor.max_prediction_error_m, cycles)) {
     std::snprintf(refusal_, sizeof refusal_, "fault reset refused: a fault is still present (0x%X)",
                   supervisor_.verdict().faults);
     return false;
   }
-  record_.pose = fk.pose;
-  hold_ = control::HoldTrajectory(fk.pose);
-  active_ = &hold_;
-  f_last_ = f_hold;
-  state_ = RunState::kEnabling;
-  phase_cycles_ = 0;
+  return_ = way;
+  active_ = &return_;
+  int leg = 0;
+  const double off = std::max((legs.min_length_m - L).maxCoeff(&leg), 0.0);
+  int leg_hi = 0;
+  const double off_hi = std::max((L - legs.max_length_m).maxCoeff(&leg_hi), 0.0);
+  if (off_hi > off) leg = leg_hi;
+  std::snprintf(note_, sizeof note_,
+                "fault reset: leg %d %.1f mm outside its stroke limit; the way back home over "
+                "%.1f s",
+                leg + 1, 1e3 * std::max(off, off_hi), move_s);
   return true;
 }
 

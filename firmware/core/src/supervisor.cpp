@@ -48,8 +48,27 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
   const MeasurementDoubt doubted = doubt(in);
   frozen_under_reference_ = doubted.frozen_under_reference;
   if (positions) {
-    for (int i = 0; i < 6; ++i)
-      if (in.L_m(i) < min_(i) || in.L_m(i) > max_(i)) f |= fault::kStrokeLimit;
+    bool inside = true;
+    for (int i = 0; i < 6; ++i) {
+      const bool out = in.L_m(i) < min_(i) || in.L_m(i) > max_(i);
+      inside = inside && !out;
+      if (!out) {  // back inside: the limits are the limits again for this leg
+        return_min_(i) = std::max(return_min_(i), min_(i));
+        return_max_(i) = std::min(return_max_(i), max_(i));
+        continue;
+      }
+      if (return_cycles_ > 0) {
+        // The way back: no further out than the furthest-in length since the reset, plus the
+        // tolerance; the bound follows the leg inwards.
+        if (in.L_m(i) < min_(i))
+          return_min_(i) = std::max(return_min_(i), in.L_m(i) - return_tolerance_m_);
+        else
+          return_max_(i) = std::min(return_max_(i), in.L_m(i) + return_tolerance_m_);
+        if (in.L_m(i) >= return_min_(i) && in.L_m(i) <= return_max_(i)) continue;
+      }
+      f |= fault::kStrokeLimit;
+    }
+    if (inside) return_cycles_ = 0;
     if (in.prediction_valid) {
       if (doubted.implausible) f |= fault::kImplausiblePosition;
       // A count frozen while the leg should move: by the prediction, or by the reference. The
@@ -75,6 +94,7 @@ SupervisorVerdict Supervisor::step(std::int64_t cycle, const SupervisorInput& in
     last_L_ = in.L_m;
     have_last_ = true;
   }
+  if (return_cycles_ > 0) --return_cycles_;
   verdict_.triggered_now = false;
   for (int k = 0; k < fault::kKinds; ++k) {
     const auto bit = static_cast<std::uint16_t>(1u << k);
@@ -115,11 +135,25 @@ MeasurementDoubt Supervisor::doubt(const SupervisorInput& in) const {
 
 bool Supervisor::reset() {
   if (last_faults_ != 0) return false;
+  return_cycles_ = 0;
   verdict_ = SupervisorVerdict{};
   std::fill(std::begin(count_), std::end(count_), 0);
   std::fill(std::begin(stale_count_), std::end(stale_count_), 0);
   have_last_ref_ = false;
   frozen_under_reference_ = 0;
+  return true;
+}
+
+bool Supervisor::resetForReturn(const Vec6& L_m, double tolerance_m, int cycles) {
+  if ((last_faults_ & ~fault::kStrokeLimit) != 0) return false;
+  last_faults_ = 0;
+  reset();
+  return_cycles_ = std::max(0, cycles);
+  return_tolerance_m_ = tolerance_m;
+  for (int i = 0; i < 6; ++i) {  // legs inside keep their limits
+    return_min_(i) = L_m(i) < min_(i) ? L_m(i) - tolerance_m : min_(i);
+    return_max_(i) = L_m(i) > max_(i) ? L_m(i) + tolerance_m : max_(i);
+  }
   return true;
 }
 

@@ -419,10 +419,11 @@ int run(const Options& o) {
       ctl.requestStop();
       stop_requested = true;
     }
-    bool reset_refused = false;
+    bool reset_refused = false, reset_noted = false;
     if (g_reset) {
       g_reset = 0;
       reset_refused = !ctl.resetFaults();
+      reset_noted = !reset_refused && ctl.resetNote()[0] != '\0';
     }
     const std::int64_t sync_ns = monotonicNs();
     // Never two SYNCs closer than T/2 on the bus: a thread preempted between its wake-up and the
@@ -472,6 +473,7 @@ int run(const Options& o) {
     tele.exec_std_s = exec.stddev();
     tele.notice[0] = '\0';
     if (reset_refused) std::snprintf(tele.notice, sizeof tele.notice, "%s", ctl.resetRefusal());
+    if (reset_noted) std::snprintf(tele.notice, sizeof tele.notice, "%s", ctl.resetNote());
     ring->push(tele);
     if (!stop_requested && o.duration_s > 0 && r.t_s >= o.duration_s) {
       ctl.requestStop();

@@ -41,6 +41,10 @@ struct LegConfig {
   model::Vec6 min_length_m;   ///< stroke limit, shortest allowed leg length [m]
   model::Vec6 max_length_m;   ///< stroke limit, longest allowed leg length [m]
   model::Vec6 stroke_m;       ///< mechanical stroke: end stops at zero and zero + stroke [m]
+  /// The drives' software position limits (0x607D) this far outside [min, max], toward the end
+  /// stops: the band from which a stop that overshot a stroke limit is brought back under
+  /// control (Controller::resetFaults); 0: the drives' limits are the stroke limits [m]
+  double drive_limit_margin_m = 0.0;
 };
 
 struct DriveConfig {
@@ -129,6 +133,7 @@ struct ControllerConfig {
   double enable_timeout_s = 1.0;         ///< all six enabled within this after NMT start [s]
   double stop_timeout_s = 1.0;           ///< safe stop: all six disabled within this [s]
   double stop_slowdown_s = 0.1;          ///< a requested stop slows the reference over this [s]
+  double return_speed_m_per_s = 0.02;    ///< peak leg speed of the way back into the limits [m/s]
   int fifo_priority = 80;                ///< SCHED_FIFO priority when permitted; 0: none
   int cpu = -1;                          ///< pin the control thread to this CPU; -1: no
 };

@@ -127,6 +127,15 @@ class Supervisor {
   /// The explicit fault reset: clears the latch and the counters (the drives need their own
   /// fault reset too); returns false while a fault is still present in the last cycle.
   bool reset();
+  /// The fault reset after a stop that left legs outside [min, max] (the stroke limit the only
+  /// fault of the last cycle): clears the latch like reset(), and from then on, for up to
+  /// `cycles` cycles or until every leg is inside again, a leg outside is a stroke-limit fault
+  /// only where it is more than `tolerance_m` further out than the furthest-in length it has had
+  /// since (`L_m` now). So the way back is allowed, going further out is not. Returns false
+  /// where another fault is present.
+  bool resetForReturn(const Vec6& L_m, double tolerance_m, int cycles);
+  /// Cycles of the way back still allowed (resetForReturn); 0 outside it.
+  int returnCycles() const { return return_cycles_; }
   bool latched() const { return verdict_.react; }
   const SupervisorVerdict& verdict() const { return verdict_; }
   /// doubt()'s frozen_under_reference of the last step.
@@ -146,6 +155,9 @@ class Supervisor {
   bool have_last_ref_ = false;
   std::uint8_t frozen_under_reference_ = 0;
   std::uint16_t last_faults_ = 0;
+  int return_cycles_ = 0;  ///< resetForReturn: cycles of the way back left
+  double return_tolerance_m_ = 0;
+  Vec6 return_min_ = Vec6::Zero(), return_max_ = Vec6::Zero();  ///< the bounds meanwhile [m]
   SupervisorVerdict verdict_;
   std::vector<FaultRecordEntry> ring_;  ///< sized once in the constructor
   std::size_t head_ = 0, size_ = 0;

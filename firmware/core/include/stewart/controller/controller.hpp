@@ -42,6 +42,9 @@ struct Settings {
   /// lets the outer loop settle (4 / sqrt(K_P)), and only then quick stops the drives, which
   /// then ramp from (nearly) rest and close their brakes [s].
   double stop_slowdown_s = 0.1;
+  /// The way back after a stop that left legs outside their stroke limits (resetFaults): a
+  /// quintic move home whose legs' peak speed is about this [m/s].
+  double return_speed_m_per_s = 0.02;
 };
 
 /// Settings from a loaded rig file: gains from the design values, master objects from the legs
@@ -140,9 +143,15 @@ class Controller {
   void requestStop();
   /// The explicit fault reset: clears the supervisor's latch and re-enables the drives, holding
   /// the pose measured then. Refused (false, resetRefusal() says why) while a fault is present,
-  /// TPDOs are missing, FK fails, or holding that pose needs more than the force limit.
+  /// TPDOs are missing, FK fails, or holding that pose needs more than the force limit. Where
+  /// the stroke limit is the only fault (a stop that overshot a soft limit, within the drives'
+  /// wider 0x607D limits: legs.drive_limit_margin_m), the way back: re-enable and move home at
+  /// return_speed_m_per_s (resetNote() says so), the supervisor allowing the legs outside to
+  /// move inwards only (Supervisor::resetForReturn).
   bool resetFaults();
   const char* resetRefusal() const { return refusal_; }
+  /// What the last accepted reset does, where it is more than holding the pose ("" otherwise).
+  const char* resetNote() const { return note_; }
 
   RunState state() const { return state_; }
   bool finished() const { return state_ == RunState::kStopped || state_ == RunState::kFailed; }
@@ -165,6 +174,7 @@ class Controller {
   Settings s_;
   const control::Trajectory& trajectory_;
   control::HoldTrajectory hold_;
+  control::StepTrajectory return_{Vec6::Zero(), Vec6::Zero(), 0.0, 1.0};  ///< the way back
   control::SlowdownTrajectory slowdown_;
   bool slowing_ = false;     ///< in the controlled slowdown of a requested stop
   int slowdown_cycles_ = 0;  ///< its cycles (slowdown and settling) still to go
@@ -197,6 +207,9 @@ class Controller {
   std::uint8_t emcy_ = 0;  ///< bit n-1: a new EMCY (not an error reset) from node n this cycle
   char error_[320] = "";
   char refusal_[160] = "";
+  char note_[160] = "";
+  /// resetFaults' way back from a stop beyond the stroke limits, from the measured pose.
+  bool beginReturn(const Vec6& pose);
 };
 
 }  // namespace stewart::controller
