@@ -38,6 +38,18 @@ std::int64_t nowNs() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
+/// When a received frame was on the bus, on CLOCK_MONOTONIC: its kernel receive time
+/// (SO_TIMESTAMPNS, CLOCK_REALTIME) moved by the two clocks' difference now; `read_ns` where the
+/// frame has none or the result is not within the second before it (a clock step).
+std::int64_t arrivalNs(const can::Frame& f, std::int64_t read_ns) {
+  if (f.timestamp_ns <= 0) return read_ns;
+  timespec rt{};
+  clock_gettime(CLOCK_REALTIME, &rt);
+  const std::int64_t real_ns = static_cast<std::int64_t>(rt.tv_sec) * 1'000'000'000 + rt.tv_nsec;
+  const std::int64_t age_ns = real_ns - f.timestamp_ns;
+  return age_ns >= 0 && age_ns < 1'000'000'000 ? read_ns - age_ns : read_ns;
+}
+
 struct Options {
   std::string can, config = config::shippedConfigFile("rig.toml").string(), mode, scenario, lcm;
   bool bus_timing = false, dump_od = false;
@@ -127,6 +139,9 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
       {"events_applied", s.events_applied},
       {"cycle_mismatch", s.cycle_mismatch},
       {"realtime_lag_max_s", s.realtime_lag_max_s},
+      {"sync_read_delay_max_s", s.sync_read_delay_max_s},
+      {"sync_read_delay_mean_s",
+       s.syncs ? s.sync_read_delay_sum_s / static_cast<double>(s.syncs) : 0.0},
       {"lcm_published", published},
       {"brake_closings", s.brake_closings},
       {"brake_slips", s.brake_slips},
@@ -250,7 +265,7 @@ int run(const Options& o) {
       return 1;
     }
     if (timed) timed->setNow(now);
-    if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now);
+    if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now, arrivalNs(f, now));
     // Everything already queued before the drives judge their timeouts: a real drive sees a
     // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while the
     // plant integrated counts before the consumer and SYNC timeouts are checked. Bounded: a
@@ -263,7 +278,7 @@ int run(const Options& o) {
       if (st != can::ReceiveStatus::kFrame) break;
       now = nowNs();
       if (timed) timed->setNow(now);
-      if (!f.error) p.onFrame(f, now);
+      if (!f.error) p.onFrame(f, now, arrivalNs(f, now));
     }
     if (st == can::ReceiveStatus::kNetworkDown) continue;  // reported at the next receive
     p.poll(now);

@@ -73,11 +73,11 @@ void Plant::powerOn(std::int64_t now_ns) {
   for (auto& d : drives_) d.powerOn(now_ns);
 }
 
-void Plant::onFrame(const can::Frame& f, std::int64_t now_ns) {
+void Plant::onFrame(const can::Frame& f, std::int64_t now_ns, std::int64_t arrival_ns) {
   now_ns_ = now_ns;
   if (!f.error && !f.extended && !f.rtr && f.id == can::cob::kSync) {
     if (const auto s = can::decodeSync(f))
-      onSync(s->counter, now_ns);
+      onSync(s->counter, now_ns, std::min(arrival_ns, now_ns));
     else
       for (auto& d : drives_) d.onBadSync();  // e.g. no counter although 0x1019 = 240
     return;
@@ -455,7 +455,7 @@ void Plant::coast(double dt_s) {
   if (released_ && dt_s > 0.0) advanceTo(t_s_ + dt_s);
 }
 
-void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
+void Plant::onSync(std::uint8_t counter, std::int64_t now_ns, std::int64_t arrival_ns) {
   ++stats_.syncs;
   if (released_) {
     if (lockstep_) {
@@ -467,10 +467,18 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns) {
         }
       advanceTo(t_s_ + static_cast<double>(T_ns) * 1e-9);
     } else {
-      // Whole substeps up to now, then the rest exactly: the encoders sample the physics at
-      // this SYNC, and the commands it releases start on a substep boundary.
-      poll(now_ns);
-      advanceTo(static_cast<double>(now_ns - release_ns_) * 1e-9);
+      // Whole substeps up to the SYNC's arrival on the bus, then the rest exactly: the
+      // encoders sample the physics at this SYNC, as a drive latches them on its reception,
+      // not when this process got to read the frame (in the TCG guest up to tens of ms later:
+      // the platform's motion over that delay read as a measurement error, different in each
+      // cycle), and the commands it releases start there. Physics already past the arrival
+      // (the process integrated before it read the frame) samples where it is.
+      const double delay_s = static_cast<double>(now_ns - arrival_ns) * 1e-9;
+      stats_.sync_read_delay_max_s = std::max(stats_.sync_read_delay_max_s, delay_s);
+      stats_.sync_read_delay_sum_s += delay_s;
+      poll(arrival_ns);
+      advanceTo(std::max(t_s_, static_cast<double>(arrival_ns - release_ns_) * 1e-9));
+      now_ns_ = now_ns;
     }
   }
   applyEvents(t_s_, now_ns);

@@ -44,6 +44,9 @@ struct PlantStats {
   double brake_slip_max_m = 0;         ///< the longest slip of one brake while closed [m]
   double brake_hold_drift_max_m = 0;   ///< largest |L - lock| of a holding brake [m]
   double realtime_lag_max_s = 0;       ///< largest wall-time lead over the physics (realtime)
+  /// Realtime: from a SYNC's arrival on the bus (its kernel receive time) to when this process
+  /// read it; the encoders latch at the arrival all the same (Plant::onFrame) [s]
+  double sync_read_delay_max_s = 0, sync_read_delay_sum_s = 0;
 };
 
 class Plant {
@@ -55,7 +58,11 @@ class Plant {
 
   void powerOn(std::int64_t now_ns);
   /// Every frame from the bus; SYNC runs the cycle (advance, sample, TPDOs, apply RPDOs).
-  void onFrame(const can::Frame& f, std::int64_t now_ns);
+  /// `arrival_ns` (<= now_ns) is when the frame was on the bus (the kernel's receive time):
+  /// in realtime the encoders latch a SYNC's sample then, as a drive's do, however much later
+  /// this process got to read it; everything else happens at `now_ns`.
+  void onFrame(const can::Frame& f, std::int64_t now_ns, std::int64_t arrival_ns);
+  void onFrame(const can::Frame& f, std::int64_t now_ns) { onFrame(f, now_ns, now_ns); }
   /// Timers of the drives; in realtime also the physics up to `now_ns`.
   void poll(std::int64_t now_ns);
   std::int64_t nextDeadline() const;
@@ -82,7 +89,7 @@ class Plant {
   static std::int32_t encoderCount(double L_m, double zero_m, double resolution_m);
 
  private:
-  void onSync(std::uint8_t counter, std::int64_t now_ns);
+  void onSync(std::uint8_t counter, std::int64_t now_ns, std::int64_t arrival_ns);
   /// The next substep's length: plant.substep_s for smooth motion, plant.contact_substep_s while
   /// a non-smooth force acts or can start within one substep (stop ramps, brakes, end stops,
   /// rest pads).
