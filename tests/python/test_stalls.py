@@ -20,10 +20,14 @@ LATE = "3456"  # the hour-long soak's cycle 11 129: the TPDOs of nodes 3-6 missi
 LATE_LEGS = [int(c) - 1 for c in LATE]
 
 
-def _sil(tmp: Path, stall: str) -> tuple[dict, np.ndarray]:
+def _sil(tmp: Path, *stalls: str) -> tuple[dict, np.ndarray]:
+    """stewart-sil on the circle for 3 s at GUEST_RT with each `--stall` given: the summary, the
+    CSV."""
     tmp.mkdir(parents=True, exist_ok=True)
     csv = tmp / "run.csv"
-    args = ["--trajectory", "circle", "--duration", "3", "--csv", str(csv), "--stall", stall]
+    args = ["--trajectory", "circle", "--duration", "3", "--csv", str(csv)]
+    for st in stalls:
+        args += ["--stall", st]
     r = run_sil_variant(tmp, dict(GUEST_RT), args, timeout_s=300)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout), np.genfromtxt(
@@ -94,14 +98,7 @@ def test_late_tpdos_after_a_stall_run_on_the_estimate_carried_over_it(tmp_path, 
     ],
 )
 def test_two_late_cycles_in_a_row_give_no_force_limited_command(tmp_path, stalls):
-    csv = tmp_path / "run.csv"
-    args = ["--trajectory", "circle", "--duration", "3", "--csv", str(csv)]
-    for st in stalls:
-        args += ["--stall", st]
-    r = run_sil_variant(tmp_path, dict(GUEST_RT), args, timeout_s=300)
-    assert r.returncode == 0, r.stderr
-    js = json.loads(r.stdout)
-    a = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding=None)
+    js, a = _sil(tmp_path / "stalls", *stalls)
     assert np.count_nonzero(a["tpdo_missing"]) == 2, a["tpdo_missing"]
     assert not js["reaction"], js
     assert js["saturated_cycles"] == 0, js
@@ -120,15 +117,7 @@ def test_stalls_back_to_back_count_toward_the_missing_tpdo_tolerance(tmp_path, l
     # cycles in a row. The carried estimate is no measurement: within the tolerance no reaction,
     # at it the missing-TPDO reaction, in the cycle the last late one makes N_MISSING in a row.
     stalls = [f"{AT_S}:3:{LATE}"] + [f"{AT_S}:0:{LATE}"] * (late_cycles - 1)
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    csv = tmp_path / "run.csv"
-    args = ["--trajectory", "circle", "--duration", "3", "--csv", str(csv)]
-    for st in stalls:
-        args += ["--stall", st]
-    r = run_sil_variant(tmp_path, dict(GUEST_RT), args, timeout_s=300)
-    assert r.returncode == 0, r.stderr
-    js = json.loads(r.stdout)
-    a = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding=None)
+    js, a = _sil(tmp_path, *stalls)
     late = np.flatnonzero(a["tpdo_missing"] == sum(1 << i for i in LATE_LEGS))
     k = int(late[0])
     assert list(late[:late_cycles]) == list(range(k, k + late_cycles)), late
