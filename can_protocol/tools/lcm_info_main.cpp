@@ -68,6 +68,7 @@ int main(int argc, char** argv) {
   status.force_per_mille[4] = -2345;
   stewart_lcm::plant_truth_t truth{};
   truth.t_s = 1.5;
+  truth.sync_utime = 1499990;
   truth.pose_m_rad[2] = 0.395;
   truth.drive_state[5] = 4;
   const auto entry = [](unsigned long long hash, const std::string& sample) {

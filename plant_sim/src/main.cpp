@@ -110,6 +110,7 @@ void publish(lcm::LCM& lc, plant::Plant& p, std::int64_t seq) {
   m.utime = nowNs() / 1000;
   m.seq = seq;
   m.t_s = t.t_s;
+  m.sync_utime = t.sync_arrival_ns / 1000;
   for (int i = 0; i < 6; ++i) {
     m.pose_m_rad[i] = t.pose(i);
     m.twist[i] = t.twist(i);

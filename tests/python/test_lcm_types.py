@@ -42,6 +42,7 @@ def test_python_decodes_the_cxx_encoding(types, cxx_samples):
     assert status.force_per_mille[4] == -2345
     truth = types.plant_truth_t.decode(bytes.fromhex(cxx_samples["plant_truth_t"]["sample"]))
     assert truth.t_s == 1.5 and truth.pose_m_rad[2] == 0.395 and truth.drive_state[5] == 4
+    assert truth.sync_utime == 1499990
     # Same fingerprint on both sides (the first 8 bytes of every encoding).
     for name in cxx_samples:
         py_hash = getattr(types, name)._get_packed_fingerprint().hex()

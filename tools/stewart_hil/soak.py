@@ -17,10 +17,12 @@ controller's CSV and the log:
 
 from __future__ import annotations
 
+import bisect
 import csv
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -144,8 +146,38 @@ def _reset_while_reacting(ctl: subprocess.Popen, csv_path: Path, result: SoakRes
             stuck = 0
 
 
-def _truth_times(log: Path) -> list[float]:
-    """CLOCK_MONOTONIC of each plant truth message [s], in order."""
+def _plant_late_ms(
+    rows: list[dict], truths: list[tuple[float, float]], deadline_s: float
+) -> list[float]:
+    """For each row (a cycle of the controller's CSV): how long after its SYNC the plant answered
+    it [ms], where that is after the TPDO deadline; [] where any was answered within it. The
+    plant's answer to SYNC k: its first truth message whose last SYNC (`sync_utime`, the SYNC's
+    arrival on the bus) is SYNC k or later; it publishes that right after the TPDOs it sent for
+    it, so an answer after the deadline means the TPDOs were late on the bus, as a bus monitor
+    would have seen them (`truths`: (utime, sync_utime) [s], both the guest's CLOCK_MONOTONIC,
+    in order)."""
+    answered = [a for _, a in truths]
+    late = []
+    for r in rows:
+        sync_s = int(r["sync_ns"]) * 1e-9
+        i = bisect.bisect_left(answered, sync_s)
+        if i == len(truths) or truths[i][0] - sync_s <= deadline_s:
+            return []
+        late.append((truths[i][0] - sync_s) * 1e3)
+    return late
+
+
+def _tpdo_deadline_s(log: Path) -> float:
+    """The controller's TPDO deadline after SYNC, from its start line [s]."""
+    m = re.search(r"TPDO deadline (\d+) us after SYNC", log.read_text() if log.exists() else "")
+    if not m:
+        raise RigError(f"{log}: no 'TPDO deadline ... us after SYNC' line from the controller")
+    return int(m[1]) * 1e-6
+
+
+def _truth_times(log: Path) -> list[tuple[float, float]]:
+    """Each plant truth message in order: when it was published and the arrival of the last SYNC
+    it answered (CLOCK_MONOTONIC) [s]."""
     import lcm
 
     types = import_lcm_types()
@@ -154,7 +186,8 @@ def _truth_times(log: Path) -> list[float]:
     try:
         for ev in ev_log:
             if ev.channel == "PLANT_TRUTH":
-                out.append(types.plant_truth_t.decode(ev.data).utime * 1e-6)
+                m = types.plant_truth_t.decode(ev.data)
+                out.append((m.utime * 1e-6, m.sync_utime * 1e-6))
     finally:
         ev_log.close()
     return out
@@ -242,7 +275,8 @@ def _check(res: SoakResult, out: Path) -> None:
         res.problems.append(f"controller sent {js['sent']}, plant received {pj['received']}")
     with (out / "controller.csv").open() as fh:
         rows = [r for r in csv.DictReader(fh) if None not in r.values()]
-    times = _truth_times(out / "soak.lcmlog")
+    truths = _truth_times(out / "soak.lcmlog")
+    times = [t for t, _ in truths]
     gaps = [(b - a, a, b) for a, b in zip(times, times[1:], strict=False) if b - a >= STALL_GAP_S]
     res.stalls = len(gaps)
     res.longest_gap_s = max((b - a for a, b in zip(times, times[1:], strict=False)), default=0.0)
@@ -251,6 +285,7 @@ def _check(res: SoakResult, out: Path) -> None:
     from .report import FAULTS
 
     rig = tomllib.loads((out / "rig.toml").read_text())
+    deadline_s = _tpdo_deadline_s(out / "controller.log")
     prev = "running"
     for k, r in enumerate(rows):
         if r["state"] == "reacting" and prev != "reacting":
@@ -270,6 +305,23 @@ def _check(res: SoakResult, out: Path) -> None:
                 rx.stall = f"plant truth gap of {max(g[0] for g in stall) * 1e3:.0f} ms"
             elif int(r["overruns"]) > int(lo["overruns"]):
                 rx.stall = f"{int(r['overruns']) - int(lo['overruns'])} controller overruns"
+            elif (
+                kind < len(KIND_KEYS)
+                and KIND_KEYS[kind] == "missing_tpdo"
+                and (
+                    late := _plant_late_ms(
+                        rows[max(0, k - int(rig["supervisor"]["missing_tpdo_cycles"]) + 1) : k + 1],
+                        truths,
+                        deadline_s,
+                    )
+                )
+            ):
+                # The faulty cycles themselves: the plant answered each of their SYNCs after the
+                # deadline (a slow plant, not one stall long enough for a truth gap).
+                rx.stall = (
+                    f"the plant answered {len(late)} SYNCs in a row after the "
+                    f"{deadline_s * 1e3:.2f} ms deadline ({min(late):.1f}-{max(late):.1f} ms)"
+                )
             else:
                 res.problems.append(
                     f"reaction ({cause}) at cycle {rx.cycle} with no stall in cycles "

@@ -457,6 +457,7 @@ void Plant::coast(double dt_s) {
 
 void Plant::onSync(std::uint8_t counter, std::int64_t now_ns, std::int64_t arrival_ns) {
   ++stats_.syncs;
+  sync_arrival_ns_ = arrival_ns;
   if (released_) {
     if (lockstep_) {
       const std::int64_t T_ns = drives_[0].cyclePeriodNs();
@@ -540,6 +541,7 @@ std::int64_t Plant::nextDeadline() const {
 Truth Plant::truth() {
   Truth o;
   o.t_s = t_s_;
+  o.sync_arrival_ns = sync_arrival_ns_;
   o.pose = x_.pose;
   o.twist = x_.twist;
   o.L = d_.kin.L;

@@ -26,6 +26,9 @@ enum class BrakeState : std::uint8_t { kOpen = 0, kHolding = 1, kSlipping = 2 };
 /// The plant's true state, once per SYNC (published on LCM as plant_truth_t).
 struct Truth {
   double t_s = 0;  ///< plant time since release [s]
+  /// The arrival on the bus of the last SYNC the plant answered (its time base, CLOCK_MONOTONIC
+  /// where the frames came from SocketCAN) [ns]; 0 before the first
+  std::int64_t sync_arrival_ns = 0;
   Vec6 pose = Vec6::Zero(), twist = Vec6::Zero();
   Vec6 L = Vec6::Zero(), Ldot = Vec6::Zero();  ///< [m], [m/s]
   Vec6 force_N = Vec6::Zero();                 ///< applied by the actuators (no end stops) [N]
@@ -141,6 +144,7 @@ class Plant {
   double t_s_ = 0;
   bool released_ = false, cycle_ = false;
   std::int64_t release_ns_ = 0, now_ns_ = 0;
+  std::int64_t sync_arrival_ns_ = 0;  ///< Truth::sync_arrival_ns
   Vec6 wrench_ = Vec6::Zero();
   Vec6 f_act_ = Vec6::Zero();  ///< actuator forces [N]
   std::array<drive::ForceCommand, 6> cmd_{};
