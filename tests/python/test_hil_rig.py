@@ -115,8 +115,9 @@ def expected_sdo(node: int, period_us: int) -> dict[tuple[int, int], int]:
         (0x6085, 0): round(20.0 / RES_M),  # quick stop deceleration 20 m/s^2 in increments/s^2
         (0x6076, 0): 500_000,  # rated force [mN]
         (0x6072, 0): 3000,
-        (0x607D, 1): round((0.36 - ZERO_M) / RES_M),
-        (0x607D, 2): round((0.84 - ZERO_M) / RES_M),
+        # The stroke limits 0.36 and 0.84 m widened by legs.drive_limit_margin_m (5 mm).
+        (0x607D, 1): round((0.36 - 0.005 - ZERO_M) / RES_M),
+        (0x607D, 2): round((0.84 + 0.005 - ZERO_M) / RES_M),
         (0x1400, 1): 0x200 + node,
         (0x1400, 2): 1,
         (0x1600, 0): 2,

@@ -646,7 +646,7 @@ bool Controller::beginReturn(const Vec6& pose) {
   const double dL = (home.L - L).cwiseAbs().maxCoeff();
   const double move_s = std::max(1.0, 1.875 * dL / s_.return_speed_m_per_s);
   // The way there within the drives' limits and their force (statics: at these speeds the
-  // accelerations are of order dL / move_s^2, a few mm/s^2), checked at 32 points.
+  // accelerations are of order dL / move_s^2, a few mm/s^2), checked at 33 points.
   const control::StepTrajectory way(pose, s_.home - pose, 0.0, move_s);
   model::DynamicsData d;
   model::KinematicsData kin;
