@@ -138,6 +138,35 @@ def test_progress_lines_give_done_rate_and_eta():
     assert ", cycle 100, 50.0 cycles/s, ETA 38 s, running" in shown, shown
 
 
+def test_events_of_another_version_of_a_type_are_skipped_and_named(tmp_path):
+    # A log from before plant_truth_t gained sync_utime: its PLANT_TRUTH events have another
+    # fingerprint. They are skipped and counted, and everything else is read (not taken for
+    # damage, which stops the reading).
+    types = import_lcm_types()
+    log = tmp_path / "rig.lcmlog"
+    write_log(log)
+    src = lcm.EventLog(str(log), "r")
+    events = [(ev.timestamp, ev.channel, ev.data) for ev in src]
+    src.close()
+    old = bytearray(types.plant_truth_t().encode())
+    old[0] ^= 0xFF
+    mixed = tmp_path / "old.lcmlog"
+    w = lcm.EventLog(str(mixed), "w", overwrite=True)
+    for k, (t, ch, data) in enumerate(events):
+        w.write_event(t, ch, data)
+        if k % 100 == 0:
+            w.write_event(t, "PLANT_TRUTH", bytes(old))
+    w.close()
+    s = report.read_log(mixed)
+    assert s.cycle.size == N and not s.damage and s.truth_t_s.size == 0
+    n_old = (len(events) + 99) // 100
+    assert (
+        s.skipped
+        == f"{n_old} PLANT_TRUTH events of another version of its type (an older log), skipped"
+    )
+    assert f"log: {s.skipped}" in report.summary_text(report.summarize(s))
+
+
 def test_a_truncated_log_yields_the_events_before_the_damage(tmp_path):
     log = tmp_path / "rig.lcmlog"
     write_log(log)

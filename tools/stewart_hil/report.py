@@ -66,6 +66,8 @@ class Series:
     truth_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     truth_force: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  # applied [N]
     damage: str = ""  # where reading stopped, if the log was damaged
+    # events of another version of a type (its fingerprint differs: an older rig's log), skipped
+    skipped: str = ""
     frames: canlog.Frames | None = None  # the raw bus, if the log has CAN_RAW
 
     @property
@@ -105,6 +107,12 @@ def read_log(path: Path) -> Series:
     except (OSError, ValueError) as e:
         raise LogError(f"{path}: not an LCM log ({e})") from e
     n_events = good_end = 0
+    decoders = {
+        "CONTROLLER_STATUS": (types.controller_status_t, rows),
+        "PLANT_TRUTH": (types.plant_truth_t, truth),
+        canlog.CAN_CHANNEL: (types.can_batch_t, batches),
+    }
+    other_version: dict[str, int] = {}
     try:
         while True:
             try:
@@ -123,20 +131,27 @@ def read_log(path: Path) -> Series:
                 break
             n_events += 1
             good_end = log.tell()
+            if ev.channel not in decoders:
+                continue
+            kind, into = decoders[ev.channel]
+            if ev.data[:8] != kind._get_packed_fingerprint():
+                # Not damage: the type as another version of the rig wrote it.
+                other_version[ev.channel] = other_version.get(ev.channel, 0) + 1
+                continue
             try:
-                if ev.channel == "CONTROLLER_STATUS":
-                    rows.append(types.controller_status_t.decode(ev.data))
-                elif ev.channel == "PLANT_TRUTH":
-                    truth.append(types.plant_truth_t.decode(ev.data))
-                elif ev.channel == canlog.CAN_CHANNEL:
-                    batches.append(types.can_batch_t.decode(ev.data))
+                into.append(kind.decode(ev.data))
             except ValueError as e:
                 damage = f"event {n_events} on {ev.channel}: cannot decode ({e})"
                 break
     finally:
         log.close()
+    skipped = "; ".join(
+        f"{n} {ch} events of another version of its type (an older log), skipped"
+        for ch, n in other_version.items()
+    )
     if not rows and not batches:
         why = f"; reading stopped at {damage}" if damage else ""
+        why += f"; {skipped}" if skipped else ""
         raise LogError(f"{path}: neither CONTROLLER_STATUS nor {canlog.CAN_CHANNEL} messages{why}")
     rows.sort(key=lambda m: m.cycle)
 
@@ -168,6 +183,7 @@ def read_log(path: Path) -> Series:
         truth_pose=np.array([m.pose_m_rad for m in truth], dtype=float).reshape(-1, 6),
         truth_force=np.array([m.force_applied_n for m in truth], dtype=float).reshape(-1, 6),
         damage=damage,
+        skipped=skipped,
         frames=canlog.frames_from_batches(batches) if batches else None,
     )
 
@@ -183,6 +199,7 @@ def summarize(s: Series, cycles: canlog.Cycles | None = None) -> dict:
     if s.has_telemetry:
         out.update(_telemetry_summary(s))
     out["log_damage"] = s.damage
+    out["log_skipped"] = s.skipped
     if s.frames is not None:
         out["bus"] = canlog.bus_summary(s.frames, cycles or canlog.cycles(s.frames))
     return out
@@ -267,6 +284,8 @@ def summary_text(summary: dict) -> str:
         lines += canlog.bus_text(s["bus"])
     if s["log_damage"]:
         lines.append(f"log damaged: read up to {s['log_damage']}")
+    if s.get("log_skipped"):
+        lines.append(f"log: {s['log_skipped']}")
     return "\n".join(lines)
 
 
@@ -382,6 +401,8 @@ def export(
     done = []
     if s.damage:
         done.append(f"log damaged: read up to {s.damage}")
+    if s.skipped:
+        done.append(f"log: {s.skipped}")
     if csv_dir:
         csv_dir.mkdir(parents=True, exist_ok=True)
         if s.has_telemetry:
