@@ -165,6 +165,12 @@ def test_events_of_another_version_of_a_type_are_skipped_and_named(tmp_path):
         == f"{n_old} PLANT_TRUTH events of another version of its type (an older log), skipped"
     )
     assert f"log: {s.skipped}" in report.summary_text(report.summarize(s))
+    # The MCAP export the same: the rest written, the older events counted.
+    from stewart_hil.mcap_export import export_mcap
+
+    n = export_mcap(mixed, tmp_path / "old.mcap")
+    assert n.messages["/controller/status"] == N
+    assert n.skipped_channels == {"PLANT_TRUTH (another version of plant_truth_t)": n_old}
 
 
 def test_a_truncated_log_yields_the_events_before_the_damage(tmp_path):

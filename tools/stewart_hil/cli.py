@@ -280,6 +280,8 @@ def main(argv: list[str] | None = None) -> int:
                 n = export_mcap(args.log, args.mcap)
                 per = ", ".join(f"{t} {k}" for t, k in n.messages.items())
                 print(f"{args.mcap}: {sum(n.messages.values())} messages ({per})")
+                for ch, k in n.skipped_channels.items():
+                    print(f"{args.mcap}: skipped {k} events of {ch}")
             return 0
         if args.command == "test":
             from .testrun import run_tests

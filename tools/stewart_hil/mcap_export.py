@@ -124,6 +124,13 @@ def export_mcap(log: Path, out: Path) -> ExportCounts:
                     )
                     continue
                 topic, tname = TOPICS[ev.channel]
+                # The event's own type: CAN_RAW carries batches of the topic's frames.
+                ename = "can_batch_t" if ev.channel == canlog.CAN_CHANNEL else tname
+                if ev.data[:8] != getattr(types, ename)._get_packed_fingerprint():
+                    # An older log's version of the type (report.read_log skips them too).
+                    key = f"{ev.channel} (another version of {ename})"
+                    counts.skipped_channels[key] = counts.skipped_channels.get(key, 0) + 1
+                    continue
                 t_ns = int(ev.timestamp) * 1000
                 if ev.channel == canlog.CAN_CHANNEL:
                     batch = types.can_batch_t.decode(ev.data)
