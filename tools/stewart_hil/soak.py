@@ -371,4 +371,9 @@ def main(minutes: float, out: Path | None, clock: str = "realtime") -> int:
     print("stewart-hil soak: no vcan0 here; running the soak in the test guest (TCG)")
     cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]
     cmd += ["soak", "--minutes", repr(minutes), "--out", str(out), "--clock", clock]
-    return run_in_vm(cmd, rwdirs=[RESULTS_DIR.resolve(), out])
+    # The guest's limit: the soak, its boot and its analysis of the log in the guest's Python
+    # (TCG: about 40 times the host's 9 s for an hour's log); the default 3600 s killed the
+    # hour-long soak after its safe stop, in that analysis (2026-12-17).
+    return run_in_vm(
+        cmd, rwdirs=[RESULTS_DIR.resolve(), out], timeout_s=max(3600.0, 90.0 * minutes + 1800.0)
+    )
