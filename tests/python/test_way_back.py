@@ -120,3 +120,11 @@ def test_without_the_margin_the_reset_is_refused_and_the_brakes_hold(tmp_path):
         reset["message"],
     ), reset["message"]
     assert "running" not in set(a["state"][a["cycle"] > reset["cycle"]])
+
+
+def test_a_fault_reset_before_the_one_given_before_it_is_refused(tmp_path):
+    args = ["--duration", "0.1", "--fault-reset", "2", "--fault-reset", "1"]
+    r = run_sil_variant(tmp_path, {}, args, timeout_s=60)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "--fault-reset 1.000000: before the --fault-reset given before it" in r.stderr, r.stderr
+    assert r.stdout == ""
