@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from . import canlog
-from .paths import import_lcm_types
+from .paths import import_lcm_types, other_version
 from .report import LogError
 
 # LCM channel -> (MCAP topic, LCM type name)
@@ -126,8 +126,7 @@ def export_mcap(log: Path, out: Path) -> ExportCounts:
                 topic, tname = TOPICS[ev.channel]
                 # The event's own type: CAN_RAW carries batches of the topic's frames.
                 ename = "can_batch_t" if ev.channel == canlog.CAN_CHANNEL else tname
-                if ev.data[:8] != getattr(types, ename)._get_packed_fingerprint():
-                    # An older log's version of the type (report.read_log skips them too).
+                if other_version(getattr(types, ename), ev.data):
                     key = f"{ev.channel} (another version of {ename})"
                     counts.skipped_channels[key] = counts.skipped_channels.get(key, 0) + 1
                     continue

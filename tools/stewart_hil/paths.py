@@ -58,6 +58,12 @@ def import_lcm_types() -> object:
     return importlib.import_module("stewart_lcm")
 
 
+def other_version(lcm_type: type, data: bytes) -> bool:
+    """An encoded message whose fingerprint (its first 8 bytes) is not `lcm_type`'s: the type as
+    another version of the rig wrote it (an older log), not damage."""
+    return data[:8] != lcm_type._get_packed_fingerprint()
+
+
 def use_mpl_config_dir() -> None:
     """Sets MPLCONFIGDIR to MPL_CONFIG_DIR unless it is set; a temporary directory where that
     cannot be written (a read-only clone), as matplotlib would make with a warning."""

@@ -18,6 +18,7 @@ import numpy as np
 
 from . import canlog
 from .paths import import_lcm_types
+from .paths import other_version as is_other_version
 
 RUN_STATES = ("booting", "enabling", "running", "reacting", "stopping", "stopped", "failed")
 FAULTS = (
@@ -134,8 +135,7 @@ def read_log(path: Path) -> Series:
             if ev.channel not in decoders:
                 continue
             kind, into = decoders[ev.channel]
-            if ev.data[:8] != kind._get_packed_fingerprint():
-                # Not damage: the type as another version of the rig wrote it.
+            if is_other_version(kind, ev.data):
                 other_version[ev.channel] = other_version.get(ev.channel, 0) + 1
                 continue
             try:
