@@ -316,6 +316,41 @@ TEST_F(Bus, ASecondTpdo1InACycleIsCountedAsDuplicateOrConflictTheNewestCounts) {
   EXPECT_EQ(d2.tpdo_frames, before);
 }
 
+TEST_F(Bus, AfterAMissTheFirstTpdo1NearerTheLastSyncsEstimateIsItsLateAnswer) {
+  bootToStarted();
+  for (int k = 0; k < 3; ++k) cycle();
+  const DriveView& d2 = master_.drive(2);
+  const std::int32_t at = d2.position;
+  const std::uint32_t frames = d2.tpdo_frames;
+  // The controller expects node 2 at `at` for the last SYNC and at + 3000 for this one.
+  master_.sendSync(now_);
+  master_.expectAfterMiss(2, at, at + 3000.0);
+  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, at + 1000}), now_);
+  EXPECT_FALSE(d2.tpdo_in) << "the late answer does not complete this cycle";
+  EXPECT_EQ(d2.position, at) << "nor is it this cycle's position";
+  EXPECT_EQ(d2.tpdo_frames, frames + 1) << "it makes up for the miss";
+  EXPECT_EQ(master_.counters().late_tpdos, 1u);
+  // Only the first frame is judged: the next one is this cycle's, wherever it lies.
+  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, at + 1200}), now_);
+  EXPECT_TRUE(d2.tpdo_in);
+  EXPECT_EQ(d2.position, at + 1200);
+  EXPECT_EQ(master_.counters().late_tpdos, 1u);
+  EXPECT_EQ(master_.counters().conflicting_tpdos, 0u);
+  // Nearer this SYNC's prediction (past the midpoint): this cycle's answer.
+  master_.sendSync(now_);
+  master_.expectAfterMiss(2, at, at + 3000.0);
+  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, at + 1600}), now_);
+  EXPECT_TRUE(d2.tpdo_in);
+  EXPECT_EQ(master_.counters().late_tpdos, 1u);
+  // The next SYNC clears an expectation nobody used.
+  master_.sendSync(now_);
+  master_.expectAfterMiss(2, at, at + 3000.0);
+  master_.sendSync(now_);
+  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, at}), now_);
+  EXPECT_TRUE(d2.tpdo_in);
+  EXPECT_EQ(master_.counters().late_tpdos, 1u);
+}
+
 TEST_F(Bus, ForeignSyncsMalformedFramesAndAnUnexpectedNmtStateAreCounted) {
   bootToStarted();
   for (int k = 0; k < 3; ++k) cycle();

@@ -20,15 +20,15 @@ LATE = "3456"  # the hour-long soak's cycle 11 129: the TPDOs of nodes 3-6 missi
 LATE_LEGS = [int(c) - 1 for c in LATE]
 
 
-def _sil(tmp: Path, *stalls: str) -> tuple[dict, np.ndarray]:
-    """stewart-sil on the circle for 3 s at GUEST_RT with each `--stall` given: the summary, the
-    CSV."""
+def _sil(tmp: Path, *stalls: str, settings: dict | None = None) -> tuple[dict, np.ndarray]:
+    """stewart-sil on the circle for 3 s at GUEST_RT (or `settings`) with each `--stall` given:
+    the summary, the CSV."""
     tmp.mkdir(parents=True, exist_ok=True)
     csv = tmp / "run.csv"
     args = ["--trajectory", "circle", "--duration", "3", "--csv", str(csv)]
     for st in stalls:
         args += ["--stall", st]
-    r = run_sil_variant(tmp, dict(GUEST_RT), args, timeout_s=300)
+    r = run_sil_variant(tmp, dict(GUEST_RT if settings is None else settings), args, timeout_s=300)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout), np.genfromtxt(
         csv, delimiter=",", names=True, dtype=None, encoding=None
@@ -107,6 +107,69 @@ def test_two_late_cycles_in_a_row_give_no_force_limited_command(tmp_path, stalls
     assert js["peak_force_N"] == base["peak_force_N"], (js, base)
 
 
+# The hour-long realtime soak's cycle 51426 (docs/reliability.md "Soak"): nodes 5 and 6 answered
+# SYNC k after SYNC k+1 had gone out, and their answers to k+1 came after the cycle had closed.
+# `judged`: the late answers lie far enough from the prediction for k+1 to be told from fresh
+# ones (more than 4 r, r the largest error of the prediction over the legs measured at k); after
+# a stall of 3 periods the carried estimate's r is too large for that, with all six late there is
+# no measured leg to know r by.
+@pytest.mark.parametrize(
+    "settings,periods,nodes,judged",
+    [
+        (GUEST_RT, 0, "56", True),
+        (GUEST_RT, 2, "56", True),
+        (GUEST_RT, 0, "3456", True),
+        (GUEST_RT, 3, "3456", False),
+        (GUEST_RT, 0, "123456", False),
+        ({}, 0, "56", True),  # config/rig.toml as it is: 500 Hz
+    ],
+    ids=["50Hz-56", "50Hz-stall2-56", "50Hz-3456", "50Hz-stall3-3456", "50Hz-all", "500Hz-56"],
+)
+def test_a_late_answer_that_crossed_the_next_sync_is_not_taken_for_that_cycles(
+    tmp_path, settings, periods, nodes, judged
+):
+    # The same late answers once after the next SYNC (`after-sync`), once before it: the first
+    # the controller must judge by its position (a TPDO carries no SYNC counter), the second it
+    # cannot take for the next cycle's. That next cycle's own answers come after its law.
+    cross, a = _sil(tmp_path / "across", f"{AT_S}:{periods}:{nodes}:after-sync", settings=settings)
+    before, b = _sil(
+        tmp_path / "before", f"{AT_S}:{periods}:{nodes}", f"{AT_S}:0:{nodes}", settings=settings
+    )
+    mask = sum(1 << (int(c) - 1) for c in nodes)
+    k = int(np.flatnonzero(a["tpdo_missing"] != 0)[0])
+    assert list(b["tpdo_missing"][k : k + 3]) == [mask, mask, 0], b["tpdo_missing"][k : k + 3]
+    La, Lb = _legs(a, "L"), _legs(b, "L")
+    if judged:
+        # Each late answer recognised as one: it makes up for its miss (no conflict) and the
+        # cycle goes on waiting; here its own answer never comes in time, so it is missing.
+        assert cross["late_tpdos"] == len(nodes) and cross["conflicting_tpdos"] == 0, cross
+        assert list(a["tpdo_missing"][k : k + 3]) == [mask, mask, 0], a["tpdo_missing"][k : k + 3]
+        assert np.array_equal(La, Lb)
+    else:
+        # Taken as the cycle's (the supervisor sees a length a period old), with the law on the
+        # estimate: only that cycle's measured lengths differ.
+        assert cross["late_tpdos"] == 0, cross
+        assert list(a["tpdo_missing"][k : k + 3]) == [mask, 0, 0], a["tpdo_missing"][k : k + 3]
+        rows = np.ones(len(La), dtype=bool)
+        rows[k + 1] = False
+        assert np.array_equal(La[rows], Lb[rows])
+    assert before["late_tpdos"] == 0, before
+    # Either way the law ran the cycle on the estimate, as when the answers came before the
+    # SYNC: every command of the two runs bit for bit the same. Taken as the cycle's answers with
+    # the law on them (the code before this test), the one-period-old lengths next to new ones
+    # made the law command the force limit on legs 1 and 6 at 50 Hz (1500 and -1500 N, as in the
+    # soak; 461 N off this command for nodes 5 and 6).
+    assert np.array_equal(_legs(a, "f_cmd"), _legs(b, "f_cmd"))
+    assert cross["saturated_cycles"] == 0, cross
+    # Two cycles in a row missing: a reaction where that is the tolerance (500 Hz), none at 50 Hz.
+    tolerance = int(settings.get("missing_tpdo_cycles", 2))  # config/rig.toml's 2
+    if judged:
+        assert bool(cross["reaction"]) == (tolerance <= 2), cross
+        assert cross["reaction"] == before["reaction"], (cross, before)
+    else:
+        assert not cross["reaction"], cross
+
+
 # GUEST_RT's tolerance for TPDOs missing in a row (supervisor.missing_tpdo_cycles).
 N_MISSING = int(GUEST_RT["missing_tpdo_cycles"])
 
@@ -144,11 +207,12 @@ def test_a_stall_before_the_one_given_before_it_is_refused(tmp_path):
         ("1.7:-1", "PERIODS must be an integer 0..1000"),
         ("1.7:3:7", "node '7' is not 1..6"),
         ("1.7:3:", "NODES is empty"),
+        ("1.7:3:56:now", "WHEN must be after-sync"),
     ],
 )
 def test_a_malformed_stall_is_refused_naming_it(tmp_path, text, why):
     r = run_sil_variant(tmp_path, {}, ["--duration", "0.1", "--stall", text], timeout_s=60)
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert f"--stall '{text}': {why}" in r.stderr, r.stderr
-    assert "expected AT_S:PERIODS[:NODES]" in r.stderr, r.stderr
+    assert "expected AT_S:PERIODS[:NODES[:after-sync]]" in r.stderr, r.stderr
     assert r.stdout == ""

@@ -49,10 +49,12 @@ Options parse(int argc, char** argv) {
                                   o.rate_hz, o.traj.circle_radius_m, o.traj.circle_period_s});
   app.add_option("--scenario", o.scenario, "plant scenario (docs/plant.md)");
   app.add_option("--stall", o.stalls,
-                 "AT_S:PERIODS[:NODES]: after the cycle at AT_S s of the run the controller "
-                 "misses PERIODS grid points while the platform moves on, and in the cycle after "
-                 "it the TPDO1 of each node in NODES (digits 1-6, e.g. 3456) comes after the "
-                 "deadline: a stall of the whole rig (docs/control.md \"Stalls\"). Repeatable, "
+                 "AT_S:PERIODS[:NODES[:after-sync]]: after the cycle at AT_S s of the run the "
+                 "controller misses PERIODS grid points while the platform moves on, and in the "
+                 "cycle after it the TPDO1 of each node in NODES (digits 1-6, e.g. 3456) comes "
+                 "after the deadline, before the next SYNC (with after-sync: after it, and those "
+                 "nodes' answers to it after its law): a stall of the whole rig "
+                 "(docs/control.md \"Stalls\"). Repeatable, "
                  "AT_S not decreasing: each stall after the cycle that ended the one before, so "
                  "the same AT_S twice gives two stalls back to back");
   app.add_option("--fault-reset", o.resets_s,
@@ -74,13 +76,15 @@ struct Stall {
   double at_s = -1.0;  ///< run time of the cycle after which the stall begins [s]; < 0: none
   int periods = 0;
   std::uint8_t late_nodes = 0;  ///< bit n-1: node n's TPDO1 late in the cycle after the stall
+  bool across_sync = false;     ///< WHEN = after-sync (SilRig::stall)
 };
 
 Stall parseStall(const std::string& text) {
   Stall st;
   if (text.empty()) return st;
   const auto bad = [&](const std::string& why) {
-    usage("--stall '" + text + "': " + why + " (expected AT_S:PERIODS[:NODES], e.g. 1.7:3:3456)");
+    usage("--stall '" + text + "': " + why +
+          " (expected AT_S:PERIODS[:NODES[:after-sync]], e.g. 1.7:3:3456)");
   };
   const std::size_t a = text.find(':');
   if (a == std::string::npos) bad("no PERIODS");
@@ -95,7 +99,13 @@ Stall parseStall(const std::string& text) {
     bad("PERIODS must be an integer 0..1000");
   st.periods = static_cast<int>(periods);
   if (b != std::string::npos) {
-    const std::string nodes = text.substr(b + 1);
+    const std::size_t c = text.find(':', b + 1);
+    const std::string nodes =
+        text.substr(b + 1, c == std::string::npos ? std::string::npos : c - b - 1);
+    if (c != std::string::npos) {
+      if (text.substr(c + 1) != "after-sync") bad("WHEN must be after-sync");
+      st.across_sync = true;
+    }
     if (nodes.empty()) bad("NODES is empty");
     for (char c : nodes) {
       if (c < '1' || c > '6') bad(std::string("node '") + c + "' is not 1..6");
@@ -182,7 +192,8 @@ int run(const Options& o) {
     }
     if (next_stall < stalls.size() && r.state == controller::RunState::kRunning &&
         r.t_s >= stalls[next_stall].at_s) {
-      sim.stall(stalls[next_stall].periods, stalls[next_stall].late_nodes);
+      sim.stall(stalls[next_stall].periods, stalls[next_stall].late_nodes,
+                stalls[next_stall].across_sync);
       stalled_periods += stalls[next_stall].periods;
       ++next_stall;
     }

@@ -201,9 +201,9 @@ void Controller::beginCycle(std::int64_t now_ns, std::int64_t grid_index) {
   // such a mix after a stall (`stewart-sil --stall`, docs/control.md "Stalls"), the law
   // commanded the force limit.
   const std::int64_t skipped = grid_index - grid_index_ - 1;
+  const bool law = state_ == RunState::kRunning || (state_ == RunState::kStopping && slowing_);
   prediction_coasted_ = false;
   if (skipped != 0) {
-    const bool law = state_ == RunState::kRunning || (state_ == RunState::kStopping && slowing_);
     if (skipped > 0 && prediction_valid_ && law) {
       L_pred_ = ctc_.coast(static_cast<int>(skipped));
       prediction_coasted_ = true;
@@ -211,6 +211,38 @@ void Controller::beginCycle(std::int64_t now_ns, std::int64_t grid_index) {
     prediction_valid_ = false;
   }
   grid_index_ = grid_index;
+  // A node that missed the last cycle may answer that SYNC after this one: its late TPDO1 then
+  // arrives first in this cycle and, taken as this cycle's, completed it with a length one
+  // period old next to five new ones (the hour-long realtime soak's cycle 51426: 0.3 mm behind
+  // on two legs, the law commanded the force limit, docs/reliability.md "Soak"). A TPDO carries
+  // no SYNC counter, so its position tells: the estimate the law took at the last SYNC against
+  // the prediction for this one (Master::expectAfterMiss: the nearer one). Judged only where the
+  // two lie more than 4 r apart, r the largest error of the last cycle's prediction over its
+  // measured legs (at least one count): a fresh frame is then taken for a late one only when it
+  // lies more than 2 r from its prediction, twice the worst of the last cycle. Where they lie
+  // closer (a leg at a turning point, a prediction carried over a stall), or no leg was measured
+  // to know r by, the node's frame is taken as this cycle's, for the supervisor, but the law
+  // runs every leg on the estimate (running()): it may be the late answer. Nothing to judge
+  // where the late answer came before this SYNC.
+  unjudged_ = 0;
+  const bool judge = law && law_ran_ && (prediction_valid_ || prediction_coasted_);
+  law_ran_ = false;
+  if (judge) {
+    const double q = s_.encoder_resolution_m;
+    const double separation = 4.0 * std::max(law_residual_m_, q);
+    for (int n = 1; n <= master::kDrives; ++n) {
+      const int i = n - 1;
+      const auto k = static_cast<std::size_t>(i);
+      if (((law_missing_ >> i) & 1u) == 0 || master_.drive(n).tpdo_frames != tpdo_frames_seen_[k])
+        continue;
+      if (law_residual_m_ < 0.0 || std::abs(L_pred_(i) - L_law_last_(i)) <= separation) {
+        unjudged_ |= static_cast<std::uint8_t>(1u << i);
+        continue;
+      }
+      const double zero = s_.legs.zero_length_m(i);
+      master_.expectAfterMiss(n, (L_law_last_(i) - zero) / q, (L_pred_(i) - zero) / q);
+    }
+  }
   record_.cycle = static_cast<std::int64_t>(master_.counters().syncs);
   record_.sync_ns = now_ns;
   record_.sync_counter = master_.syncCounter();
@@ -385,16 +417,31 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   // stall gave a force-limited command (the realtime soak met a chain of them and ended in a
   // stop of 14 cm; `stewart-sil --stall`, docs/control.md "Stalls"). The measured lengths still
   // go to the supervisor.
-  if ((r.tpdo_missing != 0 || doubt.frozen_under_reference != 0) &&
+  if ((r.tpdo_missing != 0 || unjudged_ != 0 || doubt.frozen_under_reference != 0) &&
       (prediction_valid_ || prediction_coasted_))
     L_law = L_pred_;
+  // What the next cycle needs to judge a late TPDO1 of a leg missing now (beginCycle).
+  // (r unknown with all six missing: an older cycle's would not do, after a stall the carried
+  // estimate is far worse than the prediction before it, and a fresh frame was taken for a late
+  // one.)
+  law_ran_ = prediction_valid_ || prediction_coasted_;
+  if (law_ran_) {
+    double residual = -1.0;
+    for (int i = 0; i < 6; ++i)
+      if (((r.tpdo_missing >> i) & 1u) == 0)
+        residual = std::max(residual, std::abs(r.L_m(i) - L_pred_(i)));
+    law_residual_m_ = residual;
+    law_missing_ = r.tpdo_missing;
+    L_law_last_ = L_law;
+  }
   // A cycle the supervisor doubted (any fault present, within its tolerance or not, a length
   // doubted now, a TPDO missing now) teaches the disturbance observer nothing: from a frozen
   // count it learned a disturbance that stopped the leg, and the law, asked for w - d, pushed
   // against it (docs/control.md "Disturbance observer"). It does not wind up at the force limit
   // either. (So a leg run on its prediction is run the same whether its count froze or its TPDO
   // was lost.)
-  ctc_.holdDisturbance(supervisor_.verdict().faults != 0 || doubt.any() || r.tpdo_missing != 0);
+  ctc_.holdDisturbance(supervisor_.verdict().faults != 0 || doubt.any() || r.tpdo_missing != 0 ||
+                       unjudged_ != 0);
   ctc_.holdForce(doubt.implausible != 0);
   const control::CtcOutput out = ctc_.step(L_law, t_traj, *active_);
   r.fk_iterations = out.fk_iterations;

@@ -1,6 +1,7 @@
 // The CANopen master's boot and cycle bookkeeping (spec.md "Boot sequence (master)").
 #include "stewart/master/master.hpp"
 
+#include <cmath>
 #include <cstdarg>
 #include <cstdio>
 
@@ -217,6 +218,17 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
       decoded = false;
     } else {
       DriveView& d = drives_[t->node - 1u];
+      const bool late_answer =
+          d.judge_first && !d.tpdo_in &&
+          std::abs(t->position - d.late_position) < std::abs(t->position - d.fresh_position);
+      d.judge_first = false;
+      if (late_answer) {
+        // The answer to the last SYNC, after this one: not this cycle's length.
+        ++d.tpdo_frames;
+        ++counters_.late_tpdos;
+        ++counters_.tpdos;
+        return;
+      }
       // The same data again within the cycle, or less than half a period after the last one
       // (a duplicate that crossed the next SYNC: in lockstep the SYNC follows the last TPDO at
       // once), is a duplicate (harmless). Other data in the cycle means two producers or a frame
@@ -326,9 +338,19 @@ void Master::poll(std::int64_t now_ns) {
 void Master::sendSync(std::int64_t now_ns) {
   (void)now_ns;
   counter_ = static_cast<std::uint8_t>(counter_ % can::kSyncCounterMax + 1);
-  for (auto& d : drives_) d.tpdo_in = false;
+  for (auto& d : drives_) {
+    d.tpdo_in = false;
+    d.judge_first = false;
+  }
   send(*can::encode(can::Sync{counter_}));
   ++counters_.syncs;
+}
+
+void Master::expectAfterMiss(int node, double late_position, double fresh_position) {
+  DriveView& d = drives_[static_cast<std::size_t>(node - 1)];
+  d.judge_first = true;
+  d.late_position = late_position;
+  d.fresh_position = fresh_position;
 }
 
 bool Master::allTpdosIn() const {

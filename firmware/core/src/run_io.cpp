@@ -61,13 +61,14 @@ void writeCsvRow(std::FILE* f, const CycleRecord& r) {
                static_cast<unsigned long long>(r.overruns));
 }
 
-std::array<std::pair<const char*, std::uint64_t>, 5> anomalyCounts(
+std::array<std::pair<const char*, std::uint64_t>, 6> anomalyCounts(
     const master::MasterCounters& c) {
   return {{{"duplicate_tpdos", c.duplicate_tpdos},
            {"conflicting_tpdos", c.conflicting_tpdos},
            {"foreign_syncs", c.foreign_syncs},
            {"malformed_frames", c.malformed_frames},
-           {"unexpected_nmt", c.unexpected_nmt}}};
+           {"unexpected_nmt", c.unexpected_nmt},
+           {"late_tpdos", c.late_tpdos}}};
 }
 
 }  // namespace stewart::controller

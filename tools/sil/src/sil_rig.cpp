@@ -56,21 +56,29 @@ void SilRig::idle(std::int64_t dt_ns) {
   tick(now_ + dt_ns);
 }
 
-void SilRig::stall(int periods, std::uint8_t late_tpdo_nodes) {
+void SilRig::stall(int periods, std::uint8_t late_tpdo_nodes, bool across_sync) {
   if (periods < 0) throw std::invalid_argument("SilRig::stall: periods must be >= 0");
   const std::int64_t T_ns = ctl_.settings().period_ns;
   plant_.coast(static_cast<double>(periods) * static_cast<double>(T_ns) * 1e-9);
   tick(now_ + periods * T_ns);
   grid_ += periods;
   late_tpdo_nodes_ = late_tpdo_nodes;
+  across_sync_ = across_sync && late_tpdo_nodes != 0;
 }
 
 const controller::CycleRecord& SilRig::cycle() {
   tick(now_ + (grid_ == 0 ? 0 : ctl_.settings().period_ns));
   ctl_.beginCycle(now_, grid_++);
+  // The last cycle's late answers that crossed this SYNC arrive first.
+  for (const can::Frame& f : crossed_) ctl_.onFrame(f, now_);
+  crossed_.clear();
   pump();
   const controller::CycleRecord& r = ctl_.endCycle(now_);
-  if (late_tpdo_nodes_ != 0) {
+  if (late_tpdo_nodes_ != 0 && across_sync_) {
+    // They go out after the next SYNC; the answers to it are held back in its cycle.
+    crossed_.swap(late_);
+    across_sync_ = false;
+  } else if (late_tpdo_nodes_ != 0) {
     // The held-back TPDOs arrive now, after the law and before the next SYNC.
     late_tpdo_nodes_ = 0;
     for (const can::Frame& f : late_) ctl_.onFrame(f, now_);

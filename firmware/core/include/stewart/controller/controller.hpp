@@ -193,6 +193,15 @@ class Controller {
   Vec6 quant_error_N_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
   bool prediction_coasted_ = false;  ///< L_pred_ carried over skipped periods (beginCycle)
+  // The last cycle's law, to judge a TPDO1 that crosses the next SYNC (beginCycle):
+  bool law_ran_ = false;            ///< it ran on a valid estimate
+  Vec6 L_law_last_ = Vec6::Zero();  ///< the lengths it ran on: the estimate at its SYNC [m]
+  std::uint8_t law_missing_ = 0;    ///< its missing TPDO1s (bit n-1: node n)
+  /// Its largest |measured - predicted| over the measured legs [m]; < 0: none measured.
+  double law_residual_m_ = -1.0;
+  /// Nodes that missed the last cycle whose frame in this one could not be judged: the law runs
+  /// every leg on the estimate in this cycle.
+  std::uint8_t unjudged_ = 0;
   std::array<std::uint32_t, 6> emcys_seen_{};
   std::array<std::uint32_t, 6> tpdo_frames_seen_{};
   /// Per node, bit k: the cycle k cycles ago had no TPDO1 that a late one has not made up for

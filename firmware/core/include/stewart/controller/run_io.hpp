@@ -38,7 +38,7 @@ void writeCsvHeader(std::FILE* f);
 void writeCsvRow(std::FILE* f, const CycleRecord& r);
 /// The master's bus-anomaly counters by their summary names (stewart-controller's and
 /// stewart-sil's JSON summaries): duplicate_tpdos, conflicting_tpdos, foreign_syncs,
-/// malformed_frames, unexpected_nmt.
-std::array<std::pair<const char*, std::uint64_t>, 5> anomalyCounts(const master::MasterCounters& c);
+/// malformed_frames, unexpected_nmt, late_tpdos.
+std::array<std::pair<const char*, std::uint64_t>, 6> anomalyCounts(const master::MasterCounters& c);
 
 }  // namespace stewart::controller

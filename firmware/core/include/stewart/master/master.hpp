@@ -76,6 +76,11 @@ struct DriveView {
   /// TPDO1s received since the start, not counting same-data duplicates within a cycle (the
   /// controller compares them with the SYNCs sent: one per SYNC, more is a second producer).
   std::uint32_t tpdo_frames = 0;
+  /// After a cycle the node missed (Master::expectAfterMiss): the first TPDO1 of this cycle is
+  /// judged, by its position, to be the late answer to the last SYNC or this SYNC's [increments].
+  bool judge_first = false;
+  double late_position = 0.0;   ///< what the late answer to the last SYNC would carry
+  double fresh_position = 0.0;  ///< what the answer to this SYNC would carry
 };
 
 struct MasterCounters {
@@ -92,6 +97,9 @@ struct MasterCounters {
   /// there: a remote frame, a 29-bit or FD frame with that number, or a wrong length.
   std::uint64_t malformed_frames = 0;
   std::uint64_t unexpected_nmt = 0;  ///< boot-ups / non-operational heartbeats after start
+  /// A node's late answer to the last SYNC that came after this one (judged by its position,
+  /// Master::expectAfterMiss): it made up for that miss and was not taken as this cycle's.
+  std::uint64_t late_tpdos = 0;
 };
 
 class Master {
@@ -105,8 +113,15 @@ class Master {
   /// Boot progress and timeouts, the master's heartbeat, the drives' heartbeat consumer.
   void poll(std::int64_t now_ns);
 
-  /// The cycle: SYNC (counter 1..240); clears the per-cycle TPDO flags.
+  /// The cycle: SYNC (counter 1..240); clears the per-cycle TPDO flags and the expectations.
   void sendSync(std::int64_t now_ns);
+  /// After a cycle `node` (1..6) missed, called after this cycle's SYNC: its first TPDO1 from
+  /// now on may be its late answer to the last SYNC, which crossed this one on the bus (a TPDO
+  /// carries no SYNC counter). That frame is taken as the late answer when its position lies
+  /// closer to `late_position` (the estimate at the last SYNC) than to `fresh_position` (the
+  /// prediction for this SYNC) [increments]: counted in tpdo_frames (it makes up for the miss)
+  /// and in late_tpdos, not taken as this cycle's TPDO1, so the cycle waits for the next one.
+  void expectAfterMiss(int node, double late_position, double fresh_position);
   bool allTpdosIn() const;
   /// RPDO1 to every drive: controlword and target force [per-mille of 0x6076].
   void sendRpdos(const std::array<std::uint16_t, kDrives>& controlword,

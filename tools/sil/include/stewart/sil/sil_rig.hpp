@@ -30,8 +30,11 @@ class SilRig {
   /// points (its next cycle() sends the SYNC that many periods late and counts the skip) while
   /// the platform moves on under the targets the drives apply; in that next cycle the TPDO1 of
   /// each node in `late_tpdo_nodes` (bit n-1 for node n) misses the deadline and reaches the
-  /// controller after the cycle's law, before the SYNC after it (a plant catching up).
-  void stall(int periods, std::uint8_t late_tpdo_nodes);
+  /// controller after the cycle's law, before the SYNC after it (a plant catching up). With
+  /// `across_sync` they come after that next SYNC instead, first in its cycle, and the same
+  /// nodes' answers to it come after its law (a plant late two cycles in a row, whose late
+  /// answer crossed the next SYNC on the bus: the hour-long realtime soak's cycle 51426).
+  void stall(int periods, std::uint8_t late_tpdo_nodes, bool across_sync = false);
 
   controller::Controller& controller() { return ctl_; }
   plant::Plant& plant() { return plant_; }
@@ -49,6 +52,8 @@ class SilRig {
   std::int64_t now_ = 0, grid_ = 0;
   std::uint8_t late_tpdo_nodes_ = 0;  ///< stall(): TPDO1s held back in the next cycle
   std::vector<can::Frame> late_;      ///< the frames held back
+  bool across_sync_ = false;          ///< stall(): late_ goes out after the next SYNC
+  std::vector<can::Frame> crossed_;   ///< late answers to the last SYNC, out after this one
 };
 
 }  // namespace stewart::sil
