@@ -115,6 +115,13 @@ class SoakResult:
         return not self.problems
 
 
+# The enable sequence (after each fault reset) and the safe stop at the end within 10 s, not 1 s
+# (the timing tests' values, stewart_hil.timing): the guest starved the plant for 2.5 s once, and
+# the drives took a re-enable's 0x06 1.33 s after it was sent; the 50-cycle enable timeout fired
+# first and ended that soak (results/soak/s13-rt, docs/reliability.md "Soak"). Waiting longer for
+# drives that do answer is no fault; a drive that never does still ends the run, 10 s later.
+SOAK_REALTIME = {"enable_timeout_s": "10.0", "stop_timeout_s": "10.0"}
+
 # Fault resets refused this long in a row end the soak: the rig cannot be brought back (the
 # first hour-long run: a quick stop left leg 3 at 0.353 m, under its 0.36 m soft limit, on its
 # brake, and every reset was refused for the stroke limit for the rest of the hour).
@@ -204,7 +211,9 @@ def run_soak(
     res = SoakResult(duration_s, clock)
     # Lockstep: the guest's heartbeat times too (rig.GUEST_LOCKSTEP: a whole-guest freeze must
     # not read as a lost drive when the cycle itself waits for the plant).
-    cfg = write_rig_variant(out, {**GUEST_RT, **(GUEST_LOCKSTEP if clock == "lockstep" else {})})
+    cfg = write_rig_variant(
+        out, {**GUEST_RT, **(GUEST_LOCKSTEP if clock == "lockstep" else SOAK_REALTIME)}
+    )
     url = os.environ.get("LCM_DEFAULT_URL", LCM_URL)
     log = out / "soak.lcmlog"
     procs: list[subprocess.Popen] = [start_logger(log, url)]
