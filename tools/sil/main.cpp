@@ -99,11 +99,11 @@ Stall parseStall(const std::string& text) {
     bad("PERIODS must be an integer 0..1000");
   st.periods = static_cast<int>(periods);
   if (b != std::string::npos) {
-    const std::size_t c = text.find(':', b + 1);
+    const std::size_t w = text.find(':', b + 1);  // before WHEN
     const std::string nodes =
-        text.substr(b + 1, c == std::string::npos ? std::string::npos : c - b - 1);
-    if (c != std::string::npos) {
-      if (text.substr(c + 1) != "after-sync") bad("WHEN must be after-sync");
+        text.substr(b + 1, w == std::string::npos ? std::string::npos : w - b - 1);
+    if (w != std::string::npos) {
+      if (text.substr(w + 1) != "after-sync") bad("WHEN must be after-sync");
       st.across_sync = true;
     }
     if (nodes.empty()) bad("NODES is empty");
