@@ -150,6 +150,7 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
       {"stop_saturations", s.stop_saturations},
       {"stop_excursion_max_m", s.stop_excursion_max_m},
       {"brake_hold_drift_max_m", s.brake_hold_drift_max_m},
+      {"brake_close_speed_max_m_per_s", s.brake_close_speed_max_m_per_s},
       {"sent", ts.sent},
       {"received", ts.received},
       {"kernel_drops", ts.kernel_drops},
@@ -160,6 +161,13 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
     j["bus_timing_late_p50_us"] = b.lateQuantileUs(0.5);
     j["bus_timing_late_p71_us"] = b.lateQuantileUs(0.7071);
     j["bus_timing_late_p99_us"] = b.lateQuantileUs(0.99);
+    // The whole histogram, [upper edge us, frames] of each non-empty 1 us bucket (the last holds
+    // the rest): a test derives the quantile its bound needs from it.
+    nlohmann::ordered_json hist = nlohmann::ordered_json::array();
+    for (std::size_t k = 0; k < b.late_us_histogram.size(); ++k) {
+      if (b.late_us_histogram[k] > 0) hist.push_back({k + 1, b.late_us_histogram[k]});
+    }
+    j["bus_timing_late_histogram_us"] = hist;
     j["bus_timing_frames"] = b.frames;
     j["bus_timing_late_max_us"] = static_cast<double>(b.late_max_ns) / 1e3;
     j["bus_timing_late_mean_us"] =
@@ -222,7 +230,7 @@ int run(const Options& o) {
   so.rcvbuf_bytes = 1 << 20;
   can::SocketCanTransport bus(iface, so);
   std::optional<plant::BusTimedTransport> timed;
-  if (rig.plant.bus_timing) timed.emplace(bus, rig.bus);
+  if (rig.plant.bus_timing) timed.emplace(bus, rig.bus, &nowNs);
   can::Transport& tx = timed ? static_cast<can::Transport&>(*timed) : bus;
 
   prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);  // ns-accurate sleeps for the bus timing

@@ -465,6 +465,38 @@ TEST(Plant, ADisableAtOnceLeavesTheLegsFreeForTheBrakesClosingTimeThenTheyHold) 
   EXPECT_LT((rg.plant().truth().L - held.L).cwiseAbs().maxCoeff(), 1e-8);
 }
 
+TEST(Plant, ABrakeThatClosesOnAMovingLegSlipsUntilItStopsThenHolds) {
+  // 1 ms of closing time: the power stages go off, the legs start to fall, and each brake
+  // closes on a leg moving faster than the drive's standstill (one count per period). A brake
+  // is no position lock at the moment it closes: it slips with its holding force against the
+  // motion until the leg stops, as a friction brake does, and holds from there.
+  config::RigConfig r = rig();
+  r.plant.brake_close_delay_s = 1e-3;
+  Rig rg(r);
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  for (int k = 0; k < 5; ++k) rg.cycle(cw::kEnableOperation, pm);
+  for (int k = 0; k < 50; ++k) rg.cycle(cw::kDisableVoltage, pm);
+  const double still_m_per_s = r.drive.encoder_resolution_m / 2e-3;
+  const PlantStats& s = rg.plant().stats();
+  EXPECT_GT(s.brake_close_speed_max_m_per_s, still_m_per_s);
+  EXPECT_EQ(s.brake_closings, 6u);
+  // Each closed on a moving leg and slipped; one that stopped first can slip again while the
+  // others still move the platform (the legs are coupled through it).
+  EXPECT_GE(s.brake_slips, 6u) << "every brake closed on a moving leg";
+  EXPECT_GT(s.brake_slip_max_m, 0.0);
+  // Locked only at the standstill, no holding brake let its leg move by an encoder count (the
+  // earlier model locked the position as the brake closed and pulled the moving leg back to it:
+  // 9.3 um here, 10.2 um in a catalog run of case 7).
+  EXPECT_LT(s.brake_hold_drift_max_m, r.drive.encoder_resolution_m);
+  const Truth held = rg.plant().truth();
+  for (const BrakeState b : held.brake) EXPECT_EQ(b, BrakeState::kHolding);
+  for (int k = 0; k < 500; ++k) rg.cycle(cw::kDisableVoltage, pm);
+  EXPECT_LT((rg.plant().truth().L - held.L).cwiseAbs().maxCoeff(), 1e-8);
+  std::printf("closing speed max %.3g m/s, slip max %.3g m, hold drift max %.3g m\n",
+              s.brake_close_speed_max_m_per_s, s.brake_slip_max_m, s.brake_hold_drift_max_m);
+}
+
 TEST(Plant, AnOverloadedBrakeSlipsAndSaysSo) {
   config::RigConfig r = rig();
   Rig probe(r);
@@ -613,6 +645,40 @@ TEST(BusTiming, FramesWaitForTheirBitTimesOneAfterAnother) {
   timed.setNow(5'000'000);
   timed.send(hb);
   EXPECT_EQ(timed.nextRelease(), 5'065'000);
+}
+
+// A clock that moves 7 us on at each read: the time one send takes on it.
+std::int64_t g_fake_now_ns = 0;
+std::int64_t fakeClockNs() {
+  g_fake_now_ns += 7'000;
+  return g_fake_now_ns;
+}
+
+TEST(BusTiming, ALatenessReadOnTheClockIncludesTheSendItself) {
+  config::BusConfig bus;
+  Frame tpdo;
+  tpdo.id = 0x181;
+  tpdo.len = 6;
+  can::MemoryBus mb;
+  can::MemoryEndpoint& rx = mb.attach();
+  can::MemoryEndpoint& tx = mb.attach();
+  BusTimedTransport timed(tx, bus, &fakeClockNs);
+  timed.setNow(0);
+  ASSERT_EQ(timed.send(tpdo), can::SendStatus::kOk);  // released at 115 us
+  ASSERT_EQ(timed.send(tpdo), can::SendStatus::kOk);  // released at 230 us
+  // Pumped 3 us late for the second frame; the clock reads 237 and 244 us after the sends.
+  g_fake_now_ns = 230'000;
+  timed.pump(233'000);
+  Frame f;
+  int got = 0;
+  while (rx.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) ++got;
+  EXPECT_EQ(got, 2);
+  const BusTimingStats& s = timed.timingStats();
+  EXPECT_EQ(s.frames, 2u);
+  EXPECT_EQ(s.late_max_ns, 237'000 - 115'000);
+  EXPECT_DOUBLE_EQ(s.late_sum_ns, (237'000 - 115'000) + (244'000 - 230'000));
+  EXPECT_EQ(s.late_us_histogram[14], 1u) << "14 us late: the bucket [14, 15) us";
+  EXPECT_EQ(s.late_us_histogram[122], 1u);
 }
 
 }  // namespace

@@ -347,12 +347,28 @@ def tpdo_offsets(master: MiniMaster, monitor, cycles: int) -> np.ndarray:
 TPDO1_US = 55 + 10 * 6  # TPDO1: 6 bytes, classic CAN at 1 Mbit/s (spec.md bus budget)
 
 
+def late_bound_us(summary: dict, fewer_than: float) -> float:
+    """The smallest lateness x [us] with fewer than `fewer_than` of the plant's frames later than
+    x, from its histogram of 1 us buckets ([upper edge, frames]; the last bucket holds every
+    frame from its lower edge on, so its bound is the largest lateness)."""
+    hist = summary["bus_timing_late_histogram_us"]
+    later = sum(n for _, n in hist)
+    for edge_us, n in hist:
+        later -= n
+        if later < fewer_than:
+            if edge_us >= 4096:  # BusTimingStats::kBuckets: the open-ended last bucket
+                return summary["bus_timing_late_max_us"]
+            return float(edge_us)
+    raise AssertionError(f"the plant reported no lateness histogram: {summary}")
+
+
 def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, processes, tmp_path):
     """A frame on a real bus cannot end before the frames ahead of it and itself were sent:
     TPDO n ends at the earliest n x 115 us after the SYNC. The plant's releases are never early,
     only late (a guest preempts it); so every arrival is at or after its analytic time (to the
-    1 us of the timestamps), and the lateness of the median frame is what the plant measured on
-    its own clock. Without --bus-timing the same check fails."""
+    1 us of the timestamps), and the median spacing is off the analytic one by no more than a
+    bound on the lateness the plant measured on its own clock. Without --bus-timing the
+    never-early check fails."""
     cfg = rig_file(tmp_path, mode='"lockstep"')
     plant = start_plant(processes, cfg, "--bus-timing")
     plant.boot(master)
@@ -372,11 +388,16 @@ def test_bus_timing_tpdos_arrive_at_the_analytic_frame_times(master, monitor, pr
         f"p71 {summary['bus_timing_late_p71_us']:.0f} us"
     )
     assert off.min() >= -1.0, "a TPDO arrived before a real bus could have delivered it"
-    # Spacing = 115 us + D, D = lateness of frame n - lateness of frame n-1 (releases are exact,
-    # sends late by a lateness >= 0 the plant measures on its own clock). |median D| <=
-    # median |D| <= median max(late_n, late_n-1), the 1/sqrt(2) = 70.7 % quantile of the
-    # lateness for independent frames; plus 1 us for the timestamps.
-    bound_us = summary["bus_timing_late_p71_us"] + 1.0
+    # Spacing = 115 us + e_n - e_n-1, e = kernel timestamp - release >= 0. The plant reads its
+    # clock after each send returns and the kernel stamps a vcan frame inside that send, so
+    # e <= the lateness l the plant counts, and |D| = |e_n - e_n-1| <= max(l_n, l_n-1).
+    # |median D| <= median |D| <= median over the P pairs of max(l_n, l_n-1). No independence is
+    # assumed: a frame is in at most two pairs, so fewer than half the pairs have a max above x
+    # once fewer than P/4 frames (of all the plant sent, TPDOs or not) are later than x; x is then
+    # a bound on the median. Plus 1 us for the timestamps' resolution.
+    pairs = spacing.size
+    bound_us = late_bound_us(summary, pairs / 4) + 1.0
+    print(f"bound on |median spacing - {TPDO1_US} us|: {bound_us:.0f} us ({pairs} pairs)")
     assert abs(np.median(spacing) - TPDO1_US) <= bound_us
     # The control: without bus timing the check fails.
     processes.procs.clear()

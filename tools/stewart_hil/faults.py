@@ -1201,8 +1201,10 @@ def _check(r: Result) -> None:
             r.problems.append(f"brakes closed {r.plant.get('brake_closings')} times, expected 6")
         # Held: without a slip no leg moved from where its brake closed by more than a tenth of a
         # count (the constraint's stabilisation leaves only the integrator's round-off). Where
-        # the 2 s of drift left a pose whose static load exceeds the holding force, the brake
-        # slips, and the slip is its drift (0.27 and 0.49 mm seen): reported, not bounded here.
+        # the 2 s of drift left a pose whose static load exceeds the holding force, or a brake
+        # closed on a leg still moving (10 um of "hold drift" in a CI run before the plant made
+        # that a slip), the brake slips, and the slip is its drift (0.27 and 0.49 mm seen):
+        # reported, not bounded here.
         held_still = r.plant.get("brake_slips", 0) == 0
         if held_still and r.plant.get("brake_hold_drift_max_m", 1.0) >= 1e-8:
             r.problems.append(f"brake hold drift {r.plant.get('brake_hold_drift_max_m')} m")

@@ -28,7 +28,7 @@ void BusTimedTransport::pump(std::int64_t now_ns) {
   while (size_ > 0 && queue_[head_].release_ns <= now_ns) {
     const Item& it = queue_[head_];
     inner_.send(it.frame);
-    const std::int64_t late = now_ns - it.release_ns;
+    const std::int64_t late = (clock_ ? clock_() : now_ns) - it.release_ns;
     ++stats_.frames;
     stats_.late_max_ns = std::max(stats_.late_max_ns, late);
     stats_.late_sum_ns += static_cast<double>(late);

@@ -142,6 +142,11 @@ void Plant::takeCommands() {
   }
 }
 
+double Plant::standstillSpeed(std::size_t i) const {
+  return rig_.drive.encoder_resolution_m /
+         (static_cast<double>(drives_[i].cyclePeriodNs()) * 1e-9);
+}
+
 bool Plant::followsRamp(std::size_t i) const {
   return cmd_[i].mode == drive::ForceCommand::Mode::kStop && !brake_[i].closed;
 }
@@ -170,9 +175,7 @@ Vec6 Plant::legForces(const model::DynamicsData& d, double t_s) const {
   const double decay = tau > 0.0 ? std::exp(-(t_s - substep_t0_s_) / tau) : 0.0;
   Vec6 f;
   for (int i = 0; i < 6; ++i) {
-    const Brake& b = brake_[static_cast<std::size_t>(i)];
     double fi = actuatorForce(i, decay);
-    if (b.closed && b.slipping) fi -= b.slip_dir * pc.brake_holding_force_N;
     // Mechanical end stops: spring and damper while beyond either end, pushing only.
     const double lo = rig_.legs.zero_length_m(i), hi = lo + rig_.legs.stroke_m(i);
     const double k = pc.end_stop_stiffness_N_per_m, c_es = pc.end_stop_damping_N_s_per_m;
@@ -209,7 +212,7 @@ Vec6 Plant::constraintForces(const model::DynamicsData& d, double t_s, double ra
       v_r = s.v0_m_per_s - dir * s.decel_m_per_s2 * tau_r;
       a_r = s.rampEnd() > ramp_from_s + 1e-12 ? -dir * s.decel_m_per_s2 : 0.0;
       limit(i) = cmd_[u].max_force_N;
-    } else if (brake_[u].closed && !brake_[u].slipping) {
+    } else if (brake_[u].closed) {
       L_r = brake_[u].lock_m;
       limit(i) = pc.brake_holding_force_N;
     } else {
@@ -218,9 +221,14 @@ Vec6 Plant::constraintForces(const model::DynamicsData& d, double t_s, double ra
     on[u] = true;
     // The ramp is a velocity profile (CiA 402's "slow down on the quick stop ramp"): its leg
     // tracks the velocity, so a drive at its force limit falls behind in velocity and catches
-    // up, it winds up no position error. The brake holds a position.
-    a_des(i) = followsRamp(u) ? a_r - 2.0 * k * (d.Ldot(i) - v_r)
-                              : -2.0 * k * d.Ldot(i) - k * k * (d.kin.L(i) - L_r);
+    // up, it winds up no position error. A holding brake holds a position; a slipping one is
+    // friction: it stops the leg (zero velocity, no position) with up to its holding force.
+    if (followsRamp(u))
+      a_des(i) = a_r - 2.0 * k * (d.Ldot(i) - v_r);
+    else if (brake_[u].slipping)
+      a_des(i) = -2.0 * k * d.Ldot(i);
+    else
+      a_des(i) = -2.0 * k * d.Ldot(i) - k * k * (d.kin.L(i) - L_r);
   }
   if (saturated) saturated->fill(false);
   Vec6 lambda = Vec6::Zero();
@@ -269,8 +277,7 @@ void Plant::switchBrakes() {
     // standstill: moving less than one encoder count per communication period (the drive holds
     // the leg until its brake reports closed, drive.hpp DriveSettings).
     const int ii = static_cast<int>(i);
-    const double still_m_per_s =
-        rig_.drive.encoder_resolution_m / (static_cast<double>(drives_[i].cyclePeriodNs()) * 1e-9);
+    const double still_m_per_s = standstillSpeed(i);
     const bool want =
         cmd_[i].mode == drive::ForceCommand::Mode::kOff ||
         (cmd_[i].mode == drive::ForceCommand::Mode::kStop && t_s_ + 1e-12 >= stop_[i].rampEnd() &&
@@ -287,6 +294,17 @@ void Plant::switchBrakes() {
         b.lock_m = d_.kin.L(ii);
         stop_[i].f0_N = f_act_(ii);  // what the drive holds on the closed brake until it is off
         ++stats_.brake_closings;
+        // A friction brake that closes on a moving leg (the power stage went off first, or the
+        // drive gave up waiting for standstill) does not stop it at once: it slips, resisting
+        // with its holding force, until the leg stops, and holds from there.
+        const double v = d_.Ldot(ii);
+        stats_.brake_close_speed_max_m_per_s =
+            std::max(stats_.brake_close_speed_max_m_per_s, std::abs(v));
+        if (std::abs(v) > still_m_per_s) {
+          b.slipping = true;
+          b.slip_start_m = b.lock_m;
+          ++stats_.brake_slips;
+        }
       }
       drives_[i].setBrakeClosed(b.closed);
     }
@@ -310,25 +328,29 @@ void Plant::afterSubstep() {
           std::max(stats_.stop_excursion_max_m, std::abs(d_.kin.L(ii) - stop_[i].L0_m));
     }
     if (!b.closed) continue;
+    b.force_N = lambda(ii);
     if (b.slipping) {
-      b.force_N = -b.slip_dir * rig_.plant.brake_holding_force_N;
       stats_.brake_slip_max_m =
           std::max(stats_.brake_slip_max_m, std::abs(d_.kin.L(ii) - b.slip_start_m));
-      if (d_.Ldot(ii) * b.slip_dir <= 0.0) {  // came to rest (or reversed): holds again
+      // Stopped on the brake (within its force, down to the drive's standstill): it holds
+      // there. The lock then starts from under one count per period, so the position
+      // constraint's transient stays far below a count (drift <= v 2 h / e, critical damping).
+      if (!saturated[i] && std::abs(d_.Ldot(ii)) <= standstillSpeed(i)) {
         b.slipping = false;
         b.lock_m = d_.kin.L(ii);
       }
       continue;
     }
-    b.force_N = lambda(ii);
-    stats_.brake_hold_drift_max_m =
-        std::max(stats_.brake_hold_drift_max_m, std::abs(d_.kin.L(ii) - b.lock_m));
-    if (saturated[i]) {
+    if (saturated[i]) {  // it ran out of force in this substep: its motion is the slip's
       b.slipping = true;
-      b.slip_dir = lambda(ii) > 0.0 ? -1.0 : 1.0;  // the brake pushes against the motion
       b.slip_start_m = b.lock_m;
       ++stats_.brake_slips;
+      stats_.brake_slip_max_m =
+          std::max(stats_.brake_slip_max_m, std::abs(d_.kin.L(ii) - b.slip_start_m));
+      continue;
     }
+    stats_.brake_hold_drift_max_m =
+        std::max(stats_.brake_hold_drift_max_m, std::abs(d_.kin.L(ii) - b.lock_m));
   }
 }
 

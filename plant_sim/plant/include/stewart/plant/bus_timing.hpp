@@ -18,7 +18,7 @@ std::int64_t frameTimeNs(const can::Frame& f, const config::BusConfig& bus);
 struct BusTimingStats {
   std::uint64_t frames = 0;
   std::uint64_t overflow = 0;    ///< frames refused because the queue was full
-  std::int64_t late_max_ns = 0;  ///< largest (actual send - release time)
+  std::int64_t late_max_ns = 0;  ///< largest lateness: return of the send - release time
   double late_sum_ns = 0;
   static constexpr std::size_t kBuckets = 4096;  ///< 1 us buckets; the last one holds the rest
   std::array<std::uint32_t, kBuckets> late_us_histogram{};
@@ -28,8 +28,14 @@ struct BusTimingStats {
 
 class BusTimedTransport final : public can::Transport {
  public:
-  BusTimedTransport(can::Transport& inner, const config::BusConfig& bus)
-      : inner_(inner), bus_(bus) {}
+  /// The clock the lateness is read on [ns], the same as pump()'s; without one a frame's
+  /// lateness is pump()'s time minus its release time.
+  using Clock = std::int64_t (*)();
+
+  /// `clock` is read after each send returns, so that a frame's lateness includes the send
+  /// itself (the kernel timestamps a vcan frame inside the write, before it returns).
+  BusTimedTransport(can::Transport& inner, const config::BusConfig& bus, Clock clock = nullptr)
+      : inner_(inner), bus_(bus), clock_(clock) {}
 
   /// The time the next send() is requested at: the reception time of the frame being handled.
   void setNow(std::int64_t now_ns) { now_ns_ = now_ns; }
@@ -53,6 +59,7 @@ class BusTimedTransport final : public can::Transport {
   };
   can::Transport& inner_;
   config::BusConfig bus_;
+  Clock clock_;
   std::array<Item, 256> queue_{};
   std::size_t head_ = 0, size_ = 0;
   std::int64_t now_ns_ = 0, bus_free_ns_ = 0;

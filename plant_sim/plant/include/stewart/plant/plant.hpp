@@ -20,7 +20,8 @@ namespace stewart::plant {
 using model::Vec6;
 
 /// A leg's holding brake: open, holding (the leg length locked), or slipping (a load above the
-/// holding force: the brake resists with its holding force while the leg moves).
+/// holding force, or closed on a moving leg: friction that stops the leg with up to the holding
+/// force, and holds once it stands still).
 enum class BrakeState : std::uint8_t { kOpen = 0, kHolding = 1, kSlipping = 2 };
 
 /// The plant's true state, once per SYNC (published on LCM as plant_truth_t).
@@ -46,6 +47,7 @@ struct PlantStats {
   double stop_excursion_max_m = 0;     ///< largest |L - L at the stop's start| in a stop [m]
   double brake_slip_max_m = 0;         ///< the longest slip of one brake while closed [m]
   double brake_hold_drift_max_m = 0;   ///< largest |L - lock| of a holding brake [m]
+  double brake_close_speed_max_m_per_s = 0;  ///< largest |Ldot| as a brake closed [m/s]
   double realtime_lag_max_s = 0;       ///< largest wall-time lead over the physics (realtime)
   /// Realtime: from a SYNC's arrival on the bus (its kernel receive time) to when this process
   /// read it; the encoders latch at the arrival all the same (Plant::onFrame) [s]
@@ -105,15 +107,18 @@ class Plant {
   void takeCommands();
   /// True while leg i follows its drive's quick stop ramp (a stop, the brake not yet closed).
   bool followsRamp(std::size_t i) const;
+  /// The drive's standstill: one encoder count per communication period [m/s].
+  double standstillSpeed(std::size_t i) const;
   /// Leg i's actuator force within the substep outside the ramp: its target through the
   /// first-order lag (exact: f(t) = target + (f0 - target) exp(-(t - t0) / tau), `lag_decay` the
   /// exponential at that time), none, or on a closed brake what it held when the brake closed [N].
   double actuatorForce(int i, double lag_decay) const;
-  /// Actuators (outside the ramps), slipping brakes and end stops at plant time t_s [N].
+  /// Actuators (outside the ramps) and end stops at plant time t_s [N].
   Vec6 legForces(const model::DynamicsData& d, double t_s) const;
   /// The forces of the constrained legs given the other leg forces `f` and the wrench `w` [N]:
   /// legs on their quick stop ramp follow it up to the drive's force limit, holding brakes keep
-  /// their leg length up to the holding force (solved together in joint space). `saturated`
+  /// their leg length and slipping ones stop their leg, up to the holding force (solved
+  /// together in joint space). `saturated`
   /// gets the legs that needed more than their limit. A ramp decelerates where it has not ended
   /// by `ramp_from_s`: the substep's start within a substep (no ramp ends inside one,
   /// advanceTo), the time itself after it.
@@ -124,7 +129,7 @@ class Plant {
   /// Opens and closes the brakes by the drives' states and the data-sheet delays (substep start).
   void switchBrakes();
   /// After a substep: the actuators' forces on their ramps; holding brakes that ran out of force
-  /// slip; slipping ones that stopped hold again.
+  /// slip; slipping ones that stopped within their force at the standstill hold again.
   void afterSubstep();
   Vec6 padWrench(const model::DynamicsData& d) const;
 
@@ -161,7 +166,6 @@ class Plant {
     bool slipping = false;
     double switch_at_s = 0;   ///< when the commanded state takes effect [s]
     double lock_m = 0;        ///< the leg length a holding brake keeps [m]
-    double slip_dir = 0;      ///< sign of the leg velocity while slipping
     double slip_start_m = 0;  ///< leg length where the slip began [m]
     double force_N = 0;       ///< last evaluated brake force [N]
   };
