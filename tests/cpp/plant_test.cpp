@@ -36,11 +36,12 @@ config::Scenario scenario(const std::string& text, const std::string& name) {
   return config::loadScenario(path);
 }
 
-/// The test as the CANopen master of the plant, lockstep, one 2 ms cycle per call.
+/// The test as the CANopen master of the plant, one 2 ms cycle per call (lockstep, or realtime
+/// on the test's clock: each SYNC arrives at its cycle's time).
 class Rig {
  public:
-  explicit Rig(const config::RigConfig& r, const config::Scenario& sc = {})
-      : cfg_(r), master_(bus_.attach(1024)), ep_(bus_.attach(1024)), plant_(r, sc, true, ep_) {
+  explicit Rig(const config::RigConfig& r, const config::Scenario& sc = {}, bool lockstep = true)
+      : cfg_(r), master_(bus_.attach(1024)), ep_(bus_.attach(1024)), plant_(r, sc, lockstep, ep_) {
     plant_.powerOn(now_);
     for (std::uint8_t n = 1; n <= 6; ++n)
       for (const auto& w : test::rigPdoWrites(n))
@@ -104,6 +105,7 @@ class Rig {
     return out;
   }
   Plant& plant() { return plant_; }
+  std::int64_t now() const { return now_; }
 
  private:
   config::RigConfig cfg_;
@@ -495,6 +497,50 @@ TEST(Plant, ABrakeThatClosesOnAMovingLegSlipsUntilItStopsThenHolds) {
   EXPECT_LT((rg.plant().truth().L - held.L).cwiseAbs().maxCoeff(), 1e-8);
   std::printf("closing speed max %.3g m/s, slip max %.3g m, hold drift max %.3g m\n",
               s.brake_close_speed_max_m_per_s, s.brake_slip_max_m, s.brake_hold_drift_max_m);
+}
+
+struct GapRun {
+  Truth truth;
+  PlantStats stats;
+  std::uint64_t sync_timeouts = 0;
+};
+
+/// Realtime, rising at 30 N over holding per leg; then the SYNCs stop, and the plant is polled
+/// once 0.1 s later (a process the guest descheduled), or at every deadline it asked for.
+GapRun syncGap(const config::RigConfig& r, bool woke_at_every_deadline) {
+  Rig rg(r, {}, /*lockstep=*/false);
+  auto pm = rg.holding();
+  for (auto& x : pm) x = static_cast<std::int16_t>(x + 20);  // 20 per mille of 1.5 kN
+  rg.enable(pm);
+  for (int k = 0; k < 10; ++k) rg.cycle(cw::kEnableOperation, pm);
+  const std::int64_t end = rg.now() + 100'000'000;
+  std::int64_t t = rg.now();
+  for (int k = 0; woke_at_every_deadline && k < 100'000; ++k) {
+    t = std::max(t, rg.plant().nextDeadline());
+    if (t >= end) break;
+    rg.plant().poll(t);
+  }
+  rg.plant().poll(end);
+  GapRun g{rg.plant().truth(), rg.plant().stats(), 0};
+  for (int n = 1; n <= 6; ++n) g.sync_timeouts += rg.plant().drive(n).counters().sync_timeouts;
+  return g;
+}
+
+TEST(Plant, ADriveTimerThatExpiredWhileThePlantWasAwayActsAtItsOwnTime) {
+  // The SYNC watchdog (3 periods, 6 ms) expires 6 ms into a 100 ms gap. A plant polled once at
+  // the end integrates the gap as a plant woken at every deadline does: the last forces up to
+  // the watchdog, the drives' quick stop from there (before, the stop acted from the gap's
+  // start: the platform rose less).
+  config::RigConfig r = rig();
+  r.plant.sync_timeout_periods = 3;
+  const GapRun woke = syncGap(r, true), late = syncGap(r, false);
+  EXPECT_EQ(woke.sync_timeouts, 6u);
+  EXPECT_EQ(late.sync_timeouts, 6u);
+  EXPECT_GE(late.stats.timers_caught_up, 1u);
+  EXPECT_EQ(late.stats.substeps, woke.stats.substeps);
+  EXPECT_LT((late.truth.pose - woke.truth.pose).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT((late.truth.L - woke.truth.L).cwiseAbs().maxCoeff(), 1e-12);
+  for (const auto s : late.truth.drive_state) EXPECT_NE(s, drive::State::kOperationEnabled);
 }
 
 TEST(Plant, AnOverloadedBrakeSlipsAndSaysSo) {

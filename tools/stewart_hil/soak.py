@@ -120,7 +120,20 @@ class SoakResult:
 # the drives took a re-enable's 0x06 1.33 s after it was sent; the 50-cycle enable timeout fired
 # first and ended that soak (results/soak/s13-rt, docs/reliability.md "Soak"). Waiting longer for
 # drives that do answer is no fault; a drive that never does still ends the run, 10 s later.
-SOAK_REALTIME = {"enable_timeout_s": "10.0", "stop_timeout_s": "10.0"}
+#
+# The drives' SYNC watchdog on, at 10 periods (200 ms): a freeze of the whole guest stops the
+# controller's SYNCs, and the plant, catching up on its return, integrates the frozen time under
+# the last forces; without the watchdog for all of it (results/soak/s16-rt6: 440 ms of that threw
+# the platform where its drives cannot hold it), with it only up to the watchdog, where the
+# drives' quick stop begins (Plant::poll runs each timer at its own time). 200 ms is the open
+# loop that the catalog's case 3 measures (a plant frozen for 0.2 s, then its quick stop: 0.35 mm
+# off, docs/reliability.md), and twice the 5-period stall the controller rides through without a
+# reaction (case 25). Such a reaction is an EMCY (0x8100), explained like any by its truth gap.
+SOAK_REALTIME = {
+    "enable_timeout_s": "10.0",
+    "stop_timeout_s": "10.0",
+    "sync_timeout_periods": "10",
+}
 
 # Fault resets refused this long in a row end the soak: the rig cannot be brought back (the
 # first hour-long run: a quick stop left leg 3 at 0.353 m, under its 0.36 m soft limit, on its

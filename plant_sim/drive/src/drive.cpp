@@ -567,6 +567,12 @@ void Drive::poll(std::int64_t now_ns) {
     next_heartbeat_ns_ += hb_ms * kMs;
     if (next_heartbeat_ns_ <= now_ns) next_heartbeat_ns_ = now_ns + hb_ms * kMs;  // no bursts
   }
+  pollWatchdogs(now_ns);
+  eventTpdos(now_ns);
+}
+
+void Drive::pollWatchdogs(std::int64_t now_ns) {
+  if (!powered_) return;
   const std::uint32_t cfg = od_.get(obj::kConsumerHeartbeat, 1);
   const std::int64_t consumer_ms = cfg & 0xFFFF;
   if (consumer_ms > 0 && master_seen_ && now_ns - master_last_ns_ > consumer_ms * kMs) {
@@ -589,14 +595,12 @@ void Drive::poll(std::int64_t now_ns) {
     psm_.onReactionDone();
     updateStatusword();
   }
-  eventTpdos(now_ns);
 }
 
-std::int64_t Drive::nextDeadline() const {
+std::int64_t Drive::nextWatchdogDeadline() const {
   if (!powered_) return kNever;
   if (reaction_pending_) return 0;
   std::int64_t t = kNever;
-  if (od_.get(obj::kProducerHeartbeat) > 0) t = std::min(t, next_heartbeat_ns_);
   const std::uint32_t cfg = od_.get(obj::kConsumerHeartbeat, 1);
   if ((cfg & 0xFFFF) > 0 && master_seen_)
     t = std::min(t, master_last_ns_ + static_cast<std::int64_t>(cfg & 0xFFFF) * kMs + 1);
@@ -604,6 +608,13 @@ std::int64_t Drive::nextDeadline() const {
       nmt_ == NmtState::kOperational)
     t = std::min(t, last_sync_ns_ + settings_.sync_timeout_periods * cyclePeriodNs() + 1);
   if (!settings_.quick_stop_on_sync && stopping_) t = std::min(t, quick_stop_end_ns_);
+  return t;
+}
+
+std::int64_t Drive::nextDeadline() const {
+  if (!powered_) return kNever;
+  std::int64_t t = nextWatchdogDeadline();
+  if (od_.get(obj::kProducerHeartbeat) > 0) t = std::min(t, next_heartbeat_ns_);
   // Event-driven TPDOs: the end of an inhibit time or an event timer.
   if (nmt_ == NmtState::kOperational && !tpdo_dropped_) {
     for (int k = 0; k < kPdos; ++k) {

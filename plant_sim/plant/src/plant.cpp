@@ -14,6 +14,7 @@ namespace stewart::plant {
 namespace {
 
 constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
+constexpr int kMaxTimersPerPoll = 64;  // each drive's watchdogs fire once per gap
 
 drive::DriveSettings settingsOf(const config::PlantConfig& p, bool lockstep, bool fd) {
   drive::DriveSettings s;
@@ -143,8 +144,7 @@ void Plant::takeCommands() {
 }
 
 double Plant::standstillSpeed(std::size_t i) const {
-  return rig_.drive.encoder_resolution_m /
-         (static_cast<double>(drives_[i].cyclePeriodNs()) * 1e-9);
+  return rig_.drive.encoder_resolution_m / (static_cast<double>(drives_[i].cyclePeriodNs()) * 1e-9);
 }
 
 bool Plant::followsRamp(std::size_t i) const {
@@ -540,15 +540,37 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns, std::int64_t arriv
   cycle_ = true;
 }
 
+void Plant::integrateTo(std::int64_t now_ns) {
+  const double target = static_cast<double>(now_ns - release_ns_) * 1e-9;
+  stats_.realtime_lag_max_s = std::max(stats_.realtime_lag_max_s, target - t_s_ - stepSize());
+  for (double h = stepSize(); t_s_ + h <= target + 1e-12; h = stepSize()) substep(h);
+}
+
 void Plant::poll(std::int64_t now_ns) {
+  if (released_ && !lockstep_) {
+    // A drive timer that expired while this process was away (the guest descheduled it) acts
+    // at its own time, as in a drive that never stopped: the physics up to it, then the drive
+    // (a SYNC watchdog's quick stop starts where it would have, not at the start of the gap
+    // nor at its end). The substeps are the same as in one pass: whole ones up to each time.
+    // What a drive sends on a schedule (heartbeats, event TPDOs) goes out once at `now_ns`,
+    // not as a burst of what the gap missed. Bounded: a timer that does not move on after its
+    // poll cannot hold the loop.
+    for (int k = 0; k < kMaxTimersPerPoll; ++k) {
+      std::int64_t due = kNever;
+      for (const auto& d : drives_) due = std::min(due, d.nextWatchdogDeadline());
+      due = std::max(due, release_ns_ + static_cast<std::int64_t>(std::llround(t_s_ * 1e9)));
+      if (due >= now_ns) break;
+      integrateTo(due);
+      now_ns_ = due;
+      for (auto& d : drives_) d.pollWatchdogs(due);
+      takeCommands();
+      ++stats_.timers_caught_up;
+    }
+  }
   now_ns_ = now_ns;
   for (auto& d : drives_) d.poll(now_ns);
   takeCommands();
-  if (released_ && !lockstep_) {
-    const double target = static_cast<double>(now_ns - release_ns_) * 1e-9;
-    stats_.realtime_lag_max_s = std::max(stats_.realtime_lag_max_s, target - t_s_ - stepSize());
-    for (double h = stepSize(); t_s_ + h <= target + 1e-12; h = stepSize()) substep(h);
-  }
+  if (released_ && !lockstep_) integrateTo(now_ns);
 }
 
 std::int64_t Plant::nextDeadline() const {

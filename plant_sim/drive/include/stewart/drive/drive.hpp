@@ -95,6 +95,12 @@ class Drive {
   void poll(std::int64_t now_ns);
   /// The earliest time poll() has something to do [ns].
   std::int64_t nextDeadline() const;
+  /// The timers that change what the drive does (heartbeat consumer, SYNC timeout, end of a
+  /// quick stop, a reaction's completion), not what it sends on a schedule (its heartbeat and
+  /// event TPDOs): for a plant that catches up on time it was not given, at each timer's time.
+  void pollWatchdogs(std::int64_t now_ns);
+  /// The earliest time pollWatchdogs() has something to do [ns].
+  std::int64_t nextWatchdogDeadline() const;
 
   /// A drive fault (the scenario's "drive_fault", or the drive's own): EMCY, fault reaction.
   void raiseFault(std::uint16_t code, std::int64_t now_ns);

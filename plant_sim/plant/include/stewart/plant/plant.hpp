@@ -43,12 +43,13 @@ struct PlantStats {
   std::uint64_t syncs = 0, substeps = 0, events_applied = 0;
   std::uint64_t cycle_mismatch = 0;  ///< SYNCs at which the drives' 0x1006 differed
   std::uint64_t brake_closings = 0, brake_slips = 0;  ///< brakes that began holding / slipping
-  std::uint64_t stop_saturations = 0;  ///< substeps a leg on its ramp was at its force limit
-  double stop_excursion_max_m = 0;     ///< largest |L - L at the stop's start| in a stop [m]
-  double brake_slip_max_m = 0;         ///< the longest slip of one brake while closed [m]
-  double brake_hold_drift_max_m = 0;   ///< largest |L - lock| of a holding brake [m]
+  std::uint64_t stop_saturations = 0;        ///< substeps a leg on its ramp was at its force limit
+  double stop_excursion_max_m = 0;           ///< largest |L - L at the stop's start| in a stop [m]
+  double brake_slip_max_m = 0;               ///< the longest slip of one brake while closed [m]
+  double brake_hold_drift_max_m = 0;         ///< largest |L - lock| of a holding brake [m]
   double brake_close_speed_max_m_per_s = 0;  ///< largest |Ldot| as a brake closed [m/s]
-  double realtime_lag_max_s = 0;       ///< largest wall-time lead over the physics (realtime)
+  double realtime_lag_max_s = 0;             ///< largest wall-time lead over the physics (realtime)
+  std::uint64_t timers_caught_up = 0;        ///< drive timers a late poll ran at their own time
   /// Realtime: from a SYNC's arrival on the bus (its kernel receive time) to when this process
   /// read it; the encoders latch at the arrival all the same (Plant::onFrame) [s]
   double sync_read_delay_max_s = 0, sync_read_delay_sum_s = 0;
@@ -68,7 +69,8 @@ class Plant {
   /// this process got to read it; everything else happens at `now_ns`.
   void onFrame(const can::Frame& f, std::int64_t now_ns, std::int64_t arrival_ns);
   void onFrame(const can::Frame& f, std::int64_t now_ns) { onFrame(f, now_ns, now_ns); }
-  /// Timers of the drives; in realtime also the physics up to `now_ns`.
+  /// Timers of the drives; in realtime also the physics up to `now_ns`, each timer that expired
+  /// before it at its own time.
   void poll(std::int64_t now_ns);
   std::int64_t nextDeadline() const;
   /// Lockstep only: `dt_s` of physics pass without a SYNC, each drive keeping the target it
@@ -107,6 +109,8 @@ class Plant {
   void takeCommands();
   /// True while leg i follows its drive's quick stop ramp (a stop, the brake not yet closed).
   bool followsRamp(std::size_t i) const;
+  /// Realtime: whole substeps up to `now_ns`.
+  void integrateTo(std::int64_t now_ns);
   /// The drive's standstill: one encoder count per communication period [m/s].
   double standstillSpeed(std::size_t i) const;
   /// Leg i's actuator force within the substep outside the ramp: its target through the
