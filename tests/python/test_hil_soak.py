@@ -1,13 +1,15 @@
 """The soak (tools/stewart_hil/soak.py, docs/reliability.md, "Soak"): the rig on the circle for
-five minutes of its time in the guest, in lockstep, with no frame lost, no allocation in the
-tick, no reaction and the safe stop at the end.
+five minutes in the guest, once in lockstep and once at the guest's realtime rate, with no frame
+lost, no allocation in the tick and the safe stop at the end.
 
-Lockstep, not realtime: the realtime soak in the TCG guest failed 1 of 8 healthy five-minute runs
-at the code that judges late TPDOs (2026-12-17): a 440 ms freeze of the whole guest let the
-platform fly open loop under the last forces, and the quick stop from that speed left it where the
-drives cannot hold it, so no fault reset could bring it back (docs/reliability.md "Soak"). A test
-that fails healthy runs stops every submission. The realtime soak is `./hil soak`, its measured
-runs in docs/reliability.md."""
+In lockstep no reaction is allowed at all (a guest stall only slows the run down). In realtime
+the TCG guest freezes for up to about 0.5 s and starves a process for longer, far beyond any
+tolerance, so reactions come; each must be explained by such a stall, seen independently of the
+supervisor (the soak's attribution), and the fault reset must bring the rig back. The drives'
+SYNC watchdog is on (soak.SOAK_REALTIME): a freeze of the whole guest then ends in the drives'
+quick stop 200 ms into it, not in an open-loop flight as long as the freeze (the one realtime
+failure in 8 runs before, results/soak/s16-rt6). The false-alarm rate, measured in repeated
+runs at this code, is in docs/reliability.md "Soak"."""
 
 from __future__ import annotations
 
@@ -28,3 +30,17 @@ def test_the_rig_runs_five_minutes_without_losing_a_frame_or_reacting(tmp_path) 
     # All of it ran: in lockstep one cycle per period of trajectory time, plus the enabling
     # and the safe stop.
     assert r.cycles >= SOAK_S / soak.T_S, text
+
+
+def test_the_rig_runs_five_minutes_at_the_guests_realtime_rate(tmp_path) -> None:
+    r = soak.run_soak(SOAK_S, tmp_path / "soak-rt", clock="realtime")
+    text = soak.summary_text(r)
+    print(text)
+    # No frame lost, no allocation, the safe stop at the end, every reaction explained by a
+    # stall of the guest and followed by a fault reset that was taken (a reset refused for
+    # soak.STUCK_S is a problem of its own).
+    assert r.ok, text
+    assert r.resets >= len(r.reactions), text
+    # The whole five minutes on the wall clock: a cycle per grid point of trajectory time, but
+    # for the grid points the controller's clock skipped (its overruns).
+    assert r.cycles + int(r.controller["overruns"]) >= SOAK_S / soak.T_S, text

@@ -13,6 +13,8 @@ controller's CSV and the log:
   guest freezes for up to 0.64 s (docs/timing.md), far beyond any tolerance, so over minutes such
   reactions come; after each the soak presses the fault reset until the rig runs again (holding
   its pose from then on), and counts it. A reaction without such a stall fails the soak.
+In realtime the drives' SYNC watchdog is on (SOAK_REALTIME): a freeze of the whole guest ends in
+their quick stop 200 ms into it, instead of an open-loop flight as long as the freeze.
 """
 
 from __future__ import annotations
