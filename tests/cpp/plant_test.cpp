@@ -470,8 +470,8 @@ TEST(Plant, ADisableAtOnceLeavesTheLegsFreeForTheBrakesClosingTimeThenTheyHold) 
 TEST(Plant, ABrakeThatClosesOnAMovingLegSlipsUntilItStopsThenHolds) {
   // 1 ms of closing time: the power stages go off, the legs start to fall, and each brake
   // closes on a leg moving faster than the drive's standstill (one count per period). A brake
-  // is no position lock at the moment it closes: it slips with its holding force against the
-  // motion until the leg stops, as a friction brake does, and holds from there.
+  // is no position lock at the moment it closes: it slips, stopping the leg with up to its
+  // holding force, as a friction brake does, and holds where the leg came to a standstill.
   config::RigConfig r = rig();
   r.plant.brake_close_delay_s = 1e-3;
   Rig rg(r);

@@ -295,8 +295,8 @@ void Plant::switchBrakes() {
         stop_[i].f0_N = f_act_(ii);  // what the drive holds on the closed brake until it is off
         ++stats_.brake_closings;
         // A friction brake that closes on a moving leg (the power stage went off first, or the
-        // drive gave up waiting for standstill) does not stop it at once: it slips, resisting
-        // with its holding force, until the leg stops, and holds from there.
+        // drive gave up waiting for standstill) does not lock it where it is: it slips, stopping
+        // the leg with up to its holding force, and holds where the leg came to a standstill.
         const double v = d_.Ldot(ii);
         stats_.brake_close_speed_max_m_per_s =
             std::max(stats_.brake_close_speed_max_m_per_s, std::abs(v));

@@ -122,10 +122,9 @@ class Plant {
   /// The forces of the constrained legs given the other leg forces `f` and the wrench `w` [N]:
   /// legs on their quick stop ramp follow it up to the drive's force limit, holding brakes keep
   /// their leg length and slipping ones stop their leg, up to the holding force (solved
-  /// together in joint space). `saturated`
-  /// gets the legs that needed more than their limit. A ramp decelerates where it has not ended
-  /// by `ramp_from_s`: the substep's start within a substep (no ramp ends inside one,
-  /// advanceTo), the time itself after it.
+  /// together in joint space). `saturated` gets the legs that needed more than their limit. A
+  /// ramp decelerates where it has not ended by `ramp_from_s`: the substep's start within a
+  /// substep (no ramp ends inside one, advanceTo), the time itself after it.
   Vec6 constraintForces(const model::DynamicsData& d, double t_s, double ramp_from_s, const Vec6& f,
                         const Vec6& w, std::array<bool, 6>* saturated) const;
   /// The earliest end of a quick stop ramp still running after t_s_ [s] (infinity if none).
