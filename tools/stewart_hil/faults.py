@@ -1406,7 +1406,19 @@ def main(cases: str | None, out: Path | None, write_docs: bool, repeat: int = 1)
         cmd += ["--cases", cases] if cases else []
         rc = run_in_vm(cmd, rwdirs=[RESULTS_DIR.resolve(), out])
     if write_docs and (out / "table.md").exists():
-        write_doc((out / "table.md").read_text(), ROOT / "docs" / "reliability.md", out)
+        doc = ROOT / "docs" / "reliability.md"
+        try:
+            write_doc((out / "table.md").read_text(), doc, out)
+        except OSError as e:
+            import sys
+
+            # In the test guest the repository is read-only: the table stays in `out`.
+            print(
+                f"stewart-hil faults: error: cannot write {doc} ({e.strerror}); the table is in "
+                f"{out / 'table.md'}: run with --write-docs from the host to put it there",
+                file=sys.stderr,
+            )
+            rc = rc or 2
     print((out / "table.md").read_text() if (out / "table.md").exists() else "no table written")
     print(f"table and plots: {out}")
     return rc
