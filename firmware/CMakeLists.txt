@@ -1,6 +1,6 @@
 # firmware: the controller. core/ is portable (control law, gains, observer, trajectories,
 # supervisor, CANopen master; time is passed in, never read); linux/ the process's helpers.
-add_library(stewart_control core/src/gains.cpp core/src/observer.cpp core/src/trajectory.cpp
+add_library(stewart_control core/src/gains.cpp core/src/riccati.cpp core/src/observer.cpp core/src/trajectory.cpp
                             core/src/ctc.cpp core/src/supervisor.cpp)
 add_library(stewart::control ALIAS stewart_control)
 target_include_directories(stewart_control PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/core/include>

@@ -20,6 +20,12 @@ namespace {
 
 using namespace stewart::control;
 
+// One dynamic-size instantiation of the eigensolver serves every size here: a fixed-size one per
+// size cost a minute of compile time each.
+Eigen::VectorXcd eigenvalues(const Eigen::MatrixXd& M) {
+  return Eigen::EigenSolver<Eigen::MatrixXd>(M).eigenvalues();
+}
+
 TEST(Gains, PdFromTheDesignValues) {
   const auto g = pdGains(35.0, 1.0);
   EXPECT_DOUBLE_EQ(g.kp, 1225.0);
@@ -62,8 +68,11 @@ TEST(Riccati, SolutionIsStabilizingOnRandomSystems) {
     ASSERT_TRUE(P);  // random (A, B) is controllable with probability 1
     ++solved;
     const Eigen::Matrix4d Acl = A - B * B.transpose() * *P;
-    EXPECT_LT(Eigen::EigenSolver<Eigen::Matrix4d>(Acl).eigenvalues().real().maxCoeff(), 0.0);
-    EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d>(*P).eigenvalues().minCoeff(), 0.0);
+    EXPECT_LT(eigenvalues(Acl).real().maxCoeff(), 0.0);
+    EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Eigen::MatrixXd(*P))
+                  .eigenvalues()
+                  .minCoeff(),
+              0.0);
   }
   EXPECT_EQ(solved, 50);
 }
@@ -75,7 +84,7 @@ TEST(Observer, ErrorPolesAreWhereTheGainsPutThem) {
   F << 1, T, 0, 1;
   KC << g.k_position, 0, g.k_velocity, 0;
   const Eigen::Matrix2d E = (Eigen::Matrix2d::Identity() - KC) * F;
-  const auto ev = Eigen::EigenSolver<Eigen::Matrix2d>(E).eigenvalues();
+  const Eigen::VectorXcd ev = eigenvalues(E);
   for (int i = 0; i < 2; ++i) EXPECT_NEAR(std::abs(ev(i)), std::exp(-w * T), 1e-6);
   // A constant-acceleration motion predicted exactly is tracked without lag.
   LegObserver obs(g, T);
@@ -98,7 +107,7 @@ TEST(Observer, TheDisturbanceStatesPolesAreWhereTheGainsPutThemAndItConvergesAtT
   KC.col(0) << g.k_position, g.k_velocity, g.k_disturbance;
   // The a-posteriori error evolves with (I - K C) F: eigenvalues p, p and p_d.
   const Eigen::Matrix3d E = (Eigen::Matrix3d::Identity() - KC) * F;
-  const Eigen::Vector3d ev = Eigen::EigenSolver<Eigen::Matrix3d>(E).eigenvalues().real();
+  const Eigen::Vector3d ev = eigenvalues(E).real();
   std::vector<double> got(ev.data(), ev.data() + 3);
   std::sort(got.begin(), got.end());
   // A double pole is sensitive (error ~ sqrt(eps)): 1e-6 on p, 1e-9 on the simple p_d.

@@ -62,7 +62,8 @@ TEST_F(ModelTest, HomeLegLengthsMatchTheDesign) {
   // The eigenvalue route agrees with the singular values (relative error ~ eps cond^2).
   for (int n = 0; n < 20; ++n) {
     inverseKinematics(model_, sampler_.pose(), kin);
-    const Eigen::JacobiSVD<Mat6> svd(kin.H);
+    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(
+        Eigen::MatrixXd{kin.H});  // dynamic: compiles faster
     const double ref = svd.singularValues()(0) / svd.singularValues()(5);
     EXPECT_NEAR(conditionNumber(kin.H), ref, 1e-9 * ref * ref);
   }

@@ -290,7 +290,8 @@ int run(int argc, char** argv) {
     xm(j) -= h;
     Jac.col(j) = (rate(xp) - rate(xm)) / (2 * h);
   }
-  const Eigen::EigenSolver<Eigen::Matrix<double, 12, 12>> es(Jac);
+  // Dynamic size: a fixed 12 x 12 EigenSolver took a minute of this file's compile time.
+  const Eigen::EigenSolver<Eigen::MatrixXd> es(Eigen::MatrixXd{Jac});
   const Json o = {{"eigenvalues_real", eig(es.eigenvalues().real().eval())},
                   {"eigenvalues_imag", eig(es.eigenvalues().imag().eval())},
                   {"max_real", es.eigenvalues().real().maxCoeff()}};
