@@ -543,6 +543,56 @@ TEST(Plant, ADriveTimerThatExpiredWhileThePlantWasAwayActsAtItsOwnTime) {
   for (const auto s : late.truth.drive_state) EXPECT_NE(s, drive::State::kOperationEnabled);
 }
 
+/// Six drives holding the platform at rest, then a quick stop of all six (a reaction of the
+/// master at rest, catalog cases 5 and 21-24), on the guest's 2 ms substeps: the truth after the
+/// stop, the largest platform excursion from where it began, the plant's counts.
+struct RestStop {
+  Truth truth;
+  PlantStats stats;
+  double excursion_m = 0;
+};
+
+RestStop quickStopAtRest(bool lockstep) {
+  config::RigConfig r = rig();
+  r.plant.substep_s = r.plant.contact_substep_s = 2e-3;  // the guest's (GUEST_RT)
+  Rig rg(r, {}, lockstep);
+  const auto decel = static_cast<std::uint32_t>(
+      std::lround(r.drive.quick_stop_deceleration_m_per_s2 / r.drive.encoder_resolution_m));
+  for (std::uint8_t n = 1; n <= 6; ++n)
+    rg.send(can::Sdo{n, true, can::SdoKind::kDownload, 0x6085, 0, decel, 4});
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  for (int k = 0; k < 20; ++k) rg.cycle(cw::kEnableOperation, pm);
+  rg.cycle(cw::kQuickStop, pm);  // takes effect at this SYNC: the ramps start from rest
+  const Truth t0 = rg.plant().truth();
+  RestStop out;
+  for (int k = 0; k < 60; ++k) {
+    rg.cycle(cw::kQuickStop, pm);
+    out.excursion_m =
+        std::max(out.excursion_m, (rg.plant().truth().pose.head<3>() - t0.pose.head<3>()).norm());
+  }
+  out.truth = rg.plant().truth();
+  out.stats = rg.plant().stats();
+  return out;
+}
+
+TEST(Plant, ARealtimeQuickStopEndsItsRampsAtTheirEndsAsLockstepDoes) {
+  // From rest each ramp lasts a few µs (v0 / 0x6085, v0 under 1 mm/s). The realtime plant's
+  // whole substeps used to straddle those ends: RK4 integrated 0x6085 for 2 ms, each leg in the
+  // sign of its own speed, the constraint needed more than 0x6072, and the platform moved
+  // 0.35 mm (0.45 µm in lockstep; 0.19 mm in catalog case 5's run of 2026-12-18). Both modes
+  // now take the same substeps, so they must agree to round-off; lockstep's ramp is checked
+  // against its analytic distance in AQuickStoppedLegFollowsItsRampExactlyThenItsBrakeHolds.
+  const RestStop ls = quickStopAtRest(true), rt = quickStopAtRest(false);
+  EXPECT_EQ(rt.stats.substeps, ls.stats.substeps);
+  EXPECT_LT((rt.truth.pose - ls.truth.pose).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT(std::abs(rt.excursion_m - ls.excursion_m), 1e-12);
+  // Lockstep's own figure, as a scale: a leg at under 0.5 mm/s stops within a few substeps
+  // (Baumgarte's decay, 0.375 per substep), a few µm at most.
+  EXPECT_LT(ls.excursion_m, 5e-6);
+  EXPECT_EQ(rt.stats.brake_slips, 0u);
+}
+
 TEST(Plant, AnOverloadedBrakeSlipsAndSaysSo) {
   config::RigConfig r = rig();
   Rig probe(r);

@@ -543,7 +543,16 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns, std::int64_t arriv
 void Plant::integrateTo(std::int64_t now_ns) {
   const double target = static_cast<double>(now_ns - release_ns_) * 1e-9;
   stats_.realtime_lag_max_s = std::max(stats_.realtime_lag_max_s, target - t_s_ - stepSize());
-  for (double h = stepSize(); t_s_ + h <= target + 1e-12; h = stepSize()) substep(h);
+  for (;;) {
+    // A ramp's end ends a substep here too (advanceTo says why). Without it a stop begun at
+    // rest, its ramp a few µs long, had RK4 integrate 0x6085 for a whole 2 ms substep: the
+    // legs' decelerations, each in the sign of its own tiny speed, asked more than 0x6072 of
+    // the constraint, and the platform moved 0.35 mm where lockstep moved 0.5 µm (plant_test
+    // ARealtimeQuickStopEndsItsRampsAtTheirEndsAsLockstepDoes).
+    const double h = std::min(stepSize(), nextRampEnd() - t_s_);
+    if (t_s_ + h > target + 1e-12) break;
+    substep(h);
+  }
 }
 
 void Plant::poll(std::int64_t now_ns) {

@@ -109,7 +109,7 @@ class Plant {
   void takeCommands();
   /// True while leg i follows its drive's quick stop ramp (a stop, the brake not yet closed).
   bool followsRamp(std::size_t i) const;
-  /// Realtime: whole substeps up to `now_ns`.
+  /// Realtime: whole substeps up to `now_ns`, each ending at a ramp's end inside it.
   void integrateTo(std::int64_t now_ns);
   /// The drive's standstill: one encoder count per communication period [m/s].
   double standstillSpeed(std::size_t i) const;
