@@ -48,3 +48,19 @@ def test_help_version_and_a_bad_flag(tool):
     assert lines[0].startswith(f"{tool}: error: ") and "--no-such-flag" in lines[0], lines[0]
     assert lines[0].endswith(f"(see {tool} --help)"), lines[0]
     assert "Traceback" not in r.stderr and "terminate called" not in r.stderr
+
+
+def test_the_fault_bridge_runs_one_priority_above_the_controller(tmp_path):
+    from stewart_hil.rig import bridge_fifo_priority
+
+    rig = tomllib.loads((ROOT / "config" / "rig.toml").read_text())
+    assert bridge_fifo_priority() == rig["controller"]["fifo_priority"] + 1
+    plain = tmp_path / "rig.toml"
+    plain.write_text("[controller]\nfifo_priority = 0\n")
+    assert bridge_fifo_priority(plain) == 0  # a controller without one: the bridge neither
+    top = tmp_path / "top.toml"
+    top.write_text("[controller]\nfifo_priority = 99\n")
+    assert bridge_fifo_priority(top) == 99
+    exe = str(project_binary("stewart-faultbridge"))
+    r = _run(exe, "--controller", "vcan0", "--plant", "vcan1", "--fifo-priority", "100")
+    assert r.returncode == 2 and "--fifo-priority" in r.stderr, r.stderr

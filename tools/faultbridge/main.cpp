@@ -2,14 +2,17 @@
 // between them forwarding every frame both ways and applying a fault rules file. Prints a JSON
 // summary at the end: frames each way, each rule's applications, the forwarding latency.
 #include <poll.h>
+#include <sched.h>
 #include <time.h>
 
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <cerrno>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
@@ -35,6 +38,7 @@ void onSignal(int sig) {
 struct Options {
   std::string ctrl, plant, rules, url, ready_file;
   double duration_s = 0;
+  int fifo_priority = 0;  ///< SCHED_FIFO priority, 0: none
 };
 
 Options parse(int argc, char** argv) {
@@ -56,6 +60,11 @@ Options parse(int argc, char** argv) {
   app.add_option("--duration", o.duration_s, "seconds to run (default: until a signal)")
       ->check(stewart::cli::kPositive);
   app.add_option("--ready-file", o.ready_file, "written once both sockets are open");
+  app.add_option("--fifo-priority", o.fifo_priority,
+                 "SCHED_FIFO priority (0: none). The bridge is the wire: set it above the "
+                 "controller's, or a controller woken by the first of two frames preempts it "
+                 "before the second (stewart-hil does: controller.fifo_priority + 1)")
+      ->check(CLI::Range(0, 99));
   stewart::cli::parse(app, argc, argv);
   if (o.ctrl == o.plant)
     stewart::cli::fail("stewart-faultbridge", "--controller and --plant must be two interfaces");
@@ -118,6 +127,14 @@ int main(int argc, char** argv) {
                    iface.c_str(), e.what());
       return 2;
     }
+  }
+  if (o.fifo_priority > 0) {
+    const sched_param sp{o.fifo_priority};
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+      std::fprintf(stderr,
+                   "stewart-faultbridge: notice: SCHED_FIFO %d not permitted (%s); forwarding at "
+                   "normal priority, so the nodes can delay the wire\n",
+                   o.fifo_priority, std::strerror(errno));
   }
   std::unique_ptr<lcm::LCM> lc;
   if (!o.url.empty()) {

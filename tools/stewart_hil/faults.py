@@ -170,6 +170,10 @@ class Expect:
     drives_react: bool = False
     # each of the six drives' counters in the plant summary >= value (e.g. sync_timeouts)
     drive_counters: dict[str, int] = field(default_factory=dict)
+    # the platform origin's largest distance from its pose at the latching SYNC [um], and its
+    # derivation (stop_bound_um), or without a bound the reason (UNBOUNDED)
+    excursion_um: float | None = None
+    excursion_why: str = ""
 
 
 @dataclass
@@ -803,7 +807,62 @@ def _cases() -> list[Case]:
     ]
 
 
-CASES = _cases()
+# "The platform stays within X of where the safe reaction began", X from the ramp, the delay
+# and the load (issue 17; a target of 100 um for the default rig). From the pose sample before
+# the latching SYNC to the SYNC at which the drives take the quick stop (the RPDOs act at the
+# next SYNC) are two periods; a platform at speed v covers v 2T, and its legs then stop on their
+# ramps, a distance v^2 / (2 * 0x6085) at most. Each drive holds its leg on its ramp's constraint
+# until its brake reports closed, and the static loads at home (1172 N at most, `stewart-model
+# statics --pose 0 0 0.395 0 0 0`) are below the brakes' holding force: closed on a standing leg,
+# a brake holds it. What the law itself moves the platform at rest in those two periods is what
+# the target bounds: TARGET_UM.
+TARGET_UM = 100.0
+QUICK_STOP_DECEL = float(_RIG["drive"]["quick_stop_deceleration_m_per_s2"])  # 0x6085 [m/s^2]
+CIRCLE_SPEED_M_S = 2.0 * math.pi * 0.01 / 2.0  # the controller's circle: 10 mm radius, 2 s
+
+
+def stop_bound_um(speed_m_s: float) -> tuple[float, str]:
+    """X for a stop from a platform at `speed_m_s`: the target, two periods at that speed, the
+    ramps' length; and its derivation."""
+    travel, ramp = speed_m_s * 2.0 * T_S * 1e6, speed_m_s**2 / (2.0 * QUICK_STOP_DECEL) * 1e6
+    if speed_m_s == 0.0:
+        return TARGET_UM, (
+            f"at rest: the ramps have no length and the brakes close on standing legs, so the "
+            f"{TARGET_UM:.0f} um target"
+        )
+    return TARGET_UM + travel + ramp, (
+        f"{TARGET_UM:.0f} um + {speed_m_s * 1e3:.1f} mm/s for 2 periods ({travel:.0f} um) + "
+        f"its ramp at {QUICK_STOP_DECEL:g} m/s^2 ({ramp:.0f} um)"
+    )
+
+
+# Cases whose stop is not bounded so, and why (the table says it; docs/reliability.md measures).
+UNBOUNDED = {
+    "3": "the plant frozen 0.2 s: on SIGCONT it integrates that time with the last forces, an "
+    "open loop of the unstable platform before any ramp",
+    "4": "no plant truth once the plant is killed",
+    "6": "the drives' own stop after the guest's 2 s consumer time: 2 s of open loop first",
+    "7": "as case 6",
+    "18": "a leg without power: free for the brake's closing time under its load, with the "
+    "other legs still under the law until they stop",
+    "19": "a payload beyond the drives' force: the platform goes down to its rest pads",
+    "22": "as case 18: the reset drive's power stage is off until its brake closes",
+}
+
+
+def _with_bounds(cases: list[Case]) -> list[Case]:
+    """Gives each case that ends in a stop its excursion bound (or the reason it has none)."""
+    for c in cases:
+        e = c.expect
+        if c.number in UNBOUNDED:
+            e.excursion_why = UNBOUNDED[c.number]
+        elif e.cause and not c.refusals:
+            speed = CIRCLE_SPEED_M_S if c.trajectory == "circle" else 0.0
+            e.excursion_um, e.excursion_why = stop_bound_um(speed)
+    return cases
+
+
+CASES = _with_bounds(_cases())
 
 
 def case(number: str) -> Case:
@@ -924,7 +983,7 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
     sig_ns: int | None = None
     acted_ns: int | None = None
     try:
-        bridge = start_faultbridge(out, url, rules)
+        bridge = start_faultbridge(out, url, rules, cfg)
         procs.append(bridge)
         plant_cmd = [str(binary("stewart-plant")), "--can", PLANT_IFACE, "--config", str(cfg)]
         plant_cmd += ["--lcm", url, "--mode", c.clock]
@@ -1241,6 +1300,14 @@ def _check(r: Result) -> None:
             r.problems.append(f"{k} = {js.get(k)}, expected >= {want}")
     if e.recover and not r.recovered:
         r.problems.append("the fault reset did not bring the rig back")
+    if e.excursion_um is not None and r.cause:
+        if r.excursion_um is None:
+            r.problems.append("no plant truth to measure the excursion from")
+        elif r.excursion_um > e.excursion_um:
+            r.problems.append(
+                f"the platform moved {r.excursion_um:.1f} um, over its bound "
+                f"{e.excursion_um:.0f} um ({e.excursion_why})"
+            )
 
 
 def _plot(
@@ -1290,7 +1357,7 @@ def _fmt(x: float | None, spec: str = ".0f") -> str:
 def table(results: list[Result]) -> str:
     head = (
         "| case | injection | detected by | latency cycles (bound) | reaction | cycles to safe "
-        "state | max excursion µm / mrad | recovered | frames lost | as expected |\n"
+        "state | max excursion µm / mrad (bound µm) | recovered | frames lost | as expected |\n"
         "|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
@@ -1316,6 +1383,10 @@ def table(results: list[Result]) -> str:
             exc = f"{r.excursion_um:.1f} / {r.excursion_mrad:.3f}"
             if r.brake_slips:
                 exc += f" ({r.brake_slips} brake slips)"
+        if e.excursion_um is not None:
+            exc += f" ({e.excursion_um:.0f})"
+        elif e.excursion_why and exc != "—":
+            exc += " (none: below the table)"
         rec = "—" if r.recovered is None else ("yes" if r.recovered else "no")
         ok = "yes" if r.ok else "**no**: " + "; ".join(r.problems)
         lines.append(

@@ -15,11 +15,20 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from . import progress, report
-from .paths import RESULTS_DIR, ROOT, bin_dir, binary, use_mpl_config_dir, write_rig_variant
+from .paths import (
+    CONFIG_DIR,
+    RESULTS_DIR,
+    ROOT,
+    bin_dir,
+    binary,
+    use_mpl_config_dir,
+    write_rig_variant,
+)
 
 IFACE = "vcan0"
 PLANT_IFACE = "vcan1"  # the plant's bus when stewart-faultbridge sits between (--faults)
@@ -298,9 +307,27 @@ def _settle(log: Path, quiet_s: float = 0.6, timeout_s: float = 15.0) -> None:
         time.sleep(0.1)
 
 
-def start_faultbridge(out: Path, url: str, rules: Path) -> subprocess.Popen:
+def bridge_fifo_priority(rig_file: Path | None = None) -> int:
+    """The fault bridge's SCHED_FIFO priority: one above the controller's (`rig_file`'s, or
+    config/rig.toml's), 0 where the controller runs without one. The bridge is the wire: below
+    the controller, a controller woken by the first of two frames the bridge sends back to back
+    (a duplicate) preempted it on their CPU, ran its cycle and sent the next SYNC before the
+    second (catalog case 10 in the guest, 2026-12-18: 4 such frames in one run, a false
+    reaction in another)."""
+    try:
+        rig = tomllib.loads((rig_file or CONFIG_DIR / "rig.toml").read_text())
+        prio = int(rig.get("controller", {}).get("fifo_priority", 0))
+    except (OSError, ValueError):
+        return 0  # the controller refuses a broken file with its line; the bridge need not
+    return min(99, prio + 1) if prio > 0 else 0
+
+
+def start_faultbridge(
+    out: Path, url: str, rules: Path, rig_file: Path | None = None
+) -> subprocess.Popen:
     """Starts stewart-faultbridge between vcan0 (the controller) and vcan1 (the plant) with
-    `rules`, publishing its injections on `url`; returns once both sockets are open."""
+    `rules`, publishing its injections on `url`, above the controller's priority
+    (bridge_fifo_priority); returns once both sockets are open."""
     if not Path(f"/sys/class/net/{PLANT_IFACE}").exists():
         raise RigError(f"--faults needs a second interface {PLANT_IFACE} (tools/vm/hil-env.sh)")
     ready = out / "faultbridge.ready"
@@ -308,6 +335,7 @@ def start_faultbridge(out: Path, url: str, rules: Path) -> subprocess.Popen:
     err = out / "faultbridge.log"
     cmd = [str(binary("stewart-faultbridge")), "--controller", IFACE, "--plant", PLANT_IFACE]
     cmd += ["--rules", str(rules), "--lcm", url, "--ready-file", str(ready)]
+    cmd += ["--fifo-priority", str(bridge_fifo_priority(rig_file))]
     p = subprocess.Popen(cmd, stdout=(out / "faultbridge.json").open("w"), stderr=err.open("w"))
     _wait_for_file(ready, p, "stewart-faultbridge", err)
     return p
@@ -371,7 +399,11 @@ def _run_here(o: RunOptions) -> int:
         procs.append(start_logger(log, url))
         bridge = start_bridge(out, url)
         procs.append(bridge)
-        faults = start_faultbridge(out, url, Path(o.faults)) if o.faults else None
+        faults = (
+            start_faultbridge(out, url, Path(o.faults), o.config and Path(o.config))
+            if o.faults
+            else None
+        )
         if faults:
             procs.append(faults)
         plant_iface = PLANT_IFACE if faults else IFACE

@@ -341,7 +341,10 @@ void Plant::afterSubstep() {
       }
       continue;
     }
-    if (saturated[i]) {  // it ran out of force in this substep: its motion is the slip's
+    // It ran out of force in this substep, at its end or at one of RK4's stages within it (a
+    // load that peaks inside a substep, e.g. while the other legs' ramps saturate): its motion
+    // is the slip's, not the hold's.
+    if (saturated[i] || stage_saturated_[i]) {
       b.slipping = true;
       b.slip_start_m = b.lock_m;
       ++stats_.brake_slips;
@@ -440,6 +443,7 @@ void Plant::substep(double h) {
   }
   substep_t0_s_ = t_s_;
   f_substep0_ = f_act_;
+  stage_saturated_.fill(false);
   const model::Model& m = models_[model_];
   // The constraints need the joint-space terms; free motion only J and eta. d_ holds the last
   // substep's final evaluation, the first stage of this one, unless the model changed (a
@@ -454,8 +458,11 @@ void Plant::substep(double h) {
       m, x_, t_s_, h,
       [&](double t, const model::DynamicsData& dd) {
         Vec6 f = legForces(dd, t);
-        if (constrained)
-          f += constraintForces(dd, t, substep_t0_s_, f, wrench_ + padWrench(dd), nullptr);
+        if (constrained) {
+          std::array<bool, 6> sat{};
+          f += constraintForces(dd, t, substep_t0_s_, f, wrench_ + padWrench(dd), &sat);
+          for (std::size_t i = 0; i < 6; ++i) stage_saturated_[i] = stage_saturated_[i] || sat[i];
+        }
         return f;
       },
       [&](double) { return (wrench_ + padWrench(d_)).eval(); }, parts, d_);

@@ -147,8 +147,9 @@ class Plant {
   model::State x_;
   model::DynamicsData d_;  ///< the dynamics at x_ with models_[d_model_]
   std::size_t d_model_ = 0;
-  double substep_t0_s_ = 0;         ///< the start of the substep being integrated [s]
-  Vec6 f_substep0_ = Vec6::Zero();  ///< the actuators' forces at that start [N]
+  double substep_t0_s_ = 0;                ///< the start of the substep being integrated [s]
+  Vec6 f_substep0_ = Vec6::Zero();         ///< the actuators' forces at that start [N]
+  std::array<bool, 6> stage_saturated_{};  ///< legs at their limit at any RK4 stage of it
   double t_s_ = 0;
   bool released_ = false, cycle_ = false;
   std::int64_t release_ns_ = 0, now_ns_ = 0;
