@@ -301,6 +301,15 @@ TEST(Plant, ZeroForceFallsOntoTheRestPadsAndComesToRest) {
   EXPECT_LT(lowest, r.plant.rest_pad_z_m) << "resting on the pads";
 }
 
+/// Writes the rig's quick stop deceleration (0x6085) to nodes first..last, as the master does.
+void writeQuickStopDeceleration(Rig& rg, const config::RigConfig& r, int first = 1, int last = 6) {
+  const auto decel = static_cast<std::uint32_t>(
+      std::lround(r.drive.quick_stop_deceleration_m_per_s2 / r.drive.encoder_resolution_m));
+  for (int n = first; n <= last; ++n)
+    rg.send(
+        can::Sdo{static_cast<std::uint8_t>(n), true, can::SdoKind::kDownload, 0x6085, 0, decel, 4});
+}
+
 /// A quick stop of all six drives while the platform rises: `rise` cycles with `extra`
 /// per-mille more than holding on every leg, then quick stop until all six are disabled.
 struct QuickStopRun {
@@ -312,11 +321,7 @@ struct QuickStopRun {
 };
 
 QuickStopRun quickStopWhileRising(Rig& rg, const config::RigConfig& r, int rise, int extra) {
-  // The rig's quick stop deceleration, as the master writes it.
-  const auto decel = static_cast<std::uint32_t>(
-      std::lround(r.drive.quick_stop_deceleration_m_per_s2 / r.drive.encoder_resolution_m));
-  for (std::uint8_t n = 1; n <= 6; ++n)
-    rg.send(can::Sdo{n, true, can::SdoKind::kDownload, 0x6085, 0, decel, 4});
+  writeQuickStopDeceleration(rg, r);
   const auto pm = rg.holding();
   rg.enable(pm);
   auto up = pm;
@@ -373,9 +378,7 @@ void expectHeldOnTheBrakes(Rig& rg, const config::RigConfig& r, const Truth& sto
 TEST(Plant, AQuickStoppedLegFollowsItsRampExactlyThenItsBrakeHolds) {
   const config::RigConfig r = rig();
   Rig rg(r);
-  const auto decel = static_cast<std::uint32_t>(
-      std::lround(r.drive.quick_stop_deceleration_m_per_s2 / r.drive.encoder_resolution_m));
-  rg.send(can::Sdo{1, true, can::SdoKind::kDownload, 0x6085, 0, decel, 4});
+  writeQuickStopDeceleration(rg, r, 1, 1);
   const auto pm = rg.holding();
   rg.enable(pm);
   auto up = pm;
@@ -556,10 +559,7 @@ RestStop quickStopAtRest(bool lockstep) {
   config::RigConfig r = rig();
   r.plant.substep_s = r.plant.contact_substep_s = 2e-3;  // the guest's (GUEST_RT)
   Rig rg(r, {}, lockstep);
-  const auto decel = static_cast<std::uint32_t>(
-      std::lround(r.drive.quick_stop_deceleration_m_per_s2 / r.drive.encoder_resolution_m));
-  for (std::uint8_t n = 1; n <= 6; ++n)
-    rg.send(can::Sdo{n, true, can::SdoKind::kDownload, 0x6085, 0, decel, 4});
+  writeQuickStopDeceleration(rg, r);
   const auto pm = rg.holding();
   rg.enable(pm);
   for (int k = 0; k < 20; ++k) rg.cycle(cw::kEnableOperation, pm);

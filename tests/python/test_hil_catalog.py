@@ -5,8 +5,10 @@ process, a plant scenario, a command on vcan0; case 26's files are refused befor
 the expectation
 the case derives from the configuration asserted: which reaction, how many cycles after the
 first affected frame (the bound and its derivation are in the case's `Expect.why`), or that no
-reaction came where the fault is within a tolerance; the counters it must leave; the drives'
-own reaction where the controller is gone; the fault reset where recovery is meant to work."""
+reaction came where the fault is within a tolerance; how far the platform moved from where the
+reaction began (`Expect.excursion_um`, from the ramp, the delay and the load:
+faults.stop_bound_um); the counters it must leave; the drives' own reaction where the
+controller is gone; the fault reset where recovery is meant to work."""
 
 from __future__ import annotations
 

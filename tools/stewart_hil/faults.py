@@ -846,6 +846,9 @@ UNBOUNDED = {
     "18": "a leg without power: free for the brake's closing time under its load, with the "
     "other legs still under the law until they stop",
     "19": "a payload beyond the drives' force: the platform goes down to its rest pads",
+    "23": "the link down 0.2 s with the drives' SYNC watchdog off (the guest's settings): they "
+    "hold their last forces, an open loop as in case 3 (74.7 and 545.5 um in two runs of "
+    "2026-12-18)",
     "22": "as case 18: the reset drive's power stage is off until its brake closes",
 }
 
