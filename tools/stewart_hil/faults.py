@@ -849,6 +849,9 @@ UNBOUNDED = {
     "23": "the link down 0.2 s with the drives' SYNC watchdog off (the guest's settings): they "
     "hold their last forces, an open loop as in case 3 (74.7 and 545.5 um in two runs of "
     "2026-12-18)",
+    "24": "the TX queue full: a drive that loses its master's frames holds its last force until "
+    "its own SYNC or RPDO watchdog (3 periods), next to drives that took the quick stop: an "
+    "open loop, shorter than 23's (12-74 um in five runs of 2026-12-18)",
     "22": "as case 18: the reset drive's power stage is off until its brake closes",
 }
 
