@@ -851,7 +851,7 @@ UNBOUNDED = {
     "2026-12-18)",
     "24": "the TX queue full: a drive that loses its master's frames holds its last force until "
     "its own SYNC or RPDO watchdog (3 periods), next to drives that took the quick stop: an "
-    "open loop, shorter than 23's (12-74 um in five runs of 2026-12-18)",
+    "open loop, shorter than 23's (6-74 um in six runs of 2026-12-18)",
     "22": "as case 18: the reset drive's power stage is off until its brake closes",
 }
 
