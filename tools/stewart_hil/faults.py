@@ -846,13 +846,13 @@ UNBOUNDED = {
     "18": "a leg without power: free for the brake's closing time under its load, with the "
     "other legs still under the law until they stop",
     "19": "a payload beyond the drives' force: the platform goes down to its rest pads",
+    "22": "as case 18: the reset drive's power stage is off until its brake closes",
     "23": "the link down 0.2 s with the drives' SYNC watchdog off (the guest's settings): they "
-    "hold their last forces, an open loop as in case 3 (74.7 and 545.5 um in two runs of "
-    "2026-12-18)",
+    "hold their last forces, an open loop as in case 3 (72-181 um in three catalog runs and "
+    "545.5 um in the HIL tier's, 2026-12-18)",
     "24": "the TX queue full: a drive that loses its master's frames holds its last force until "
     "its own SYNC or RPDO watchdog (3 periods), next to drives that took the quick stop: an "
     "open loop, shorter than 23's (6-74 um in six runs of 2026-12-18)",
-    "22": "as case 18: the reset drive's power stage is off until its brake closes",
 }
 
 

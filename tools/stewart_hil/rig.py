@@ -400,7 +400,7 @@ def _run_here(o: RunOptions) -> int:
         bridge = start_bridge(out, url)
         procs.append(bridge)
         faults = (
-            start_faultbridge(out, url, Path(o.faults), o.config and Path(o.config))
+            start_faultbridge(out, url, Path(o.faults), Path(o.config) if o.config else None)
             if o.faults
             else None
         )
