@@ -20,6 +20,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 import tomllib
@@ -1472,8 +1473,6 @@ def main(cases: str | None, out: Path | None, write_docs: bool, repeat: int = 1)
                 (r.out / f"case-{r.case.number}.png").replace(out / f"case-{r.case.number}.png")
         rc = 0 if all(r.ok for r in results) else 1
     else:
-        import sys
-
         from .paths import bin_dir
         from .vm import run_in_vm
 
@@ -1487,8 +1486,6 @@ def main(cases: str | None, out: Path | None, write_docs: bool, repeat: int = 1)
         try:
             write_doc((out / "table.md").read_text(), doc, out)
         except OSError as e:
-            import sys
-
             # In the test guest the repository is read-only: the table stays in `out`.
             print(
                 f"stewart-hil faults: error: cannot write {doc} ({e.strerror}); the table is in "

@@ -554,7 +554,7 @@ void Plant::integrateTo(std::int64_t now_ns) {
     // A ramp's end ends a substep here too (advanceTo says why). Without it a stop begun at
     // rest, its ramp a few µs long, had RK4 integrate 0x6085 for a whole 2 ms substep: the
     // legs' decelerations, each in the sign of its own tiny speed, asked more than 0x6072 of
-    // the constraint, and the platform moved 0.35 mm where lockstep moved 0.5 µm (plant_test
+    // the constraint, and the platform moved 0.35 mm where lockstep moved 0.45 µm (plant_test
     // ARealtimeQuickStopEndsItsRampsAtTheirEndsAsLockstepDoes).
     const double h = std::min(stepSize(), nextRampEnd() - t_s_);
     if (t_s_ + h > target + 1e-12) break;
