@@ -1162,7 +1162,10 @@ def _truth(log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
         for ev in ev_log:
             if ev.channel == "PLANT_TRUTH":
                 m = types.plant_truth_t.decode(ev.data)
-                t.append(m.utime * 1e3)
+                # Each sample on the time of the SYNC it answers (its arrival on the bus, on
+                # the controller's clock), not of its publication: a lockstep controller may
+                # send the next SYNC before the plant has published the last one's truth.
+                t.append(m.sync_utime * 1e3)
                 pose.append(m.pose_m_rad)
                 legs.append(m.leg_length_m)
                 force.append(m.force_applied_n)
@@ -1174,6 +1177,28 @@ def _truth(log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
         ev_log.close()
     a = (np.array(x, dtype=float).reshape(-1, 6) for x in (pose, legs, force, drive, brake))
     return (np.array(t), *a, inj)  # type: ignore[return-value]
+
+
+def reaction_start(
+    truth_sync_ns: np.ndarray, sync_ns: np.ndarray, cyc: np.ndarray, latched_cycle: int
+) -> int | None:
+    """The plant truth sample a reaction's excursion is measured from: the last one answering a
+    SYNC before the latching one (`truth_sync_ns`: each sample's SYNC arrival, from `_truth`),
+    or None where the controller logged no latching cycle.
+
+    That SYNC's arrival is its send time (`sync_ns` of the cycle before) plus the bus's latency
+    (µs), so the middle between the two SYNCs' send times separates it from the latching SYNC's
+    answer by half a period either way, on the controller's clock: lockstep's wall period is
+    not T. Publication times would not: a lockstep controller sends the next SYNC as soon as the
+    TPDOs are in, while the plant may publish the last truth up to a period later, which moved
+    the start one period back (one more period of travel in the excursion: CI, 2026-12-18).
+    """
+    t0 = sync_ns[cyc == latched_cycle]
+    if not len(t0):
+        return None
+    prev = sync_ns[cyc == latched_cycle - 1]
+    split = (t0[0] + prev[0]) / 2 if len(prev) else t0[0]
+    return max(0, int(np.searchsorted(truth_sync_ns, split)) - 1)
 
 
 def _measure(
@@ -1228,9 +1253,8 @@ def _measure(
     r.kernel_drops = sum(int(x.get("kernel_drops", 0)) for x in (js, r.plant, r.bridge))
     r.brake_slips = int(r.plant.get("brake_slips", 0))
     if r.latched_cycle is not None and len(t_ns):
-        t0 = sync_ns[cyc == r.latched_cycle]
-        if len(t0):
-            k0 = max(0, int(np.searchsorted(t_ns, t0[0])) - 1)
+        k0 = reaction_start(t_ns, sync_ns, cyc, r.latched_cycle)
+        if k0 is not None:
             held = (drive != OPERATION_ENABLED) & (
                 (brake == BRAKE_HOLDING) | (drive < OPERATION_ENABLED)
             )

@@ -1,0 +1,57 @@
+"""How the fault catalog measures a reaction from the logs (stewart_hil.faults), on synthetic
+series whose answer is known, so a measuring error cannot pass for a plant or controller one."""
+
+from __future__ import annotations
+
+import numpy as np
+from stewart_hil import faults
+
+T_NS = 20_000_000  # the catalog's 50 Hz period [ns]
+WALL_NS = 10_000_000  # a lockstep cycle's wall time in the guest (docs/reliability.md) [ns]
+BUS_NS = 50_000  # a SYNC's way from the controller to the plant, through the bridge [ns]
+
+
+def lockstep_series(n: int, publish_lag_ns: int) -> tuple[np.ndarray, ...]:
+    """Controller cycles 0..n-1 sent every WALL_NS; plant truth sample k answers SYNC k, arrives
+    BUS_NS after it and is published `publish_lag_ns` after that."""
+    cyc = np.arange(n)
+    sync_ns = 1_000_000_000 + cyc * WALL_NS
+    arrival_ns = sync_ns + BUS_NS
+    return cyc, sync_ns, arrival_ns, arrival_ns + publish_lag_ns
+
+
+def test_the_excursion_starts_at_the_answer_to_the_sync_before_the_latching_one():
+    # Published a period and more after the SYNC it answers (as the lockstep plant does in the
+    # guest: up to 12 ms, case 15's log of 2026-12-18), the sample of SYNC L-1 comes after SYNC
+    # L was sent. On its SYNC's arrival it is still the one before: k0 = L - 1.
+    latched = 63
+    for lag_ns in (0, WALL_NS // 2, WALL_NS + 2_000_000):
+        cyc, sync_ns, arrival_ns, _ = lockstep_series(120, lag_ns)
+        assert faults.reaction_start(arrival_ns, sync_ns, cyc, latched) == latched - 1
+
+
+def test_publication_times_would_start_it_a_period_early():
+    # What the catalog did before: on publication times the late sample of SYNC L-1 counts as
+    # after SYNC L, so the start moved to L-2 and the excursion gained a period of travel
+    # (1906 against 1281 um for case 15 on the circle). This pins that the arrival is what
+    # separates them.
+    latched = 63
+    cyc, sync_ns, _, published_ns = lockstep_series(120, WALL_NS + 2_000_000)
+    assert faults.reaction_start(published_ns, sync_ns, cyc, latched) == latched - 2
+
+
+def test_a_missing_sample_or_cycle_is_not_guessed():
+    cyc, sync_ns, arrival_ns, _ = lockstep_series(120, 0)
+    # The plant did not answer SYNC 62 (frozen): the last answer before the latch is 61's.
+    keep = cyc != 62
+    assert faults.reaction_start(arrival_ns[keep], sync_ns, cyc, 63) == 61
+    # No row for the latching cycle: nothing to measure from.
+    assert faults.reaction_start(arrival_ns, sync_ns, cyc, 500) is None
+
+
+def test_a_stop_bound_is_the_target_plus_two_periods_and_the_ramp():
+    # X(v) = 100 um + v 2T + v^2 / (2 a) (faults.stop_bound_um); at rest the target alone.
+    assert faults.stop_bound_um(0.0)[0] == faults.TARGET_UM
+    v = faults.CIRCLE_SPEED_M_S
+    want = faults.TARGET_UM + (v * 2 * T_NS * 1e-9 + v * v / (2 * faults.QUICK_STOP_DECEL)) * 1e6
+    assert abs(faults.stop_bound_um(v)[0] - want) < 1e-9
