@@ -55,3 +55,36 @@ def test_a_stop_bound_is_the_target_plus_two_periods_and_the_ramp():
     v = faults.CIRCLE_SPEED_M_S
     want = faults.TARGET_UM + (v * 2 * T_NS * 1e-9 + v * v / (2 * faults.QUICK_STOP_DECEL)) * 1e6
     assert abs(faults.stop_bound_um(v)[0] - want) < 1e-9
+
+
+def test_an_open_loop_bound_is_the_target_plus_its_travel_and_its_ramp():
+    a = faults.QUICK_STOP_DECEL
+    # Standing still with balanced forces: nothing moves, the target alone.
+    assert faults.open_loop_bound_um(0.1, True, 0.0, 0.0, 9.0)[0] == faults.TARGET_UM
+    # A slow mode (r t -> 0) is the rigid body's v0 t + a0 t^2 / 2, ending at v0 + a0 t.
+    t, v0, a0 = 0.1, 0.5e-3, 20e-3
+    x, why = faults.open_loop_bound_um(t, True, v0, a0, 1e-4)
+    v_end = v0 + a0 * t
+    want = faults.TARGET_UM + (v0 * t + a0 * t * t / 2 + v_end**2 / (2 * a)) * 1e6
+    assert abs(x - want) < 1e-3 and "open loop" in why
+    # The unstable mode grows both: at r = 9 1/s, cosh(0.9) - 1 = 0.433 against (0.9)^2/2.
+    assert faults.open_loop_bound_um(t, True, v0, a0, 9.0)[0] > x
+    # Not counted (the plant's figure from each leg's own stop): only the ramp.
+    only_ramp = faults.open_loop_bound_um(t, False, v0, a0, 1e-4)[0]
+    assert abs(only_ramp - (faults.TARGET_UM + v_end**2 / (2 * a) * 1e6)) < 1e-6
+
+
+def test_rest_motion_is_the_largest_speed_and_period_mean_acceleration_before_the_fault():
+    # 50 samples a period apart; the origin accelerates at 30 mm/s^2 along y for samples 20-30,
+    # then coasts. The window up to sample 40 (0.5 s: samples 15-40) holds all of it.
+    n, dt = 50, T_NS * 1e-9
+    t_s = np.arange(n) * dt
+    vy = np.clip((np.arange(n) - 20) * dt * 30e-3, 0.0, 10 * dt * 30e-3)
+    twist = np.zeros((n, 6))
+    twist[:, 1] = vy
+    z = np.zeros((n, 6))
+    tr = faults.Truth(t_s * 1e9, t_s, z, twist, z, z, z, z, [])
+    v0, a0 = faults.rest_motion(tr, 40)
+    assert abs(v0 - 10 * dt * 30e-3) < 1e-12 and abs(a0 - 30e-3) < 1e-9
+    # Up to sample 10 nothing had moved yet.
+    assert faults.rest_motion(tr, 10) == (0.0, 0.0)

@@ -25,10 +25,12 @@ import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import numpy as np
 
+from .model import open_loop_rate
 from .paths import (
     CONFIG_DIR,
     RESULTS_DIR,
@@ -60,10 +62,17 @@ _RIG = tomllib.loads((CONFIG_DIR / "rig.toml").read_text())  # the keys RT does 
 T_S = 1.0 / float(RT["rate_hz"])  # the cycle [s]
 N_MISSING = int(RT["missing_tpdo_cycles"])
 AT_SYNC = 60  # bridge rules start at the bridge's 60th SYNC: 1.1 s after the law took over
-# Case 21's bus: config/rig.toml's 1 Mbit/s (bus.nominal_bitrate_bps), and the drives' SYNC
-# watchdog of the default rig (plant.sync_timeout_periods), which GUEST_RT turns off.
+# Case 21's bus: config/rig.toml's 1 Mbit/s (bus.nominal_bitrate_bps).
 BABBLE_BUS_BPS = int(_RIG["bus"]["nominal_bitrate_bps"])
-BABBLE_SYNC_TIMEOUT = int(_RIG["plant"]["sync_timeout_periods"])
+# The drives' watchdogs of the default rig, which GUEST_RT turns off or lengthens: no SYNC for 3
+# periods (plant.sync_timeout_periods) and the master's heartbeat missing for 200 ms
+# (controller.drive_consumer_time_ms, 0x1016:1). The cases that end in the drives' own stop run
+# with them, as a real rig would: with the guest's 2 s consumer time and no SYNC watchdog the
+# platform was thrown 0.2-0.5 m before the drives stopped (cases 6 and 7, 2026-12-17). A whole
+# guest frozen longer than that before the injection trips them early, a run the catalog repeats
+# (ATTEMPTS); the realtime soak runs 5 minutes with a 10-period SYNC watchdog without one.
+SYNC_TIMEOUT = int(_RIG["plant"]["sync_timeout_periods"])
+CONSUMER_MS = int(_RIG["controller"]["drive_consumer_time_ms"])
 RPDO_TIMEOUT = int(_RIG["plant"]["rpdo_timeout_periods"])  # the drives' RPDO watchdog [SYNCs]
 DRIVE_HB_TIMEOUT_S = _RIG["controller"]["drive_heartbeat_timeout_ms"] / 1000.0
 STALE_CYCLES = _RIG["supervisor"]["stale_position_cycles"]
@@ -111,13 +120,13 @@ def _fast_csv(accel_m_s2: float = 4.0, speed_m_s: float = 0.8) -> str:
     return "\n".join(rows) + "\n"
 
 
-# From a dead master to every drive disabled on its brake [s]: the consumer time (RT), the ramp
+# From a dead master to every drive disabled on its brake [s]: the consumer time, the ramp
 # from the drift's speed (at most 0.1 s: 2 m/s at quick_stop_deceleration_m_per_s2 = 20), a
 # period, the brake's closing time, the drive's 0.5 s wait for standstill before it closes the
 # brake anyway (drive::DriveSettings::standstill_timeout_ns), and 1 s for the guest's stalls
 # (0.64 s the longest measured, docs/timing.md). Waiting 2.5 s, 3 brakes of 6 had closed once.
 DRIVES_STOP_S = (
-    int(RT["drive_consumer_time_ms"]) / 1000.0
+    CONSUMER_MS / 1000.0
     + 2.0 / _RIG["drive"]["quick_stop_deceleration_m_per_s2"]
     + T_S
     + _RIG["plant"]["brake_close_delay_s"]
@@ -175,6 +184,11 @@ class Expect:
     # derivation (stop_bound_um), or without a bound the reason (UNBOUNDED)
     excursion_um: float | None = None
     excursion_why: str = ""
+    # A stop the drives take on their own: the longest time [s] they hold their last forces
+    # after the excursion's start (open_loop_bound_um gives the run's X from it), and whether
+    # the excursion counts that time (False: the plant's figure, from each leg's own stop).
+    open_loop_s: float | None = None
+    open_loop_counted: bool = True
 
 
 @dataclass
@@ -297,12 +311,15 @@ def _cases() -> list[Case]:
             "controller killed",
             "SIGKILL the controller 1.2 s into the run",
             Expect(
-                why="each drive's consumer of the master's heartbeat (0x1016:1 = 2 s) times "
-                "out once; 0x6007 = 3: quick stop, brake, disable",
+                why="each drive's consumer of the master's heartbeat (0x1016:1 = "
+                f"{CONSUMER_MS} ms, the default rig's) times out once; 0x6007 = 3: quick stop, "
+                "brake, disable",
                 drives_react=True,
             ),
             signal=("controller", signal.SIGKILL, 1.2, 0.0),
             settle_s=DRIVES_STOP_S,
+            # The consumer alone (no SYNC watchdog): this case is the 0x6007 path.
+            rig={"drive_consumer_time_ms": str(CONSUMER_MS)},
             clock="realtime",  # the drives' consumer runs on wall time
         ),
         Case(
@@ -312,15 +329,20 @@ def _cases() -> list[Case]:
             Expect(
                 "any",
                 None,
-                "the drives' consumer heartbeat (2 s) times out, each quick stops and sends "
-                "EMCY 0x8130; the resumed controller reacts (not re-enabling), to the EMCY or "
-                "to what the platform's drift did meanwhile (FK failure, implausible position: "
-                "all react at once)",
+                f"each drive's SYNC watchdog ({SYNC_TIMEOUT} periods) quick stops it with "
+                f"EMCY 0x8100, its consumer of the master's heartbeat ({CONSUMER_MS} ms) times "
+                "out after; the resumed controller reacts (not re-enabling), to the EMCYs or to "
+                "what the platform did meanwhile (all react at once)",
                 drives_react=True,
+                drive_counters={"sync_timeouts": 1},
             ),
             duration_s=5.0,
             signal=("controller", signal.SIGSTOP, 1.2, 2.5),
-            clock="realtime",  # the drives' consumer runs on wall time
+            rig={
+                "sync_timeout_periods": str(SYNC_TIMEOUT),
+                "drive_consumer_time_ms": str(CONSUMER_MS),
+            },
+            clock="realtime",  # the drives' watchdogs run on wall time
         ),
         Case(
             "8",
@@ -570,7 +592,7 @@ def _cases() -> list[Case]:
             f"a third node's 0x001 at every arbitration from SYNC {AT_SYNC} to {AT_SYNC + 10} "
             f"on the bus the bridge models ({BABBLE_BUS_BPS // 1000} kbit/s, arbitration by "
             "identifier, worst-case bit times); the drives' SYNC watchdog on "
-            f"({BABBLE_SYNC_TIMEOUT} periods)",
+            f"({SYNC_TIMEOUT} periods)",
             Expect(
                 "missing TPDO",
                 (N_MISSING - 2, N_MISSING),
@@ -582,7 +604,7 @@ def _cases() -> list[Case]:
                 "cycles (2026-12-17: nodes 4-6 17.2 ms after SYNC, past the 16 ms deadline, at the "
                 "window's SYNC - 1, latched 1 cycle early). The reaction's "
                 "quick stop cannot get through either: each drive's SYNC watchdog "
-                f"(sync_timeout_periods = {BABBLE_SYNC_TIMEOUT}) quick stops it on its own; "
+                f"(sync_timeout_periods = {SYNC_TIMEOUT}) quick stops it on its own; "
                 "after the window the waiting frames go out in identifier order",
                 drive_counters={"sync_timeouts": 1},
             ),
@@ -597,7 +619,7 @@ def _cases() -> list[Case]:
                 from_sync=AT_SYNC,
                 until_sync=AT_SYNC + 10,
             ),
-            rig={"sync_timeout_periods": str(BABBLE_SYNC_TIMEOUT)},
+            rig={"sync_timeout_periods": str(SYNC_TIMEOUT)},
             clock="realtime",  # bus time is wall-clock time
         ),
         Case(
@@ -631,9 +653,12 @@ def _cases() -> list[Case]:
                 "CAN bus down",
                 (0, 1),
                 "the TPDO wait or the next SYNC's send meets ENETDOWN: the cycle in progress or "
-                f"the next (bus_down_cycles = {BUS_DOWN_CYCLES}); once the link is up the "
-                "reaction's quick stop reaches the drives",
+                f"the next (bus_down_cycles = {BUS_DOWN_CYCLES}); the reaction's quick stop "
+                "cannot reach the drives while the link is down: each drive's SYNC watchdog "
+                f"({SYNC_TIMEOUT} periods; the link is down for {0.2 / T_S:.0f}) quick stops it "
+                "first",
                 counters={"net_down_cycles": 1},
+                drive_counters={"sync_timeouts": 1},
             ),
             action=(
                 1.2,
@@ -641,6 +666,9 @@ def _cases() -> list[Case]:
                 0.2,
                 ["ip", "link", "set", IFACE, "up"],
             ),
+            # The default rig's SYNC watchdog: without it the drives held their last forces for
+            # the 0.2 s, an open loop (72-545 um, 2026-12-18).
+            rig={"sync_timeout_periods": str(SYNC_TIMEOUT)},
             clock="realtime",  # the link is down for a wall-clock time
         ),
         Case(
@@ -689,7 +717,7 @@ def _cases() -> list[Case]:
             # window (5 runs on 2026-12-17: 0.25 to 71 mm of excursion, 1 to 27 cycles to safe;
             # with them 4 runs: 136 to 177 um, 1 cycle, one the drives' EMCY first).
             rig={
-                "sync_timeout_periods": str(BABBLE_SYNC_TIMEOUT),
+                "sync_timeout_periods": str(SYNC_TIMEOUT),
                 "rpdo_timeout_periods": str(RPDO_TIMEOUT),
             },
             clock="realtime",  # a rate limit is wall-clock time
@@ -837,32 +865,70 @@ def stop_bound_um(speed_m_s: float) -> tuple[float, str]:
     )
 
 
+# A stop the drives take on their own begins after they held their last forces for a while: no
+# law, an open loop of the unstable platform. From rest at speed v0 with the acceleration a0 the
+# last forces give, the fastest mode (rate r: `stewart-model linearize` at home with the static
+# forces, model.open_loop_rate) moves it v0 sinh(r t)/r + a0 (cosh(r t) - 1)/r^2 in a time t and
+# leaves it at v0 cosh(r t) + a0 sinh(r t)/r, whose ramp follows. v0 and a0 are the same run's:
+# the largest speed and period-mean acceleration of the origin in the 0.5 s before the fault
+# (the law at rest in the guest: up to 0.5 mm/s and 27 mm/s^2, 2026-12-18). The time t each
+# case holds the last forces, from the pose the excursion starts at, is derived here:
+OPEN_LOOP = {
+    # The plant frozen: the excursion starts at its last answer before the freeze (SYNC f-1);
+    # the controller latches at most `latency` cycles after f and its quick stop acts at the SYNC
+    # after that, which the resumed plant integrates at its arrival.
+    "3": (lambda c: ((c.expect.latency or (0, 0))[1] + 2) * T_S, True),
+    # The plant's figure starts at each leg's own stop, so only the ramp from the drift's speed
+    # counts: the consumer time after the last heartbeat, and a period for the guest's plant to
+    # wake up to its deadline.
+    "6": (lambda c: CONSUMER_MS / 1000.0 + T_S, False),
+    # From the answer to the last SYNC before the freeze, the link's loss or the queue's
+    # refusals: the SYNC (or RPDO) watchdog's periods, the SYNC the latch may come after the
+    # last one that got through, and a period for the plant's wake-up.
+    "7": (lambda c: (SYNC_TIMEOUT + 2) * T_S, True),
+    "23": (lambda c: (SYNC_TIMEOUT + 2) * T_S, True),
+    "24": (lambda c: (max(SYNC_TIMEOUT, RPDO_TIMEOUT) + 2) * T_S, True),
+}
+
+
+def open_loop_bound_um(
+    open_s: float, counted: bool, speed0_m_s: float, accel0_m_s2: float, rate_1_s: float
+) -> tuple[float, str]:
+    """X for a stop the drives take after `open_s` on their last forces, from a platform at rest
+    under the law (speed0, accel0: the same run's, before the fault); and its derivation."""
+    rt = rate_1_s * open_s
+    travel = speed0_m_s * math.sinh(rt) / rate_1_s + accel0_m_s2 * (math.cosh(rt) - 1) / rate_1_s**2
+    v_end = speed0_m_s * math.cosh(rt) + accel0_m_s2 * math.sinh(rt) / rate_1_s
+    ramp = v_end**2 / (2.0 * QUICK_STOP_DECEL)
+    x = TARGET_UM + (travel if counted else 0.0) * 1e6 + ramp * 1e6
+    part = f"{travel * 1e6:.0f} um of open loop + " if counted else "the drift not counted + "
+    return x, (
+        f"{TARGET_UM:.0f} um + {open_s * 1e3:.0f} ms on the last forces from "
+        f"{speed0_m_s * 1e3:.2f} mm/s and {accel0_m_s2 * 1e3:.1f} mm/s^2 at {rate_1_s:.2f} 1/s: "
+        f"{part}its ramp from {v_end * 1e3:.1f} mm/s ({ramp * 1e6:.1f} um)"
+    )
+
+
 # Cases whose stop is not bounded so, and why (the table says it; docs/reliability.md measures).
 UNBOUNDED = {
-    "3": "the plant frozen 0.2 s: on SIGCONT it integrates that time with the last forces, an "
-    "open loop of the unstable platform before any ramp",
     "4": "no plant truth once the plant is killed",
-    "6": "the drives' own stop after the guest's 2 s consumer time: 2 s of open loop first",
-    "7": "as case 6",
     "18": "a leg without power: free for the brake's closing time under its load, with the "
     "other legs still under the law until they stop",
     "19": "a payload beyond the drives' force: the platform goes down to its rest pads",
     "22": "as case 18: the reset drive's power stage is off until its brake closes",
-    "23": "the link down 0.2 s with the drives' SYNC watchdog off (the guest's settings): they "
-    "hold their last forces, an open loop as in case 3 (72-181 um in three catalog runs and "
-    "545.5 um in the HIL tier's, 2026-12-18)",
-    "24": "the TX queue full: a drive that loses its master's frames holds its last force until "
-    "its own SYNC or RPDO watchdog (3 periods), next to drives that took the quick stop: an "
-    "open loop, shorter than 23's (6-74 um in six runs of 2026-12-18)",
 }
 
 
 def _with_bounds(cases: list[Case]) -> list[Case]:
-    """Gives each case that ends in a stop its excursion bound (or the reason it has none)."""
+    """Gives each case that ends in a stop its excursion bound (or the reason it has none); an
+    open-loop stop gets its time here and its X from the run (_measure)."""
     for c in cases:
         e = c.expect
         if c.number in UNBOUNDED:
             e.excursion_why = UNBOUNDED[c.number]
+        elif c.number in OPEN_LOOP:
+            seconds, e.open_loop_counted = OPEN_LOOP[c.number]
+            e.open_loop_s = seconds(c)
         elif e.cause and not c.refusals:
             speed = CIRCLE_SPEED_M_S if c.trajectory == "circle" else 0.0
             e.excursion_um, e.excursion_why = stop_bound_um(speed)
@@ -889,6 +955,10 @@ class Result:
     safe_cycles: float | None = None  # from the latch until every drive held or disabled
     excursion_um: float | None = None  # platform origin from where the reaction began
     excursion_mrad: float | None = None
+    # X [um] and its derivation: the case's (Expect.excursion_um), or an open loop's from this
+    # run's motion before the fault (open_loop_bound_um)
+    bound_um: float | None = None
+    bound_why: str = ""
     brake_slips: int = 0
     recovered: bool | None = None
     kernel_drops: int = 0
@@ -1152,11 +1222,26 @@ def _run_refusals(c: Case, out: Path) -> Result:
     return res
 
 
-def _truth(log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list]:
+@dataclass
+class Truth:
+    """The plant's truth from a run's LCM log, one row per sample (once per SYNC answered)."""
+
+    sync_ns: np.ndarray  # arrival of the SYNC each sample answers (guest CLOCK_MONOTONIC) [ns]
+    t_s: np.ndarray  # simulated time [s]
+    pose: np.ndarray  # (n, 6) [m, rad]
+    twist: np.ndarray  # (n, 6) [m/s, rad/s]
+    legs: np.ndarray  # (n, 6) [m]
+    force: np.ndarray  # (n, 6) [N]
+    drive: np.ndarray  # (n, 6) CiA 402 state
+    brake: np.ndarray  # (n, 6) 0 open, 1 holding, 2 slipping
+    injections: list
+
+
+def _truth(log: Path) -> Truth:
     import lcm
 
     types = import_lcm_types()
-    t, pose, legs, force, drive, brake, inj = [], [], [], [], [], [], []
+    t, ts, pose, twist, legs, force, drive, brake, inj = [], [], [], [], [], [], [], [], []
     ev_log = lcm.EventLog(str(log), "r")
     try:
         for ev in ev_log:
@@ -1166,7 +1251,9 @@ def _truth(log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
                 # the controller's clock), not of its publication: a lockstep controller may
                 # send the next SYNC before the plant has published the last one's truth.
                 t.append(m.sync_utime * 1e3)
+                ts.append(m.t_s)
                 pose.append(m.pose_m_rad)
+                twist.append(m.twist)
                 legs.append(m.leg_length_m)
                 force.append(m.force_applied_n)
                 drive.append(list(m.drive_state))
@@ -1175,8 +1262,27 @@ def _truth(log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
                 inj.append(types.fault_injection_t.decode(ev.data))
     finally:
         ev_log.close()
-    a = (np.array(x, dtype=float).reshape(-1, 6) for x in (pose, legs, force, drive, brake))
-    return (np.array(t), *a, inj)  # type: ignore[return-value]
+    p, w, le, f, d, b = (
+        np.array(x, dtype=float).reshape(-1, 6) for x in (pose, twist, legs, force, drive, brake)
+    )
+    return Truth(np.array(t), np.array(ts), p, w, le, f, d, b, inj)
+
+
+def rest_motion(tr: Truth, before: int, window_s: float = 0.5) -> tuple[float, float]:
+    """The origin's largest speed [m/s] and period-mean acceleration [m/s^2] in the `window_s`
+    of truth up to sample `before` (inclusive): the law's motion at rest, open_loop_bound_um's
+    v0 and a0."""
+    w = (tr.t_s >= tr.t_s[before] - window_s) & (np.arange(len(tr.t_s)) <= before)
+    v = tr.twist[w, :3]
+    dt = np.diff(tr.t_s[w])
+    dv = np.linalg.norm(np.diff(v, axis=0), axis=1)
+    a = dv[dt > 1e-6] / dt[dt > 1e-6]
+    return float(np.linalg.norm(v, axis=1).max()), float(a.max()) if len(a) else 0.0
+
+
+@cache
+def _open_loop_rate() -> float:
+    return open_loop_rate([float(x) for x in HOME.split(",")])
 
 
 def reaction_start(
@@ -1211,8 +1317,17 @@ def _measure(
     cyc = np.array([int(x["cycle"]) for x in rows])
     sync_ns = np.array([int(x["sync_ns"]) for x in rows])
     states = [x["state"] for x in rows]
-    t_ns, pose, legs, force, drive, brake, inj = _truth(out / "case.lcmlog")
-    np.savez(out / "truth.npz", t_ns=t_ns, pose=pose, legs=legs, force=force)
+    tr = _truth(out / "case.lcmlog")
+    t_ns, pose, legs, force, drive, brake, inj = (
+        tr.sync_ns,
+        tr.pose,
+        tr.legs,
+        tr.force,
+        tr.drive,
+        tr.brake,
+        tr.injections,
+    )
+    np.savez(out / "truth.npz", sync_ns=t_ns, pose=pose, legs=legs, force=force)
     if inj:
         r.first_cycle = int(min(m.sync for m in inj))
         r.last_cycle = int(max(m.sync for m in inj))
@@ -1269,6 +1384,14 @@ def _measure(
         # No SYNC, no plant truth on LCM: the plant's own figure (from where the first drive's
         # stop began, the largest leg excursion while stopping) stands in.
         r.excursion_um = float(r.plant["stop_excursion_max_m"]) * 1e6
+    r.bound_um, r.bound_why = e.excursion_um, e.excursion_why
+    if e.open_loop_s is not None and r.first_cycle is not None and len(t_ns):
+        kf = reaction_start(t_ns, sync_ns, cyc, r.first_cycle)
+        if kf is not None:
+            v0, a0 = rest_motion(tr, kf)
+            r.bound_um, r.bound_why = open_loop_bound_um(
+                e.open_loop_s, e.open_loop_counted, v0, a0, _open_loop_rate()
+            )
     if e.recover and "reacting" in states:
         # Back to running after the reaction: the reset was taken and the drives re-enabled.
         r.recovered = "running" in states[states.index("reacting") :]
@@ -1285,8 +1408,13 @@ def _check(r: Result) -> None:
     e, js = r.case.expect, r.controller
     if e.drives_react:
         drives = r.plant.get("drives", [])
-        if len(drives) != 6 or any(d.get("heartbeat_timeouts") != 1 for d in drives):
-            r.problems.append(f"not every drive timed the master out once: {drives}")
+        # Once per loss of the master: a killed master never re-arms the consumer; a frozen one
+        # does on SIGCONT, and its exit at the run's end is a second loss wherever the plant
+        # outlives it by the consumer time (200 ms).
+        killed = r.case.signal is not None and r.case.signal[:2] == ("controller", signal.SIGKILL)
+        most = 1 if killed else 2
+        if len(drives) != 6 or any(not 1 <= d.get("heartbeat_timeouts", 0) <= most for d in drives):
+            r.problems.append(f"not every drive timed the master out 1..{most} times: {drives}")
         if r.plant.get("brake_closings", 0) < 6:
             r.problems.append(f"brakes closed {r.plant.get('brake_closings')} times, expected 6")
         # Held: without a slip no leg moved from where its brake closed by more than a tenth of a
@@ -1302,6 +1430,16 @@ def _check(r: Result) -> None:
         drives = r.plant.get("drives", [])
         if len(drives) != 6 or any(int(d.get(k, 0)) < v for d in drives):
             r.problems.append(f"not every drive counted {k} >= {v}: {drives}")
+    if e.open_loop_s is not None and r.bound_um is None:
+        r.problems.append("no plant truth before the fault to bound its open loop from")
+    if r.bound_um is not None and (r.cause or e.drives_react):
+        if r.excursion_um is None:
+            r.problems.append("no plant truth to measure the excursion from")
+        elif r.excursion_um > r.bound_um:
+            r.problems.append(
+                f"the platform moved {r.excursion_um:.1f} um, over its bound "
+                f"{r.bound_um:.0f} um ({r.bound_why})"
+            )
     if not js:
         if not (r.case.signal and r.case.signal[:2] == ("controller", signal.SIGKILL)):
             r.problems.append("the controller printed no summary")
@@ -1331,14 +1469,6 @@ def _check(r: Result) -> None:
             r.problems.append(f"{k} = {js.get(k)}, expected >= {want}")
     if e.recover and not r.recovered:
         r.problems.append("the fault reset did not bring the rig back")
-    if e.excursion_um is not None and r.cause:
-        if r.excursion_um is None:
-            r.problems.append("no plant truth to measure the excursion from")
-        elif r.excursion_um > e.excursion_um:
-            r.problems.append(
-                f"the platform moved {r.excursion_um:.1f} um, over its bound "
-                f"{e.excursion_um:.0f} um ({e.excursion_why})"
-            )
 
 
 def _plot(
@@ -1414,8 +1544,8 @@ def table(results: list[Result]) -> str:
             exc = f"{r.excursion_um:.1f} / {r.excursion_mrad:.3f}"
             if r.brake_slips:
                 exc += f" ({r.brake_slips} brake slips)"
-        if e.excursion_um is not None:
-            exc += f" ({e.excursion_um:.0f})"
+        if r.bound_um is not None:
+            exc += f" ({r.bound_um:.0f})"
         elif e.excursion_why and exc != "—":
             exc += " (none: below the table)"
         rec = "—" if r.recovered is None else ("yes" if r.recovered else "no")

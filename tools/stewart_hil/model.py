@@ -91,6 +91,14 @@ def simulate(
     return {name: rows[:, i] for i, name in enumerate(header)}
 
 
+def open_loop_rate(pose: Sequence[float], config: Path | None = None) -> float:
+    """The fastest growth of the open loop at rest at `pose` [1/s]: the largest real part of the
+    eigenvalues of the platform linearised there with its static forces held."""
+    f = statics(pose, config)["f"]
+    lin = query(["linearize", "--pose", *_nums(pose), "--forces", *_nums(f)], config)
+    return float(lin["max_real"])
+
+
 def dynamics(
     pose: Sequence[float], twist: Sequence[float], config: Path | None = None
 ) -> dict[str, Any]:
