@@ -8,8 +8,9 @@ first affected frame (the bound and its derivation are in the case's `Expect.why
 reaction came where the fault is within a tolerance; how far the platform moved from where the
 reaction began (`Expect.excursion_um`, from the ramp, the delay and the load:
 faults.stop_bound_um; where the drives stop on their own, from the time they hold their last
-forces and the run's own motion before the fault: faults.open_loop_bound_um); the counters it must leave; the drives' own reaction where the
-controller is gone; the fault reset where recovery is meant to work."""
+forces and the run's own motion before the fault: faults.open_loop_bound_um); the counters it
+must leave; the drives' own reaction where the controller is gone; the fault reset where
+recovery is meant to work."""
 
 from __future__ import annotations
 

@@ -176,7 +176,7 @@ class Expect:
     counters: dict[str, int] = field(default_factory=dict)
     recover: bool = False  # a fault reset after the injection ended brings the rig back
     # The drives react on their own (their consumer of the master's heartbeat, 0x6007): each
-    # times out once, quick stops, closes its brake and disables.
+    # times out (once per loss of the master), quick stops, closes its brake and disables.
     drives_react: bool = False
     # each of the six drives' counters in the plant summary >= value (e.g. sync_timeouts)
     drive_counters: dict[str, int] = field(default_factory=dict)
@@ -871,7 +871,7 @@ def stop_bound_um(speed_m_s: float) -> tuple[float, str]:
 # forces, model.open_loop_rate) moves it v0 sinh(r t)/r + a0 (cosh(r t) - 1)/r^2 in a time t and
 # leaves it at v0 cosh(r t) + a0 sinh(r t)/r, whose ramp follows. v0 and a0 are the same run's:
 # the largest speed and period-mean acceleration of the origin in the 0.5 s before the fault
-# (the law at rest in the guest: up to 0.5 mm/s and 27 mm/s^2, 2026-12-18). The time t each
+# (the law at rest in the guest: up to 0.5 mm/s and 30 mm/s^2, 2026-12-18). The time t each
 # case holds the last forces, from the pose the excursion starts at, is derived here:
 OPEN_LOOP = {
     # The plant frozen: the excursion starts at its last answer before the freeze (SYNC f-1);
@@ -1318,15 +1318,8 @@ def _measure(
     sync_ns = np.array([int(x["sync_ns"]) for x in rows])
     states = [x["state"] for x in rows]
     tr = _truth(out / "case.lcmlog")
-    t_ns, pose, legs, force, drive, brake, inj = (
-        tr.sync_ns,
-        tr.pose,
-        tr.legs,
-        tr.force,
-        tr.drive,
-        tr.brake,
-        tr.injections,
-    )
+    t_ns, pose, legs, force = tr.sync_ns, tr.pose, tr.legs, tr.force
+    drive, brake, inj = tr.drive, tr.brake, tr.injections
     np.savez(out / "truth.npz", sync_ns=t_ns, pose=pose, legs=legs, force=force)
     if inj:
         r.first_cycle = int(min(m.sync for m in inj))
