@@ -309,7 +309,8 @@ def _cases() -> list[Case]:
         Case(
             "6",
             "controller killed",
-            "SIGKILL the controller 1.2 s into the run",
+            "SIGKILL the controller 1.2 s into the run; the drives' consumer time "
+            f"{CONSUMER_MS} ms",
             Expect(
                 why="each drive's consumer of the master's heartbeat (0x1016:1 = "
                 f"{CONSUMER_MS} ms, the default rig's) times out once; 0x6007 = 3: quick stop, "
@@ -325,7 +326,8 @@ def _cases() -> list[Case]:
         Case(
             "7",
             "controller frozen",
-            "SIGSTOP the controller 1.2 s into the run, SIGCONT 2.5 s later",
+            f"SIGSTOP the controller 1.2 s into the run, SIGCONT 2.5 s later; the drives' SYNC "
+            f"watchdog on ({SYNC_TIMEOUT} periods), consumer time {CONSUMER_MS} ms",
             Expect(
                 "any",
                 None,
@@ -648,7 +650,8 @@ def _cases() -> list[Case]:
         Case(
             "23",
             "link down and back up",
-            "ip link set vcan0 down 1.2 s into the run, up 0.2 s later",
+            f"ip link set vcan0 down 1.2 s into the run, up 0.2 s later; the drives' SYNC watchdog "
+            f"on ({SYNC_TIMEOUT} periods)",
             Expect(
                 "CAN bus down",
                 (0, 1),
