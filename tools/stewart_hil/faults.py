@@ -68,7 +68,8 @@ BABBLE_BUS_BPS = int(_RIG["bus"]["nominal_bitrate_bps"])
 # periods (plant.sync_timeout_periods) and the master's heartbeat missing for 200 ms
 # (controller.drive_consumer_time_ms, 0x1016:1). The cases that end in the drives' own stop run
 # with them, as a real rig would: with the guest's 2 s consumer time and no SYNC watchdog the
-# platform was thrown 0.2-0.5 m before the drives stopped (cases 6 and 7, 2026-12-17). A whole
+# platform was thrown 0.2-0.5 m before the drives stopped (case 7; case 6 moved a leg by up to
+# 68 mm, 2026-12-16 to 18). A whole
 # guest frozen longer than that before the injection trips them early, a run the catalog repeats
 # (ATTEMPTS); the realtime soak runs 5 minutes with a 10-period SYNC watchdog without one.
 SYNC_TIMEOUT = int(_RIG["plant"]["sync_timeout_periods"])
