@@ -851,7 +851,10 @@ def _cases() -> list[Case]:
 # the target bounds: TARGET_UM.
 TARGET_UM = 100.0
 QUICK_STOP_DECEL = float(_RIG["drive"]["quick_stop_deceleration_m_per_s2"])  # 0x6085 [m/s^2]
-CIRCLE_SPEED_M_S = 2.0 * math.pi * 0.01 / 2.0  # the controller's circle: 10 mm radius, 2 s
+# The catalog's circle, passed to the controller (--circle-radius, --circle-period) [m, s], and
+# the platform's speed on it [m/s]
+CIRCLE_RADIUS_M, CIRCLE_PERIOD_S = 0.01, 2.0
+CIRCLE_SPEED_M_S = 2.0 * math.pi * CIRCLE_RADIUS_M / CIRCLE_PERIOD_S
 
 
 def stop_bound_um(speed_m_s: float) -> tuple[float, str]:
@@ -1076,6 +1079,9 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
         _wait_for(out / "plant.log", "6 drives on", plant, "stewart-plant", 30.0)
         ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
         ctl_cmd += ["--trajectory", c.trajectory, "--duration", repr(c.duration_s)]
+        if c.trajectory == "circle":
+            ctl_cmd += ["--circle-radius", repr(CIRCLE_RADIUS_M)]
+            ctl_cmd += ["--circle-period", repr(CIRCLE_PERIOD_S)]
         ctl_cmd += ["--clock", c.clock]
         # The guest's lockstep pace (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS: lcm-logger keeps every
         # truth message at it). Unpaced, the next SYNC followed the sixth TPDO within the
