@@ -4,7 +4,7 @@ series whose answer is known, so a measuring error cannot pass for a plant or co
 from __future__ import annotations
 
 import numpy as np
-from stewart_hil import faults
+from stewart_hil import faults, model
 
 T_NS = 20_000_000  # the catalog's 50 Hz period [ns]
 WALL_NS = 10_000_000  # a lockstep cycle's wall time in the guest (docs/reliability.md) [ns]
@@ -88,3 +88,40 @@ def test_rest_motion_is_the_largest_speed_and_period_mean_acceleration_before_th
     assert abs(v0 - 10 * dt * 30e-3) < 1e-12 and abs(a0 - 30e-3) < 1e-9
     # Up to sample 10 nothing had moved yet.
     assert faults.rest_motion(tr, 10) == (0.0, 0.0)
+
+
+def test_a_free_legs_speed_at_its_brake_is_the_joint_space_estimate():
+    # Two derivations of the same fall. Linearised at home, A L'' = delta f: with the other legs'
+    # forces held, leg i accelerates at (A^-1)_ii |f_i| (A and f from stewart-model). The
+    # model's nonlinear simulation without friction agrees with that to what the open loop's
+    # fastest mode adds to a speed over t, sinh(r t)/(r t) - 1 = (r t)^2 / 6 = 0.5 % at 9.03 1/s
+    # and 20 ms, and the pose's change of a few millimetres adds less than that: 1 %. The joints'
+    # friction (faults.free_leg_band's simulation has it) only slows the fall, and the band's top,
+    # one substep later, is faster.
+    home = [float(x) for x in faults.HOME.split(",")]
+    a_inv = np.linalg.inv(np.array(model.dynamics(home, [0.0] * 6)["A"]))
+    f = np.array(model.statics(home)["f"])
+    t_b = faults.BRAKE_CLOSE_S
+    for node in (3, 4):
+        linear = a_inv[node - 1, node - 1] * abs(f[node - 1]) * t_b
+        forces = f.copy()
+        forces[node - 1] = 0.0
+        sim = model.simulate(home, [0.0] * 6, forces, t_b, 1e-4, frictionless=True)
+        frictionless = abs(sim[f"Ldot{node}"][-1])
+        assert abs(frictionless - linear) < 0.01 * linear
+        lo, hi = faults.free_leg_band(node)
+        assert lo < frictionless < hi
+
+
+def test_leg_rest_motion_is_the_legs_largest_speed_and_acceleration_from_its_lengths():
+    # Leg 4 creeps at 0.2 mm/s, then speeds up at 10 mm/s^2 for samples 30-40; the other legs
+    # move ten times faster and must not count.
+    n, dt = 60, T_NS * 1e-9
+    t_s = np.arange(n) * dt
+    speed = 0.2e-3 + np.clip((np.arange(n) - 30) * dt, 0.0, 10 * dt) * 10e-3
+    legs = np.cumsum(np.tile((10 * speed * dt)[:, None], (1, 6)), axis=0)
+    legs[:, 3] = np.concatenate([[0.0], np.cumsum(speed[1:] * dt)])
+    z = np.zeros((n, 6))
+    tr = faults.Truth(t_s * 1e9, t_s, z, z, legs, z, z, z, [])
+    v0, a0 = faults.leg_rest_motion(tr, 55, node=4)
+    assert abs(v0 - speed.max()) < 1e-12 and abs(a0 - 10e-3) < 1e-9

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import open_loop_rate
+from .model import open_loop_rate, simulate, statics
 from .paths import (
     CONFIG_DIR,
     RESULTS_DIR,
@@ -190,6 +190,9 @@ class Expect:
     # the excursion counts that time (False: the plant's figure, from each leg's own stop).
     open_loop_s: float | None = None
     open_loop_counted: bool = True
+    # The node whose power stage goes off (STO, a reset): its free leg's speed when its brake
+    # closes must be what the model gives for the brake's closing time (free_leg_band).
+    free_leg: int | None = None
 
 
 @dataclass
@@ -537,6 +540,7 @@ def _cases() -> list[Case]:
                 (0, 0),
                 "the statusword comes with the TPDO1 of every SYNC: in the cycle it first shows "
                 "the drive out of operation enabled (drive_disabled_cycles = 1)",
+                free_leg=4,
             ),
             scenario='[[event]]\nat_s = 1.2\nkind = "sto"\nnode = 4\n',
         ),
@@ -926,6 +930,41 @@ UNBOUNDED = {
 }
 
 
+# A leg without power is free until its brake holds: the plant commands the brake closed when
+# the power stage goes off and reports it closed at the first substep's end at or after the
+# closing time, so the leg is free for brake_close_delay_s plus up to one substep
+# (plant.contact_substep_s near brakes). The other legs keep the forces they had until their
+# quick stop acts: each RPDO acts at the next SYNC, so the forces applied up to the SYNC after
+# the fault's were computed before it, and the quick stop acts at the SYNC after the latch. So
+# where that SYNC comes after the brake holds, the free leg's speed at the closing is the
+# model's (`stewart-model simulate` from rest at home with the static forces, this leg's
+# removed: nonlinear, with the joints' friction), between the closing time and one substep
+# more. The law at rest is not exactly that: its pose and forces differ from home's by what
+# moves the leg at rest, so the band widens by the leg's own speed at the fault plus its
+# acceleration at rest over the closing time, from the same run (leg_rest_motion).
+# Case 18 (lockstep): the STO comes at a SYNC, which shows it (latency 0), and the quick stop
+# acts a period (the closing time) later, on the substeps' grid: the leg is free for exactly the
+# closing time under the old forces. Not case 22: in realtime the reset lands anywhere in the
+# period, and one within a substep before the SYNC that shows it has the other legs' ramps
+# start before the brake holds (their constraint then carries the free leg: 3.6 m/s^2 instead
+# of 42 for leg 3, docs/reliability.md).
+BRAKE_CLOSE_S = float(_RIG["plant"]["brake_close_delay_s"])
+CLOSE_SUBSTEP_S = float(RT.get("contact_substep_s", _RIG["plant"]["contact_substep_s"]))
+
+
+@cache
+def free_leg_band(node: int) -> tuple[float, float]:
+    """The speeds [m/s] of leg `node` after BRAKE_CLOSE_S and after one substep more without its
+    force, from rest at home with the other legs' static forces (the model's simulation)."""
+    home = [float(x) for x in HOME.split(",")]
+    f = [float(x) for x in statics(home)["f"]]
+    f[node - 1] = 0.0
+    dt = 1e-4
+    sim = simulate(home, [0.0] * 6, f, BRAKE_CLOSE_S + CLOSE_SUBSTEP_S, dt)
+    t, v = sim["t"], np.abs(sim[f"Ldot{node}"])
+    return float(np.interp(BRAKE_CLOSE_S, t, v)), float(np.interp(t[-1], t, v))
+
+
 def _with_bounds(cases: list[Case]) -> list[Case]:
     """Gives each case that ends in a stop its excursion bound (or the reason it has none); an
     open-loop stop gets its time here and its X from the run (_measure)."""
@@ -966,6 +1005,11 @@ class Result:
     # run's motion before the fault (open_loop_bound_um)
     bound_um: float | None = None
     bound_why: str = ""
+    # Expect.free_leg: its leg's speed when its brake closed (plant summary) and the band
+    # (free_leg_band, widened by the run's own motion at rest) [m/s], with its derivation
+    free_leg_speed: float | None = None
+    free_leg_band: tuple[float, float] | None = None
+    free_leg_why: str = ""
     brake_slips: int = 0
     recovered: bool | None = None
     kernel_drops: int = 0
@@ -1278,16 +1322,37 @@ def _truth(log: Path) -> Truth:
     return Truth(np.array(t), np.array(ts), p, w, le, f, d, b, inj)
 
 
+def _peaks(t_s: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """The largest |v| and period-mean |dv/dt| of a series of vectors v (n, k) at times t_s."""
+    dt = np.diff(t_s)
+    dv = np.linalg.norm(np.diff(v, axis=0), axis=1)
+    a = dv[dt > 1e-6] / dt[dt > 1e-6]
+    return float(np.linalg.norm(v, axis=1).max()), float(a.max()) if len(a) else 0.0
+
+
+def _window(tr: Truth, before: int, window_s: float) -> np.ndarray:
+    return (tr.t_s >= tr.t_s[before] - window_s) & (np.arange(len(tr.t_s)) <= before)
+
+
 def rest_motion(tr: Truth, before: int, window_s: float = 0.5) -> tuple[float, float]:
     """The origin's largest speed [m/s] and period-mean acceleration [m/s^2] in the `window_s`
     of truth up to sample `before` (inclusive): the law's motion at rest, open_loop_bound_um's
     v0 and a0."""
-    w = (tr.t_s >= tr.t_s[before] - window_s) & (np.arange(len(tr.t_s)) <= before)
-    v = tr.twist[w, :3]
-    dt = np.diff(tr.t_s[w])
-    dv = np.linalg.norm(np.diff(v, axis=0), axis=1)
-    a = dv[dt > 1e-6] / dt[dt > 1e-6]
-    return float(np.linalg.norm(v, axis=1).max()), float(a.max()) if len(a) else 0.0
+    w = _window(tr, before, window_s)
+    return _peaks(tr.t_s[w], tr.twist[w, :3])
+
+
+def leg_rest_motion(
+    tr: Truth, before: int, node: int, window_s: float = 0.5
+) -> tuple[float, float]:
+    """Leg `node`'s largest speed [m/s] and period-mean acceleration [m/s^2] in the `window_s`
+    of truth up to sample `before`, its speeds from its lengths between samples (plant truth
+    has no leg speeds): free_leg_band's widening."""
+    w = np.nonzero(_window(tr, before, window_s))[0]
+    t, length = tr.t_s[w], tr.legs[w, node - 1]
+    ok = np.diff(t) > 1e-6
+    v = (np.diff(length)[ok] / np.diff(t)[ok]).reshape(-1, 1)
+    return _peaks(t[1:][ok], v) if len(v) else (0.0, 0.0)
 
 
 @cache
@@ -1395,6 +1460,21 @@ def _measure(
             r.bound_um, r.bound_why = open_loop_bound_um(
                 e.open_loop_s, e.open_loop_counted, v0, a0, _open_loop_rate()
             )
+    if e.free_leg is not None and r.first_cycle is not None and len(t_ns):
+        kf = reaction_start(t_ns, sync_ns, cyc, r.first_cycle)
+        if kf is not None:
+            v0, a0 = leg_rest_motion(tr, kf, e.free_leg)
+            lo, hi = free_leg_band(e.free_leg)
+            widen = v0 + a0 * BRAKE_CLOSE_S
+            r.free_leg_band = (lo - widen, hi + widen)
+            r.free_leg_why = (
+                f"leg {e.free_leg} free for {BRAKE_CLOSE_S * 1e3:.0f} to "
+                f"{(BRAKE_CLOSE_S + CLOSE_SUBSTEP_S) * 1e3:.0f} ms from rest at home: "
+                f"{lo:.4f}..{hi:.4f} m/s (stewart-model simulate), +- {widen * 1e3:.2f} mm/s "
+                f"of the leg's motion at rest ({v0 * 1e3:.2f} mm/s, {a0 * 1e3:.1f} mm/s^2)"
+            )
+        if "brake_close_speed_max_m_per_s" in r.plant:
+            r.free_leg_speed = float(r.plant["brake_close_speed_max_m_per_s"])
     if e.recover and "reacting" in states:
         # Back to running after the reaction: the reset was taken and the drives re-enabled.
         r.recovered = "running" in states[states.index("reacting") :]
@@ -1435,6 +1515,17 @@ def _check(r: Result) -> None:
             r.problems.append(f"not every drive counted {k} >= {v}: {drives}")
     if e.open_loop_s is not None and r.bound_um is None:
         r.problems.append("no plant truth before the fault to bound its open loop from")
+    if e.free_leg is not None:
+        band, v = r.free_leg_band, r.free_leg_speed
+        if band is None or v is None:
+            r.problems.append(f"no plant truth or summary to check leg {e.free_leg}'s fall by")
+        elif not band[0] <= v <= band[1]:
+            # The brake's closing speed is the fastest of any brake, and the others close on
+            # legs at standstill: this is the free leg's.
+            r.problems.append(
+                f"leg {e.free_leg}'s brake closed at {v:.4f} m/s, outside "
+                f"{band[0]:.4f}..{band[1]:.4f} m/s ({r.free_leg_why})"
+            )
     if r.bound_um is not None and (r.cause or e.drives_react):
         if r.excursion_um is None:
             r.problems.append("no plant truth to measure the excursion from")
@@ -1551,6 +1642,9 @@ def table(results: list[Result]) -> str:
             exc += f" ({r.bound_um:.0f})"
         elif e.excursion_why and exc != "—":
             exc += " (none: below the table)"
+        if r.free_leg_speed is not None and r.free_leg_band is not None:
+            lo, hi = r.free_leg_band
+            exc += f"; free leg at its brake {r.free_leg_speed:.3f} m/s ({lo:.3f}..{hi:.3f})"
         rec = "—" if r.recovered is None else ("yes" if r.recovered else "no")
         ok = "yes" if r.ok else "**no**: " + "; ".join(r.problems)
         lines.append(
