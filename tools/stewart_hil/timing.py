@@ -54,8 +54,9 @@ STALL_PRIORITY = 90  # the negative control's, above the controller's
 # (results/t20-quiet) spread wider: with that one, 13 runs of 0.45-2.45, log mean -0.049, log sd
 # 0.469, and the one-sided 1-in-200 prediction bound of a log-normal fit,
 # exp(m + t(0.995, 12) s sqrt(1 + 1/13)) (prediction_bound), is 4.21, so 4.3. The stalled
-# negative control measured 4.36-4.65 (docs/timing.md "False alarms"); the late wake-up check
-# is the one that separates it by far. The goal of 1.1 is for a real-time machine.
+# negative control measured 8.6-11.8 on a quiet host that day (results/t20-stall; docs/timing.md
+# "False alarms"), and the late wake-up check separates it by far more. The goal of 1.1 is for
+# a real-time machine.
 K_P99 = 4.3
 # Other frames (SDO, NMT, EMCY) at the worst case of an 8-byte classic frame [bit times]:
 # 8 n + 47 + floor((33 + 8 n) / 4) for n = 8 (can_protocol/spec.md, bus-load section).
