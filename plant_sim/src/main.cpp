@@ -255,6 +255,17 @@ int run(const Options& o) {
   constexpr std::int64_t kSpinNs = 300'000;       // busy-wait the last 300 us of a release
   constexpr int kDrainMax = 64;                   // frames read at most before the timers
   std::int64_t published = 0;
+  // One truth sample per SYNC: a SYNC read while the last one's sample is still unpublished
+  // (the frames queued while the plant was away; in lockstep the controller sends the next SYNC
+  // as soon as the TPDOs are in) has that sample published first, as it stood after its own
+  // SYNC. Before, the loop published once per pass: two or three cycles became one sample, 4
+  // and 6 times in the 150 samples of two lockstep catalog runs in the guest (2026-12-22), and
+  // a sample missing just before a reaction would move its measured start a period back.
+  const auto handle = [&](const can::Frame& fr, std::int64_t t_ns) {
+    if (lc && fr.id == can::cob::kSync && !fr.extended && !fr.rtr && p.takeCycle())
+      publish(*lc, p, published++);
+    p.onFrame(fr, t_ns, arrivalNs(fr, t_ns));
+  };
   can::Frame f;
   while (!g_stop) {
     std::int64_t now = nowNs();
@@ -275,7 +286,7 @@ int run(const Options& o) {
       return 1;
     }
     if (timed) timed->setNow(now);
-    if (st == can::ReceiveStatus::kFrame && !f.error) p.onFrame(f, now, arrivalNs(f, now));
+    if (st == can::ReceiveStatus::kFrame && !f.error) handle(f, now);
     // Everything already queued before the drives judge their timeouts: a real drive sees a
     // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while the
     // plant integrated counts before the consumer and SYNC timeouts are checked. Bounded: a
@@ -288,7 +299,7 @@ int run(const Options& o) {
       if (st != can::ReceiveStatus::kFrame) break;
       now = nowNs();
       if (timed) timed->setNow(now);
-      if (!f.error) p.onFrame(f, now, arrivalNs(f, now));
+      if (!f.error) handle(f, now);
     }
     if (st == can::ReceiveStatus::kNetworkDown) continue;  // reported at the next receive
     p.poll(now);

@@ -125,3 +125,35 @@ def test_leg_rest_motion_is_the_legs_largest_speed_and_acceleration_from_its_len
     tr = faults.Truth(t_s * 1e9, t_s, z, z, legs, z, z, z, [])
     v0, a0 = faults.leg_rest_motion(tr, 55, node=4)
     assert abs(v0 - speed.max()) < 1e-12 and abs(a0 - 10e-3) < 1e-9
+
+
+def test_a_sample_is_on_the_cycle_of_the_sync_it_answered_last_not_on_its_index():
+    # An older plant published one sample for SYNCs 65 and 66 when it read them together (4 and
+    # 6 times in two lockstep catalog runs of 2026-12-22): that sample answers 66, and every
+    # sample after it is a cycle further than its index says.
+    cyc, sync_ns, arrival_ns, _ = lockstep_series(120, 0)
+    keep = cyc != 65
+    tc = faults.truth_cycles(arrival_ns[keep], sync_ns, cyc)
+    assert list(tc[64:67]) == [64, 66, 67]
+    assert faults.missing_truth(tc, cyc) == 1
+    assert faults.missing_truth(faults.truth_cycles(arrival_ns, sync_ns, cyc), cyc) == 0
+
+
+def test_cycles_to_safe_count_from_the_latching_sync_on_the_syncs_answered():
+    cyc, sync_ns, arrival_ns, _ = lockstep_series(120, 0)
+    latched = 63
+    held = cyc >= 68  # every drive held from the answer to SYNC 68 on
+    k0 = faults.reaction_start(arrival_ns, sync_ns, cyc, latched)
+    tc = faults.truth_cycles(arrival_ns, sync_ns, cyc)
+    assert faults.cycles_to_safe(tc, held, k0, latched) == 5
+    # What the catalog counted before 2026-12-22, sample indices from the start's sample (the
+    # answer to SYNC 62): 6 on every sample, and 5 once SYNCs 66 and 67 share one.
+    assert int(np.nonzero(held)[0][0]) - k0 == 6
+    keep = cyc != 66
+    k0 = faults.reaction_start(arrival_ns[keep], sync_ns, cyc, latched)
+    assert int(np.nonzero(held[keep])[0][0]) - k0 == 5
+    # On the SYNCs answered it stays 5.
+    tc = faults.truth_cycles(arrival_ns[keep], sync_ns, cyc)
+    assert faults.cycles_to_safe(tc, held[keep], k0, latched) == 5
+    # Never held: nothing to count.
+    assert faults.cycles_to_safe(tc, np.zeros(len(tc), dtype=bool), k0, latched) is None

@@ -999,6 +999,7 @@ class Result:
     cause: str = ""
     latency: int | None = None  # latched - first
     safe_cycles: float | None = None  # from the latch until every drive held or disabled
+    truth_missing: int = 0  # cycles without a plant truth sample in the log (missing_truth)
     excursion_um: float | None = None  # platform origin from where the reaction began
     excursion_mrad: float | None = None
     # X [um] and its derivation: the case's (Expect.excursion_um), or an open loop's from this
@@ -1360,26 +1361,53 @@ def _open_loop_rate() -> float:
     return open_loop_rate([float(x) for x in HOME.split(",")])
 
 
+def truth_cycles(truth_sync_ns: np.ndarray, sync_ns: np.ndarray, cyc: np.ndarray) -> np.ndarray:
+    """The controller cycle whose SYNC each plant truth sample answered last (`truth_sync_ns`:
+    that SYNC's arrival, from `_truth`).
+
+    A SYNC arrives on the bus µs after the controller sends it (`sync_ns`), so the middle
+    between two SYNCs' send times separates their answers by half a period either way, on the
+    controller's clock: lockstep's wall period is not T. Publication times would not: a lockstep
+    controller sends the next SYNC as soon as the TPDOs are in, while the plant may publish the
+    last truth up to a period later, which moved the start of an excursion one period back (one
+    more period of travel: CI, 2026-12-18). Sample indices are not cycles either: a cycle the
+    log has no sample of (an older plant published one for two SYNCs read together) would shift
+    every count after it.
+    """
+    if not len(sync_ns):
+        return np.zeros(len(truth_sync_ns), dtype=int)
+    return cyc[np.searchsorted((sync_ns[1:] + sync_ns[:-1]) / 2, truth_sync_ns)]
+
+
 def reaction_start(
     truth_sync_ns: np.ndarray, sync_ns: np.ndarray, cyc: np.ndarray, latched_cycle: int
 ) -> int | None:
     """The plant truth sample a reaction's excursion is measured from: the last one answering a
-    SYNC before the latching one (`truth_sync_ns`: each sample's SYNC arrival, from `_truth`),
-    or None where the controller logged no latching cycle.
-
-    That SYNC's arrival is its send time (`sync_ns` of the cycle before) plus the bus's latency
-    (µs), so the middle between the two SYNCs' send times separates it from the latching SYNC's
-    answer by half a period either way, on the controller's clock: lockstep's wall period is
-    not T. Publication times would not: a lockstep controller sends the next SYNC as soon as the
-    TPDOs are in, while the plant may publish the last truth up to a period later, which moved
-    the start one period back (one more period of travel in the excursion: CI, 2026-12-18).
-    """
-    t0 = sync_ns[cyc == latched_cycle]
-    if not len(t0):
+    SYNC before the latching one (`truth_cycles`), or None where the controller logged no
+    latching cycle."""
+    if not (cyc == latched_cycle).any():
         return None
-    prev = sync_ns[cyc == latched_cycle - 1]
-    split = (t0[0] + prev[0]) / 2 if len(prev) else t0[0]
-    return max(0, int(np.searchsorted(truth_sync_ns, split)) - 1)
+    before = np.nonzero(truth_cycles(truth_sync_ns, sync_ns, cyc) < latched_cycle)[0]
+    return int(before[-1]) if len(before) else 0
+
+
+def cycles_to_safe(
+    tcycles: np.ndarray, held: np.ndarray, k0: int, latched_cycle: int
+) -> int | None:
+    """Cycles from the latching SYNC to the first truth sample from `k0` on that shows every
+    drive held or disabled (`held`: per sample, all six), counted on the SYNCs the samples
+    answer (`truth_cycles`); None where none does."""
+    safe = np.nonzero(held & (np.arange(len(held)) >= k0))[0]
+    return int(tcycles[safe[0]]) - latched_cycle if len(safe) else None
+
+
+def missing_truth(tcycles: np.ndarray, cyc: np.ndarray) -> int:
+    """Controller cycles within the span the plant truth answers that have no sample of their
+    own: the plant publishes one per SYNC, so any is a sample lost on the way to the log."""
+    if not len(tcycles):
+        return 0
+    span = cyc[(cyc >= tcycles.min()) & (cyc <= tcycles.max())]
+    return int(len(np.setdiff1d(span, tcycles)))
 
 
 def _measure(
@@ -1435,16 +1463,16 @@ def _measure(
         r.latency = r.latched_cycle - r.first_cycle
     r.kernel_drops = sum(int(x.get("kernel_drops", 0)) for x in (js, r.plant, r.bridge))
     r.brake_slips = int(r.plant.get("brake_slips", 0))
+    tcycles = truth_cycles(t_ns, sync_ns, cyc)
+    r.truth_missing = missing_truth(tcycles, cyc)
     if r.latched_cycle is not None and len(t_ns):
         k0 = reaction_start(t_ns, sync_ns, cyc, r.latched_cycle)
         if k0 is not None:
             held = (drive != OPERATION_ENABLED) & (
                 (brake == BRAKE_HOLDING) | (drive < OPERATION_ENABLED)
             )
-            safe = np.nonzero(held.all(axis=1) & (np.arange(len(t_ns)) >= k0))[0]
-            if len(safe):
-                # Plant truth comes once per SYNC (either clock): index steps are cycles.
-                r.safe_cycles = float(safe[0] - k0)
+            safe = cycles_to_safe(tcycles, held.all(axis=1), k0, r.latched_cycle)
+            r.safe_cycles = None if safe is None else float(safe)
             d = pose[k0:] - pose[k0]
             r.excursion_um = float(np.linalg.norm(d[:, :3], axis=1).max() * 1e6)
             r.excursion_mrad = float(np.abs(d[:, 3:]).max() * 1e3)
@@ -1513,6 +1541,11 @@ def _check(r: Result) -> None:
         drives = r.plant.get("drives", [])
         if len(drives) != 6 or any(int(d.get(k, 0)) < v for d in drives):
             r.problems.append(f"not every drive counted {k} >= {v}: {drives}")
+    if r.case.clock == "lockstep" and r.truth_missing:
+        # A lockstep plant answers every SYNC, and publishes a sample for each (stewart-plant's
+        # loop), so a cycle without one is a sample lost between the plant and the log, and
+        # the excursion and cycles to safe state above would be read on fewer samples.
+        r.problems.append(f"{r.truth_missing} cycles without a plant truth sample in the log")
     if e.open_loop_s is not None and r.bound_um is None:
         r.problems.append("no plant truth before the fault to bound its open loop from")
     if e.free_leg is not None:
