@@ -261,10 +261,13 @@ int run(const Options& o) {
   // SYNC. Before, the loop published once per pass: two or three cycles became one sample, 4
   // and 6 times in the 150 samples of two lockstep catalog runs in the guest (2026-12-22), and
   // a sample missing just before a reaction would move its measured start a period back.
+  // The arrival is read first: arrivalNs ages the kernel's stamp on the clock as it reads it,
+  // so a publication before it moved SYNCs' arrivals hundreds of µs early in the guest.
   const auto handle = [&](const can::Frame& fr, std::int64_t t_ns) {
+    const std::int64_t arrival_ns = arrivalNs(fr, t_ns);
     if (lc && fr.id == can::cob::kSync && !fr.extended && !fr.rtr && p.takeCycle())
       publish(*lc, p, published++);
-    p.onFrame(fr, t_ns, arrivalNs(fr, t_ns));
+    p.onFrame(fr, t_ns, arrival_ns);
   };
   can::Frame f;
   while (!g_stop) {
