@@ -163,11 +163,11 @@ def test_a_sync_late_through_the_bridge_is_still_its_own_cycle():
     # Case 2 of results/faults/s21: a lockstep SYNC reached the plant 5.9 ms after its send, past
     # the middle to the next send (the wall period there is about 10 ms). Its sample is still its
     # cycle's, and the excursion still starts at the answer to SYNC L-1. So is one whose arrival
-    # the plant computed up to faults.ARRIVAL_EARLY_NS before the send (1.14 ms seen, s21b).
+    # the plant computed up to faults.ARRIVAL_EARLY_NS before the send (up to 2.63 ms seen, s21c).
     cyc, sync_ns, _, _ = lockstep_series(120, 0)
-    arrival_ns = sync_ns + 6 * WALL_NS // 10
+    arrival_ns = sync_ns + 5_900_000
     assert list(faults.truth_cycles(arrival_ns, sync_ns, cyc)) == list(cyc)
     assert faults.reaction_start(arrival_ns, sync_ns, cyc, 63) == 62
-    early_ns = sync_ns - 1_140_000
+    early_ns = sync_ns - 2_630_000
     assert list(faults.truth_cycles(early_ns, sync_ns, cyc)) == list(cyc)
     assert faults.reaction_start(early_ns, sync_ns, cyc, 63) == 62

@@ -1362,13 +1362,14 @@ def _open_loop_rate() -> float:
 
 
 # How far a SYNC's arrival as the plant computes it (its kernel stamp aged on the clock) may read
-# early [ns]. Where the plant read a SYNC ~10 ms after it arrived, the arrival came out before
-# the controller's send by up to 1.14 ms (results/faults/s21b, 2026-12-22; not explained). The
-# next send comes at least 4 ms after a true arrival: the guest's lockstep pace sends a SYNC
-# 10 ms after the last at the earliest (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS) and the bridge delayed
-# one by 5.9 ms at most (results/faults/s21, case 2); in realtime it is a period less that
-# delay. 2 ms lies between the two.
-ARRIVAL_EARLY_NS = 2_000_000
+# early [ns]. Where the plant read a SYNC ~9-10 ms after it arrived, the arrival came out before
+# the controller's send by up to 2.63 ms (results/faults/s21b and s21c, 2026-12-22; not
+# explained). The next send comes at least 4.1 ms after a true arrival: the guest's lockstep
+# pace sends a SYNC 10 ms after the last at the earliest (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS) and
+# the bridge delayed one by 5.9 ms at most (results/faults/s21, case 2); in realtime it is a
+# period less that delay. 4 ms lies between the two, closer to the second than the errors seen
+# are to the first.
+ARRIVAL_EARLY_NS = 4_000_000
 
 
 def truth_cycles(truth_sync_ns: np.ndarray, sync_ns: np.ndarray, cyc: np.ndarray) -> np.ndarray:
