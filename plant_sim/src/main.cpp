@@ -262,7 +262,7 @@ int run(const Options& o) {
   // and 6 times in the 150 samples of two lockstep catalog runs in the guest (2026-12-22), and
   // a sample missing just before a reaction would move its measured start a period back.
   // The arrival is read first: arrivalNs ages the kernel's stamp on the clock as it reads it,
-  // so a publication before it moved SYNCs' arrivals hundreds of µs early in the guest.
+  // so the publication's own time must not come between the two.
   const auto handle = [&](const can::Frame& fr, std::int64_t t_ns) {
     const std::int64_t arrival_ns = arrivalNs(fr, t_ns);
     if (lc && fr.id == can::cob::kSync && !fr.extended && !fr.rtr && p.takeCycle())

@@ -1416,7 +1416,8 @@ def cycles_to_safe(
 
 def missing_truth(tcycles: np.ndarray, cyc: np.ndarray) -> int:
     """Controller cycles within the span the plant truth answers that have no sample of their
-    own: the plant publishes one per SYNC, so any is a sample lost on the way to the log."""
+    own: the plant publishes one per SYNC it reads, so any is a SYNC it never read (the bus
+    down or stolen, the plant stopped) or a sample lost on the way to the log."""
     if not len(tcycles):
         return 0
     span = cyc[(cyc >= tcycles.min()) & (cyc <= tcycles.max())]
