@@ -38,16 +38,36 @@ std::int64_t nowNs() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
+/// CLOCK_REALTIME minus CLOCK_MONOTONIC [ns], from the tightest of 8 MONOTONIC-REALTIME-
+/// MONOTONIC reads. A clock read in the TCG guest can wait milliseconds (its clocksource is an
+/// emulated device): aging each frame's stamp by a REALTIME read of its own made a SYNC's
+/// arrival up to 2.63 ms earlier than the controller's send whenever that read came late
+/// (docs/plant.md, "LCM"). The offset itself moves only where the clock is set.
+std::int64_t realtimeOffsetNs() {
+  std::int64_t best_gap = INT64_MAX, offset = 0;
+  for (int k = 0; k < 8; ++k) {
+    const std::int64_t m0 = nowNs();
+    timespec rt{};
+    clock_gettime(CLOCK_REALTIME, &rt);
+    const std::int64_t m1 = nowNs();
+    if (m1 - m0 < best_gap) {
+      best_gap = m1 - m0;
+      offset = static_cast<std::int64_t>(rt.tv_sec) * 1'000'000'000 + rt.tv_nsec - (m0 + m1) / 2;
+    }
+  }
+  return offset;
+}
+
 /// When a received frame was on the bus, on CLOCK_MONOTONIC: its kernel receive time
-/// (SO_TIMESTAMPNS, CLOCK_REALTIME) moved by the two clocks' difference now; `read_ns` where the
-/// frame has none or the result is not within the second before it (a clock step).
-std::int64_t arrivalNs(const can::Frame& f, std::int64_t read_ns) {
+/// (SO_TIMESTAMPNS, CLOCK_REALTIME) less the clocks' offset (`realtime_offset_ns`); `read_ns`
+/// where the frame has none or the result is not within the second before it (a clock step
+/// since the offset was read). Never later than `read_ns`.
+std::int64_t arrivalNs(const can::Frame& f, std::int64_t read_ns, std::int64_t realtime_offset_ns) {
   if (f.timestamp_ns <= 0) return read_ns;
-  timespec rt{};
-  clock_gettime(CLOCK_REALTIME, &rt);
-  const std::int64_t real_ns = static_cast<std::int64_t>(rt.tv_sec) * 1'000'000'000 + rt.tv_nsec;
-  const std::int64_t age_ns = real_ns - f.timestamp_ns;
-  return age_ns >= 0 && age_ns < 1'000'000'000 ? read_ns - age_ns : read_ns;
+  const std::int64_t age_ns = read_ns - (f.timestamp_ns - realtime_offset_ns);
+  return age_ns >= -1'000'000 && age_ns < 1'000'000'000
+             ? read_ns - std::max<std::int64_t>(age_ns, 0)
+             : read_ns;
 }
 
 struct Options {
@@ -261,10 +281,14 @@ int run(const Options& o) {
   // SYNC. Before, the loop published once per pass: two or three cycles became one sample, 4
   // and 6 times in the 150 samples of two lockstep catalog runs in the guest (2026-12-22), and
   // a sample missing just before a reaction would move its measured start a period back.
-  // The arrival is read first: arrivalNs ages the kernel's stamp on the clock as it reads it,
-  // so the publication's own time must not come between the two.
+  // The clocks' offset, read again once a second (a clock set while the plant runs).
+  std::int64_t rt_offset_ns = realtimeOffsetNs(), rt_offset_read_ns = nowNs();
   const auto handle = [&](const can::Frame& fr, std::int64_t t_ns) {
-    const std::int64_t arrival_ns = arrivalNs(fr, t_ns);
+    if (t_ns - rt_offset_read_ns > 1'000'000'000) {
+      rt_offset_ns = realtimeOffsetNs();
+      rt_offset_read_ns = t_ns;
+    }
+    const std::int64_t arrival_ns = arrivalNs(fr, t_ns, rt_offset_ns);
     if (lc && fr.id == can::cob::kSync && !fr.extended && !fr.rtr && p.takeCycle())
       publish(*lc, p, published++);
     p.onFrame(fr, t_ns, arrival_ns);
