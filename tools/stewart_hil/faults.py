@@ -1361,14 +1361,16 @@ def _open_loop_rate() -> float:
     return open_loop_rate([float(x) for x in HOME.split(",")])
 
 
-# How far a SYNC's arrival as the plant computes it (its kernel stamp aged on the clock) may read
-# early [ns]. Where the plant read a SYNC ~9-10 ms after it arrived, the arrival came out before
-# the controller's send by up to 2.63 ms (results/faults/s21b and s21c, 2026-12-22; not
-# explained). The next send comes at least 4.1 ms after a true arrival: the guest's lockstep
+# How far a SYNC's arrival as the plant computes it may read early [ns]. While the plant aged
+# each frame's kernel stamp by a REALTIME read of its own, a read that waited (a clock read in
+# the TCG guest can take ms) put the arrival before the controller's send by up to 2.63 ms
+# (results/faults/s21b and s21c, 2026-12-22). With the clocks' offset read once a second
+# (stewart-plant's arrivalNs) the 15 lockstep cases of results/faults/s21d had every arrival
+# 72 µs or more after its send. The margin stays for what a guest may still do. The next send
+# comes at least 4.1 ms after a true arrival: the guest's lockstep
 # pace sends a SYNC 10 ms after the last at the earliest (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS) and
 # the bridge delayed one by 5.9 ms at most (results/faults/s21, case 2); in realtime it is a
-# period less that delay. 4 ms lies between the two, closer to the second than the errors seen
-# are to the first.
+# period less that delay. 4 ms lies between the two.
 ARRIVAL_EARLY_NS = 4_000_000
 
 
