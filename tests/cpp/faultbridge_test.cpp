@@ -166,6 +166,35 @@ TEST(FaultBridge, DuplicateHoldCorruptTruncateAndFlags) {
   EXPECT_EQ(rg.log.size(), 5u);
 }
 
+TEST(FaultBridge, DriftAddsAGrowingOffsetToAPositionThenKeepsIt) {
+  // 0x6064 of node 2's TPDO1 (bytes 2..5) drifts by -3 counts per SYNC from SYNC 2 for 3 SYNCs,
+  // then stays 9 counts off until SYNC 7, where the window closes and the true value is back.
+  Rig rg(
+      rulesFrom("[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x182\naction = \"drift\"\n"
+                "byte = 2\ncounts_per_sync = -3\nramp_syncs = 3\nfrom_sync = 2\n"
+                "until_sync = 7\n",
+                "drift"));
+  const std::int32_t truth = 1;  // near zero: the offsets cross it, as a counter's wrap would
+  std::vector<std::int32_t> seen;
+  for (int k = 1; k <= 8; ++k) {
+    rg.sync();  // SYNC k
+    const auto v = static_cast<std::uint32_t>(truth);
+    rg.fromPlant(
+        frame(0x182, {0x27, 0x06, static_cast<std::uint8_t>(v), static_cast<std::uint8_t>(v >> 8),
+                      static_cast<std::uint8_t>(v >> 16), static_cast<std::uint8_t>(v >> 24)}));
+    rg.fromPlant(frame(0x182, {0x27, 0x06, 1}));  // too short for the field: forwarded as it is
+    const auto c = rg.atController();
+    ASSERT_EQ(c.size(), 2u);
+    EXPECT_EQ(c[0].data[0], 0x27);
+    EXPECT_EQ(c[0].data[1], 0x06) << "only the field changes";
+    seen.push_back(static_cast<std::int32_t>(c[0].data[2] | c[0].data[3] << 8 | c[0].data[4] << 16 |
+                                             static_cast<std::uint32_t>(c[0].data[5]) << 24));
+    EXPECT_EQ(c[1], frame(0x182, {0x27, 0x06, 1}));
+  }
+  EXPECT_EQ(seen, (std::vector<std::int32_t>{1, -2, -5, -8, -8, -8, 1, 1}));
+  EXPECT_EQ(rg.bridge().stats().applied[0], 5u) << "SYNCs 2..6, the short frames not";
+}
+
 TEST(FaultBridge, InjectionKeepsItsRateInsideItsWindow) {
   Rig rg(
       rulesFrom("[[rule]]\nname = \"babbling idiot\"\ndirection = \"to_plant\"\n"
@@ -363,6 +392,12 @@ TEST(FaultBridge, ABrokenRulesFileIsRefusedWithItsLineAndKey) {
        "id = 1\ndata = [0]\nfull_rate = true\nrate_hz = 10\n",
        "rate_hz"},
       {"bus_bitrate_bps = 5\n", "bus_bitrate_bps"},
+      {"[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x182\naction = \"drift\"\nbyte = 2\n"
+       "counts_per_sync = 0\n",
+       "counts_per_sync"},
+      {"[[rule]]\ndirection = \"to_controller\"\ncob_id = 0x182\naction = \"drift\"\nbyte = 61\n"
+       "counts_per_sync = 5\n",
+       "byte"},
       {"bus_data_bitrate_bps = 2000000\n", "bus_data_bitrate_bps"},
   };
   int k = 0;

@@ -171,3 +171,67 @@ def test_a_sync_late_through_the_bridge_is_still_its_own_cycle():
     early_ns = sync_ns - 2_630_000
     assert list(faults.truth_cycles(early_ns, sync_ns, cyc)) == list(cyc)
     assert faults.reaction_start(early_ns, sync_ns, cyc, 63) == 62
+
+
+def drift_series(truth_moves: bool, seen_moves: bool) -> tuple[np.ndarray, ...]:
+    """200 cycles at rest with the law's wobble (+-10 um, a deterministic pattern), where the
+    drifting leg's true length ends DRIFT_STEP_M * DRIFT_SYNCS lower (`truth_moves`) and its
+    measured length that much higher (`seen_moves`) from the drift's ramp on."""
+    cyc = np.arange(200)
+    wobble = 10e-6 * np.sin(0.7 * cyc)[:, None] * np.ones((1, 6))
+    total = faults.DRIFT_STEP_M * faults.DRIFT_SYNCS
+    ramp = np.clip(cyc - faults.AT_SYNC + 1, 0, faults.DRIFT_SYNCS) / faults.DRIFT_SYNCS * total
+    legs = 0.5 + wobble.copy()
+    seen = 0.5 + wobble.copy()
+    i = faults.DRIFT_NODE - 1
+    if truth_moves:
+        legs[:, i] -= ramp
+    if seen_moves:
+        seen[:, i] += ramp
+    pose = np.zeros((200, 6))
+    pose[:, 2] = (legs[:, i] - 0.5) * 0.5  # the origin follows the leg (a stand-in kinematics)
+    return cyc, legs, pose, seen
+
+
+def model_shift() -> np.ndarray:
+    """The stand-in kinematics' answer to the drift: z down by half of it."""
+    return np.array([0.0, 0.0, -0.5 * faults.DRIFT_STEP_M * faults.DRIFT_SYNCS, 0.0, 0.0, 0.0])
+
+
+def test_a_drift_the_law_follows_moves_the_true_leg_and_not_the_measured_one():
+    cyc, legs, pose, seen = drift_series(truth_moves=True, seen_moves=False)
+    d = faults.drift_effect(faults.DRIFT_NODE, legs, pose, cyc, seen, cyc, model_shift())
+    total = faults.DRIFT_STEP_M * faults.DRIFT_SYNCS
+    assert d is not None
+    # The wobble's mean over a 25-cycle window is at most 10 um / (25 sin(0.35)) = 1.2 um, so
+    # the windows' means differ from the drift by at most 2.4 um; each range is under 20 um.
+    assert abs(d["truth_m"] + total) < 2.4e-6 < d["truth_tol_m"] <= 40e-6
+    assert abs(d["seen_m"]) < 2.4e-6 and abs(d["others_m"]) < 2.4e-6
+    assert abs(d["origin_m"] - total * 0.5) < 1.2e-6
+    assert abs(d["pose_off"]) <= d["pose_tol"]
+    r = faults.Result(faults.case("16"))
+    r.drift = d
+    faults._check(r)
+    assert [p for p in r.problems if "summary" not in p] == []  # no processes ran here
+
+
+def test_the_drift_check_fails_where_the_law_did_not_follow_or_saw_the_drift():
+    # A rig that caught the drift and held the true leg (or a measurement that shows the drift:
+    # a controller reading another field) must not pass case 16, and a platform that did not
+    # go where the kinematics put the drifted lengths fails it too.
+    for truth_moves, seen_moves in ((False, False), (False, True)):
+        cyc, legs, pose, seen = drift_series(truth_moves, seen_moves)
+        r = faults.Result(faults.case("16"))
+        r.drift = faults.drift_effect(faults.DRIFT_NODE, legs, pose, cyc, seen, cyc, model_shift())
+        faults._check(r)
+        assert any("true length changed" in p for p in r.problems), r.problems
+        assert any("measured length" in p for p in r.problems) == seen_moves, r.problems
+        assert any("forward kinematics" in p for p in r.problems), r.problems
+    # Too short a run measures nothing, and says so.
+    cyc, legs, pose, seen = drift_series(True, False)
+    r = faults.Result(faults.case("16"))
+    r.drift = faults.drift_effect(
+        faults.DRIFT_NODE, legs[:120], pose[:120], cyc[:120], seen, cyc, model_shift()
+    )
+    faults._check(r)
+    assert any("too few cycles" in p for p in r.problems)

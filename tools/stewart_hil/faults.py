@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import open_loop_rate, simulate, statics
+from .model import fk, open_loop_rate, simulate, statics
 from .paths import (
     CONFIG_DIR,
     RESULTS_DIR,
@@ -82,6 +82,25 @@ CONFLICT_CYCLES = _RIG["supervisor"]["conflicting_tpdo_cycles"]
 FORCE_CYCLES = _RIG["supervisor"]["force_limit_cycles"]
 BUS_DOWN_CYCLES = _RIG["supervisor"]["bus_down_cycles"]
 TX_REFUSED_CYCLES = _RIG["supervisor"]["tx_refused_cycles"]
+ENCODER_M = float(_RIG["drive"]["encoder_resolution_m"])  # 0x6064's count [m]
+MAX_PREDICTION_ERROR_M = float(_RIG["supervisor"]["max_prediction_error_m"])
+# Case 16, a slow drift of one encoder: node DRIFT_NODE's 0x6064 gains DRIFT_STEP_M per SYNC for
+# DRIFT_SYNCS SYNCs from AT_SYNC, then keeps that offset. The step is 1/40 of the supervisor's
+# one-cycle prediction check (max_prediction_error_m = 1 mm) and the count keeps moving, so no
+# check of the master can see it. Its effect is measured on the means of DRIFT_WINDOW cycles
+# before AT_SYNC and DRIFT_WINDOW cycles from DRIFT_SETTLE cycles after the ramp's end (the law
+# settled on the new measurement: with the disturbance observer below, leg 2 is back within its
+# rest motion about 15 cycles after the ramp, results/faults/s22-16c/case-16.png, 2026-12-22).
+DRIFT_NODE, DRIFT_STEP_M, DRIFT_SYNCS = 2, 25e-6, 40
+POSE_NAMES = ("x", "y", "z", "alpha", "beta", "gamma")
+DRIFT_WINDOW, DRIFT_SETTLE = 25, 30
+# With the disturbance observer: without integral action the law settles off its reference
+# wherever its model is wrong, and a drifted length is a wrong geometry (1.6 mm of leg 2 and 0.5
+# mm of the estimated z off for a 1 mm drift, results/faults/s22-16, 2026-12-22), so where the
+# platform ends would depend on the law's stiffness. The observer takes the steady error out,
+# so the measured lengths end at the reference and the true ones at the reference minus the
+# drift. Its pole a fifth of the guest's velocity observer, as the rig file's 40 of 200 rad/s.
+DRIFT_RIG = {"disturbance_observer_omega_rad_s": repr(float(RT["observer_omega_rad_s"]) / 5.0)}
 # The default rig's rate and what goes with it (config/rig.toml), for a case whose fault needs
 # 500 Hz: at 50 Hz a payload's sag moves a leg by more than max_prediction_error_m in one
 # period, and the supervisor sees an implausible position before any force limit.
@@ -193,6 +212,10 @@ class Expect:
     # The node whose power stage goes off (STO, a reset): its free leg's speed when its brake
     # closes must be what the model gives for the brake's closing time (free_leg_band).
     free_leg: int | None = None
+    # A drift the master cannot see (case 16): (node, its total drift [m]). The law follows the
+    # drifting measurement, so that leg's true length moves by minus the drift and the lengths
+    # the controller measures do not (drift_effect checks both).
+    drift: tuple[int, float] | None = None
 
 
 @dataclass
@@ -522,6 +545,34 @@ def _cases() -> list[Case]:
                 "node 3 encoder frozen", "to_controller", "hold", cob_id=tpdo + 3, from_sync=AT_SYNC
             ),
             trajectory="circle",
+        ),
+        Case(
+            "16",
+            "slow encoder drift on one leg",
+            f"node {DRIFT_NODE}'s position drifts by {DRIFT_STEP_M * 1e6:.0f} um "
+            f"({DRIFT_STEP_M / ENCODER_M:.0f} counts) per SYNC from SYNC {AT_SYNC} for "
+            f"{DRIFT_SYNCS} SYNCs, then stays {DRIFT_STEP_M * DRIFT_SYNCS * 1e3:.1f} mm off; "
+            "at rest",
+            Expect(
+                why="not detectable, and not to be faked: six legs measure the six degrees of "
+                f"freedom with no redundancy; {DRIFT_STEP_M * 1e6:.0f} um per cycle is under the "
+                f"one-cycle prediction check ({MAX_PREDICTION_ERROR_M * 1e3:.0f} mm) and the count "
+                "is not frozen. The law follows the measurement: the leg's true length moves by "
+                "minus the drift, the measured lengths stay",
+                drift=(DRIFT_NODE, DRIFT_STEP_M * DRIFT_SYNCS),
+            ),
+            _rule(
+                f"node {DRIFT_NODE} encoder drift",
+                "to_controller",
+                "drift",
+                cob_id=tpdo + DRIFT_NODE,
+                from_sync=AT_SYNC,
+                byte=2,
+                counts_per_sync=round(DRIFT_STEP_M / ENCODER_M),
+                ramp_syncs=DRIFT_SYNCS,
+            ),
+            duration_s=3.5,
+            rig=DRIFT_RIG,
         ),
         Case(
             "17",
@@ -1012,6 +1063,10 @@ class Result:
     free_leg_band: tuple[float, float] | None = None
     free_leg_why: str = ""
     brake_slips: int = 0
+    # Expect.drift (drift_effect): the changes [m] of the drifting leg's true and measured
+    # lengths and the largest of the other legs' true ones, each with its tolerance [m], and the
+    # origin's true shift [m]; None where the run has too few cycles before or after
+    drift: dict[str, float] | None = None
     recovered: bool | None = None
     kernel_drops: int = 0
     applied: int = 0  # bridge rule applications
@@ -1426,6 +1481,80 @@ def missing_truth(tcycles: np.ndarray, cyc: np.ndarray) -> int:
     return int(len(np.setdiff1d(span, tcycles)))
 
 
+def _settled_shift(
+    series: np.ndarray, cycles: np.ndarray, before: range, after: range
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The change of the means of `series` (n, k) over the samples whose cycle lies in `after`
+    and in `before`, and its tolerance: the sum of the two windows' ranges (max - min). A settled
+    law at rest keeps each value within its range around where it settled, so a window's mean
+    lies within that range of it. None if a window has fewer than half its cycles."""
+    b = np.isin(cycles, list(before))
+    a = np.isin(cycles, list(after))
+    if b.sum() < len(before) // 2 or a.sum() < len(after) // 2:
+        return None
+
+    def spread(w: np.ndarray) -> np.ndarray:
+        return series[w].max(axis=0) - series[w].min(axis=0)
+
+    return series[a].mean(axis=0) - series[b].mean(axis=0), spread(a) + spread(b)
+
+
+def drift_effect(
+    node: int,
+    truth_legs: np.ndarray,
+    truth_pose: np.ndarray,
+    tcycles: np.ndarray,
+    measured_legs: np.ndarray,
+    cyc: np.ndarray,
+    model_shift: np.ndarray,
+) -> dict[str, float] | None:
+    """Case 16's figures: how the drifting leg's true length (plant truth, per sample's cycle
+    `tcycles`) and its measured length (the controller's L, per cycle `cyc`) changed from the
+    DRIFT_WINDOW cycles before the drift to the DRIFT_WINDOW cycles from DRIFT_SETTLE after its
+    ramp, the other legs' largest true change, and each one's tolerance (_settled_shift) [m];
+    and the platform's true shift against `model_shift` (6: the pose the model's forward
+    kinematics gives the reference lengths with the drift taken off this leg, less the pose
+    without: drift_model_shift) [m, rad], by the component furthest off for its tolerance."""
+    before = range(AT_SYNC - DRIFT_WINDOW, AT_SYNC)
+    start = AT_SYNC + DRIFT_SYNCS + DRIFT_SETTLE
+    after = range(start, start + DRIFT_WINDOW)
+    truth = _settled_shift(truth_legs, tcycles, before, after)
+    seen = _settled_shift(measured_legs, cyc, before, after)
+    pose = _settled_shift(truth_pose, tcycles, before, after)
+    if truth is None or seen is None or pose is None:
+        return None
+    i = node - 1
+    others = [k for k in range(6) if k != i]
+    worst = max(others, key=lambda k: abs(truth[0][k]) - truth[1][k])
+    off = pose[0] - model_shift
+    p = int(np.argmax(np.abs(off) - pose[1]))
+    return {
+        "truth_m": float(truth[0][i]),
+        "truth_tol_m": float(truth[1][i]),
+        "seen_m": float(seen[0][i]),
+        "seen_tol_m": float(seen[1][i]),
+        "others_m": float(truth[0][worst]),
+        "others_tol_m": float(truth[1][worst]),
+        "origin_m": float(np.linalg.norm(pose[0][:3])),
+        "model_origin_m": float(np.linalg.norm(model_shift[:3])),
+        "pose_component": p,
+        "pose_off": float(off[p]),
+        "pose_tol": float(pose[1][p]),
+    }
+
+
+def drift_model_shift(reference_lengths: np.ndarray, node: int, drift_m: float) -> np.ndarray:
+    """Where the model puts the platform when the law holds the measured lengths at
+    `reference_lengths` [m] and leg `node` measures `drift_m` too long: the forward kinematics
+    of the true lengths less that of the reference [m, rad] (6)."""
+    true = np.array(reference_lengths, dtype=float)
+    true[node - 1] -= drift_m
+    a, b = fk(true.tolist()), fk(list(reference_lengths))
+    if not (a["converged"] and b["converged"]):
+        raise RuntimeError(f"stewart-model fk did not converge for {true} or {reference_lengths}")
+    return np.asarray(a["pose"]) - np.asarray(b["pose"])
+
+
 def _measure(
     r: Result, out: Path, sig_ns: int | None, plot: bool, acted_ns: int | None = None
 ) -> None:
@@ -1519,6 +1648,13 @@ def _measure(
             )
         if "brake_close_speed_max_m_per_s" in r.plant:
             r.free_leg_speed = float(r.plant["brake_close_speed_max_m_per_s"])
+    if e.drift is not None:
+        measured = np.array([[float(x[f"L{i}"]) for i in range(1, 7)] for x in rows])
+        ref = [x for x in rows if int(x["cycle"]) == AT_SYNC - 1]
+        if ref:
+            ref_l = np.array([float(ref[0][f"L_ref{i}"]) for i in range(1, 7)])
+            shift = drift_model_shift(ref_l, *e.drift)
+            r.drift = drift_effect(e.drift[0], legs, pose, tcycles, measured, cyc, shift)
     if e.recover and "reacting" in states:
         # Back to running after the reaction: the reset was taken and the drives re-enabled.
         r.recovered = "running" in states[states.index("reacting") :]
@@ -1570,6 +1706,33 @@ def _check(r: Result) -> None:
                 f"leg {e.free_leg}'s brake closed at {v:.4f} m/s, outside "
                 f"{band[0]:.4f}..{band[1]:.4f} m/s ({r.free_leg_why})"
             )
+    if e.drift is not None:
+        d = r.drift
+        node, total = e.drift
+        if d is None:
+            r.problems.append("too few cycles before or after the drift to measure it")
+        else:
+            # The law follows the measurement: the true length moves by minus the drift, the
+            # measured one and the other legs' true ones stay, each within its tolerance.
+            for what, got, want, tol in (
+                (f"leg {node}'s true length", d["truth_m"], -total, d["truth_tol_m"]),
+                (f"leg {node}'s measured length", d["seen_m"], 0.0, d["seen_tol_m"]),
+                ("another leg's true length", d["others_m"], 0.0, d["others_tol_m"]),
+            ):
+                if abs(got - want) > tol:
+                    r.problems.append(
+                        f"{what} changed {got * 1e6:.1f} um, expected {want * 1e6:.0f} "
+                        f"+- {tol * 1e6:.1f} um"
+                    )
+            # And the platform went where the model's forward kinematics puts those lengths.
+            k = d["pose_component"]
+            if abs(d["pose_off"]) > d["pose_tol"]:
+                unit = "um" if k < 3 else "urad"
+                r.problems.append(
+                    f"the platform's {POSE_NAMES[k]} moved {d['pose_off'] * 1e6:+.1f} {unit} off "
+                    f"the model's forward kinematics of the drifted lengths (+- "
+                    f"{d['pose_tol'] * 1e6:.1f} {unit})"
+                )
     if r.bound_um is not None and (r.cause or e.drives_react):
         if r.excursion_um is None:
             r.problems.append("no plant truth to measure the excursion from")
@@ -1672,6 +1835,16 @@ def table(results: list[Result]) -> str:
         lat = f"{_fmt(r.latency, 'd') if r.latency is not None else '—'} ({bound})"
         counted = ", ".join(f"{k} {r.controller.get(k)}" for k in e.counters)
         detected = r.cause or (f"— (counted: {counted})" if counted else "—")
+        if e.drift is not None and r.drift is not None and not r.cause:
+            d, (node, total) = r.drift, e.drift
+            detected = (
+                f"— (not detectable: leg {node} truth {d['truth_m'] * 1e6:+.1f} um "
+                f"({-total * 1e6:+.0f} +- {d['truth_tol_m'] * 1e6:.0f}), measured "
+                f"{d['seen_m'] * 1e6:+.1f} um (+- {d['seen_tol_m'] * 1e6:.0f}), other legs "
+                f"{d['others_m'] * 1e6:+.1f} um (+- {d['others_tol_m'] * 1e6:.0f}); the origin "
+                f"moved {d['origin_m'] * 1e6:.0f} um, the model's forward kinematics "
+                f"{d['model_origin_m'] * 1e6:.0f} um)"
+            )
         if r.case.refusals:
             detected = f"refused before start: {r.refused} of {len(r.case.refusals)} files"
             lat = "— (before start)"

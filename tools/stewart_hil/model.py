@@ -59,6 +59,12 @@ def ik(pose: Sequence[float], config: Path | None = None) -> dict[str, Any]:
     return query(["ik", "--pose", *_nums(pose)], config)
 
 
+def fk(lengths: Sequence[float], config: Path | None = None) -> dict[str, Any]:
+    """The pose [m, rad] with these leg lengths [m] (Newton-Raphson from the home pose), and
+    whether it converged."""
+    return query(["fk", "--lengths", *_nums(lengths)], config)
+
+
 def statics(pose: Sequence[float], config: Path | None = None) -> dict[str, Any]:
     """Leg forces f [N] holding the pose at rest."""
     return query(["statics", "--pose", *_nums(pose)], config)

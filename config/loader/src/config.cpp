@@ -735,7 +735,7 @@ constexpr std::pair<FaultRule::Action, const char*> kActions[] = {
     {FaultRule::Action::kDuplicate, "duplicate"}, {FaultRule::Action::kHold, "hold"},
     {FaultRule::Action::kCorrupt, "corrupt"},     {FaultRule::Action::kTruncate, "truncate"},
     {FaultRule::Action::kFlags, "flags"},         {FaultRule::Action::kInject, "inject"},
-    {FaultRule::Action::kReorder, "reorder"}};
+    {FaultRule::Action::kReorder, "reorder"},     {FaultRule::Action::kDrift, "drift"}};
 
 /// An array of integers in [lo, hi] of at most `max_len` entries.
 std::vector<int> intList(TableReader& t, const toml::table& tt, std::string_view key, int lo,
@@ -783,10 +783,10 @@ FaultRules loadFaultRules(const std::filesystem::path& file) {
     r.direction = dir == "to_plant"        ? FaultRule::Direction::kToPlant
                   : dir == "to_controller" ? FaultRule::Direction::kToController
                                            : FaultRule::Direction::kBoth;
-    const std::string action = t.string(
-        "action",
-        {"drop", "delay", "duplicate", "hold", "corrupt", "truncate", "flags", "inject", "reorder"},
-        "what is done");
+    const std::string action = t.string("action",
+                                        {"drop", "delay", "duplicate", "hold", "corrupt",
+                                         "truncate", "flags", "inject", "reorder", "drift"},
+                                        "what is done");
     for (const auto& [a, nm] : kActions)
       if (action == nm) r.action = a;
     using A = FaultRule::Action;
@@ -824,6 +824,16 @@ FaultRules loadFaultRules(const std::filesystem::path& file) {
         break;
       case A::kTruncate:
         r.dlc = static_cast<int>(t.integer("dlc", 0, 63, "the new length, bytes"));
+        break;
+      case A::kDrift:
+        r.drift_byte = static_cast<int>(
+            t.integer("byte", 0, 60, "first byte of the little-endian 32-bit field"));
+        r.drift_counts_per_sync = t.integer("counts_per_sync", -(INT64_C(1) << 24),
+                                            INT64_C(1) << 24, "added at each SYNC, counts");
+        if (r.drift_counts_per_sync == 0)
+          t.fail("counts_per_sync", tt.get("counts_per_sync"), "must not be 0 (no drift)");
+        if (t.has("ramp_syncs"))
+          r.drift_ramp_syncs = t.integer("ramp_syncs", 1, INT64_MAX, "SYNCs the offset grows for");
         break;
       case A::kFlags: {
         const std::string f = t.string("flags", {"rtr", "extended", "fd"}, "the flag to set");

@@ -206,6 +206,22 @@ void Bridge::onFrame(Side from, const can::Frame& in, std::int64_t now_ns) {
           if (b < f.len) f.data[b] = static_cast<std::uint8_t>(f.data[b] ^ r.xor_mask[j]);
         }
         break;
+      case A::kDrift:
+        // An encoder that drifts: the field's offset grows by counts_per_sync at each SYNC of
+        // the window (the first SYNC gives one step), up to ramp_syncs steps, and stays there.
+        if (static_cast<std::size_t>(r.drift_byte) + 4 <= f.len) {
+          std::int64_t steps = stats_.syncs - r.from_sync + 1;
+          if (r.drift_ramp_syncs > 0) steps = std::min(steps, r.drift_ramp_syncs);
+          const auto b = static_cast<std::size_t>(r.drift_byte);
+          std::uint32_t v = 0;
+          for (std::size_t j = 0; j < 4; ++j)
+            v |= static_cast<std::uint32_t>(f.data[b + j]) << (8 * j);
+          v += static_cast<std::uint32_t>(steps * r.drift_counts_per_sync);  // wraps as the counter
+          for (std::size_t j = 0; j < 4; ++j)
+            f.data[b + j] = static_cast<std::uint8_t>(v >> (8 * j));
+          applied(rule, to_plant, f.id, now_ns);
+        }
+        break;
       case A::kTruncate:
         applied(rule, to_plant, f.id, now_ns);
         f.len = static_cast<std::uint8_t>(std::min<int>(r.dlc, f.fd ? 64 : 8));

@@ -226,6 +226,7 @@ struct FaultRule {
     kFlags,
     kInject,
     kReorder,
+    kDrift,
   };
   std::string name;
   Direction direction = Direction::kBoth;
@@ -238,6 +239,12 @@ struct FaultRule {
   std::vector<int> bytes;     ///< kCorrupt: the byte offsets
   std::vector<int> xor_mask;  ///< kCorrupt: xor each with (same length as bytes)
   int dlc = 0;                ///< kTruncate: the new length [bytes]
+  /// kDrift: a little-endian signed 32-bit field at byte `drift_byte` (0x6064 in TPDO1: 2) gets
+  /// drift_counts_per_sync [counts] more at each SYNC of the window, for drift_ramp_syncs SYNCs
+  /// (0: the whole window), and keeps the offset it reached for the rest of the window
+  int drift_byte = 0;
+  std::int64_t drift_counts_per_sync = 0;
+  std::int64_t drift_ramp_syncs = 0;
   bool rtr = false, extended = false, fd = false;  ///< kFlags
   std::uint32_t inject_id = 0;                     ///< kInject: the frame
   bool inject_error = false;  ///< kInject: an error frame (inject_id: its CAN_ERR class bits)
