@@ -92,8 +92,8 @@ MAX_PREDICTION_ERROR_M = float(_RIG["supervisor"]["max_prediction_error_m"])
 # settled on the new measurement: with the disturbance observer below, leg 2 is back within its
 # rest motion about 15 cycles after the ramp, results/faults/s22-16c/case-16.png, 2026-12-22).
 DRIFT_NODE, DRIFT_STEP_M, DRIFT_SYNCS = 2, 25e-6, 40
-POSE_NAMES = ("x", "y", "z", "alpha", "beta", "gamma")
 DRIFT_WINDOW, DRIFT_SETTLE = 25, 30
+POSE_NAMES = ("x", "y", "z", "alpha", "beta", "gamma")
 # With the disturbance observer: without integral action the law settles off its reference
 # wherever its model is wrong, and a drifted length is a wrong geometry (1.6 mm of leg 2 and 0.5
 # mm of the estimated z off for a 1 mm drift, results/faults/s22-16, 2026-12-22), so where the
@@ -213,8 +213,9 @@ class Expect:
     # closes must be what the model gives for the brake's closing time (free_leg_band).
     free_leg: int | None = None
     # A drift the master cannot see (case 16): (node, its total drift [m]). The law follows the
-    # drifting measurement, so that leg's true length moves by minus the drift and the lengths
-    # the controller measures do not (drift_effect checks both).
+    # drifting measurement, so that leg's true length moves by minus the drift, the lengths the
+    # controller measures do not, and the platform goes where the model's forward kinematics
+    # puts the drifted lengths (drift_effect measures all three).
     drift: tuple[int, float] | None = None
 
 
@@ -1064,8 +1065,9 @@ class Result:
     free_leg_why: str = ""
     brake_slips: int = 0
     # Expect.drift (drift_effect): the changes [m] of the drifting leg's true and measured
-    # lengths and the largest of the other legs' true ones, each with its tolerance [m], and the
-    # origin's true shift [m]; None where the run has too few cycles before or after
+    # lengths and the largest of the other legs' true ones, each with its tolerance [m], the
+    # origin's true shift and the model's [m], the pose component furthest off the model's
+    # and its tolerance [m or rad]; None where the run has too few cycles before or after
     drift: dict[str, float] | None = None
     recovered: bool | None = None
     kernel_drops: int = 0
