@@ -13,16 +13,8 @@ void put16(Frame& f, std::size_t at, std::uint16_t v) {
   f.data[at] = static_cast<std::uint8_t>(v);
   f.data[at + 1] = static_cast<std::uint8_t>(v >> 8);
 }
-void put32(Frame& f, std::size_t at, std::uint32_t v) {
-  for (std::size_t i = 0; i < 4; ++i) f.data[at + i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
 std::uint16_t get16(const Frame& f, std::size_t at) {
   return static_cast<std::uint16_t>(f.data[at] | (f.data[at + 1] << 8));
-}
-std::uint32_t get32(const Frame& f, std::size_t at) {
-  std::uint32_t v = 0;
-  for (std::size_t i = 0; i < 4; ++i) v |= static_cast<std::uint32_t>(f.data[at + i]) << (8 * i);
-  return v;
 }
 
 Frame make(std::uint32_t id, std::uint8_t len) {
@@ -60,6 +52,15 @@ bool validNmtState(std::uint8_t s) {
 }
 
 }  // namespace
+
+std::uint32_t getLe32(const Frame& f, std::size_t at) {
+  std::uint32_t v = 0;
+  for (std::size_t i = 0; i < 4; ++i) v |= static_cast<std::uint32_t>(f.data[at + i]) << (8 * i);
+  return v;
+}
+void putLe32(Frame& f, std::size_t at, std::uint32_t v) {
+  for (std::size_t i = 0; i < 4; ++i) f.data[at + i] = static_cast<std::uint8_t>(v >> (8 * i));
+}
 
 const char* toString(CodecError e) {
   switch (e) {
@@ -170,7 +171,7 @@ Result<Frame> encode(const Tpdo1& m) {
   if (!driveNode(m.node)) return CodecError::kBadNode;
   Frame f = make(cob::kTpdo1 + m.node, 6);
   put16(f, 0, m.statusword);
-  put32(f, 2, static_cast<std::uint32_t>(m.position));
+  putLe32(f, 2, static_cast<std::uint32_t>(m.position));
   return f;
 }
 
@@ -187,7 +188,7 @@ Result<Frame> encode(const Tpdo2& m, bool fd) {
   Frame f = make(cob::kTpdo2 + m.node, 6);
   f.fd = fd;
   f.brs = fd;
-  put32(f, 0, static_cast<std::uint32_t>(m.velocity));
+  putLe32(f, 0, static_cast<std::uint32_t>(m.velocity));
   put16(f, 4, static_cast<std::uint16_t>(m.force));
   return f;
 }
@@ -215,7 +216,7 @@ Result<Frame> encode(const Sdo& m) {
   }
   put16(f, 1, m.index);
   f.data[3] = m.subindex;
-  put32(f, 4, (m.kind == SdoKind::kUpload || m.kind == SdoKind::kDownloadAck) ? 0 : m.value);
+  putLe32(f, 4, (m.kind == SdoKind::kUpload || m.kind == SdoKind::kDownloadAck) ? 0 : m.value);
   return f;
 }
 
@@ -262,7 +263,7 @@ Result<Tpdo1> decodeTpdo1(const Frame& f) {
   if (auto e = checkClassic(f, 6)) return *e;
   const auto n = nodeOf(f, cob::kTpdo1);
   if (!n) return CodecError::kUnknownCobId;
-  return Tpdo1{*n, get16(f, 0), static_cast<std::int32_t>(get32(f, 2))};
+  return Tpdo1{*n, get16(f, 0), static_cast<std::int32_t>(getLe32(f, 2))};
 }
 
 Result<Rpdo1> decodeRpdo1(const Frame& f) {
@@ -276,7 +277,8 @@ Result<Tpdo2> decodeTpdo2(const Frame& f) {
   if (auto e = checkClassic(f, 6, /*fd_allowed=*/true)) return *e;
   const auto n = nodeOf(f, cob::kTpdo2);
   if (!n) return CodecError::kUnknownCobId;
-  return Tpdo2{*n, static_cast<std::int32_t>(get32(f, 0)), static_cast<std::int16_t>(get16(f, 4))};
+  return Tpdo2{*n, static_cast<std::int32_t>(getLe32(f, 0)),
+               static_cast<std::int16_t>(get16(f, 4))};
 }
 
 Result<Sdo> decodeSdo(const Frame& f) {
@@ -294,7 +296,7 @@ Result<Sdo> decodeSdo(const Frame& f) {
   const std::uint8_t cs = f.data[0];
   m.index = get16(f, 1);
   m.subindex = f.data[3];
-  const std::uint32_t payload = get32(f, 4);
+  const std::uint32_t payload = getLe32(f, 4);
   const std::uint8_t ccs = cs >> 5;  // client/server command specifier
   if (cs == 0x80) {
     m.kind = SdoKind::kAbort;

@@ -178,17 +178,14 @@ TEST(FaultBridge, DriftAddsAGrowingOffsetToAPositionThenKeepsIt) {
   std::vector<std::int32_t> seen;
   for (int k = 1; k <= 8; ++k) {
     rg.sync();  // SYNC k
-    const auto v = static_cast<std::uint32_t>(truth);
-    rg.fromPlant(
-        frame(0x182, {0x27, 0x06, static_cast<std::uint8_t>(v), static_cast<std::uint8_t>(v >> 8),
-                      static_cast<std::uint8_t>(v >> 16), static_cast<std::uint8_t>(v >> 24)}));
+    rg.fromPlant(*can::encode(can::Tpdo1{2, 0x0627, truth}));
     rg.fromPlant(frame(0x182, {0x27, 0x06, 1}));  // too short for the field: forwarded as it is
     const auto c = rg.atController();
     ASSERT_EQ(c.size(), 2u);
-    EXPECT_EQ(c[0].data[0], 0x27);
-    EXPECT_EQ(c[0].data[1], 0x06) << "only the field changes";
-    seen.push_back(static_cast<std::int32_t>(c[0].data[2] | c[0].data[3] << 8 | c[0].data[4] << 16 |
-                                             static_cast<std::uint32_t>(c[0].data[5]) << 24));
+    const auto got = can::decodeTpdo1(c[0]);
+    ASSERT_TRUE(got.ok());
+    EXPECT_EQ(got->statusword, 0x0627) << "only the field changes";
+    seen.push_back(got->position);
     EXPECT_EQ(c[1], frame(0x182, {0x27, 0x06, 1}));
   }
   EXPECT_EQ(seen, (std::vector<std::int32_t>{1, -2, -5, -8, -8, -8, 1, 1}));

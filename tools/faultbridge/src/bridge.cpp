@@ -213,12 +213,10 @@ void Bridge::onFrame(Side from, const can::Frame& in, std::int64_t now_ns) {
           std::int64_t steps = stats_.syncs - r.from_sync + 1;
           if (r.drift_ramp_syncs > 0) steps = std::min(steps, r.drift_ramp_syncs);
           const auto b = static_cast<std::size_t>(r.drift_byte);
-          std::uint32_t v = 0;
-          for (std::size_t j = 0; j < 4; ++j)
-            v |= static_cast<std::uint32_t>(f.data[b + j]) << (8 * j);
-          v += static_cast<std::uint32_t>(steps * r.drift_counts_per_sync);  // wraps as the counter
-          for (std::size_t j = 0; j < 4; ++j)
-            f.data[b + j] = static_cast<std::uint8_t>(v >> (8 * j));
+          // wraps as the counter does
+          can::putLe32(
+              f, b,
+              can::getLe32(f, b) + static_cast<std::uint32_t>(steps * r.drift_counts_per_sync));
           applied(rule, to_plant, f.id, now_ns);
         }
         break;

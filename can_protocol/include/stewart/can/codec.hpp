@@ -14,6 +14,11 @@ const char* sdoAbortText(std::uint32_t code);
 /// "nmt", "sync", "emcy", "heartbeat", "tpdo1", "rpdo1", "tpdo2" or "sdo".
 const char* kindName(const Message& m);
 
+/// A little-endian 32-bit field of a frame's data from byte `at` (CANopen's byte order); the
+/// caller checks that `at + 4 <= f.len`.
+std::uint32_t getLe32(const Frame& f, std::size_t at);
+void putLe32(Frame& f, std::size_t at, std::uint32_t v);
+
 Result<Frame> encode(const Nmt& m);
 Result<Frame> encode(const Sync& m);
 Result<Frame> encode(const Emcy& m);
