@@ -104,12 +104,14 @@ GUEST_RT = {
     "rpdo_timeout_periods": "0",
     "drive_consumer_time_ms": "2000",
 }
-# A peer slower to answer: a Python master in the guest answers a SYNC 12-15 ms late (its six
-# TPDOs take one interpreter pass): at 50 Hz it gets 16 ms to answer (the tick computes in ~1 ms,
-# the RPDOs take 0.6 ms of bus) and a tolerance of 4 late cycles in a row. A lower rate is no way
-# out: at 25 Hz (omega_r T = 1.4) the controller's prediction diverges even against fixed
-# positions. If the peer is late more often than that, the supervisor's quick stop is the right
-# answer: a test then checks that it was justified and does its other checks on the cycles before.
+# A peer slower to answer: Python drives in the guest (tests/python/mini_drives.py) answer a SYNC
+# 2.3-3.5 ms after it at the median but up to 16.9 ms (10 runs; p50 5.2-8.1 ms while they built
+# each answer in the interpreter; docs/timing.md): at 50 Hz they get 16 ms to answer (the tick
+# computes in ~1 ms, the RPDOs take 0.6 ms of bus) and a tolerance of 4 late cycles in a row.
+# A lower rate is no way out: at 25 Hz (omega_r T = 1.4) the controller's prediction diverges
+# even against fixed positions. If the peer is late more often than that, the supervisor's quick
+# stop is the right answer: a test then checks that it was justified and does its other checks
+# on the cycles before.
 GUEST_RT_SLOW_PEER = {**GUEST_RT, "drive_response_s": "0.016", "missing_tpdo_cycles": "5"}
 # The same holds for the rig behind stewart-faultbridge, which every TPDO crosses twice (SYNC out,
 # TPDO back; p50 1.6 ms, p99 12.5 ms each in the guest, docs/benchmarks.md): the fault catalog
