@@ -190,9 +190,9 @@ class MiniDrives:
 # The drives' thread at the highest nice level, not SCHED_FIFO: ahead of pytest's own thread and
 # the guest's housekeeping, and always behind the controller (SCHED_FIFO 80, firmware/linux).
 # Made SCHED_FIFO 70, it shares the kernel's real-time throttling (sched_rt_runtime_us) with the
-# controller, and at boot it answers SDOs as fast as it can: in the one run of 28 with it where
-# the controller woke 154 ms late (in its second cycle, just after the boot), that was not ruled
-# out as the cause.
+# controller, and at boot it answers SDOs as fast as it can: in the one of 23 unshared guest runs
+# with it where the controller woke 154 ms late (in its second cycle, just after the boot), that
+# was not ruled out as the cause.
 DRIVE_THREAD_NICE = -20
 
 

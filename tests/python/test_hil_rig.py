@@ -160,7 +160,7 @@ def test_controller_boots_configures_and_enables_python_drives(can_bus, processe
     # The master's heartbeat: polled once per cycle before its SYNC, so each leaves within the
     # cycle after it is due: late by less than 2 T (one period, plus the poll's place in a cycle
     # that starts before the next grid point), plus the run's latest wake-up (a cycle that starts
-    # late polls late: 154 ms once in 28 guest runs, in the second cycle); the mean interval is
+    # late polls late: 154 ms once in 38 guest runs, in the second cycle); the mean interval is
     # 100 ms within that / count.
     hb = np.array([f.timestamp for f in frames if f.arbitration_id == 0x77F])
     assert all(f.data[0] == 0x05 for f in frames if f.arbitration_id == 0x77F)
@@ -231,7 +231,7 @@ def test_controller_boots_configures_and_enables_python_drives(can_bus, processe
     # docs/timing.md). Their lateness is shown above to be theirs; then the settled cycles there
     # are checked, and the shortfall is printed, not failed: the peer's speed is not the
     # controller's. The drives now answer a SYNC first, from frames built once, in a thread at
-    # nice -20 (mini_drives), which on an unshared guest leaves about 250-280 settled cycles.
+    # nice -20 (mini_drives), which on an unshared guest left 261-284 settled cycles (10 runs).
     if len(settled) < 50:
         print(f"only {len(settled)} settled cycles: the drives were late in the others")
     f = legs(settled, "f_cmd").reshape(-1, len(LEGS))  # (0, 6) when none settled
