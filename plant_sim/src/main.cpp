@@ -20,6 +20,7 @@
 #include "stewart/cli/cli.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/plant/bus_timing.hpp"
+#include "stewart/plant/loop_stats.hpp"
 #include "stewart/plant/plant.hpp"
 #include "stewart_lcm/plant_truth_t.hpp"
 
@@ -141,6 +142,8 @@ void publish(lcm::LCM& lc, plant::Plant& p, std::int64_t seq) {
     m.brake_state[i] = static_cast<std::int8_t>(t.brake[static_cast<std::size_t>(i)]);
     m.brake_force_n[i] = t.brake_force_N(i);
   }
+  m.lag_s = t.lag_s;
+  m.slipped_s = t.slipped_s;
   m.kinetic_j = t.kinetic_J;
   m.potential_j = t.potential_J;
   lc.publish("PLANT_TRUTH", &m);
@@ -148,7 +151,7 @@ void publish(lcm::LCM& lc, plant::Plant& p, std::int64_t seq) {
 
 void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
              const can::TransportStats& ts, const plant::BusTimedTransport* timed,
-             std::int64_t published) {
+             std::int64_t published, const plant::LoopStats& loop) {
   const auto& s = p.stats();
   nlohmann::ordered_json j = {
       {"mode", config::toString(rig.plant.mode)},
@@ -161,6 +164,14 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
       {"cycle_mismatch", s.cycle_mismatch},
       {"realtime_lag_max_s", s.realtime_lag_max_s},
       {"timers_caught_up", s.timers_caught_up},
+      {"pass_substeps", p.passSubsteps()},
+      {"max_lag_s", p.maxLagS()},
+      {"passes_behind", s.passes_behind},
+      {"syncs_sampled_behind", s.syncs_sampled_behind},
+      {"sync_sample_lag_max_s", s.sync_sample_lag_max_s},
+      {"realtime_slips", s.realtime_slips},
+      {"realtime_slipped_s", s.realtime_slipped_s},
+      {"overrun_episodes", s.overrun_episodes},
       {"sync_read_delay_max_s", s.sync_read_delay_max_s},
       {"sync_read_delay_mean_s",
        s.syncs ? s.sync_read_delay_sum_s / static_cast<double>(s.syncs) : 0.0},
@@ -177,6 +188,25 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
       {"kernel_drops", ts.kernel_drops},
       {"error_frames", ts.error_frames},
   };
+  {
+    // How long a pass of the loop kept the drives away from the bus, and what ran in the
+    // longest (docs/plant.md, "Loop latency").
+    const auto ms = [](std::int64_t ns) { return static_cast<double>(ns) / 1e6; };
+    const plant::PassParts& m = loop.maxParts();
+    j["loop"] = {{"passes", loop.passes()},
+                 {"busy_p50_ms", ms(loop.quantileNs(0.5))},
+                 {"busy_p99_ms", ms(loop.quantileNs(0.99))},
+                 {"busy_max_ms", ms(loop.maxNs())},
+                 {"max_pass",
+                  {{"frames", m.frames},
+                   {"syncs", m.syncs},
+                   {"substeps", m.substeps},
+                   {"physics_ms", m.physics_s * 1e3},
+                   {"frames_ms", ms(m.frames_ns)},
+                   {"poll_ms", ms(m.poll_ns)},
+                   {"publish_ms", ms(m.publish_ns)},
+                   {"release_ms", ms(m.release_ns)}}}};
+  }
   if (timed) {
     const auto& b = timed->timingStats();
     j["bus_timing_late_p50_us"] = b.lateQuantileUs(0.5);
@@ -294,46 +324,73 @@ int run(const Options& o) {
     p.onFrame(fr, t_ns, arrival_ns);
   };
   can::Frame f;
+  // A pass runs from a wait's return to the next wait: the time the drives were away from the
+  // bus. Its parts are timed to say what ran in the longest.
+  plant::LoopStats loop;
+  plant::PassParts parts;
+  std::int64_t pass_start_ns = nowNs();
+  std::uint64_t pass_substeps0 = p.stats().substeps;
+  double pass_t0_s = p.time();
+  const auto timed_part = [](std::int64_t& sum_ns, auto&& fn) {
+    const std::int64_t t = nowNs();
+    fn();
+    sum_ns += nowNs() - t;
+  };
   while (!g_stop) {
     std::int64_t now = nowNs();
     if (now >= end_ns) break;
     if (timed) {
-      // Busy-wait for a release that is close: a sleep would wake up too late in a guest.
-      while (timed->nextRelease() - now < kSpinNs && timed->nextRelease() > now) now = nowNs();
-      timed->pump(now);
+      timed_part(parts.release_ns, [&] {
+        // Busy-wait for a release that is close: a sleep would wake up too late in a guest.
+        while (timed->nextRelease() - now < kSpinNs && timed->nextRelease() > now) now = nowNs();
+        timed->pump(now);
+      });
     }
     std::int64_t deadline = std::min(p.nextDeadline(), end_ns);
     if (timed) deadline = std::min(deadline, timed->nextRelease() - kSpinNs);
+    parts.substeps = p.stats().substeps - pass_substeps0;
+    parts.physics_s = p.time() - pass_t0_s;
+    now = nowNs();
+    loop.record(now - pass_start_ns, parts);
     const std::int64_t wait = std::clamp<std::int64_t>(deadline - now, 0, kMaxWaitNs);
     can::ReceiveStatus st = bus.receive(f, std::chrono::nanoseconds(wait));
     now = nowNs();
+    pass_start_ns = now;
+    parts = {};
+    pass_substeps0 = p.stats().substeps;
+    pass_t0_s = p.time();
     if (st == can::ReceiveStatus::kNetworkDown) {
       std::fprintf(stderr, "stewart-plant: error: %s went down\n", iface.c_str());
-      summary(o, rig, p, bus.stats(), timed ? &*timed : nullptr, published);
+      summary(o, rig, p, bus.stats(), timed ? &*timed : nullptr, published, loop);
       return 1;
     }
     if (timed) timed->setNow(now);
-    if (st == can::ReceiveStatus::kFrame && !f.error) handle(f, now);
-    // Everything already queued before the drives judge their timeouts: a real drive sees a
-    // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while the
-    // plant integrated counts before the consumer and SYNC timeouts are checked. Bounded: a
-    // babbling bus cannot starve the loop.
-    // Each frame at the time it was read, never earlier: a frame may have arrived after the
-    // first one's `now` (bus timing releases a drive's answer from its receive time; an early
-    // stamp made a TPDO 26 us earlier than a real bus allows, test_bus_timing_*).
-    for (int k = 0; st == can::ReceiveStatus::kFrame && k < kDrainMax; ++k) {
-      st = bus.receive(f, std::chrono::nanoseconds::zero());
-      if (st != can::ReceiveStatus::kFrame) break;
-      now = nowNs();
-      if (timed) timed->setNow(now);
-      if (!f.error) handle(f, now);
-    }
+    const std::uint64_t syncs0 = p.stats().syncs;
+    timed_part(parts.frames_ns, [&] {
+      if (st == can::ReceiveStatus::kFrame) ++parts.frames;
+      if (st == can::ReceiveStatus::kFrame && !f.error) handle(f, now);
+      // Everything already queued before the drives judge their timeouts: a real drive sees a
+      // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while
+      // the plant integrated counts before the consumer and SYNC timeouts are checked.
+      // Bounded: a babbling bus cannot starve the loop. Each frame at the time it was read,
+      // never earlier: a frame may have arrived after the first one's `now` (bus timing
+      // releases a drive's answer from its receive time).
+      for (int k = 0; st == can::ReceiveStatus::kFrame && k < kDrainMax; ++k) {
+        st = bus.receive(f, std::chrono::nanoseconds::zero());
+        if (st != can::ReceiveStatus::kFrame) break;
+        ++parts.frames;
+        now = nowNs();
+        if (timed) timed->setNow(now);
+        if (!f.error) handle(f, now);
+      }
+    });
+    parts.syncs = p.stats().syncs - syncs0;
     if (st == can::ReceiveStatus::kNetworkDown) continue;  // reported at the next receive
-    p.poll(now);
-    if (timed) timed->pump(nowNs());
-    if (p.takeCycle() && lc) publish(*lc, p, published++);
+    timed_part(parts.poll_ns, [&] { p.poll(now); });
+    if (timed) timed_part(parts.release_ns, [&] { timed->pump(nowNs()); });
+    if (p.takeCycle() && lc) timed_part(parts.publish_ns, [&] { publish(*lc, p, published++); });
   }
-  summary(o, rig, p, bus.stats(), timed ? &*timed : nullptr, published);
+  summary(o, rig, p, bus.stats(), timed ? &*timed : nullptr, published, loop);
   return 0;
 }
 

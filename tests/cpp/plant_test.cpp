@@ -17,6 +17,7 @@
 #include "stewart/config/config.hpp"
 #include "stewart/control/ctc.hpp"
 #include "stewart/plant/bus_timing.hpp"
+#include "stewart/plant/loop_stats.hpp"
 
 namespace stewart::plant {
 namespace {
@@ -41,7 +42,11 @@ config::Scenario scenario(const std::string& text, const std::string& name) {
 class Rig {
  public:
   explicit Rig(const config::RigConfig& r, const config::Scenario& sc = {}, bool lockstep = true)
-      : cfg_(r), master_(bus_.attach(1024)), ep_(bus_.attach(1024)), plant_(r, sc, lockstep, ep_) {
+      : cfg_(r),
+        lockstep_(lockstep),
+        master_(bus_.attach(1024)),
+        ep_(bus_.attach(1024)),
+        plant_(r, sc, lockstep, ep_) {
     plant_.powerOn(now_);
     for (std::uint8_t n = 1; n <= 6; ++n)
       for (const auto& w : test::rigPdoWrites(n))
@@ -77,7 +82,15 @@ class Rig {
                            const std::array<std::int16_t, 6>& pm) {
     for (std::size_t i = 0; i < 6; ++i)
       if (cws[i] != kNoRpdo) send(can::Rpdo1{static_cast<std::uint8_t>(i + 1), cws[i], pm[i]});
-    now_ += 2'000'000;
+    // Realtime: polled at each deadline up to the SYNC, as the process's loop wakes for them
+    // (one call integrates at most Plant::passSubsteps()).
+    const std::int64_t sync_ns = now_ + 2'000'000;
+    for (int k = 0; !lockstep_ && k < 100'000; ++k) {
+      const std::int64_t t = plant_.nextDeadline();
+      if (t >= sync_ns) break;
+      plant_.poll(std::max(t, now_));
+    }
+    now_ = sync_ns;
     counter_ = static_cast<std::uint8_t>(counter_ % can::kSyncCounterMax + 1);
     send(can::Sync{counter_});
     send(can::Heartbeat{can::kMasterNode, can::NmtState::kOperational});
@@ -109,6 +122,7 @@ class Rig {
 
  private:
   config::RigConfig cfg_;
+  bool lockstep_;
   can::MemoryBus bus_;
   can::MemoryEndpoint& master_;
   can::MemoryEndpoint& ep_;
@@ -523,7 +537,12 @@ GapRun syncGap(const config::RigConfig& r, bool woke_at_every_deadline) {
     if (t >= end) break;
     rg.plant().poll(t);
   }
-  rg.plant().poll(end);
+  // Back to back until caught up, as the process's loop does while its deadline has passed
+  // (one call integrates at most Plant::passSubsteps()).
+  for (int k = 0; k < 100'000; ++k) {
+    rg.plant().poll(end);
+    if (rg.plant().nextDeadline() > end) break;
+  }
   GapRun g{rg.plant().truth(), rg.plant().stats(), 0};
   for (int n = 1; n <= 6; ++n) g.sync_timeouts += rg.plant().drive(n).counters().sync_timeouts;
   return g;
@@ -540,10 +559,90 @@ TEST(Plant, ADriveTimerThatExpiredWhileThePlantWasAwayActsAtItsOwnTime) {
   EXPECT_EQ(woke.sync_timeouts, 6u);
   EXPECT_EQ(late.sync_timeouts, 6u);
   EXPECT_GE(late.stats.timers_caught_up, 1u);
+  EXPECT_EQ(late.stats.realtime_slips, 0u);  // the gap was caught up, not dropped
   EXPECT_EQ(late.stats.substeps, woke.stats.substeps);
   EXPECT_LT((late.truth.pose - woke.truth.pose).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT((late.truth.L - woke.truth.L).cwiseAbs().maxCoeff(), 1e-12);
   for (const auto s : late.truth.drive_state) EXPECT_NE(s, drive::State::kOperationEnabled);
+}
+
+TEST(LoopStats, QuantilesAreBucketEdgesAndTheMaxKeepsWhatRanInIt) {
+  LoopStats s;
+  EXPECT_EQ(s.quantileNs(0.99), 0);
+  PassParts big;
+  big.substeps = 56;
+  for (int k = 0; k < 98; ++k) s.record(20'000, {});  // 20 us: the first 50 us bucket
+  s.record(1'230'000, {});
+  s.record(30'500'000, big);
+  EXPECT_EQ(s.passes(), 100u);
+  EXPECT_EQ(s.quantileNs(0.5), 50'000);  // the upper edge of the 50 us bucket
+  EXPECT_EQ(s.quantileNs(0.985), 1'250'000);
+  EXPECT_EQ(s.quantileNs(1.0), 30'500'000);
+  EXPECT_EQ(s.maxNs(), 30'500'000);
+  EXPECT_EQ(s.maxParts().substeps, 56u);
+}
+
+TEST(Plant, OneRealtimePollIntegratesAtMostOnePassAndAFreezeIsCaughtUpWithoutASlip) {
+  // A 100 ms gap (the process descheduled) is caught up over several back-to-back calls, none
+  // integrating more than passSubsteps(): the drives are back on the bus after each. Falling
+  // behind by what a freeze left is no overrun: no slip, no EMCY.
+  config::RigConfig r = rig();
+  r.plant.sync_timeout_periods = 0;
+  Rig rg(r, {}, /*lockstep=*/false);
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  for (int k = 0; k < 5; ++k) rg.cycle(cw::kEnableOperation, pm);
+  rg.frames();
+  const std::int64_t end = rg.now() + 100'000'000;
+  int calls = 0;
+  for (; calls < 1000 && rg.plant().nextDeadline() <= end; ++calls) {
+    const std::uint64_t before = rg.plant().stats().substeps;
+    rg.plant().poll(end);
+    EXPECT_LE(rg.plant().stats().substeps - before,
+              static_cast<std::uint64_t>(rg.plant().passSubsteps()));
+  }
+  EXPECT_GE(calls, 100 / 2 / rg.plant().passSubsteps());  // 143 smooth substeps at least
+  EXPECT_NEAR(rg.plant().time(), 0.01 + 0.1, 1e-3);       // 5 cycles + 3 to enable: about 10 ms
+  EXPECT_GT(rg.plant().stats().passes_behind, 0u);
+  EXPECT_EQ(rg.plant().stats().realtime_slips, 0u);
+  for (const auto& f : rg.frames())
+    EXPECT_FALSE(can::decodeEmcy(f)) << "EMCY 0x" << std::hex << f.id;
+}
+
+TEST(Plant, PhysicsThatCannotKeepRealTimeSlipsAndTheDrivesSayItOnce) {
+  // Each call's wall time runs 20 ms ahead while a call integrates at most passSubsteps() (9
+  // smooth substeps, 6.3 ms): the lag grows by over 13 ms a call, past maxLagS() (one 2 ms
+  // period with the SYNC watchdog off) at the second call. The plant drops its lag (a slip),
+  // and every drive sends EMCY 0xFF01 with the manufacturer bit, once for the whole episode.
+  config::RigConfig r = rig();
+  r.plant.sync_timeout_periods = 0;
+  Rig rg(r, {}, /*lockstep=*/false);
+  const auto pm = rg.holding();
+  rg.enable(pm);
+  for (int k = 0; k < 5; ++k) rg.cycle(cw::kEnableOperation, pm);
+  rg.frames();
+  std::int64_t t = rg.now();
+  for (int k = 0; k < 20; ++k) {
+    t += 20'000'000;
+    const std::uint64_t before = rg.plant().stats().substeps;
+    rg.plant().poll(t);
+    ASSERT_LE(rg.plant().stats().substeps - before,
+              static_cast<std::uint64_t>(rg.plant().passSubsteps()));
+  }
+  const PlantStats& s = rg.plant().stats();
+  EXPECT_GE(s.realtime_slips, 5u);
+  EXPECT_EQ(s.overrun_episodes, 1u);
+  EXPECT_GT(s.realtime_slipped_s, 0.2);
+  EXPECT_DOUBLE_EQ(rg.plant().truth().slipped_s, s.realtime_slipped_s);
+  std::array<int, 6> overruns{};
+  for (const auto& f : rg.frames()) {
+    // (The master's heartbeat stops with the test's cycles: its consumer timeouts, 0x8130.)
+    const auto e = can::decodeEmcy(f);
+    if (!e || e->error_code != drive::emcy::kPhysicsOverrun) continue;
+    EXPECT_EQ(e->error_register & 0x81, 0x81);  // generic and manufacturer specific
+    ++overruns[static_cast<std::size_t>(e->node - 1)];
+  }
+  for (int n : overruns) EXPECT_EQ(n, 1);
 }
 
 /// Six drives holding the platform at rest, then a quick stop of all six (a reaction of the

@@ -16,6 +16,7 @@ namespace abort = can::sdo_abort;
 
 constexpr std::int64_t kMs = 1'000'000;
 constexpr std::uint8_t kRegGeneric = 0x01, kRegCommunication = 0x10, kRegProfile = 0x20;
+constexpr std::uint8_t kRegManufacturer = 0x80;
 constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
 
 bool inRange(std::uint16_t i, std::uint16_t base) {
@@ -558,6 +559,18 @@ void Drive::onSdo(const can::Frame& f, std::int64_t now_ns) {
 
 void Drive::poll(std::int64_t now_ns) {
   if (!powered_) return;
+  heartbeatIfDue(now_ns);
+  pollWatchdogs(now_ns);
+  eventTpdos(now_ns);
+}
+
+void Drive::pollSends(std::int64_t now_ns) {
+  if (!powered_) return;
+  heartbeatIfDue(now_ns);
+  eventTpdos(now_ns);
+}
+
+void Drive::heartbeatIfDue(std::int64_t now_ns) {
   const std::int64_t hb_ms = od_.get(obj::kProducerHeartbeat);
   if (hb_ms > 0 && now_ns >= next_heartbeat_ns_) {
     if (!heartbeat_muted_) {
@@ -567,8 +580,11 @@ void Drive::poll(std::int64_t now_ns) {
     next_heartbeat_ns_ += hb_ms * kMs;
     if (next_heartbeat_ns_ <= now_ns) next_heartbeat_ns_ = now_ns + hb_ms * kMs;  // no bursts
   }
-  pollWatchdogs(now_ns);
-  eventTpdos(now_ns);
+}
+
+void Drive::reportOverrun() {
+  if (!powered_ || (nmt_ != NmtState::kPreOperational && nmt_ != NmtState::kOperational)) return;
+  reportError(emcy::kPhysicsOverrun, 0, kRegManufacturer);
 }
 
 void Drive::pollWatchdogs(std::int64_t now_ns) {

@@ -503,11 +503,17 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns, std::int64_t arriv
       // the platform's motion over that delay read as a measurement error, different in each
       // cycle), and the commands it releases start there. Physics already past the arrival
       // (the process integrated before it read the frame) samples where it is.
+      // At most one pass of physics (passSubsteps): a plant that cannot reach the arrival
+      // within it samples where its physics is, and says how far behind (Truth::lag_s).
       const double delay_s = static_cast<double>(now_ns - arrival_ns) * 1e-9;
       stats_.sync_read_delay_max_s = std::max(stats_.sync_read_delay_max_s, delay_s);
       stats_.sync_read_delay_sum_s += delay_s;
-      poll(arrival_ns);
-      advanceTo(std::max(t_s_, static_cast<double>(arrival_ns - release_ns_) * 1e-9));
+      const bool reached = pollRealtime(arrival_ns);
+      const double arrival_s = static_cast<double>(arrival_ns - release_ns_) * 1e-9;
+      if (reached) advanceTo(std::max(t_s_, arrival_s));
+      sample_lag_s_ = std::max(0.0, arrival_s - t_s_);
+      if (!reached) ++stats_.syncs_sampled_behind;
+      stats_.sync_sample_lag_max_s = std::max(stats_.sync_sample_lag_max_s, sample_lag_s_);
       now_ns_ = now_ns;
     }
   }
@@ -547,7 +553,7 @@ void Plant::onSync(std::uint8_t counter, std::int64_t now_ns, std::int64_t arriv
   cycle_ = true;
 }
 
-void Plant::integrateTo(std::int64_t now_ns) {
+bool Plant::integrateTo(std::int64_t now_ns, int& budget) {
   const double target = static_cast<double>(now_ns - release_ns_) * 1e-9;
   stats_.realtime_lag_max_s = std::max(stats_.realtime_lag_max_s, target - t_s_ - stepSize());
   for (;;) {
@@ -557,36 +563,105 @@ void Plant::integrateTo(std::int64_t now_ns) {
     // the constraint, and the platform moved 0.35 mm where lockstep moved 0.45 µm (plant_test
     // ARealtimeQuickStopEndsItsRampsAtTheirEndsAsLockstepDoes).
     const double h = std::min(stepSize(), nextRampEnd() - t_s_);
-    if (t_s_ + h > target + 1e-12) break;
+    if (t_s_ + h > target + 1e-12) return true;
+    if (budget <= 0) return false;
     substep(h);
+    --budget;
   }
+}
+
+double Plant::periodS() const {
+  // 0x1006 of drive 1 (the one lockstep counts), never shorter than one substep (0: not set).
+  return std::max(static_cast<double>(drives_[0].cyclePeriodNs()) * 1e-9, rig_.plant.substep_s);
+}
+
+int Plant::passSubsteps() const {
+  // One period of smooth substeps, plus one for each leg whose quick stop ramp ends inside a
+  // substep and splits it (advanceTo): a plant that keeps up never runs out of it at a SYNC.
+  return static_cast<int>(std::ceil(periodS() / rig_.plant.substep_s - 1e-9)) + 6;
+}
+
+double Plant::maxLagS() const {
+  return std::max(1, rig_.plant.sync_timeout_periods) * periodS();
+}
+
+void Plant::judgeLag(std::int64_t now_ns, bool behind) {
+  const auto max_lag_ns = static_cast<std::int64_t>(std::llround(maxLagS() * 1e9));
+  if (!behind) {
+    behind_ = false;
+    // An overrun episode ends once the physics has kept up for the time it may lag.
+    if (overrun_reported_ && now_ns - caught_up_since_ns_ > max_lag_ns) overrun_reported_ = false;
+    return;
+  }
+  ++stats_.passes_behind;
+  caught_up_since_ns_ = now_ns;
+  const double lag_s = static_cast<double>(now_ns - release_ns_) * 1e-9 - t_s_;
+  if (!behind_) {
+    behind_ = true;
+    behind_lag0_s_ = lag_s;
+  }
+  // Behind by what a freeze of the process left (it catches up) is not an overrun; falling a
+  // further maxLagS() behind while integrating without pause is: the physics costs more than
+  // the wall time it simulates. It drops its lag (from here it runs that much behind the wall
+  // clock), and the drives say so once per episode.
+  if (lag_s - behind_lag0_s_ <= maxLagS()) return;
+  release_ns_ += static_cast<std::int64_t>(std::llround(lag_s * 1e9));
+  ++stats_.realtime_slips;
+  stats_.realtime_slipped_s += lag_s;
+  behind_ = false;
+  if (!overrun_reported_) {
+    overrun_reported_ = true;
+    ++stats_.overrun_episodes;
+    for (auto& d : drives_) d.reportOverrun();
+  }
+}
+
+bool Plant::pollRealtime(std::int64_t now_ns) {
+  // A drive timer that expired while this process was away (the guest descheduled it) acts
+  // at its own time, as in a drive that never stopped: the physics up to it, then the drive
+  // (a SYNC watchdog's quick stop starts where it would have, not at the start of the gap
+  // nor at its end). The substeps are the same as in one pass: whole ones up to each time.
+  // What a drive sends on a schedule (heartbeats, event TPDOs) goes out once at `now_ns`,
+  // not as a burst of what the gap missed. Bounded twice: a timer that does not move on after
+  // its poll cannot hold the loop, and one call integrates at most passSubsteps(); a timer
+  // the physics has not reached then waits for a later call.
+  int budget = passSubsteps();
+  bool reached = true;
+  for (int k = 0; k < kMaxTimersPerPoll; ++k) {
+    std::int64_t due = kNever;
+    for (const auto& d : drives_) due = std::min(due, d.nextWatchdogDeadline());
+    due = std::max(due, release_ns_ + static_cast<std::int64_t>(std::llround(t_s_ * 1e9)));
+    if (due >= now_ns) break;
+    if (!integrateTo(due, budget)) {
+      reached = false;
+      break;
+    }
+    now_ns_ = due;
+    for (auto& d : drives_) d.pollWatchdogs(due);
+    takeCommands();
+    ++stats_.timers_caught_up;
+  }
+  now_ns_ = now_ns;
+  for (auto& d : drives_) {
+    if (reached)
+      d.poll(now_ns);
+    else
+      d.pollSends(now_ns);
+  }
+  takeCommands();
+  if (reached) reached = integrateTo(now_ns, budget);
+  judgeLag(now_ns, !reached);
+  return reached;
 }
 
 void Plant::poll(std::int64_t now_ns) {
   if (released_ && !lockstep_) {
-    // A drive timer that expired while this process was away (the guest descheduled it) acts
-    // at its own time, as in a drive that never stopped: the physics up to it, then the drive
-    // (a SYNC watchdog's quick stop starts where it would have, not at the start of the gap
-    // nor at its end). The substeps are the same as in one pass: whole ones up to each time.
-    // What a drive sends on a schedule (heartbeats, event TPDOs) goes out once at `now_ns`,
-    // not as a burst of what the gap missed. Bounded: a timer that does not move on after its
-    // poll cannot hold the loop.
-    for (int k = 0; k < kMaxTimersPerPoll; ++k) {
-      std::int64_t due = kNever;
-      for (const auto& d : drives_) due = std::min(due, d.nextWatchdogDeadline());
-      due = std::max(due, release_ns_ + static_cast<std::int64_t>(std::llround(t_s_ * 1e9)));
-      if (due >= now_ns) break;
-      integrateTo(due);
-      now_ns_ = due;
-      for (auto& d : drives_) d.pollWatchdogs(due);
-      takeCommands();
-      ++stats_.timers_caught_up;
-    }
+    pollRealtime(now_ns);
+    return;
   }
   now_ns_ = now_ns;
   for (auto& d : drives_) d.poll(now_ns);
   takeCommands();
-  if (released_ && !lockstep_) integrateTo(now_ns);
 }
 
 std::int64_t Plant::nextDeadline() const {
@@ -602,6 +677,8 @@ Truth Plant::truth() {
   Truth o;
   o.t_s = t_s_;
   o.sync_arrival_ns = sync_arrival_ns_;
+  o.lag_s = sample_lag_s_;
+  o.slipped_s = stats_.realtime_slipped_s;
   o.pose = x_.pose;
   o.twist = x_.twist;
   o.L = d_.kin.L;

@@ -26,6 +26,9 @@ inline constexpr std::uint16_t kSyncLength = 0x8240;         ///< SYNC with an u
 inline constexpr std::uint16_t kRpdoTimeout = 0x8250;        ///< no RPDO for too many SYNCs
 inline constexpr std::uint16_t kPositionLimit = 0x8612;      ///< outside 0x607D while enabled
 inline constexpr std::uint16_t kDeviceHardware = 0x5000;     ///< a raised drive fault (default)
+/// Device specific (CiA 301's 0xFFxx): the emulation's physics cannot keep real time, so what
+/// the drive measures lags the bus (stewart-plant only; a real drive never sends it).
+inline constexpr std::uint16_t kPhysicsOverrun = 0xFF01;
 }  // namespace emcy
 
 /// Vendor byte 0 of the EMCY frames with code kCommunication.
@@ -95,6 +98,10 @@ class Drive {
   void poll(std::int64_t now_ns);
   /// The earliest time poll() has something to do [ns].
   std::int64_t nextDeadline() const;
+  /// What the drive sends on a schedule (its heartbeat, event TPDOs), without its watchdogs:
+  /// for a plant whose physics has not yet reached `now_ns`, whose watchdogs then act later at
+  /// their own time (pollWatchdogs).
+  void pollSends(std::int64_t now_ns);
   /// The timers that change what the drive does (heartbeat consumer, SYNC timeout, end of a
   /// quick stop, a reaction's completion), not what it sends on a schedule (its heartbeat and
   /// event TPDOs): for a plant that catches up on time it was not given, at each timer's time.
@@ -102,6 +109,9 @@ class Drive {
   /// The earliest time pollWatchdogs() has something to do [ns].
   std::int64_t nextWatchdogDeadline() const;
 
+  /// The emulation cannot keep real time (Plant): EMCY kPhysicsOverrun with the manufacturer
+  /// bit of 0x1001, in pre-operational and operational; no state change.
+  void reportOverrun();
   /// A drive fault (the scenario's "drive_fault", or the drive's own): EMCY, fault reaction.
   void raiseFault(std::uint16_t code, std::int64_t now_ns);
   /// The holding brake's feedback: closed (holding) or open. A stop on the ramp ends when it has
@@ -142,6 +152,8 @@ class Drive {
   /// Ends a quick stop or fault reaction whose time is up (transition 12 or 14).
   void endStopIfDue(std::int64_t now_ns, bool on_sync);
   void sendEmcy(std::uint16_t code, std::uint8_t reason);
+  /// The producer heartbeat 0x1017, if due.
+  void heartbeatIfDue(std::int64_t now_ns);
   /// TPDO k's payload from its mapping, into `f` (id and data).
   void buildTpdo(int k, can::Frame& f) const;
   void sendTpdo(int k, const can::Frame& f, std::int64_t now_ns);

@@ -37,6 +37,10 @@ struct Truth {
   std::array<drive::State, 6> drive_state{};
   std::array<BrakeState, 6> brake{};
   Vec6 brake_force_N = Vec6::Zero();  ///< force the brakes apply to the legs [N]
+  /// Realtime: how far the physics trailed the SYNC's arrival when the encoders latched (it
+  /// could not catch up within one pass, Plant::passSubsteps) [s]; 0 in lockstep
+  double lag_s = 0;
+  double slipped_s = 0;  ///< realtime: wall time the physics has dropped so far (PlantStats) [s]
 };
 
 struct PlantStats {
@@ -53,6 +57,15 @@ struct PlantStats {
   /// Realtime: from a SYNC's arrival on the bus (its kernel receive time) to when this process
   /// read it; the encoders latch at the arrival all the same (Plant::onFrame) [s]
   double sync_read_delay_max_s = 0, sync_read_delay_sum_s = 0;
+  /// Realtime, when the physics costs more than wall time: calls of poll() and SYNCs whose
+  /// catch-up ran out of its substeps (Plant::passSubsteps) with the physics still behind
+  std::uint64_t passes_behind = 0, syncs_sampled_behind = 0;
+  double sync_sample_lag_max_s = 0;  ///< the largest Truth::lag_s [s]
+  /// Slips: the physics fell a further maxLagS() behind while it integrated without pause, so
+  /// it dropped its lag (runs slower than wall time from there), and the drives sent EMCY
+  /// kPhysicsOverrun once per episode
+  std::uint64_t realtime_slips = 0, overrun_episodes = 0;
+  double realtime_slipped_s = 0;  ///< wall time dropped by the slips [s]
 };
 
 class Plant {
@@ -92,6 +105,15 @@ class Plant {
   const model::State& state() const { return x_; }
   double time() const { return t_s_; }
 
+  /// Realtime: the most RK4 substeps one call of poll() or one SYNC integrates: one period
+  /// 0x1006 of smooth motion (ceil(0x1006 / plant.substep_s)) plus one per leg for a ramp's
+  /// end. A plant that cannot keep up falls behind instead of keeping the drives off the bus.
+  int passSubsteps() const;
+  /// Realtime: how much further the physics may fall behind while it integrates without pause
+  /// before it slips: the drives' SYNC watchdog time (plant.sync_timeout_periods x 0x1006, one
+  /// period when the watchdog is off) [s].
+  double maxLagS() const;
+
   /// Encoder count of a leg length: round((L - zero) / resolution), saturated to i32.
   static std::int32_t encoderCount(double L_m, double zero_m, double resolution_m);
 
@@ -109,8 +131,15 @@ class Plant {
   void takeCommands();
   /// True while leg i follows its drive's quick stop ramp (a stop, the brake not yet closed).
   bool followsRamp(std::size_t i) const;
-  /// Realtime: whole substeps up to `now_ns`, each ending at a ramp's end inside it.
-  void integrateTo(std::int64_t now_ns);
+  /// Realtime: whole substeps up to `now_ns`, each ending at a ramp's end inside it, at most
+  /// `budget` of them (decremented); true if the physics got there.
+  bool integrateTo(std::int64_t now_ns, int& budget);
+  /// Realtime, after a poll(): judges the lag left (behind, slip, overrun EMCY).
+  void judgeLag(std::int64_t now_ns, bool behind);
+  /// The communication period the realtime limits scale with [s].
+  double periodS() const;
+  /// poll() of a released realtime plant; true if its physics reached `now_ns`.
+  bool pollRealtime(std::int64_t now_ns);
   /// The drive's standstill: one encoder count per communication period [m/s].
   double standstillSpeed(std::size_t i) const;
   /// Leg i's actuator force within the substep outside the ramp: its target through the
@@ -153,7 +182,12 @@ class Plant {
   double t_s_ = 0;
   bool released_ = false, cycle_ = false;
   std::int64_t release_ns_ = 0, now_ns_ = 0;
-  std::int64_t sync_arrival_ns_ = 0;  ///< Truth::sync_arrival_ns
+  std::int64_t sync_arrival_ns_ = 0;     ///< Truth::sync_arrival_ns
+  double sample_lag_s_ = 0;              ///< Truth::lag_s
+  bool behind_ = false;                  ///< the last poll() ended with the physics behind
+  double behind_lag0_s_ = 0;             ///< the lag when it began to be behind [s]
+  bool overrun_reported_ = false;        ///< the EMCY of this overrun episode is out
+  std::int64_t caught_up_since_ns_ = 0;  ///< since when poll() has kept up (ends an episode)
   Vec6 wrench_ = Vec6::Zero();
   Vec6 f_act_ = Vec6::Zero();  ///< actuator forces [N]
   std::array<drive::ForceCommand, 6> cmd_{};
