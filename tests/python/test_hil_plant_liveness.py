@@ -222,6 +222,16 @@ def test_plant_answers_sdo_and_beats_in_every_state(processes, monitor, tmp_path
     bound_ms = 2 * HEARTBEAT_MS + excess_ms
     hb_gap_ms = {n: max_gap_ms(within(hb[n])) for n in NODES}
     answered = [r[4] for r in sdo.rows if r[4] is not None]
+    out = plant.stdout().strip().splitlines()
+    summary = json.loads(out[-1]) if out else {}
+    loop = summary.get("loop", {})
+    print(
+        f"plant loop: busy p99 {loop.get('busy_p99_ms')} ms, max {loop.get('busy_max_ms')} ms, "
+        f"longest pass {loop.get('max_pass')}; slips {summary.get('realtime_slips')} "
+        f"({summary.get('realtime_slipped_s')} s), overrun episodes "
+        f"{summary.get('overrun_episodes')}, SYNCs sampled behind "
+        f"{summary.get('syncs_sampled_behind')}"
+    )
     print(
         f"heartbeat gap max [ms]: {', '.join(f'{n}: {g:.1f}' for n, g in hb_gap_ms.items())}; "
         f"witness max gap {wit_gap_ms:.1f} ms, bound {bound_ms:.1f} ms; SDO {len(sdo.rows)} "
@@ -238,5 +248,4 @@ def test_plant_answers_sdo_and_beats_in_every_state(processes, monitor, tmp_path
     late = {n: g for n, g in hb_gap_ms.items() if g > bound_ms}
     assert not late, f"heartbeat gaps over {bound_ms:.1f} ms: {late}"
     assert took_s <= SIGINT_LIMIT_S, f"SIGINT to exit took {took_s:.2f} s"
-    summary = json.loads(plant.stdout().strip().splitlines()[-1])
-    assert summary["syncs"] > 0
+    assert summary.get("syncs", 0) > 0, f"no JSON summary after SIGINT: {plant.stderr()}"
