@@ -582,17 +582,27 @@ TEST(LoopStats, QuantilesAreBucketEdgesAndTheMaxKeepsWhatRanInIt) {
   EXPECT_EQ(s.maxParts().substeps, 56u);
 }
 
-TEST(Plant, OneRealtimePollIntegratesAtMostOnePassAndAFreezeIsCaughtUpWithoutASlip) {
-  // A 100 ms gap (the process descheduled) is caught up over several back-to-back calls, none
-  // integrating more than passSubsteps(): the drives are back on the bus after each. Falling
-  // behind by what a freeze left is no overrun: no slip, no EMCY.
+/// The default rig with the drives' SYNC watchdog off: maxLagS() is one 2 ms period.
+config::RigConfig realtimeRigWithoutSyncWatchdog() {
   config::RigConfig r = rig();
   r.plant.sync_timeout_periods = 0;
-  Rig rg(r, {}, /*lockstep=*/false);
+  return r;
+}
+
+/// Enabled on the holding forces, 5 cycles at rest, the frames so far read.
+void holdEnabled(Rig& rg) {
   const auto pm = rg.holding();
   rg.enable(pm);
   for (int k = 0; k < 5; ++k) rg.cycle(cw::kEnableOperation, pm);
   rg.frames();
+}
+
+TEST(Plant, OneRealtimePollIntegratesAtMostOnePassAndAFreezeIsCaughtUpWithoutASlip) {
+  // A 100 ms gap (the process descheduled) is caught up over several back-to-back calls, none
+  // integrating more than passSubsteps(): the drives are back on the bus after each. Falling
+  // behind by what a freeze left is no overrun: no slip, no EMCY.
+  Rig rg(realtimeRigWithoutSyncWatchdog(), {}, /*lockstep=*/false);
+  holdEnabled(rg);
   const std::int64_t end = rg.now() + 100'000'000;
   int calls = 0;
   for (; calls < 1000 && rg.plant().nextDeadline() <= end; ++calls) {
@@ -614,13 +624,8 @@ TEST(Plant, PhysicsThatCannotKeepRealTimeSlipsAndTheDrivesSayItOnce) {
   // smooth substeps, 6.3 ms): the lag grows by over 13 ms a call, past maxLagS() (one 2 ms
   // period with the SYNC watchdog off) at the second call. The plant drops its lag (a slip),
   // and every drive sends EMCY 0xFF01 with the manufacturer bit, once for the whole episode.
-  config::RigConfig r = rig();
-  r.plant.sync_timeout_periods = 0;
-  Rig rg(r, {}, /*lockstep=*/false);
-  const auto pm = rg.holding();
-  rg.enable(pm);
-  for (int k = 0; k < 5; ++k) rg.cycle(cw::kEnableOperation, pm);
-  rg.frames();
+  Rig rg(realtimeRigWithoutSyncWatchdog(), {}, /*lockstep=*/false);
+  holdEnabled(rg);
   std::int64_t t = rg.now();
   for (int k = 0; k < 20; ++k) {
     t += 20'000'000;

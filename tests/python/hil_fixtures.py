@@ -177,3 +177,28 @@ def read_all(bus: can.BusABC, quiet_s: float = 0.2, max_s: float = 3.0) -> list[
     while time.monotonic() < deadline and (m := bus.recv(timeout=quiet_s)) is not None:
         out.append(m)
     return sorted(out, key=lambda m: m.timestamp)
+
+
+def canopen_map_rig_pdos(node: object, tpdo1: tuple[int, ...]) -> None:
+    """Maps a `canopen` package node's PDOs as the rig uses them: TPDO1 with the objects of
+    `tpdo1`, RPDO1 with the controlword and the target force, both synchronous (type 1), PDO2-4
+    invalid. The drive powers on with the predefined connection set (RPDO1 the controlword
+    alone, the others event-driven); the package's save() follows CiA 301's procedure (invalid,
+    map, valid), and the drive refuses anything else."""
+    node.tpdo.read()
+    node.rpdo.read()
+    node.tpdo[1].clear()
+    for index in tpdo1:
+        node.tpdo[1].add_variable(index)
+    node.tpdo[1].trans_type = 1
+    node.tpdo[1].enabled = True
+    node.rpdo[1].clear()
+    node.rpdo[1].add_variable(0x6040)
+    node.rpdo[1].add_variable(0x6071)
+    node.rpdo[1].trans_type = 1
+    node.rpdo[1].enabled = True
+    for k in (2, 3, 4):
+        node.tpdo[k].enabled = False
+        node.rpdo[k].enabled = False
+    node.tpdo.save()
+    node.rpdo.save()

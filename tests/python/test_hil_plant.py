@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import project_binary
-from hil_fixtures import IFACE, read_all, rig_file
+from hil_fixtures import IFACE, canopen_map_rig_pdos, read_all, rig_file
 from mini_master import (
     NMT_RESET_COMM,
     NMT_START,
@@ -460,27 +460,7 @@ def test_canopen_package_as_an_independent_master(processes, tmp_path):
             node.sdo[0x6060].raw = 10
             assert node.sdo[0x6061].raw == 10
             node.sdo["Producer heartbeat time"].raw = 50
-            node.tpdo.read()
-            node.rpdo.read()
-            node.tpdo[1].clear()  # remap TPDO1: position first, then the statusword
-            node.tpdo[1].add_variable(0x6064)
-            node.tpdo[1].add_variable(0x6041)
-            node.tpdo[1].trans_type = 1
-            node.tpdo[1].enabled = True
-            # The drive powers on with RPDO1 mapping the controlword alone (the predefined
-            # connection set): controlword and target force, synchronous, as the rig uses it.
-            node.rpdo[1].clear()
-            node.rpdo[1].add_variable(0x6040)
-            node.rpdo[1].add_variable(0x6071)
-            node.rpdo[1].trans_type = 1
-            node.rpdo[1].enabled = True
-            for k in (2, 3, 4):  # the other PDOs of the set, event-driven at power-on: off
-                node.tpdo[k].enabled = False
-                node.rpdo[k].enabled = False
-            # The package's save() follows the CiA 301 procedure (invalid, map, valid); the
-            # drive refuses anything else.
-            node.tpdo.save()
-            node.rpdo.save()
+            canopen_map_rig_pdos(node, (0x6064, 0x6041))  # position first, then statusword
             node.nmt.state = "OPERATIONAL"
         for node in nodes:
             node.nmt.wait_for_heartbeat(2.0)

@@ -24,7 +24,7 @@ import time
 import numpy as np
 import pytest
 from conftest import project_binary
-from hil_fixtures import IFACE, read_all, rig_file
+from hil_fixtures import IFACE, canopen_map_rig_pdos, read_all, rig_file
 from mini_master import state_of
 from stewart_hil import model
 from stewart_hil.paths import ROOT
@@ -137,23 +137,7 @@ def test_plant_answers_sdo_and_beats_in_every_state(processes, monitor, tmp_path
             sdo.upload(node, 0x6041, "pre-operational")
         assert not sdo.unanswered(), f"SDO not answered in pre-operational: {sdo.unanswered()}"
         for node in nodes:
-            node.tpdo.read()
-            node.rpdo.read()
-            node.tpdo[1].clear()
-            node.tpdo[1].add_variable(0x6041)
-            node.tpdo[1].add_variable(0x6064)
-            node.tpdo[1].trans_type = 1
-            node.tpdo[1].enabled = True
-            node.rpdo[1].clear()
-            node.rpdo[1].add_variable(0x6040)
-            node.rpdo[1].add_variable(0x6071)
-            node.rpdo[1].trans_type = 1
-            node.rpdo[1].enabled = True
-            for k in (2, 3, 4):
-                node.tpdo[k].enabled = False
-                node.rpdo[k].enabled = False
-            node.tpdo.save()  # CiA 301's procedure: invalid, map, valid
-            node.rpdo.save()
+            canopen_map_rig_pdos(node, (0x6041, 0x6064))
         f = model.statics(model.params()["home"])["f"]
         torque = {n: int(round(f[n - 1] / RATED_N * 1000.0)) for n in NODES}
         t_start = time.time()  # kernel timestamps are CLOCK_REALTIME
