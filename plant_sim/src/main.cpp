@@ -190,7 +190,7 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
   };
   {
     // How long a pass of the loop kept the drives away from the bus, and what ran in the
-    // longest (docs/plant.md, "Loop latency").
+    // longest (docs/plant.md, "The bus stays live whatever the physics costs").
     const auto ms = [](std::int64_t ns) { return static_cast<double>(ns) / 1e6; };
     const plant::PassParts& m = loop.maxParts();
     j["loop"] = {{"passes", loop.passes()},
@@ -331,20 +331,23 @@ int run(const Options& o) {
   std::int64_t pass_start_ns = nowNs();
   std::uint64_t pass_substeps0 = p.stats().substeps;
   double pass_t0_s = p.time();
-  const auto timed_part = [](std::int64_t& sum_ns, auto&& fn) {
+  // Each part of a pass ends where the next begins: one clock read per part (a read can be
+  // slow in the guest).
+  std::int64_t lap_ns = pass_start_ns;
+  const auto lap = [&lap_ns](std::int64_t& sum_ns) {
     const std::int64_t t = nowNs();
-    fn();
-    sum_ns += nowNs() - t;
+    sum_ns += t - lap_ns;
+    lap_ns = t;
   };
   while (!g_stop) {
     std::int64_t now = nowNs();
     if (now >= end_ns) break;
     if (timed) {
-      timed_part(parts.release_ns, [&] {
-        // Busy-wait for a release that is close: a sleep would wake up too late in a guest.
-        while (timed->nextRelease() - now < kSpinNs && timed->nextRelease() > now) now = nowNs();
-        timed->pump(now);
-      });
+      // Busy-wait for a release that is close: a sleep would wake up too late in a guest.
+      lap_ns = now;
+      while (timed->nextRelease() - now < kSpinNs && timed->nextRelease() > now) now = nowNs();
+      timed->pump(now);
+      lap(parts.release_ns);
     }
     std::int64_t deadline = std::min(p.nextDeadline(), end_ns);
     if (timed) deadline = std::min(deadline, timed->nextRelease() - kSpinNs);
@@ -355,7 +358,7 @@ int run(const Options& o) {
     const std::int64_t wait = std::clamp<std::int64_t>(deadline - now, 0, kMaxWaitNs);
     can::ReceiveStatus st = bus.receive(f, std::chrono::nanoseconds(wait));
     now = nowNs();
-    pass_start_ns = now;
+    pass_start_ns = lap_ns = now;
     parts = {};
     pass_substeps0 = p.stats().substeps;
     pass_t0_s = p.time();
@@ -366,29 +369,35 @@ int run(const Options& o) {
     }
     if (timed) timed->setNow(now);
     const std::uint64_t syncs0 = p.stats().syncs;
-    timed_part(parts.frames_ns, [&] {
-      if (st == can::ReceiveStatus::kFrame) ++parts.frames;
-      if (st == can::ReceiveStatus::kFrame && !f.error) handle(f, now);
-      // Everything already queued before the drives judge their timeouts: a real drive sees a
-      // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while
-      // the plant integrated counts before the consumer and SYNC timeouts are checked.
-      // Bounded: a babbling bus cannot starve the loop. Each frame at the time it was read,
-      // never earlier: a frame may have arrived after the first one's `now` (bus timing
-      // releases a drive's answer from its receive time).
-      for (int k = 0; st == can::ReceiveStatus::kFrame && k < kDrainMax; ++k) {
-        st = bus.receive(f, std::chrono::nanoseconds::zero());
-        if (st != can::ReceiveStatus::kFrame) break;
-        ++parts.frames;
-        now = nowNs();
-        if (timed) timed->setNow(now);
-        if (!f.error) handle(f, now);
-      }
-    });
+    if (st == can::ReceiveStatus::kFrame) ++parts.frames;
+    if (st == can::ReceiveStatus::kFrame && !f.error) handle(f, now);
+    // Everything already queued before the drives judge their timeouts: a real drive sees a
+    // frame when it is on the bus, so a heartbeat or SYNC that waited in this socket while
+    // the plant integrated counts before the consumer and SYNC timeouts are checked.
+    // Bounded: a babbling bus cannot starve the loop. Each frame at the time it was read,
+    // never earlier: a frame may have arrived after the first one's `now` (bus timing
+    // releases a drive's answer from its receive time).
+    for (int k = 0; st == can::ReceiveStatus::kFrame && k < kDrainMax; ++k) {
+      st = bus.receive(f, std::chrono::nanoseconds::zero());
+      if (st != can::ReceiveStatus::kFrame) break;
+      ++parts.frames;
+      now = nowNs();
+      if (timed) timed->setNow(now);
+      if (!f.error) handle(f, now);
+    }
+    lap(parts.frames_ns);
     parts.syncs = p.stats().syncs - syncs0;
     if (st == can::ReceiveStatus::kNetworkDown) continue;  // reported at the next receive
-    timed_part(parts.poll_ns, [&] { p.poll(now); });
-    if (timed) timed_part(parts.release_ns, [&] { timed->pump(nowNs()); });
-    if (p.takeCycle() && lc) timed_part(parts.publish_ns, [&] { publish(*lc, p, published++); });
+    p.poll(now);
+    lap(parts.poll_ns);
+    if (timed) {
+      timed->pump(lap_ns);
+      lap(parts.release_ns);
+    }
+    if (p.takeCycle() && lc) {
+      publish(*lc, p, published++);
+      lap(parts.publish_ns);
+    }
   }
   summary(o, rig, p, bus.stats(), timed ? &*timed : nullptr, published, loop);
   return 0;

@@ -111,7 +111,9 @@ def test_plant_answers_sdo_and_beats_in_every_state(processes, monitor, tmp_path
         nodes = [net.add_node(n, str(ROOT / "can_protocol" / "drive.eds")) for n in NODES]
         for node in nodes:
             node.sdo.RESPONSE_TIMEOUT = SDO_TIMEOUT_S
-            node.sdo.MAX_RETRIES = 0
+            # The package counts attempts, not retries: 1 sends once and raises on its timeout
+            # (0 would retry for ever).
+            node.sdo.MAX_RETRIES = 1
         booted: set[int] = set()
         for n in NODES:
             net.subscribe(0x700 + n, lambda cob, data, _t: data[0] == 0 and booted.add(cob - 0x700))
@@ -223,7 +225,9 @@ def test_plant_answers_sdo_and_beats_in_every_state(processes, monitor, tmp_path
         f"{max(answered) * 1e3:.1f} ms, unanswered {len(sdo.unanswered())}; states "
         f"{sorted(seen_states)}; SIGINT to exit {took_s:.2f} s"
     )
-    assert len(within(wit)) > 100, f"the witness sent {len(within(wit))} frames"
+    assert len(within(wit)) > 100, (
+        f"the witness sent {len(within(wit))} frames; cangen: {witness.stderr.read().decode()}"
+    )
     assert not sdo.unanswered(), f"SDO requests without answer in {SDO_TIMEOUT_S} s: " + str(
         sdo.unanswered()[:10]
     )
