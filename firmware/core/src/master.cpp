@@ -27,6 +27,17 @@ const char* toString(Phase p) {
   return "?";
 }
 
+const char* toString(SdoOutcome::Status s) {
+  switch (s) {
+    case SdoOutcome::Status::kPending: return "pending";
+    case SdoOutcome::Status::kVerified: return "verified";
+    case SdoOutcome::Status::kAbsent: return "absent";
+    case SdoOutcome::Status::kRefused: return "refused";
+    case SdoOutcome::Status::kMismatch: return "mismatch";
+  }
+  return "?";
+}
+
 Master::Master(const MasterConfig& config, can::Transport& tx) : cfg_(config), tx_(tx) {
   for (int i = 0; i < kDrives; ++i) {
     const auto n = static_cast<std::uint32_t>(i + 1);
@@ -108,6 +119,7 @@ void Master::sendNmt(can::NmtCommand c) {
 void Master::startBoot(std::int64_t now_ns) {
   for (auto& d : drives_) d = DriveView{};
   step_.fill(0);
+  for (auto& node : outcome_) node.fill(SdoOutcome{});
   error_[0] = '\0';
   phase_ = Phase::kWaitBootUp;
   boot_deadline_ns_ = now_ns + cfg_.boot_timeout_ns;
@@ -140,8 +152,14 @@ void Master::onSdo(int i, const can::Sdo& r, std::int64_t now_ns) {
   const SdoItem& it = plan_[k][static_cast<std::size_t>(step_[k] / 2)];
   if (r.index != it.index || r.subindex != it.sub) return;  // not the answer to ours
   const bool writing = step_[k] % 2 == 0;
+  SdoOutcome& out = outcome_[k][static_cast<std::size_t>(step_[k] / 2)];
+  if (r.kind == can::SdoKind::kAbort) {
+    out.abort_code = r.value;
+    out.status = SdoOutcome::Status::kRefused;
+  }
   if (r.kind == can::SdoKind::kAbort && writing && it.may_be_absent &&
       r.value == can::sdo_abort::kNoObject) {
+    out.status = SdoOutcome::Status::kAbsent;
     step_[k] += 2;  // the drive has no such PDO: nothing to make invalid, nothing to read back
     ++counters_.sdo_absent;
     return next(i, now_ns);
@@ -155,11 +173,16 @@ void Master::onSdo(int i, const can::Sdo& r, std::int64_t now_ns) {
                 it.index, it.sub, r.value, can::sdoAbortText(r.value));
   }
   if (writing && r.kind != can::SdoKind::kDownloadAck) {
+    out.status = SdoOutcome::Status::kRefused;
     return fail("node %d: 0x%04X:%u: no download acknowledgement", i + 1, it.index, it.sub);
   }
   if (!writing) {
     const std::uint32_t mask = it.size >= 4 ? 0xFFFFFFFFu : (1u << (8 * it.size)) - 1u;
-    if (r.kind != can::SdoKind::kUploadReply || (r.value & mask) != (it.value & mask)) {
+    out.read_back = r.value;
+    out.status = r.kind == can::SdoKind::kUploadReply && (r.value & mask) == (it.value & mask)
+                     ? SdoOutcome::Status::kVerified
+                     : SdoOutcome::Status::kMismatch;
+    if (out.status == SdoOutcome::Status::kMismatch) {
       return fail("node %d: 0x%04X:%u read back %u (0x%X), the master wrote %u (0x%X)", i + 1,
                   it.index, it.sub, r.value, r.value, it.value, it.value);
     }
@@ -313,6 +336,7 @@ void Master::poll(std::int64_t now_ns) {
         const auto k = static_cast<std::size_t>(i);
         if (step_[k] < 2 * plan_count_ && now_ns > sdo_deadline_[k]) {
           const SdoItem& it = plan_[k][static_cast<std::size_t>(step_[k] / 2)];
+          outcome_[k][static_cast<std::size_t>(step_[k] / 2)].status = SdoOutcome::Status::kRefused;
           return fail("node %d: no SDO answer for 0x%04X:%u within %lld ms", i + 1, it.index,
                       it.sub, static_cast<long long>(cfg_.sdo_timeout_ns / kMs));
         }

@@ -19,6 +19,7 @@
 #include <string>
 #include <thread>
 
+#include "stewart/can/memory_bus.hpp"
 #include "stewart/can/socketcan.hpp"
 #include "stewart/cli/cli.hpp"
 #include "stewart/config/config.hpp"
@@ -56,6 +57,7 @@ struct Options {
   double lockstep_min_period_ms = 0;
   double progress_s = 0;  ///< wall time between progress lines [s]; 0: none
   int cpu = -2;           ///< -2: the config's
+  bool configure_only = false, print_plan = false;
   controller::TrajectoryOptions traj;
 };
 
@@ -93,8 +95,85 @@ Options parse(int argc, char** argv) {
                  "every S seconds of wall time a line \"progress: cycle N, t X s of D s, STATE\" "
                  "on stderr (from the telemetry thread, never the tick; 0: none)")
       ->check(stewart::cli::kNonNegative);
+  app.add_flag("--configure-only", o.configure_only,
+               "boot-ups, the SDO plan with read-back and NMT start, then exit without any "
+               "controlword, SYNC or master heartbeat: one JSON line per node (what was written "
+               "and read back, the NMT state its heartbeat reports); exit 0, or 1 on a refusal");
+  app.add_flag("--print-plan", o.print_plan,
+               "print the SDO plan the master writes to each node for the rig file as JSON "
+               "(rows numbered as in docs/real-drives.md) and exit; no CAN");
   stewart::cli::parse(app, argc, argv);
   return o;
+}
+
+std::string hex(std::uint32_t v, int digits) {
+  char b[16];
+  std::snprintf(b, sizeof b, "0x%0*X", digits, v);
+  return b;
+}
+
+/// The master's plan for every node (row numbers from 1, as docs/real-drives.md numbers them).
+nlohmann::ordered_json planJson(const master::Master& m, const config::RigConfig& rig) {
+  nlohmann::ordered_json nodes = nlohmann::ordered_json::array();
+  for (int n = 1; n <= master::kDrives; ++n) {
+    int count = 0;
+    const master::SdoItem* items = m.plan(n, count);
+    nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+    for (int k = 0; k < count; ++k) {
+      const master::SdoItem& it = items[k];
+      rows.push_back({{"row", k + 1},
+                      {"object", hex(it.index, 4) + ":" + std::to_string(it.sub)},
+                      {"index", it.index},
+                      {"sub", it.sub},
+                      {"value", it.value},
+                      {"size", it.size},
+                      {"may_be_absent", it.may_be_absent}});
+    }
+    nodes.push_back({{"node", n}, {"rows", rows}});
+  }
+  return {{"rate_hz", rig.control.rate_hz}, {"nodes", nodes}};
+}
+
+const char* nmtName(can::NmtState s) {
+  switch (s) {
+    case can::NmtState::kBootUp: return "boot-up";
+    case can::NmtState::kStopped: return "stopped";
+    case can::NmtState::kOperational: return "operational";
+    case can::NmtState::kPreOperational: return "pre-operational";
+  }
+  return "?";
+}
+
+/// One node's start-up as --configure-only reports it.
+nlohmann::ordered_json configuredJson(const master::Master& m, int n, bool nmt_seen) {
+  int count = 0;
+  const master::SdoItem* items = m.plan(n, count);
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  bool all = true;
+  for (int k = 0; k < count; ++k) {
+    const master::SdoItem& it = items[k];
+    const master::SdoOutcome& o = m.outcome(n, k);
+    nlohmann::ordered_json r = {{"row", k + 1},
+                                {"object", hex(it.index, 4) + ":" + std::to_string(it.sub)},
+                                {"written", it.value},
+                                {"status", master::toString(o.status)}};
+    if (o.status == master::SdoOutcome::Status::kVerified ||
+        o.status == master::SdoOutcome::Status::kMismatch)
+      r["read_back"] = o.read_back;
+    if (o.abort_code) r["abort"] = hex(o.abort_code, 8);
+    all = all && (o.status == master::SdoOutcome::Status::kVerified ||
+                  o.status == master::SdoOutcome::Status::kAbsent);
+    rows.push_back(r);
+  }
+  const master::DriveView& d = m.drive(n);
+  const bool started = m.phase() == master::Phase::kStarted;
+  const char* result = !d.booted ? "no boot-up" : all && started ? "configured" : "not configured";
+  return {{"node", n},
+          {"result", result},
+          {"booted", d.booted},
+          {"nmt", nmt_seen ? nmtName(d.nmt) : "unknown"},
+          {"statusword", hex(d.statusword, 4)},
+          {"rows", rows}};
 }
 
 /// What crosses the ring: the cycle and the running statistics at that cycle.
@@ -273,6 +352,60 @@ void writeFaultRecord(const std::string& path, const controller::Controller& ctl
   std::fclose(f);
 }
 
+/// --configure-only after the boot loop: waits for each started drive's next heartbeat (its
+/// NMT state; at most two producer periods 0x1017 and the SDO timeout), taking frames without
+/// polling (no master heartbeat, no SYNC, no controlword), then one JSON line per node.
+int configureOnlyReport(controller::Controller& ctl, can::SocketCanTransport& bus,
+                        const config::RigConfig& rig, const std::string& iface) {
+  const master::Master& m = ctl.master();
+  bool started = m.phase() == master::Phase::kStarted;
+  std::array<std::int64_t, master::kDrives> at_start{};
+  for (int n = 1; n <= master::kDrives; ++n)
+    at_start[static_cast<std::size_t>(n - 1)] = m.drive(n).last_heartbeat_ns;
+  std::array<bool, master::kDrives> seen{};
+  const std::int64_t wait_ns = 2 * std::int64_t{rig.controller.drive_heartbeat_ms} * 1'000'000 +
+                               std::llround(rig.controller.sdo_timeout_s * 1e9);
+  const std::int64_t until = monotonicNs() + wait_ns;
+  can::Frame f;
+  while (started && !g_stop && monotonicNs() < until) {
+    bool all = true;
+    for (int n = 1; n <= master::kDrives; ++n) {
+      const auto k = static_cast<std::size_t>(n - 1);
+      seen[k] = seen[k] || m.drive(n).last_heartbeat_ns != at_start[k];
+      all = all && seen[k];
+    }
+    if (all) break;
+    const auto st = bus.receive(f, std::chrono::milliseconds(5));
+    if (st == can::ReceiveStatus::kFrame && !f.error) ctl.onFrame(f, monotonicNs());
+  }
+  bool ok = started;
+  for (int n = 1; n <= master::kDrives; ++n) {
+    const auto k = static_cast<std::size_t>(n - 1);
+    seen[k] = seen[k] || m.drive(n).last_heartbeat_ns != at_start[k];
+    nlohmann::ordered_json j = configuredJson(m, n, seen[k]);
+    ok = ok && seen[k] && m.drive(n).nmt == can::NmtState::kOperational;
+    std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace)
+              << std::endl;
+  }
+  if (!started) {
+    std::fprintf(stderr, "stewart-controller: error: configure-only on %s: %s\n", iface.c_str(),
+                 m.phase() == master::Phase::kFailed ? m.error() : "stopped before NMT start");
+    return 1;
+  }
+  if (!ok) {
+    std::fprintf(stderr,
+                 "stewart-controller: error: configure-only on %s: NMT start sent, but not every "
+                 "drive reported operational in its heartbeat within %.0f ms\n",
+                 iface.c_str(), static_cast<double>(wait_ns) / 1e6);
+    return 1;
+  }
+  std::fprintf(stderr,
+               "stewart-controller: configure-only on %s: 6 drives configured, read back and "
+               "operational; no controlword sent\n",
+               iface.c_str());
+  return 0;
+}
+
 int run(const Options& o) {
   config::RigConfig rig = config::loadRigConfig(o.config);
   for (const auto& w : rig.warnings)
@@ -284,6 +417,12 @@ int run(const Options& o) {
   if (o.cpu != -2) rig.controller.cpu = o.cpu;
   const bool lockstep = o.clock == "lockstep";
   const std::string iface = o.can.empty() ? rig.bus.interface : o.can;
+  if (o.print_plan) {
+    can::MemoryBus nowhere;
+    const master::Master m(controller::settingsFor(rig).master, nowhere.attach(1));
+    std::cout << planJson(m, rig).dump() << std::endl;
+    return 0;
+  }
 
   // Start-up checks: the bus budget, then the trajectory against the stroke and force limits.
   const master::BudgetCheck budget =
@@ -382,8 +521,12 @@ int run(const Options& o) {
       return 1;
     }
     if (st == can::ReceiveStatus::kFrame) take(f, now);
+    // Configure-only stops at the NMT start, before a poll would send the master's first
+    // heartbeat: the drives' consumer (0x1016) never starts, so they stay operational.
+    if (o.configure_only && ctl.master().phase() == master::Phase::kStarted) break;
     ctl.poll(now);
   }
+  if (o.configure_only) return configureOnlyReport(ctl, bus, rig, iface);
   if (g_stop && !ctl.cyclic()) {
     std::fprintf(stderr, "stewart-controller: stopped during boot\n");
     return 1;

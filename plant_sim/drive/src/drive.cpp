@@ -44,7 +44,9 @@ bool sameFrame(const can::Frame& a, const can::Frame& b) {
 }  // namespace
 
 Drive::Drive(std::uint8_t node, const DriveSettings& settings, can::Transport& tx)
-    : node_(node), settings_(settings), tx_(tx), od_(node) {}
+    : node_(node), settings_(settings), tx_(tx), od_(node) {
+  od_.setDefault(obj::kEncoderResolution, 1, settings.encoder_increments_per_rev);
+}
 
 std::int64_t Drive::cyclePeriodNs() const {
   return static_cast<std::int64_t>(od_.get(obj::kCyclePeriod)) * 1000;

@@ -32,6 +32,11 @@ constexpr Def kDefs[] = {
     {0x1016, 0, 1, false, RO, false, 1, false, "Highest sub-index supported"},
     {0x1016, 1, 4, false, RW, false, 0x007F00C8, false, "Consumer heartbeat time 1"},
     {0x1017, 0, 2, false, RW, false, 100, false, "Producer heartbeat time"},
+    {0x1018, 0, 1, false, RO, false, 4, false, "Highest sub-index supported"},
+    {0x1018, 1, 4, false, RO, false, obj::kVendorId, false, "Vendor-ID"},
+    {0x1018, 2, 4, false, RO, false, obj::kProductCode, false, "Product code"},
+    {0x1018, 3, 4, false, RO, false, obj::kRevision, false, "Revision number"},
+    {0x1018, 4, 4, false, RO, false, obj::kSerialBase, true, "Serial number"},
     {0x1019, 0, 1, false, RW, false, 240, false, "Synchronous counter overflow value"},
     {0x6007, 0, 2, true, RW, false, 3, false, "Abort connection option code"},
     {0x603F, 0, 2, false, RO, false, 0, false, "Error code"},
@@ -51,6 +56,20 @@ constexpr Def kDefs[] = {
     {0x607D, 1, 4, true, RW, false, 100000, false, "Min position limit"},
     {0x607D, 2, 4, true, RW, false, 4900000, false, "Max position limit"},
     {0x6085, 0, 4, false, RW, false, 10000000, false, "Quick stop deceleration"},
+    // The emulated actuator's scaling (CiA 402 factor group), fixed by its mechanics: an
+    // encoder on the motor, no gearbox, a screw of 1 mm lead; the feed is in µm, so 0x6064
+    // counts (1000 µm / 0x608F:1) per increment. The plant sets 0x608F:1 from the rig file's
+    // drive.encoder_resolution_m (DriveSettings); the EDS gives the default rig's.
+    {0x608F, 0, 1, false, RO, false, 2, false, "Highest sub-index supported"},
+    {0x608F, 1, 4, false, RO, false, 10000, false, "Encoder increments"},
+    {0x608F, 2, 4, false, RO, false, 1, false, "Motor revolutions"},
+    {0x6091, 0, 1, false, RO, false, 2, false, "Highest sub-index supported"},
+    {0x6091, 1, 4, false, RO, false, 1, false, "Motor revolutions"},
+    {0x6091, 2, 4, false, RO, false, 1, false, "Shaft revolutions"},
+    {0x6092, 0, 1, false, RO, false, 2, false, "Highest sub-index supported"},
+    {0x6092, 1, 4, false, RO, false, 1000, false, "Feed"},
+    {0x6092, 2, 4, false, RO, false, 1, false, "Shaft revolutions"},
+    {0x6502, 0, 4, false, RO, false, obj::kSupportedModes, false, "Supported drive modes"},
 };
 
 // The PDO records at power-on: the predefined connection set of CiA 301 (RPDOn 0x100 n + 0x100
@@ -174,6 +193,14 @@ void ObjectDictionary::set(std::uint16_t index, std::uint8_t sub, std::uint32_t 
   if (!e) return;
   const std::uint32_t mask = e->size >= 4 ? 0xFFFFFFFFu : (1u << (8 * e->size)) - 1u;
   e->value = value & mask;
+}
+
+void ObjectDictionary::setDefault(std::uint16_t index, std::uint8_t sub, std::uint32_t value) {
+  OdEntry* e = find(index, sub);
+  assert(e && "object not in the dictionary");
+  if (!e) return;
+  e->default_value = value;
+  e->value = value;
 }
 
 void ObjectDictionary::resetCommunication() {

@@ -16,8 +16,13 @@ namespace {
 constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
 constexpr int kMaxTimersPerPoll = 64;  // each drive's watchdogs fire once per gap
 
-drive::DriveSettings settingsOf(const config::PlantConfig& p, bool lockstep, bool fd) {
+drive::DriveSettings settingsOf(const config::PlantConfig& p, bool lockstep, bool fd,
+                                double encoder_resolution_m) {
   drive::DriveSettings s;
+  // 0x608F:1 of the emulated 1 mm screw; a resolution that does not divide 1 mm is rounded
+  // there (the physics keeps the exact one; the rig file's loader bounds the resolution).
+  s.encoder_increments_per_rev =
+      static_cast<std::uint32_t>(std::max(1L, std::lround(1e-3 / encoder_resolution_m)));
   // In lockstep the master's SYNCs are the plant's clock: no wall-time SYNC loss.
   s.sync_timeout_periods = lockstep ? 0 : p.sync_timeout_periods;
   s.rpdo_timeout_periods = p.rpdo_timeout_periods;
@@ -59,7 +64,8 @@ Plant::Plant(const config::RigConfig& rig, const config::Scenario& scenario, boo
       models_.emplace_back(p);
     }
   }
-  const auto settings = settingsOf(rig.plant, lockstep, rig.bus.kind == config::BusKind::kFd);
+  const auto settings = settingsOf(rig.plant, lockstep, rig.bus.kind == config::BusKind::kFd,
+                                   rig.drive.encoder_resolution_m);
   drives_.reserve(6);
   for (std::uint8_t n = 1; n <= 6; ++n) drives_.emplace_back(n, settings, tx);
   event_started_.assign(scenario.events.size(), false);

@@ -29,6 +29,21 @@ struct SdoItem {
   bool may_be_absent = false;
 };
 
+/// What became of one plan row on one drive.
+struct SdoOutcome {
+  enum class Status : std::uint8_t {
+    kPending,   ///< not reached (yet, or the start-up stopped before it)
+    kVerified,  ///< written and read back equal
+    kAbsent,    ///< the drive has no such object (0x06020000) and the row may be absent
+    kRefused,   ///< the write or the read-back was aborted (abort_code), or no answer
+    kMismatch,  ///< read back other than written (read_back)
+  };
+  Status status = Status::kPending;
+  std::uint32_t read_back = 0;   ///< kVerified, kMismatch: what the upload returned
+  std::uint32_t abort_code = 0;  ///< kRefused, kAbsent: the SDO abort (0: no answer)
+};
+const char* toString(SdoOutcome::Status s);
+
 struct MasterConfig {
   std::uint32_t period_us = 2000;                  ///< 0x1006 [us]
   std::uint16_t master_heartbeat_ms = 100;         ///< the master's own heartbeat period
@@ -137,6 +152,10 @@ class Master {
   std::uint8_t syncCounter() const { return counter_; }
   /// The SDO configuration the master writes to node `node` (for docs and tests).
   const SdoItem* plan(int node, int& count) const;
+  /// What became of row `row` (0-based, in plan order) on node `node` (1..6).
+  const SdoOutcome& outcome(int node, int row) const {
+    return outcome_[static_cast<std::size_t>(node - 1)][static_cast<std::size_t>(row)];
+  }
 
  private:
   void send(const can::Frame& f);
@@ -153,6 +172,7 @@ class Master {
   std::int64_t boot_deadline_ns_ = 0, next_heartbeat_ns_ = 0;
   std::array<DriveView, kDrives> drives_{};
   std::array<std::array<SdoItem, kPlanMax>, kDrives> plan_{};
+  std::array<std::array<SdoOutcome, kPlanMax>, kDrives> outcome_{};
   int plan_count_ = 0;
   std::array<int, kDrives> step_{};  ///< 2 k: write item k; 2 k + 1: read it back
   std::array<std::int64_t, kDrives> sdo_deadline_{};

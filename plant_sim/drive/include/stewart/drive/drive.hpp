@@ -51,6 +51,8 @@ struct DriveSettings {
   std::int64_t standstill_timeout_ns = 500'000'000;
   bool quick_stop_on_sync = false;  ///< count the quick stop in SYNC periods (lockstep), not ns
   bool fd = false;                  ///< send TPDO2 as a CAN FD frame with BRS
+  /// 0x608F:1, encoder increments per revolution of the 1 mm screw (object_dictionary.cpp).
+  std::uint32_t encoder_increments_per_rev = 10000;
 };
 
 /// What the plant measures at SYNC for this drive (already quantized).

@@ -40,8 +40,16 @@ inline constexpr std::uint16_t kRatedForce = 0x6076, kForceActual = 0x6077;
 inline constexpr std::uint16_t kPositionLimit = 0x607D;
 inline constexpr std::uint16_t kQuickStopOption = 0x605A, kFaultReactionOption = 0x605E;
 inline constexpr std::uint16_t kQuickStopDeceleration = 0x6085;
+inline constexpr std::uint16_t kIdentity = 0x1018, kEncoderResolution = 0x608F;
+inline constexpr std::uint16_t kSupportedDriveModes = 0x6502;
 inline constexpr std::uint8_t kModeCst = 10;  ///< cyclic synchronous torque (force)
 inline constexpr std::uint32_t kDeviceTypeValue = 0x00020192;
+/// 0x1018: vendor-ID 0 (none assigned: an emulation), product 1, revision 1, and a serial
+/// number 0x53480000 + node ID ("SH").
+inline constexpr std::uint32_t kVendorId = 0, kProductCode = 1, kRevision = 1;
+inline constexpr std::uint32_t kSerialBase = 0x53480000;
+/// 0x6502: bit 9, cyclic synchronous torque, the only mode this drive has.
+inline constexpr std::uint32_t kSupportedModes = 1u << 9;
 }  // namespace obj
 
 inline constexpr int kMaxMapped = 4;  ///< mapped objects per PDO (sub 1..4 of 0x16xx / 0x1Axx)
@@ -51,7 +59,7 @@ inline constexpr std::uint32_t kPdoInvalid = 0x80000000u;
 
 class ObjectDictionary {
  public:
-  static constexpr std::size_t kEntries = 100;
+  static constexpr std::size_t kEntries = 120;
 
   explicit ObjectDictionary(std::uint8_t node);
 
@@ -67,6 +75,8 @@ class ObjectDictionary {
   /// Sets a value without access checks (the drive's own updates). The object must exist.
   void set(std::uint16_t index, std::uint8_t sub, std::uint32_t value);
 
+  /// Changes an object's power-on value (a drive's stored parameter, e.g. its encoder).
+  void setDefault(std::uint16_t index, std::uint8_t sub, std::uint32_t value);
   /// Communication objects 0x1000..0x1FFF back to their defaults (NMT reset communication).
   void resetCommunication();
   /// Every object back to its default (NMT reset node).
