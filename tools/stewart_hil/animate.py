@@ -5,7 +5,8 @@ actuators apply (blue pulls, red pushes), the moving platform; the controller's 
 reference pose (the pose whose legs have the controller's reference lengths) as outlines.
 Right, the platform origin's x-y path in mm (the motion is 10 mm on a 0.4 m rig: invisible in
 3D at scale), truth, FK and reference, with the current point. The title carries the time and
-the supervisor's state. MP4 where ffmpeg exists, GIF otherwise.
+the supervisor's state. MP4 where ffmpeg exists, GIF otherwise. A log without plant truth (a run
+on external drives) draws the controller's FK pose and commanded forces instead, and says so.
 """
 
 from __future__ import annotations
@@ -59,12 +60,31 @@ def pose_from_lengths(L: np.ndarray, guess: np.ndarray, a: np.ndarray, b: np.nda
 def animate(log: Path, out_dir: Path, seconds: float | None = None) -> Path:
     """Renders the run of `log` into out_dir/animation.mp4 (or .gif); returns the file."""
     s = read_log(log)
-    if not s.has_telemetry or s.truth_pose.size == 0:
-        raise LogError(f"{log}: an animation needs CONTROLLER_STATUS and PLANT_TRUTH messages")
+    if not s.has_telemetry:
+        raise LogError(f"{log}: an animation needs CONTROLLER_STATUS messages")
+    if s.truth_pose.size == 0:
+        return render(fk_as_truth(s), out_dir, seconds, source=FK_SOURCE)
     return render(s, out_dir, seconds)
 
 
-def render(s: Series, out_dir: Path, seconds: float | None = None) -> Path:
+# What stands in for plant truth where a log has none (external drives).
+FK_SOURCE = "controller FK (no plant truth: external drives)"
+
+
+def fk_as_truth(s: Series) -> Series:
+    """`s` with the controller's FK pose and commanded forces in place of plant truth, on the
+    controller's clock: what a run on drives the rig did not start can show."""
+    import dataclasses
+
+    t = (s.utime_us - s.utime_us[0]) * 1e-6
+    return dataclasses.replace(
+        s, truth_t_s=t, truth_utime_us=s.utime_us, truth_pose=s.pose, truth_force=s.f_cmd
+    )
+
+
+def render(
+    s: Series, out_dir: Path, seconds: float | None = None, source: str = "plant truth"
+) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -101,14 +121,14 @@ def render(s: Series, out_dir: Path, seconds: float | None = None) -> Path:
         shrink=0.6,
         location="left",
         pad=0.02,
-        label="applied leg force [N]",
+        label="applied leg force [N]" if source == "plant truth" else "commanded force [N]",
     )
     tr_mm = s.truth_pose[:, :2] * 1e3
-    ax2.plot(tr_mm[:, 0], tr_mm[:, 1], lw=0.5, color="0.7", label="plant truth (whole run)")
+    ax2.plot(tr_mm[:, 0], tr_mm[:, 1], lw=0.5, color="0.7", label=f"{source} (whole run)")
     ax2.set_xlabel("x [mm]")
     ax2.set_ylabel("y [mm]")
     ax2.set_aspect("equal", adjustable="datalim")
-    (truth_pt,) = ax2.plot([], [], "o", color="k", label="plant truth")
+    (truth_pt,) = ax2.plot([], [], "o", color="k", label=source)
     (fk_pt,) = ax2.plot([], [], "x", color="tab:blue", label="controller FK")
     (ref_pt,) = ax2.plot([], [], "+", color="tab:green", ms=10, label="reference")
     ax2.legend(fontsize=7, loc="upper right")
@@ -146,8 +166,10 @@ def render(s: Series, out_dir: Path, seconds: float | None = None) -> Path:
         st = s.state[kc]
         state = RUN_STATES[st] if 0 <= st < len(RUN_STATES) else "?"
         after = "  (after the safe stop began)" if s.truth_after_stop()[kt] else ""
+        clock = "plant" if source == "plant truth" else "controller"
         fig.suptitle(
-            f"plant t = {times[i]:5.2f} s   cycle {s.cycle[kc]}   supervisor: {state}{after}",
+            f"{clock} t = {times[i]:5.2f} s   cycle {s.cycle[kc]}   supervisor: {state}{after}"
+            + ("" if source == "plant truth" else f"\nthe platform drawn: {source}"),
             fontsize=10,
         )
         return [truth_pt, fk_pt, ref_pt]

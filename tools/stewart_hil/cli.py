@@ -10,6 +10,8 @@ from pathlib import Path
 
 from .budget import BudgetError
 from .build import BuildError
+from .drives import DrivesError
+from .interface import InterfaceError
 from .model import ModelCommandError
 from .netns import NetnsError
 from .paths import RESULTS_DIR, MissingBinaryError, binary
@@ -63,6 +65,25 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="summary, log and CSV without the PNGs (about 100 s less per run in the TCG guest)",
     )
+    run.add_argument(
+        "--can",
+        metavar="IFACE",
+        help="run here on this CAN interface (checked: exists, up, CAN, the rig file's bitrate); "
+        "default: the rig's own vcan0, in the test guest or a namespace where needed",
+    )
+    run.add_argument(
+        "--drives",
+        choices=("plant", "external"),
+        default="plant",
+        help="plant: stewart-plant emulates the drives (default); external: drives the rig does "
+        "not start, on --can (or the rig file's bus.interface): no plant, no guest, no namespace",
+    )
+    run.add_argument(
+        "--configure-only",
+        action="store_true",
+        help="stewart-controller --configure-only on the interface: boot, SDO plan with "
+        "read-back, NMT start, no enable; one JSON line per node",
+    )
     flt = sub.add_parser(
         "faults", help="the fault catalog: each case injected, measured, one table and plots"
     )
@@ -111,6 +132,35 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument(
         "--mcap", type=Path, metavar="FILE", help="write every message as MCAP (Foxglove)"
     )
+    drv = sub.add_parser("drives", help="real drives: probe them (read only), check a vendor EDS")
+    dsub = drv.add_subparsers(dest="drives_command", required=True)
+    prb = dsub.add_parser(
+        "probe",
+        help="read each drive's identity, modes, scaling and NMT state by SDO (writes nothing)",
+    )
+    prb.add_argument("--can", required=True, metavar="IFACE", help="CAN interface (can0, vcan0)")
+    prb.add_argument("--nodes", default="1-6", help="node IDs: 1-6, 1,3,5 (default 1-6)")
+    prb.add_argument("--config", type=Path, help="rig file: the bitrate the interface must have")
+    prb.add_argument("--json", action="store_true", help="one JSON object per node")
+    prb.add_argument(
+        "--rig-fragment",
+        action="store_true",
+        help="also the [drive]/[legs] keys the values give, and what must still be measured",
+    )
+    prb.add_argument(
+        "--feed-unit-m",
+        type=float,
+        help="with --rig-fragment: the unit of the feed constant 0x6092 in metres (manual)",
+    )
+    prb.add_argument(
+        "--timeout", type=float, default=0.5, help="SDO answer timeout per request [s]"
+    )
+    chk = dsub.add_parser(
+        "check", help="a vendor EDS/DCF against every row of the master's SDO plan"
+    )
+    chk.add_argument("--eds", type=Path, required=True, help="the drive's EDS or DCF")
+    chk.add_argument("--config", type=Path, help="rig file (default: config/rig.toml)")
+    chk.add_argument("--dcf", type=Path, metavar="DIR", help="write node<N>.dcf per node here")
     test = sub.add_parser("test", help="every test tier with one summary")
     test.add_argument("--quick", action="store_true", help="default preset only, no ASan build")
     test.add_argument("--preset", action="append", help="run only this preset (repeatable)")
@@ -240,8 +290,15 @@ def main(argv: list[str] | None = None) -> int:
                     faults=args.faults,
                     out=args.out,
                     plots=not args.no_plots,
+                    can=args.can,
+                    drives=args.drives,
+                    configure_only=args.configure_only,
                 )
             )
+        if args.command == "drives":
+            from .drives import run_drives
+
+            return run_drives(args)
         if args.command == "faults":
             from .faults import main as faults_main
 
@@ -389,6 +446,8 @@ def main(argv: list[str] | None = None) -> int:
         LogError,
         SweepError,
         BudgetError,
+        DrivesError,
+        InterfaceError,
     ) as e:
         print(f"stewart-hil: error: {e}", file=sys.stderr)
         return 2

@@ -241,6 +241,9 @@ def _telemetry_summary(s: Series) -> dict:
         "sync_period_mean_ms": float(np.mean(sync_period)) if sync_period.size else 0.0,
         "sync_period_std_ms": float(np.std(sync_period)) if sync_period.size else 0.0,
         "plant_truth_messages": int(s.truth_t_s.size),
+        # Where the drawn platform comes from: without plant truth (external drives) the
+        # controller's FK of the measured lengths is all there is.
+        "pose_source": "plant truth" if s.truth_t_s.size else "controller FK (no plant truth)",
         # The controller's running statistics (Welford, constant memory) at its last cycle.
         "loop_period_mean_ms": float(s.loop_stats[-1, 0]) * 1e3,
         "loop_period_std_us": float(s.loop_stats[-1, 1]) * 1e6,
@@ -278,6 +281,8 @@ def summary_text(summary: dict) -> str:
             f"std {s['sync_period_std_ms']:.4f} ms; loop statistics (Welford): period "
             f"{s['loop_period_mean_ms']:.4f} ms +- {s['loop_period_std_us']:.1f} us, execution "
             f"{s['loop_exec_mean_us']:.1f} +- {s['loop_exec_std_us']:.1f} us",
+            f"platform pose: {s.get('pose_source', 'plant truth')} "
+            f"({s.get('plant_truth_messages', 0)} plant truth messages)",
         ]
     )
     if "bus" in s:
@@ -340,6 +345,10 @@ def _plots(s: Series, out: Path) -> list[Path]:
                 color="tab:red",
                 label="plant truth after the safe stop began",
             )
+    if not s.truth_pose.size:
+        ax[0].set_title(
+            "no plant truth in this log (external drives): the controller's FK only", fontsize=8
+        )
     ax[0].set_xlabel("x [mm]")
     ax[0].set_ylabel("y [mm]")
     ax[0].set_aspect("equal", adjustable="datalim")

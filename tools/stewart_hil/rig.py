@@ -137,6 +137,12 @@ class RunOptions:
     # The report's PNGs. Off, the run writes the same summary, log and CSV: matplotlib's import
     # and rendering are most of a short run's report in the TCG guest (docs/benchmarks.md).
     plots: bool = True
+    # The CAN interface to run on, here (no guest, no namespace); None: the rig's own vcan0.
+    can: str | None = None
+    # "plant": stewart-plant emulates the drives; "external": drives the rig does not start
+    # (real ones, or any other process on `can`).
+    drives: str = "plant"
+    configure_only: bool = False  # stewart-controller --configure-only, nothing else
 
 
 def _here() -> bool:
@@ -167,6 +173,10 @@ def run_rig(o: RunOptions) -> int:
     the kernel has vcan (the native path, as root); else inside the test guest. Returns the exit
     code."""
     o.out = o.out or RESULTS_DIR / "run" / time.strftime("%Y%m%d-%H%M%S")
+    if o.drives == "external" or o.can:
+        return _run_on_interface(o)
+    if o.configure_only:
+        raise RigError("--configure-only needs --can IFACE (or --drives external)")
     if _here():
         return _run_here(o)
     from .vcan import kernel_has_can
@@ -381,8 +391,68 @@ def _run_in_netns(o: RunOptions) -> int:
     return finish(out, bool(o.faults), o.animate_s, o.plots) if rc == 0 else rc
 
 
-def _run_here(o: RunOptions) -> int:
+def _run_on_interface(o: RunOptions) -> int:
+    """The rig on an interface the user names (--can, or the rig file's bus.interface), here:
+    checked first (exists, up, CAN, the rig file's bitrate), then with or without the plant."""
+    from .drives import master_plan
+    from .interface import InterfaceError, check_interface
+
+    if o.drives not in ("plant", "external"):
+        raise RigError(f"--drives {o.drives}: give plant or external")
+    if o.faults:
+        raise RigError(
+            "--faults runs the plant behind stewart-faultbridge on the rig's own vcan0 and vcan1:"
+            " not with --can or --drives external"
+        )
+    bus = master_plan(o.config)["bus"]
+    iface = o.can or bus["interface"]
+    try:
+        link = check_interface(iface, bus)
+    except InterfaceError as e:
+        raise RigError(str(e)) from e
+    print(f"stewart-hil run: {link.describe()}; drives: {o.drives}", flush=True)
+    if o.configure_only:
+        return _configure_only(o, iface)
+    return _run_here(o, iface)
+
+
+def _configure_only(o: RunOptions, iface: str) -> int:
+    """stewart-controller --configure-only on `iface` (with the plant first for --drives
+    plant); its JSON lines on stdout, its exit code."""
+    out = Path(o.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    config = ["--config", str(o.config)] if o.config else []
+    plant = None
+    try:
+        if o.drives == "plant":
+            plant = _start_plant(out, iface, "realtime", None, config, o.scenario)
+        cmd = [str(binary("stewart-controller")), "--can", iface, "--configure-only", *config]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+    finally:
+        if plant:
+            _stop(plant)
+    (out / "configure.json").write_text(r.stdout)
+    (out / "controller.log").write_text(r.stderr)
+    sys.stdout.write(r.stdout)
+    sys.stderr.write(r.stderr)
+    return r.returncode
+
+
+def _start_plant(
+    out: Path, iface: str, clock: str, url: str | None, config: list[str], scenario: Path | None
+) -> subprocess.Popen:
+    plant_err = out / "plant.log"
+    cmd = [str(binary("stewart-plant")), "--can", iface, "--mode", clock]
+    cmd += ["--lcm", url] if url else []
+    cmd += config + (["--scenario", str(scenario)] if scenario else [])
+    plant = subprocess.Popen(cmd, stdout=(out / "plant.json").open("w"), stderr=plant_err.open("w"))
+    _wait_for(plant_err, "6 drives on", plant, "stewart-plant", 20.0)
+    return plant
+
+
+def _run_here(o: RunOptions, iface: str = IFACE) -> int:
     clock = "realtime" if o.clock == "auto" else o.clock
+    external = o.drives == "external"
     out = Path(o.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     use_mpl_config_dir()
@@ -390,7 +460,7 @@ def _run_here(o: RunOptions) -> int:
     if not url.endswith("ttl=0"):
         raise RigError(f"LCM URL {url} must end with ttl=0 (nothing may leave this machine)")
     config = ["--config", str(o.config)] if o.config else []
-    if clock == "lockstep" and in_guest() and not o.config:
+    if clock == "lockstep" and in_guest() and not o.config and not external:
         cfg = write_rig_variant(out / "guest-lockstep", GUEST_LOCKSTEP)
         config = ["--config", str(cfg)]
         times = ", ".join(f"{k} {v}" for k, v in GUEST_LOCKSTEP.items())
@@ -399,7 +469,7 @@ def _run_here(o: RunOptions) -> int:
     procs: list[subprocess.Popen] = []
     try:
         procs.append(start_logger(log, url))
-        bridge = start_bridge(out, url)
+        bridge = start_bridge(out, url, iface)
         procs.append(bridge)
         faults = (
             start_faultbridge(out, url, Path(o.faults), Path(o.config) if o.config else None)
@@ -408,17 +478,12 @@ def _run_here(o: RunOptions) -> int:
         )
         if faults:
             procs.append(faults)
-        plant_iface = PLANT_IFACE if faults else IFACE
-        plant_err = out / "plant.log"
-        plant_cmd = [str(binary("stewart-plant")), "--can", plant_iface, "--mode", clock]
-        plant_cmd += ["--lcm", url]
-        plant_cmd += config + (["--scenario", str(o.scenario)] if o.scenario else [])
-        plant = subprocess.Popen(
-            plant_cmd, stdout=(out / "plant.json").open("w"), stderr=plant_err.open("w")
-        )
-        procs.append(plant)
-        _wait_for(plant_err, "6 drives on", plant, "stewart-plant", 20.0)
-        ctl_cmd = [str(binary("stewart-controller")), "--can", IFACE, "--clock", clock]
+        plant = None
+        if not external:
+            plant_iface = PLANT_IFACE if faults else iface
+            plant = _start_plant(out, plant_iface, clock, url, config, o.scenario)
+            procs.append(plant)
+        ctl_cmd = [str(binary("stewart-controller")), "--can", iface, "--clock", clock]
         ctl_cmd += lockstep_pace_args(clock)
         ctl_cmd += ["--trajectory", o.trajectory, "--outer-loop", o.outer_loop]
         ctl_cmd += ["--duration", repr(float(o.duration_s)), "--lcm", url]
@@ -427,7 +492,7 @@ def _run_here(o: RunOptions) -> int:
         ctl_cmd += ["--progress", "1"]
         if o.rate_hz:
             ctl_cmd += ["--rate", repr(float(o.rate_hz))]
-        print(f"stewart-hil run: {clock} rig on {IFACE}: {' '.join(ctl_cmd[1:])}", flush=True)
+        print(f"stewart-hil run: {clock} rig on {iface}: {' '.join(ctl_cmd[1:])}", flush=True)
         ctl_err = out / "controller.log"
         # Boot (<= 3 s + 0.5 s per SDO), the run, and the safe stop; the guest is slow.
         timeout_s = 120.0 + 60.0 * o.duration_s
@@ -436,7 +501,8 @@ def _run_here(o: RunOptions) -> int:
             procs.append(ctl)
             rc = _follow(ctl, ctl_err, timeout_s)
         # The plant, then the bridge (it publishes what it holds on SIGINT), then the logger.
-        _stop(plant)
+        if plant:
+            _stop(plant)
         if faults:
             _stop(faults)
         _stop(bridge)
