@@ -45,12 +45,16 @@ install(DIRECTORY ${PROJECT_SOURCE_DIR}/can_protocol/lcm/ DESTINATION ${_share}/
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/config/ DESTINATION ${_share}/config
         FILES_MATCHING PATTERN "*.toml")
 
-# The executables (the same set as the `rig` target). liblcm comes from outside the prefix (the
-# lcm wheel in .venv, or the system): its directory goes into the installed binaries' RPATH.
-if(STEWART_LCM_LIB_DIR)
-  set_target_properties(${_stewart_rig_executables} PROPERTIES INSTALL_RPATH ${STEWART_LCM_LIB_DIR})
-endif()
+# The executables (the same set as the `rig` target). They find their libraries inside the
+# prefix, wherever it is moved: RUNPATH $ORIGIN/../lib. liblcm from the lcm wheel (the build's
+# .venv) is installed with them; one from the system (liblcm-dev) stays where it is.
+file(RELATIVE_PATH _bin_to_lib ${CMAKE_INSTALL_FULL_BINDIR} ${CMAKE_INSTALL_FULL_LIBDIR})
+set_target_properties(${_stewart_rig_executables} PROPERTIES INSTALL_RPATH "$ORIGIN/${_bin_to_lib}")
 install(TARGETS ${_stewart_rig_executables} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+if(STEWART_LCM_LIB_DIR AND NOT STEWART_LCM_LIB_DIR MATCHES "^(/usr)?/lib")
+  file(GLOB _lcm_shared ${STEWART_LCM_LIB_DIR}/liblcm.so*)
+  install(FILES ${_lcm_shared} DESTINATION ${CMAKE_INSTALL_LIBDIR})
+endif()
 
 set(_cmake_dir ${CMAKE_INSTALL_LIBDIR}/cmake/stewart_hil)
 set(STEWART_DATA_DIR ${_share})

@@ -94,7 +94,9 @@ def test_check_passes_the_plants_own_eds_and_writes_a_dcf_per_node(tmp_path: Pat
     rows = plan["nodes"][0]["rows"]
     # One verdict line per plan row, numbered as the plan (docs/real-drives.md's table).
     for row in rows:
-        assert re.search(rf"^\s*{row['row']}\s+{re.escape(row['object'])}\s.*\bok\b", r.stdout, re.M)
+        assert re.search(
+            rf"^\s*{row['row']}\s+{re.escape(row['object'])}\s.*\bok\b", r.stdout, re.M
+        )
     for node in plan["nodes"]:
         dcf = tmp_path / f"node{node['node']}.dcf"
         od = canopen.import_od(str(dcf))

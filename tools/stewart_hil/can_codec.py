@@ -12,9 +12,9 @@ import struct
 from functools import lru_cache
 from typing import Any
 
-from .paths import ROOT
+from .paths import CAN_PROTOCOL_DIR
 
-DBC_PATH = ROOT / "can_protocol" / "stewart.dbc"
+DBC_PATH = CAN_PROTOCOL_DIR / "stewart.dbc"
 SYNC_COUNTER_MAX = 240
 NMT_COMMANDS = {0x01, 0x02, 0x80, 0x81, 0x82}
 NMT_STATES = {0x00, 0x04, 0x05, 0x7F}

@@ -1,16 +1,29 @@
-"""Where the project's files and the binaries of the build under test are.
+"""Where the project's data and the binaries of the build under test are.
 
-One variable, STEWART_HIL_BIN, names the bin/ directory of the build under test; ./hil sets it.
+Data (the DBC, the EDS, the LCM types' sources, the rig files): $STEWART_HIL_DATA (a directory
+laid out as an install's share/stewart_hil: can_protocol/, config/), else the package's own
+data/ (in the source tree links to can_protocol/ and config/, in an installed wheel copies).
+Binaries: $STEWART_HIL_BIN (the bin/ directory of the build under test; ./hil sets it), else the
+source tree's build/bin, else (an installed package) the PATH.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
 import subprocess
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-CONFIG_DIR = ROOT / "config"
+_PACKAGE = Path(__file__).resolve().parent
+_TREE = _PACKAGE.parents[1]
+# Run from a source tree (editable install or the clone's PYTHONPATH), or installed elsewhere.
+IN_SOURCE_TREE = (_TREE / "CMakeLists.txt").is_file() and (_TREE / "tools" / "stewart_hil").is_dir()
+# The source tree; for an installed package the working directory (results/, .cache/ go there).
+ROOT = _TREE if IN_SOURCE_TREE else Path.cwd()
+DATA_DIR = Path(os.environ.get("STEWART_HIL_DATA") or _PACKAGE / "data")
+CONFIG_DIR = DATA_DIR / "config"
+CAN_PROTOCOL_DIR = DATA_DIR / "can_protocol"
 RESULTS_DIR = ROOT / "results"
 # Matplotlib's config and font cache, kept across processes and mounted writable in the test
 # guest (vm.run_in_vm): a fresh directory per process made each one build the font cache, 30 s
@@ -24,9 +37,15 @@ class MissingBinaryError(RuntimeError):
 
 
 def bin_dir() -> Path:
-    """The bin/ directory of the build under test: $STEWART_HIL_BIN, else build/bin."""
+    """The bin/ directory of the build under test: $STEWART_HIL_BIN, else the source tree's
+    build/bin, else the directory of stewart-controller on the PATH (an installed prefix)."""
     env = os.environ.get("STEWART_HIL_BIN")
-    return Path(env) if env else ROOT / PRESET_DIRS["default"] / "bin"
+    if env:
+        return Path(env)
+    if IN_SOURCE_TREE:
+        return ROOT / PRESET_DIRS["default"] / "bin"
+    found = shutil.which("stewart-controller")
+    return Path(found).resolve().parent if found else Path("/nonexistent/stewart-hil/bin")
 
 
 def binary(name: str) -> Path:
@@ -34,25 +53,66 @@ def binary(name: str) -> Path:
     path = bin_dir() / name
     if not path.is_file() or not os.access(path, os.X_OK):
         raise MissingBinaryError(
-            f"{name}: not found at {path} (build it with ./hil build, or point "
-            "STEWART_HIL_BIN at the bin/ directory of a build)"
+            f"{name}: not found at {path} (build it with ./hil build, install it with cmake "
+            "--install onto the PATH, or point STEWART_HIL_BIN at the bin/ directory of a build "
+            "or an installed prefix)"
+        )
+    return path
+
+
+def data_file(relative: str) -> Path:
+    """A file of the data directory (DATA_DIR); MissingBinaryError naming where it looked."""
+    path = DATA_DIR / relative
+    if not path.is_file():
+        raise MissingBinaryError(
+            f"{relative}: not found under {DATA_DIR} (set STEWART_HIL_DATA to an installed "
+            "prefix's share/stewart_hil, or reinstall the package)"
         )
     return path
 
 
 def lcm_python_dir() -> Path:
-    """Where the build under test put the Python modules lcm-gen made (<build>/lcm_python)."""
-    return bin_dir().parent / "lcm_python"
+    """The Python modules of the LCM types: the build under test's (<build>/lcm_python), else
+    made here with the lcm package's lcm-gen from DATA_DIR's .lcm files, once per version of
+    them (a cache under ~/.cache/stewart_hil)."""
+    built = bin_dir().parent / "lcm_python"
+    if (built / "stewart_lcm" / "__init__.py").is_file():
+        return built
+    sources = sorted((CAN_PROTOCOL_DIR / "lcm").glob("*.lcm"))
+    if not sources:
+        raise MissingBinaryError(f"stewart_lcm: no LCM types under {CAN_PROTOCOL_DIR / 'lcm'}")
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()[:16]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    out = cache / "stewart_hil" / f"lcm_python-{digest}"
+    if (out / "stewart_lcm" / "__init__.py").is_file():
+        return out
+    import lcm
+
+    gen = Path(lcm.__file__).parent.parent / "bin" / "lcm-gen"
+    if not gen.is_file():
+        raise MissingBinaryError(f"lcm-gen not found at {gen} (the lcm package ships it)")
+    tmp = out.with_name(out.name + f".tmp{os.getpid()}")
+    r = subprocess.run(
+        [str(gen), "--python", "--ppath", str(tmp), *map(str, sources)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if r.returncode != 0:
+        raise MissingBinaryError(f"lcm-gen failed on {CAN_PROTOCOL_DIR / 'lcm'}: {r.stderr}")
+    try:
+        tmp.rename(out)
+    except OSError:  # another process made it first
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
 
 
 def import_lcm_types() -> object:
-    """The generated `stewart_lcm` package of the build under test."""
+    """The generated `stewart_lcm` package (lcm_python_dir)."""
     import importlib
     import sys
 
     path = str(lcm_python_dir())
-    if not (lcm_python_dir() / "stewart_lcm" / "__init__.py").is_file():
-        raise MissingBinaryError(f"stewart_lcm: no generated LCM types under {path} (build first)")
     if path not in sys.path:
         sys.path.insert(0, path)
     return importlib.import_module("stewart_lcm")
