@@ -451,3 +451,21 @@ def test_the_animation_draws_the_models_geometry_and_every_frame(tmp_path):
             check=True,
         )
         assert int(probe.stdout.strip()) == round(0.3 * animate.FPS)
+
+
+def test_a_log_without_plant_truth_draws_the_controllers_fk_and_says_so(tmp_path):
+    # A run on external drives: CONTROLLER_STATUS only (write_log has no PLANT_TRUTH).
+    from stewart_hil import animate
+
+    log = tmp_path / "rig.lcmlog"
+    write_log(log)
+    summary = report.report(log, tmp_path / "rep")
+    assert summary["plant_truth_messages"] == 0
+    assert summary["pose_source"] == "controller FK (no plant truth)"
+    assert "platform pose: controller FK (no plant truth)" in report.summary_text(summary)
+    s = report.read_log(log)
+    fk = animate.fk_as_truth(s)
+    assert (fk.truth_pose == s.pose).all() and (fk.truth_force == s.f_cmd).all()
+    assert fk.truth_t_s[0] == 0 and fk.truth_t_s[-1] == (s.utime_us[-1] - s.utime_us[0]) * 1e-6
+    path = animate.animate(log, tmp_path / "anim", seconds=0.2)
+    assert path.stat().st_size > 0
