@@ -149,26 +149,21 @@ def test_probe_names_a_node_that_does_not_answer(processes, tmp_path):
     assert "Traceback" not in r.stderr
 
 
+def configure_only(tmp_path: Path, *args: str) -> tuple[subprocess.CompletedProcess, list]:
+    """`stewart-hil run --drives external --configure-only` on vcan0: the run, its JSON lines."""
+    cmd = ["run", "--can", IFACE, "--drives", "external", "--configure-only", *args]
+    r = stewart_hil(*cmd, "--out", str(tmp_path / "run"))
+    return r, [json.loads(ln) for ln in r.stdout.splitlines() if ln.startswith("{")]
+
+
 def test_configure_only_leaves_the_drives_operational_and_not_enabled(processes, monitor, tmp_path):
     # The default consumer time (200 ms): the drives would react to a master heartbeat that
     # stopped, so staying operational after the run shows that none was ever sent.
     config = rig_file(tmp_path / "cfg", sdo_timeout_s="2.0")
     start_drives(processes, config)
     read_all(monitor, quiet_s=0.05, max_s=0.3)
-    r = stewart_hil(
-        "run",
-        "--can",
-        IFACE,
-        "--drives",
-        "external",
-        "--configure-only",
-        "--config",
-        str(config),
-        "--out",
-        str(tmp_path / "run"),
-    )
+    r, nodes = configure_only(tmp_path, "--config", str(config))
     assert r.returncode == 0, r.stdout + r.stderr
-    nodes = [json.loads(ln) for ln in r.stdout.splitlines() if ln.startswith("{")]
     assert [n["node"] for n in nodes] == list(NODES)
     for n in nodes:
         assert n["result"] == "configured" and n["nmt"] == "operational", n
@@ -200,19 +195,9 @@ def test_configure_only_leaves_the_drives_operational_and_not_enabled(processes,
 
 
 def test_configure_only_without_drives_names_the_missing_boot_ups(tmp_path):
-    r = stewart_hil(
-        "run",
-        "--can",
-        IFACE,
-        "--drives",
-        "external",
-        "--configure-only",
-        "--out",
-        str(tmp_path / "run"),
-    )
+    r, nodes = configure_only(tmp_path)
     assert r.returncode == 1, r.stdout + r.stderr
     assert "no boot-up from node(s) 1 2 3 4 5 6" in r.stderr, r.stderr
-    nodes = [json.loads(ln) for ln in r.stdout.splitlines() if ln.startswith("{")]
     assert [n["result"] for n in nodes] == ["no boot-up"] * 6
 
 
