@@ -184,7 +184,6 @@ nlohmann::ordered_json configuredJson(const master::Master& m, int n, bool nmt_s
           {"result", result},
           {"booted", d.booted},
           {"nmt", nmt_seen ? nmtName(d.nmt) : "unknown"},
-          {"statusword", hex(d.statusword, 4)},
           {"rows", rows}};
 }
 
@@ -370,7 +369,7 @@ void writeFaultRecord(const std::string& path, const controller::Controller& ctl
 int configureOnlyReport(controller::Controller& ctl, can::SocketCanTransport& bus,
                         const config::RigConfig& rig, const std::string& iface) {
   const master::Master& m = ctl.master();
-  bool started = m.phase() == master::Phase::kStarted;
+  const bool started = m.phase() == master::Phase::kStarted;
   std::array<std::int64_t, master::kDrives> at_start{};
   for (int n = 1; n <= master::kDrives; ++n)
     at_start[static_cast<std::size_t>(n - 1)] = m.drive(n).last_heartbeat_ns;
