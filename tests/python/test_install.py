@@ -136,6 +136,12 @@ def test_a_moved_prefix_and_a_wheel_run_without_the_clone(tmp_path):
     home = tmp_path / "home"
     home.mkdir()
     env = {"PATH": f"{moved}/bin:{env_dir}/bin:/usr/sbin:/usr/bin:/sbin:/bin", "HOME": str(home)}
+    # Without the [plots] extra a report names the extra, and loses nothing but the plots.
+    cmd = [env_dir / "bin" / "stewart-hil", "report", "rig.lcmlog", "--out", "rep"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=work, timeout=300)
+    assert r.returncode == 2 and "[plots] extra" in r.stderr and "Traceback" not in r.stderr, r
+    assert json.loads((work / "rep" / "summary.json").read_text())["cycles"] > 0
+    _run([py, "-m", "pip", "install", "-q", f"{ROOT}[plots]"])
     script = f"""
 test ! -e {ROOT}/CMakeLists.txt
 stewart-hil --help > help.txt

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import model
+from .paths import require
 from .report import RUN_STATES, LogError, Series, read_log
 
 FPS = 20  # frames per second of plant time, shown at real speed
@@ -85,7 +86,7 @@ def fk_as_truth(s: Series) -> Series:
 def render(
     s: Series, out_dir: Path, seconds: float | None = None, source: str = "plant truth"
 ) -> Path:
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

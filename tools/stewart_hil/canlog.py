@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import can_codec
+from .paths import require
 
 CAN_CHANNEL = "CAN_RAW"
 FLAG_RTR, FLAG_EXT, FLAG_FD, FLAG_ERR, FLAG_BRS = 1, 2, 4, 8, 16
@@ -238,7 +239,7 @@ def bus_text(b: dict) -> list[str]:
 def plots(c: Cycles, out: Path, lockstep: bool = False) -> list[Path]:
     """sync_jitter.png (histogram) and bus_timing.png (per-cycle timing and the RPDO forces);
     `lockstep`: the SYNC intervals are the pace of the lockstep loop, not a clock's jitter."""
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -14,12 +14,51 @@ from .drives import DrivesError
 from .interface import InterfaceError
 from .model import ModelCommandError
 from .netns import NetnsError
-from .paths import RESULTS_DIR, MissingBinaryError, binary
+from .paths import RESULTS_DIR, MissingBinaryError, MissingDependencyError, binary
 from .report import LogError
 from .rig import RigError
 from .sweep import SweepError
 from .vcan import VcanError
 from .vm import VmError
+
+
+def _version() -> str:
+    """The installed package's version (pyproject.toml's)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("stewart-hil")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+class _Help(argparse.HelpFormatter):
+    """Help that shows an option's default where it has one and its text does not say it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if d in (None, False, argparse.SUPPRESS) or d == [] or "default" in text:
+            return text
+        if action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE):
+            return text + " (default: %(default)s)"
+        return text
+
+
+def _adder(sub: argparse._SubParsersAction) -> object:
+    """add(name, help=..., ...): a subcommand whose --help starts with its one-line help and
+    shows its options' defaults (_Help)."""
+
+    def add(name: str, help: str, **kw: object) -> argparse.ArgumentParser:  # noqa: A002
+        return sub.add_parser(
+            name,
+            help=help,
+            description=help[0].upper() + help[1:] + ".",
+            formatter_class=_Help,
+            **kw,
+        )
+
+    return add
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -29,19 +68,19 @@ def _parser() -> argparse.ArgumentParser:
         epilog="Examples: ./hil demo; ./hil test; ./hil test --quick; ./hil model ik --pose "
         "0 0 0.395 0 0 0",
     )
-    sub = p.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="the rig's main job: the circle on the whole rig")
+    p.add_argument("--version", action="version", version=f"stewart-hil {_version()}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    add = _adder(sub)
+    demo = add("demo", help="the rig's main job: the circle on the whole rig")
     demo.add_argument("--out", help="output directory (default: results/demo/<time>)")
     demo.add_argument("--outer-loop", choices=("lqr", "pd"), default="lqr")
     demo.add_argument("--clock", choices=("auto", "realtime", "lockstep"), default="auto")
     demo.add_argument(
         "--no-animate", action="store_true", help="skip the animation of the platform"
     )
-    md = sub.add_parser("model-demo", help="the model alone: open loop and leg springs")
+    md = add("model-demo", help="the model alone: open loop and leg springs")
     md.add_argument("--out", help="output directory (default: results/model-demo/<time>)")
-    run = sub.add_parser(
-        "run", help="plant, controller and LCM logger on vcan; summary, log, plots"
-    )
+    run = add("run", help="plant, controller and LCM logger on vcan; summary, log, plots")
     run.add_argument("--trajectory", default="circle", help="circle | hold | step | CSV file")
     run.add_argument("--outer-loop", choices=("lqr", "pd"), default="lqr")
     run.add_argument("--duration", type=float, default=4.0, help="trajectory time [s]")
@@ -84,9 +123,7 @@ def _parser() -> argparse.ArgumentParser:
         help="stewart-controller --configure-only on the interface: boot, SDO plan with "
         "read-back, NMT start, no enable; one JSON line per node",
     )
-    flt = sub.add_parser(
-        "faults", help="the fault catalog: each case injected, measured, one table and plots"
-    )
+    flt = add("faults", help="the fault catalog: each case injected, measured, one table and plots")
     flt.add_argument("--cases", help="comma-separated case numbers (default: all)")
     flt.add_argument("--out", type=Path, help="output directory (default: results/faults/<time>)")
     flt.add_argument(
@@ -95,9 +132,7 @@ def _parser() -> argparse.ArgumentParser:
     flt.add_argument(
         "--repeat", type=int, default=1, help="run each case this many times (false alarms)"
     )
-    soak = sub.add_parser(
-        "soak", help="the realtime rig for minutes: lost frames, unexplained reactions"
-    )
+    soak = add("soak", help="the realtime rig for minutes: lost frames, unexplained reactions")
     soak.add_argument("--minutes", type=float, default=5.0, help="how long (default 5)")
     soak.add_argument("--out", type=Path, help="output directory (default: results/soak/<time>)")
     soak.add_argument(
@@ -106,7 +141,7 @@ def _parser() -> argparse.ArgumentParser:
         default="realtime",
         help="realtime (default; reactions must be explained by a stall) or lockstep (none)",
     )
-    rep = sub.add_parser("report", help="summary, plots and table of a rig run's LCM log")
+    rep = add("report", help="summary, plots and table of a rig run's LCM log")
     rep.add_argument("log", type=Path)
     rep.add_argument("--out", type=Path, help="output directory (default: the log's)")
     rep.add_argument(
@@ -117,7 +152,7 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument(
         "--seconds", type=float, help="with --animate: only the first S seconds of the run"
     )
-    exp = sub.add_parser(
+    exp = add(
         "export",
         help="a rig log's decoded series as CSV, its frames as a candump log, or all as MCAP",
     )
@@ -132,9 +167,10 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument(
         "--mcap", type=Path, metavar="FILE", help="write every message as MCAP (Foxglove)"
     )
-    drv = sub.add_parser("drives", help="real drives: probe them (read only), check a vendor EDS")
-    dsub = drv.add_subparsers(dest="drives_command", required=True)
-    prb = dsub.add_parser(
+    drv = add("drives", help="real drives: probe them (read only), check a vendor EDS")
+    dsub = drv.add_subparsers(dest="drives_command", required=True, metavar="COMMAND")
+    dadd = _adder(dsub)
+    prb = dadd(
         "probe",
         help="read each drive's identity, modes, scaling and NMT state by SDO (writes nothing)",
     )
@@ -155,27 +191,25 @@ def _parser() -> argparse.ArgumentParser:
     prb.add_argument(
         "--timeout", type=float, default=0.5, help="SDO answer timeout per request [s]"
     )
-    chk = dsub.add_parser(
-        "check", help="a vendor EDS/DCF against every row of the master's SDO plan"
-    )
+    chk = dadd("check", help="a vendor EDS/DCF against every row of the master's SDO plan")
     chk.add_argument("--eds", type=Path, required=True, help="the drive's EDS or DCF")
     chk.add_argument("--config", type=Path, help="rig file (default: config/rig.toml)")
     chk.add_argument("--dcf", type=Path, metavar="DIR", help="write node<N>.dcf per node here")
-    test = sub.add_parser("test", help="every test tier with one summary")
+    test = add("test", help="every test tier with one summary")
     test.add_argument("--quick", action="store_true", help="default preset only, no ASan build")
     test.add_argument("--preset", action="append", help="run only this preset (repeatable)")
     test.add_argument("--no-lint", action="store_true", help="skip ruff and clang-format")
     test.add_argument("--no-hil", action="store_true", help="skip the HIL tier (never in CI)")
     test.add_argument("pytest_args", nargs="*", help="extra pytest arguments (after --)")
-    vm = sub.add_parser("vm", help="run CMD in the QEMU test guest (vcan0 and LCM ready)")
+    vm = add("vm", help="run CMD in the QEMU test guest (vcan0 and LCM ready)")
     vm.add_argument("--kvm", choices=("auto", "on", "off"), default="auto")
     vm.add_argument("--rwdir", action="append", default=[], help="writable dir (default results/)")
     vm.add_argument("cmd", nargs=argparse.REMAINDER, help="-- CMD [ARGS...]")
-    vcan = sub.add_parser("vcan", help="create or remove a native vcan interface")
+    vcan = add("vcan", help="create or remove a native vcan interface")
     vcan.add_argument("action", choices=("up", "down"))
     vcan.add_argument("iface", nargs="?", default="vcan0")
     vcan.add_argument("--fd", action="store_true", help="CAN FD MTU (72)")
-    busload = sub.add_parser("busload", help="worst-case bus load of the rig's cycle")
+    busload = add("busload", help="worst-case bus load of the rig's cycle")
     busload.add_argument("--drives", type=int, default=6)
     busload.add_argument("--rate", type=float, default=500.0, help="SYNC rate [Hz]")
     busload.add_argument("--bitrate", type=float, default=1e6, help="nominal bitrate [bit/s]")
@@ -185,12 +219,10 @@ def _parser() -> argparse.ArgumentParser:
     busload.add_argument("--tpdo2-every", type=int, default=1, help="TPDO2 every n-th SYNC")
     busload.add_argument("--heartbeat-ms", type=float, default=100.0)
     busload.add_argument("--ceiling", type=float, default=70.0, help="budget ceiling [%%]")
-    bud = sub.add_parser(
-        "budget", help="the circle's tracking error budget, effect by effect (SIL)"
-    )
+    bud = add("budget", help="the circle's tracking error budget, effect by effect (SIL)")
     bud.add_argument("--outer-loop", choices=["lqr", "pd"], default="lqr")
     bud.add_argument("--rate", type=float, default=500.0, help="SYNC rate [Hz]")
-    swp = sub.add_parser("sweep", help="many SIL runs over a grid or random sample, in parallel")
+    swp = add("sweep", help="many SIL runs over a grid or random sample, in parallel")
     swp.add_argument(
         "--param",
         action="append",
@@ -215,13 +247,11 @@ def _parser() -> argparse.ArgumentParser:
         help="submit to the Dask distributed scheduler at ADDRESS (tcp://host:port)",
     )
     swp.add_argument("--out", help="output directory (default: results/sweep/<time>)")
-    paper = sub.add_parser("paper", help="regenerate the seed paper's experiments (SIL)")
+    paper = add("paper", help="regenerate the seed paper's experiments (SIL)")
     paper.add_argument("--out", help="output directory (default: results/paper)")
-    bench = sub.add_parser("bench", help="build the release preset and run the benchmarks")
+    bench = add("bench", help="build the release preset and run the benchmarks")
     bench.add_argument("--repetitions", type=int, default=10)
-    tim = sub.add_parser(
-        "timing", help="the rig's timing next to cyclictest, per rate (docs/timing.md)"
-    )
+    tim = add("timing", help="the rig's timing next to cyclictest, per rate (docs/timing.md)")
     tim.add_argument("--rates", default="100,250,500,1000", help="SYNC rates [Hz], comma separated")
     tim.add_argument("--load", action="store_true", help="each rate also under stress-ng CPU load")
     tim.add_argument("--fd", action="store_true", help="CAN FD bus (1 / 5 Mbit/s)")
@@ -241,15 +271,15 @@ def _parser() -> argparse.ArgumentParser:
         help="cyclictest's environment: the rig's traffic from a lower-priority controller "
         "(default), or no master on the bus (for comparison)",
     )
-    tst = sub.add_parser(
+    tst = add(
         "timing-stats",
         help="false alarms of the timing checks over repeated `timing` runs (docs/timing.md)",
     )
     tst.add_argument("dirs", nargs="+", type=Path, help="output directories of stewart-hil timing")
     tst.add_argument("--k", type=float, help="the p99 ratio bound to evaluate (default K_P99)")
-    b2l = sub.add_parser("bench-can2lcm", help="throughput of the CAN->LCM bridge on vcan")
+    b2l = add("bench-can2lcm", help="throughput of the CAN->LCM bridge on vcan")
     b2l.add_argument("--out", type=Path, help="output directory (default results/bench-can2lcm/)")
-    model = sub.add_parser("model", help="run stewart-model of the build under test")
+    model = add("model", help="run stewart-model of the build under test")
     model.add_argument("args", nargs=argparse.REMAINDER)
     return p
 
@@ -448,6 +478,7 @@ def main(argv: list[str] | None = None) -> int:
         BudgetError,
         DrivesError,
         InterfaceError,
+        MissingDependencyError,
     ) as e:
         print(f"stewart-hil: error: {e}", file=sys.stderr)
         return 2

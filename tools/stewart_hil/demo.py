@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import model
-from .paths import RESULTS_DIR
+from .paths import RESULTS_DIR, require
 
 LEGS = range(1, 7)
 # The demo's animation: the platform's first seconds of plant time (the ramp into the circle
@@ -143,7 +143,7 @@ def _plot(
     L_b: np.ndarray,
     spring: np.ndarray,
 ) -> None:
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -37,6 +37,7 @@ from .paths import (
     ROOT,
     binary,
     import_lcm_types,
+    require,
     use_mpl_config_dir,
     write_rig_variant,
 )
@@ -1784,7 +1785,7 @@ def _plot(
     cyc: np.ndarray,
 ) -> None:
     use_mpl_config_dir()
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import model
 from .loop_model import Loop, step_metrics
-from .paths import RESULTS_DIR, binary
+from .paths import RESULTS_DIR, binary, require
 
 # The paper's controllers without the disturbance observer (as the paper has them), and LQR with
 # it at the rig's default pole (config/rig.toml).
@@ -246,7 +246,7 @@ def run_paper(out_dir: Path | None = None) -> Path:
 
 
 def _plots(out: Path, pulse: dict, pulse0: dict, circles: dict, steps: dict) -> None:
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

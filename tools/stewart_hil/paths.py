@@ -36,6 +36,23 @@ class MissingBinaryError(RuntimeError):
     """A project executable is not where the build under test should have put it."""
 
 
+class MissingDependencyError(RuntimeError):
+    """A Python package an optional part needs (an extra of pyproject.toml) is not installed."""
+
+
+def require(module: str, extra: str) -> object:
+    """`module` imported, or MissingDependencyError naming the extra that brings it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as e:
+        raise MissingDependencyError(
+            f"{module} is not installed ({e}): it comes with the [{extra}] extra, "
+            f"pip install 'stewart-hil[{extra}]' (./hil installs every extra)"
+        ) from e
+
+
 def bin_dir() -> Path:
     """The bin/ directory of the build under test: $STEWART_HIL_BIN, else the source tree's
     build/bin, else the directory of stewart-controller on the PATH (an installed prefix)."""

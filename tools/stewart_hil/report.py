@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import canlog
-from .paths import import_lcm_types
+from .paths import import_lcm_types, require
 from .paths import other_version as is_other_version
 
 RUN_STATES = ("booting", "enabling", "running", "reacting", "stopping", "stopped", "failed")
@@ -295,7 +295,7 @@ def summary_text(summary: dict) -> str:
 
 
 def _plots(s: Series, out: Path) -> list[Path]:
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

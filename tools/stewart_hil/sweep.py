@@ -25,7 +25,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from . import progress
-from .paths import CONFIG_DIR, RESULTS_DIR, binary, run_sil_variant
+from .paths import CONFIG_DIR, RESULTS_DIR, binary, require, run_sil_variant
 
 RUN_KEYS = {"trajectory": "circle", "outer_loop": "lqr", "duration_s": "4.0"}
 MODEL_KEYS = ("payload_kg", "inertia_scale")
@@ -162,8 +162,8 @@ def execute(runs: list[dict[str, str]], jobs: int, cluster: str | None) -> list[
 
     if cluster:
         try:
-            from dask.distributed import Client
-            from dask.distributed import as_completed as dask_completed
+            distributed = require("dask.distributed", "cluster")
+            Client, dask_completed = distributed.Client, distributed.as_completed
         except ImportError as e:
             raise SweepError(
                 f"--cluster needs dask.distributed ({e}); pip install 'dask[distributed]'"
@@ -207,7 +207,7 @@ def write(out: Path, results: list[dict], names: list[str]) -> Path:
 
 
 def _plot(path: Path, results: list[dict], names: list[str]) -> None:
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -31,7 +31,15 @@ import numpy as np
 
 from . import canlog, cyclictest, report
 from .busload import busload
-from .paths import RESULTS_DIR, ROOT, bin_dir, binary, use_mpl_config_dir, write_rig_variant
+from .paths import (
+    RESULTS_DIR,
+    ROOT,
+    bin_dir,
+    binary,
+    require,
+    use_mpl_config_dir,
+    write_rig_variant,
+)
 from .rig import (
     IFACE,
     LCM_URL,
@@ -696,7 +704,7 @@ def _public(pt: Point) -> dict:
 
 
 def _plot(pt: Point, base: cyclictest.LatencyBaseline, path: Path) -> None:
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
