@@ -308,9 +308,9 @@ int run(const Options& o) {
   // One truth sample per SYNC: a SYNC read while the last one's sample is still unpublished
   // (the frames queued while the plant was away; in lockstep the controller sends the next SYNC
   // as soon as the TPDOs are in) has that sample published first, as it stood after its own
-  // SYNC. Before, the loop published once per pass: two or three cycles became one sample, 4
-  // and 6 times in the 150 samples of two lockstep catalog runs in the guest (2026-12-22), and
-  // a sample missing just before a reaction would move its measured start a period back.
+  // SYNC. Published once per pass instead, two or three cycles would become one sample (in the
+  // guest a few times in 150 lockstep cycles), and a sample missing just before a reaction
+  // would move its measured start a period back.
   // The clocks' offset, read again once a second (a clock set while the plant runs).
   std::int64_t rt_offset_ns = realtimeOffsetNs(), rt_offset_read_ns = nowNs();
   const auto handle = [&](const can::Frame& fr, std::int64_t t_ns) {

@@ -126,7 +126,8 @@ void BM_PlantPeriod(benchmark::State& state) {
 }
 BENCHMARK(BM_PlantPeriod);
 
-// The yardstick of issue 18's goals, in the same program run as the figures above: one 6x6 LU
+// The yardstick of the tick's and the plant's goals (docs/benchmarks.md), in the same program
+// run as the figures above: one 6x6 LU
 // (as model_bench's BM_Lu6). Goals: BM_CtcStepCircle <= 12 x, BM_PlantPeriod <= 100 x this.
 void BM_Lu6(benchmark::State& state) {
   model::KinematicsData kin;

@@ -222,7 +222,7 @@ TEST(Plant, TheDefaultSubstepStaysWithinAHundredthOfACountOfATenMicrosecondRefer
   // The shipped substep against 10 us substeps on the 10 mm circle for 4 s, in closed loop with
   // the CTC law on exact lengths and exact forces (no quantisation, so the two runs differ only
   // by the integration), with the actuator lag: the leg lengths at every SYNC agree within
-  // 0.01 um, a tenth of an encoder count (issue 18's bound for the substep).
+  // 0.01 um, a tenth of an encoder count (the bound for the substep, docs/plant.md).
   const config::RigConfig r = config::loadRigConfig(std::string(STEWART_CONFIG_DIR) + "/rig.toml");
   const model::Model m(r.truth);
   const double T = 1.0 / r.control.rate_hz, tau = r.plant.actuator_time_constant_s;
@@ -684,8 +684,8 @@ TEST(Plant, ARealtimeQuickStopEndsItsRampsAtTheirEndsAsLockstepDoes) {
   // From rest each ramp lasts a few µs (v0 / 0x6085, v0 under 1 mm/s). The realtime plant's
   // whole substeps used to straddle those ends: RK4 integrated 0x6085 for 2 ms, each leg in the
   // sign of its own speed, the constraint needed more than 0x6072, and the platform moved
-  // 0.35 mm (0.45 µm in lockstep; 0.19 mm in catalog case 5's run of 2026-12-18). Both modes
-  // now take the same substeps, so they must agree to round-off; lockstep's ramp is checked
+  // 0.35 mm (0.45 µm in lockstep). Both modes take the same substeps, so they must agree to
+  // round-off; lockstep's ramp is checked
   // against its analytic distance in AQuickStoppedLegFollowsItsRampExactlyThenItsBrakeHolds.
   const RestStop ls = quickStopAtRest(true), rt = quickStopAtRest(false);
   EXPECT_EQ(rt.stats.substeps, ls.stats.substeps);

@@ -3,7 +3,7 @@
 # preset), never for a time: a slow or loaded machine takes longer, it does not test less.
 # Counts (what the 10 s floors used to demand; the 10^7 documented runs: docs/reliability.md):
 #   can_codec_fuzz 10^6, bus_state_fuzz_drive 10^6, bus_state_fuzz_controller 2*10^4.
-# The CI's ASan build ran the controller at 1 527 executions/s (15 265 in 10 s, stop 27), so its
+# The CI's ASan build runs the controller at about 1 500 executions/s (15 265 in 10 s), so its
 # 2*10^4 take about 13 s there; the TIMEOUT (300 s) is only the guard against a hang, over 20x that.
 add_executable(can_codec_fuzz can_codec_fuzz.cpp)
 target_link_libraries(can_codec_fuzz PRIVATE stewart::can_codec stewart::warnings)

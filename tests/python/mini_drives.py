@@ -82,8 +82,8 @@ class MiniDrives:
     def __exit__(self, *exc: object) -> None:
         # The thread serves what is queued before it stops (see _run): in the guest a late Python
         # thread can be many cycles behind the master, whose last frames are already in the
-        # socket's queue when the master exits. Stopping at once cut 12 of a run's 244 SYNCs off
-        # the record (CI, 2026-12-17). The queue holds at most the receive buffer, a few
+        # socket's queue when the master exits: stopping at once can cut a dozen SYNCs off the
+        # record. The queue holds at most the receive buffer, a few
         # thousand frames at about 1 ms each in the guest: 60 s is ample, and an unfinished
         # drain fails here rather than as a wrong count later.
         self._stop.set()

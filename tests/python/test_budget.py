@@ -1,5 +1,5 @@
 """The tracking error budget (tools/stewart_hil/budget.py, docs/control.md "Error budget"): the
-circle meets issue 18's 1 um rms with PD and LQR at 500 Hz, the lines add up in quadrature to the
+circle meets its goal of 1 um rms with PD and LQR at 500 Hz, the lines add up in quadrature to the
 measured rms within what the run-to-run scatter allows, and each measure the controller takes
 (the actuator lag modelled, error-feedback rounding) is worth more than that scatter."""
 
@@ -10,7 +10,7 @@ import math
 import pytest
 from stewart_hil import budget
 
-# 1 um rms = 10 encoder counts (issue 18's goal for the exact model at 500 Hz).
+# 1 um rms = 10 encoder counts (the goal for the exact model at 500 Hz, docs/control.md).
 GOAL_RMS_M = 1e-6
 
 

@@ -15,7 +15,7 @@ from stewart_hil.paths import CONFIG_DIR, run_sil_variant
 from stewart_hil.sweep import write_true_model
 
 COUNT_M = 1e-7  # drive.encoder_resolution_m of config/rig.toml
-CIRCLE_RMS_M = 20e-6  # issue 18's goal under the mismatch
+CIRCLE_RMS_M = 20e-6  # the circle's goal under the model mismatch (docs/control.md)
 OMEGA_D = "40.0"  # config/rig.toml's disturbance observer pole [rad/s]
 
 

@@ -22,7 +22,7 @@ def lockstep_series(n: int, publish_lag_ns: int) -> tuple[np.ndarray, ...]:
 
 def test_the_excursion_starts_at_the_answer_to_the_sync_before_the_latching_one():
     # Published a period and more after the SYNC it answers (as the lockstep plant does in the
-    # guest: up to 12 ms, case 15's log of 2026-12-18), the sample of SYNC L-1 comes after SYNC
+    # guest: up to 12 ms), the sample of SYNC L-1 comes after SYNC
     # L was sent. On its SYNC's arrival it is still the one before: k0 = L - 1.
     latched = 63
     for lag_ns in (0, WALL_NS // 2, WALL_NS + 2_000_000):
@@ -128,8 +128,8 @@ def test_leg_rest_motion_is_the_legs_largest_speed_and_acceleration_from_its_len
 
 
 def test_a_sample_is_on_the_cycle_of_the_sync_it_answered_last_not_on_its_index():
-    # An older plant published one sample for SYNCs 65 and 66 when it read them together (4 and
-    # 6 times in two lockstep catalog runs of 2026-12-22): that sample answers 66, and every
+    # A plant that publishes one sample for SYNCs 65 and 66 when it reads them together: that
+    # sample answers 66, and every
     # sample after it is a cycle further than its index says.
     cyc, sync_ns, arrival_ns, _ = lockstep_series(120, 0)
     keep = cyc != 65
@@ -146,8 +146,8 @@ def test_cycles_to_safe_count_from_the_latching_sync_on_the_syncs_answered():
     k0 = faults.reaction_start(arrival_ns, sync_ns, cyc, latched)
     tc = faults.truth_cycles(arrival_ns, sync_ns, cyc)
     assert faults.cycles_to_safe(tc, held, k0, latched) == 5
-    # What the catalog counted before 2026-12-22, sample indices from the start's sample (the
-    # answer to SYNC 62): 6 on every sample, and 5 once SYNCs 66 and 67 share one.
+    # Sample indices from the start's sample (the answer to SYNC 62) would count 6 on every
+    # sample, and 5 once SYNCs 66 and 67 share one.
     assert int(np.nonzero(held)[0][0]) - k0 == 6
     keep = cyc != 66
     k0 = faults.reaction_start(arrival_ns[keep], sync_ns, cyc, latched)
@@ -160,10 +160,10 @@ def test_cycles_to_safe_count_from_the_latching_sync_on_the_syncs_answered():
 
 
 def test_a_sync_late_through_the_bridge_is_still_its_own_cycle():
-    # Case 2 of results/faults/s21: a lockstep SYNC reached the plant 5.9 ms after its send, past
+    # As in catalog case 2: a lockstep SYNC reaches the plant 5.9 ms after its send, past
     # the middle to the next send (the wall period there is about 10 ms). Its sample is still its
     # cycle's, and the excursion still starts at the answer to SYNC L-1. So is one whose arrival
-    # the plant computed up to faults.ARRIVAL_EARLY_NS before the send (up to 2.63 ms seen, s21c).
+    # the plant computed up to faults.ARRIVAL_EARLY_NS before the send (up to 2.63 ms seen).
     cyc, sync_ns, _, _ = lockstep_series(120, 0)
     arrival_ns = sync_ns + 5_900_000
     assert list(faults.truth_cycles(arrival_ns, sync_ns, cyc)) == list(cyc)

@@ -225,8 +225,8 @@ def test_controller_boots_configures_and_enables_python_drives(can_bus, processe
             late_ns = drives.answered_ns[k] - (int(r["sync_ns"]) + deadline_ns)
             assert late_ns > 0, f"cycle {r['cycle']}: a TPDO1 missing, answered {-late_ns} ns early"
     # 50 settled cycles make the statics check meaningful. The drives' lateness alone may leave
-    # fewer: a quick stop after 5 late cycles in a row (in 2 of 10 guest runs of 2026-12-16, 6
-    # and 0 settled), or single late cycles every few (the CI of 2026-12-22: 21 settled, no
+    # fewer: a quick stop after 5 late cycles in a row (in 2 of 10 guest runs: 6 and 0
+    # settled), or single late cycles every few (in one CI run 21 settled, no
     # reaction; with the guest's CPU shared with a host process, 0-6 settled in 3 of 3 runs,
     # docs/timing.md). Their lateness is shown above to be theirs; then the settled cycles there
     # are checked, and the shortfall is printed, not failed: the peer's speed is not the

@@ -41,7 +41,7 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
     assert f"telemetry in the log: {ctl['cycles']} of {ctl['lcm_published']}" in r.stdout
     assert ctl["lcm_published"] == ctl["cycles"] == again["cycles"]
     # And one plant truth per SYNC the plant read, also where it read two in one pass of its
-    # loop (until 2026-12-22 they shared one sample).
+    # loop (each has its own sample).
     plant = json.loads((out / "plant.json").read_text())
     assert plant["lcm_published"] == plant["syncs"] > 0, plant
     bridged = json.loads((out / "can2lcm.json").read_text())

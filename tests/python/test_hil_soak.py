@@ -7,8 +7,8 @@ the TCG guest freezes for up to about 0.5 s and starves a process for longer, fa
 tolerance, so reactions come; each must be explained by such a stall, seen independently of the
 supervisor (the soak's attribution), and the fault reset must bring the rig back. The drives'
 SYNC watchdog is on (soak.SOAK_REALTIME): a freeze of the whole guest then ends in the drives'
-quick stop 200 ms into it, not in an open-loop flight as long as the freeze (the one realtime
-failure in 8 runs before, results/soak/s16-rt6). The false-alarm rate, measured in repeated
+quick stop 200 ms into it, not in an open-loop flight as long as the freeze. The false-alarm
+rate, measured in repeated
 runs at this code, is in docs/reliability.md "Soak"."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from stewart_hil import soak
 
 pytestmark = pytest.mark.hil
 
-SOAK_S = 300.0  # issue 17: five minutes
+SOAK_S = 300.0  # five minutes of the circle [s]
 
 
 def test_the_rig_runs_five_minutes_without_losing_a_frame_or_reacting(tmp_path) -> None:

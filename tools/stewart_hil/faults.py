@@ -69,8 +69,8 @@ BABBLE_BUS_BPS = int(_RIG["bus"]["nominal_bitrate_bps"])
 # periods (plant.sync_timeout_periods) and the master's heartbeat missing for 200 ms
 # (controller.drive_consumer_time_ms, 0x1016:1). The cases that end in the drives' own stop run
 # with them, as a real rig would: with the guest's 2 s consumer time and no SYNC watchdog the
-# platform was thrown 0.2-0.5 m before the drives stopped (case 7; case 6 moved a leg by up to
-# 68 mm, 2026-12-16 to 18). A whole
+# platform is thrown 0.2-0.5 m before the drives stop (case 7; a leg moves by up to 68 mm in
+# case 6). A whole
 # guest frozen longer than that before the injection trips them early, a run the catalog repeats
 # (ATTEMPTS); the realtime soak runs 5 minutes with a 10-period SYNC watchdog without one.
 SYNC_TIMEOUT = int(_RIG["plant"]["sync_timeout_periods"])
@@ -91,13 +91,13 @@ MAX_PREDICTION_ERROR_M = float(_RIG["supervisor"]["max_prediction_error_m"])
 # check of the master can see it. Its effect is measured on the means of DRIFT_WINDOW cycles
 # before AT_SYNC and DRIFT_WINDOW cycles from DRIFT_SETTLE cycles after the ramp's end (the law
 # settled on the new measurement: with the disturbance observer below, leg 2 is back within its
-# rest motion about 15 cycles after the ramp, results/faults/s22-16c/case-16.png, 2026-12-22).
+# rest motion about 15 cycles after the ramp: the case's plot shows it).
 DRIFT_NODE, DRIFT_STEP_M, DRIFT_SYNCS = 2, 25e-6, 40
 DRIFT_WINDOW, DRIFT_SETTLE = 25, 30
 POSE_NAMES = ("x", "y", "z", "alpha", "beta", "gamma")
 # With the disturbance observer: without integral action the law settles off its reference
 # wherever its model is wrong, and a drifted length is a wrong geometry (1.6 mm of leg 2 and 0.5
-# mm of the estimated z off for a 1 mm drift, results/faults/s22-16, 2026-12-22), so where the
+# mm of the estimated z off for a 1 mm drift without the observer), so where the
 # platform ends would depend on the law's stiffness. The observer takes the steady error out,
 # so the measured lengths end at the reference and the true ones at the reference minus the
 # drift. Its pole a fifth of the guest's velocity observer, as the rig file's 40 of 200 rad/s.
@@ -661,8 +661,8 @@ def _cases() -> list[Case]:
                 f"the first missing (+{N_MISSING - 1} for missing_tpdo_cycles = {N_MISSING}), or "
                 "those of the one before where they were still waiting (+1); -1 where TPDOs the "
                 "guest itself made late in the cycle before the window begin the run of missing "
-                "cycles (2026-12-17: nodes 4-6 17.2 ms after SYNC, past the 16 ms deadline, at the "
-                "window's SYNC - 1, latched 1 cycle early). The reaction's "
+                "cycles (e.g. nodes 4-6 17.2 ms after SYNC, past the 16 ms deadline, at the "
+                "window's SYNC - 1: latched 1 cycle early). The reaction's "
                 "quick stop cannot get through either: each drive's SYNC watchdog "
                 f"(sync_timeout_periods = {SYNC_TIMEOUT}) quick stops it on its own; "
                 "after the window the waiting frames go out in identifier order",
@@ -727,8 +727,8 @@ def _cases() -> list[Case]:
                 0.2,
                 ["ip", "link", "set", IFACE, "up"],
             ),
-            # The default rig's SYNC watchdog: without it the drives held their last forces for
-            # the 0.2 s, an open loop (72-545 um, 2026-12-18).
+            # The default rig's SYNC watchdog: without it the drives hold their last forces for
+            # the 0.2 s, an open loop (72-545 um measured).
             rig={"sync_timeout_periods": str(SYNC_TIMEOUT)},
             clock="realtime",  # the link is down for a wall-clock time
         ),
@@ -775,8 +775,8 @@ def _cases() -> list[Case]:
             # while enabled, for 3 periods: quick stop + EMCY), which GUEST_RT turns off: with
             # the controller's sends refused its quick stop reaches some drives and not others,
             # and without them a drive that gets none holds its last force for the rest of the
-            # window (5 runs on 2026-12-17: 0.25 to 71 mm of excursion, 1 to 27 cycles to safe;
-            # with them 4 runs: 136 to 177 um, 1 cycle, one the drives' EMCY first).
+            # window (measured without them: 0.25 to 71 mm of excursion, 1 to 27 cycles to safe;
+            # with them: 136 to 177 um, 1 cycle).
             rig={
                 "sync_timeout_periods": str(SYNC_TIMEOUT),
                 "rpdo_timeout_periods": str(RPDO_TIMEOUT),
@@ -898,7 +898,7 @@ def _cases() -> list[Case]:
 
 
 # "The platform stays within X of where the safe reaction began", X from the ramp, the delay
-# and the load (issue 17; a target of 100 um for the default rig). From the pose sample before
+# and the load (a target of 100 um for the default rig). From the pose sample before
 # the latching SYNC to the SYNC at which the drives take the quick stop (the RPDOs act at the
 # next SYNC) are two periods; a platform at speed v covers v 2T, and its legs then stop on their
 # ramps, a distance v^2 / (2 * 0x6085) at most. Each drive holds its leg on its ramp's constraint
@@ -935,7 +935,7 @@ def stop_bound_um(speed_m_s: float) -> tuple[float, str]:
 # forces, model.open_loop_rate) moves it v0 sinh(r t)/r + a0 (cosh(r t) - 1)/r^2 in a time t and
 # leaves it at v0 cosh(r t) + a0 sinh(r t)/r, whose ramp follows. v0 and a0 are the same run's:
 # the largest speed and period-mean acceleration of the origin in the 0.5 s before the fault
-# (the law at rest in the guest: up to 0.5 mm/s and 30 mm/s^2, 2026-12-18). The time t each
+# (the law at rest in the guest: up to 0.5 mm/s and 30 mm/s^2). The time t each
 # case holds the last forces, from the pose the excursion starts at, is derived here:
 OPEN_LOOP = {
     # The plant frozen: the excursion starts at its last answer before the freeze (SYNC f-1);
@@ -1191,9 +1191,7 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
         # tick's compute time, so a duplicate the bridge sent late (case 10) could cross that
         # SYNC and be taken as the next cycle's TPDO1 (TPDO1 carries no SYNC counter); the
         # controller then runs one SYNC behind, and when the plant's frames catch up, two in
-        # one cycle are a conflict. Case 10 reacted so once in 5 unpaced runs (2026-12-17,
-        # 17 cycles after its window; its cycles 70-80 took 4.0 ms instead of 5.2 ms: the
-        # controller no longer waited for the plant).
+        # one cycle are a conflict (case 10 reacted so in about one unpaced run in five).
         ctl_cmd += lockstep_pace_args(c.clock)
         ctl_cmd += ["--csv", str(out / "controller.csv")]
         ctl_cmd += ["--fault-record", str(out / "fault-record.csv")]
@@ -1419,16 +1417,15 @@ def _open_loop_rate() -> float:
     return open_loop_rate([float(x) for x in HOME.split(",")])
 
 
-# How far a SYNC's arrival as the plant computes it may read early [ns]. While the plant aged
-# each frame's kernel stamp by a REALTIME read of its own, a read that waited (a clock read in
-# the TCG guest can take ms) put the arrival before the controller's send by up to 2.63 ms
-# (results/faults/s21b and s21c, 2026-12-22). With the clocks' offset read once a second
-# (stewart-plant's arrivalNs) the 15 lockstep cases of results/faults/s21d had every arrival
-# 72 µs or more after its send. The margin stays for what a guest may still do. The next send
-# comes at least 4.1 ms after a true arrival: the guest's lockstep
-# pace sends a SYNC 10 ms after the last at the earliest (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS) and
-# the bridge delayed one by 5.9 ms at most (results/faults/s21, case 2); in realtime it is a
-# period less that delay. 4 ms lies between the two.
+# How far a SYNC's arrival as the plant computes it may read early [ns]. The plant maps each
+# frame's kernel stamp (REALTIME) onto MONOTONIC with an offset it reads once a second
+# (stewart-plant's arrivalNs); a clock read in the TCG guest can wait for ms, and an offset read
+# per frame put arrivals up to 2.63 ms before the controller's send. With the offset read once a
+# second every arrival of the lockstep cases lies 72 µs or more after its send; the margin is for
+# what a guest may still do. The next send comes at least 4.1 ms after a true arrival: the
+# guest's lockstep pace sends a SYNC 10 ms after the last at the earliest
+# (rig.GUEST_LOCKSTEP_MIN_PERIOD_MS) and the bridge delays one by 5.9 ms at most (case 2); in
+# realtime it is a period less that delay. 4 ms lies between the two.
 ARRIVAL_EARLY_NS = 4_000_000
 
 
@@ -1440,11 +1437,10 @@ def truth_cycles(truth_sync_ns: np.ndarray, sync_ns: np.ndarray, cyc: np.ndarray
     A SYNC reaches the plant after it was sent, and the next one is sent later still: in
     lockstep only once the TPDOs answering this one are in, in realtime a period later. A
     midpoint between two sends would not do: through the bridge a lockstep SYNC reached the plant
-    5.9 ms after its send, past the middle to the next one, sent 11.2 ms after it (case 2,
-    results/faults/s21). Nor would publication times: the plant may publish a truth after the
-    next SYNC was sent, which moved the start of an excursion one period back (one more period
-    of travel: CI, 2026-12-18). Nor sample indices: a cycle the log has no sample of (an older
-    plant published one for two SYNCs read together) would shift every count after it.
+    5.9 ms after its send, past the middle to the next one, sent 11.2 ms after it (case 2).
+    Nor would publication times: the plant may publish a truth after the next SYNC was sent,
+    which moves the start of an excursion one period back (one more period of travel). Nor
+    sample indices: a cycle the log has no sample of would shift every count after it.
     """
     if not len(sync_ns):
         return np.zeros(len(truth_sync_ns), dtype=int)

@@ -39,21 +39,20 @@ LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 LOGGER_RCVBUF = 16 << 20
 LOGGER_PROBE = "STEWART_LOGGER_PROBE"  # published until the logger has written it
 # The lockstep rig's pace in the TCG guest: at least this long between SYNCs [ms]. lcm-logger's
-# LCM library queues at most 2000 received messages (1 MB) for its writer; before 2026-12-17 a
-# lockstep cycle took 9.3-10.2 ms there (docs/benchmarks.md) and the log kept every message;
-# with the cheaper plant it took about a third of that, and one CI run's log lost 35 frames and
-# 4 telemetry messages. 10 ms is the pace the logger was seen to keep.
+# LCM library queues at most 2000 received messages (1 MB) for its writer, and an unpaced
+# lockstep cycle in the guest (about 3 ms) publishes faster than the guest's logger writes: its
+# log loses frames and telemetry. At a 10 ms pace the logger keeps every message
+# (test_hil_run checks that the log has them all).
 GUEST_LOCKSTEP_MIN_PERIOD_MS = 10.0
 # The wall-time watchdogs of a lockstep run in the guest (rig-file keys). Lockstep takes the guest's
 # timing out of the cycle, but the heartbeats are wall time, and the TCG guest at times freezes
-# whole (its longest freeze seen: 996 ms, a truth gap of the realtime soak of 2026-12-17): with
-# config/rig.toml's 200 ms consumer time (0x1016) every drive reacted, and with its 250 ms
-# drive timeout the master declared a drive lost. Reproduced by stopping the whole guest from
-# outside (qemu SIGSTOP for 0.6 s every 4.6 s, lockstep runs of 3 s, docs/reliability.md): one
-# run reacted with EMCY (every drive's consumer timed out), one with "drive heartbeat lost";
-# with 1.2 s freezes, one boot failed on the 0.5 s SDO timeout. Twice the longest freeze: 2 s for
-# all three. A real loss still shows, 2 s later; the catalog's heartbeat cases use their own
-# settings (faults.RT). The enable and stop timeouts count cycles, which a freeze does not run.
+# whole, for up to about a second (the longest truth gap of a realtime soak: 996 ms). Freezes
+# made from outside (qemu SIGSTOP for 0.6 s every 4.6 s, docs/reliability.md) trip
+# config/rig.toml's 200 ms consumer time (0x1016: EMCY from every drive) and its 250 ms drive
+# timeout ("drive heartbeat lost"); 1.2 s freezes trip the 0.5 s SDO timeout at boot. Twice the
+# longest freeze, 2 s, for all three. A real loss still shows, 2 s later; the catalog's heartbeat
+# cases use their own settings (faults.RT). The enable and stop timeouts count cycles, which a
+# freeze does not run.
 GUEST_LOCKSTEP = {
     "drive_consumer_time_ms": "2000",
     "drive_heartbeat_timeout_ms": "2000",
@@ -323,9 +322,8 @@ def bridge_fifo_priority(rig_file: Path | None = None) -> int:
     """The fault bridge's SCHED_FIFO priority: one above the controller's (`rig_file`'s, or
     config/rig.toml's), 0 where the controller runs without one. The bridge is the wire: below
     the controller, a controller woken by the first of two frames the bridge sends back to back
-    (a duplicate) preempted it on their CPU, ran its cycle and sent the next SYNC before the
-    second (catalog case 10 in the guest, 2026-12-18: 4 such frames in one run, a false
-    reaction in another)."""
+    (a duplicate) preempts it on their CPU, runs its cycle and sends the next SYNC before the
+    second (in catalog case 10 such a reordered duplicate made a false reaction)."""
     try:
         rig = tomllib.loads((rig_file or CONFIG_DIR / "rig.toml").read_text())
         prio = int(rig.get("controller", {}).get("fifo_priority", 0))

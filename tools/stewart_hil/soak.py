@@ -118,15 +118,15 @@ class SoakResult:
 
 
 # The enable sequence (after each fault reset) and the safe stop at the end within 10 s, not 1 s
-# (the timing tests' values, stewart_hil.timing): the guest starved the plant for 2.5 s once, and
-# the drives took a re-enable's 0x06 1.33 s after it was sent; the 50-cycle enable timeout fired
-# first and ended that soak (results/soak/s13-rt, docs/reliability.md "Soak"). Waiting longer for
-# drives that do answer is no fault; a drive that never does still ends the run, 10 s later.
+# (the timing tests' values, stewart_hil.timing): the guest can starve the plant for seconds, and
+# drives that take a re-enable's 0x06 1.33 s after it was sent outlast a 50-cycle enable
+# timeout, which would end the soak. Waiting longer for drives that do answer is no fault; a
+# drive that never does still ends the run, 10 s later.
 #
 # The drives' SYNC watchdog on, at 10 periods (200 ms): a freeze of the whole guest stops the
 # controller's SYNCs, and the plant, catching up on its return, integrates the frozen time under
-# the last forces; without the watchdog for all of it (results/soak/s16-rt6: 440 ms of that threw
-# the platform where its drives cannot hold it), with it only up to the watchdog, where the
+# the last forces; without the watchdog for all of it (440 ms of that throw the platform where
+# its drives cannot hold it), with it only up to the watchdog, where the
 # drives' quick stop begins (Plant::poll runs each timer at its own time). 200 ms is the open
 # loop that the catalog's case 3 measures (a plant frozen for 0.2 s, then its quick stop: 0.35 mm
 # off, docs/reliability.md), and twice the 5-period stall the controller rides through without a
@@ -396,8 +396,8 @@ def main(minutes: float, out: Path | None, clock: str = "realtime") -> int:
     cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]
     cmd += ["soak", "--minutes", repr(minutes), "--out", str(out), "--clock", clock]
     # The guest's limit: the soak, its boot and its analysis of the log in the guest's Python
-    # (TCG: about 40 times the host's 9 s for an hour's log); the default 3600 s killed the
-    # hour-long soak after its safe stop, in that analysis (2026-12-17).
+    # (TCG: about 40 times the host's 9 s for an hour's log): more than the default 3600 s for
+    # an hour-long soak.
     return run_in_vm(
         cmd, rwdirs=[RESULTS_DIR.resolve(), out], timeout_s=max(3600.0, 90.0 * minutes + 1800.0)
     )

@@ -56,15 +56,12 @@ PRIORITY = 80  # the controller's SCHED_FIFO priority (config controller.fifo_pr
 STALL_PRIORITY = 90  # the negative control's, above the controller's
 # The latency ratio bound: the controller's p99 wake-up latency over cyclictest's p99, same
 # run, same CPU, interval and priority (the baseline with the rig's traffic). A p99 of 1000
-# heavy-tailed samples moves a lot between runs. 19 runs of the CI's point in the TCG guest on a
-# quiet host measured 0.52-1.58 on 2026-12-16 (log sd 0.269, 1-in-200 bound 2.19: K was 2.2).
-# At the code of 2026-12-22 a healthy HIL tier failed at 2.45, and 12 more runs
-# (results/t20-quiet) spread wider: with that one, 13 runs of 0.45-2.45, log mean -0.049, log sd
-# 0.469, and the one-sided 1-in-200 prediction bound of a log-normal fit,
-# exp(m + t(0.995, 12) s sqrt(1 + 1/13)) (prediction_bound), is 4.21, so 4.3. The stalled
-# negative control measured 8.6-11.8 on a quiet host that day (results/t20-stall; docs/timing.md
-# "False alarms"), and the late wake-up check separates it by far more. The goal of 1.1 is for
-# a real-time machine.
+# heavy-tailed samples moves a lot between runs. 13 healthy runs of the CI's point in the TCG
+# guest measured 0.45-2.45 (log mean -0.049, log sd 0.469); the one-sided 1-in-200 prediction
+# bound of a log-normal fit, exp(m + t(0.995, 12) s sqrt(1 + 1/13)) (prediction_bound), is 4.21,
+# so 4.3. The stalled negative control measured 8.6-11.8 on a quiet host (docs/timing.md "False
+# alarms"), and the late wake-up check separates it by far more. The goal of 1.1 is for a
+# real-time machine.
 K_P99 = 4.3
 # Other frames (SDO, NMT, EMCY) at the worst case of an 8-byte classic frame [bit times]:
 # 8 n + 47 + floor((33 + 8 n) / 4) for n = 8 (can_protocol/spec.md, bus-load section).

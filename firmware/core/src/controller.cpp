@@ -513,9 +513,8 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
         // The controlled slowdown: the law and the supervisor as in running, for the
         // reference's slowdown and the settling time of the outer loop after it. A reaction
         // there quick stops the drives (running() commanded it) and the stop goes on from
-        // there, quick stopped: the stop was asked for once, and a rig left reacting waited
-        // for a fault reset nobody sends (a `stewart-hil run` in the guest ran on for 150 s
-        // after its 0.5 s, 2026-12-17).
+        // there, quick stopped: the stop was asked for once, and a rig left reacting would wait
+        // for a fault reset nobody sends.
         running(cwd, f);
         if (state_ == RunState::kReacting) {
           state_ = RunState::kStopping;
