@@ -1,5 +1,5 @@
 // stewart-faultbridge's core between two in-memory buses (the controller's, the plant's): it
-// forwards everything unchanged without rules, each action does what docs/reliability.md says
+// forwards everything unchanged without rules, each action does what docs/fault-bridge.md says
 // inside its SYNC window and nowhere else, seeded randomness repeats, injections keep their rate,
 // the modelled bus arbitrates and takes each frame's bit time (a babbling idiot starves it), and
 // a broken rules file is refused with its line and key.

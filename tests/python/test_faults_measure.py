@@ -7,7 +7,7 @@ import numpy as np
 from stewart_hil import faults, model
 
 T_NS = 20_000_000  # the catalog's 50 Hz period [ns]
-WALL_NS = 10_000_000  # a lockstep cycle's wall time in the guest (docs/reliability.md) [ns]
+WALL_NS = 10_000_000  # a lockstep cycle's wall time in the guest (docs/fault-catalog.md) [ns]
 BUS_NS = 50_000  # a SYNC's way from the controller to the plant, through the bridge [ns]
 
 

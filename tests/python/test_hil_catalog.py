@@ -1,4 +1,4 @@
-"""The fault catalog (docs/reliability.md, tools/stewart_hil/faults.py), each case a HIL test in
+"""The fault catalog (docs/fault-catalog.md, tools/stewart_hil/faults.py), each case a HIL test in
 the guest: the fault injected during a run at 50 Hz, lockstep or realtime as the case says (a
 stewart-faultbridge rule between the controller on vcan0 and the plant on vcan1, a signal to a
 process, a plant scenario, a command on vcan0; case 26's files are refused before any run), and

@@ -1,4 +1,4 @@
-"""stewart-faultbridge between the controller (vcan0) and the plant (vcan1) (docs/reliability.md):
+"""stewart-faultbridge between the controller (vcan0) and the plant (vcan1) (docs/fault-bridge.md):
 with no rule the rig through the bridge is the rig without it, bit for bit in lockstep. The
 catalog's cases with rules are test_hil_catalog.py."""
 

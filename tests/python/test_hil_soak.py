@@ -1,4 +1,4 @@
-"""The soak (tools/stewart_hil/soak.py, docs/reliability.md, "Soak"): the rig on the circle for
+"""The soak (tools/stewart_hil/soak.py, docs/soak.md): the rig on the circle for
 five minutes in the guest, once in lockstep and once at the guest's realtime rate, with no frame
 lost, no allocation in the tick and the safe stop at the end.
 
@@ -9,7 +9,7 @@ supervisor (the soak's attribution), and the fault reset must bring the rig back
 SYNC watchdog is on (soak.SOAK_REALTIME): a freeze of the whole guest then ends in the drives'
 quick stop 200 ms into it, not in an open-loop flight as long as the freeze. The false-alarm
 rate, measured in repeated
-runs at this code, is in docs/reliability.md "Soak"."""
+runs at this code, is in docs/soak.md."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """How the soak explains a missing-TPDO reaction by the plant's own lateness (soak._plant_late_ms,
-docs/reliability.md "Soak"): each of the reaction's faulty cycles must have had the plant answer
+docs/soak.md): each of the reaction's faulty cycles must have had the plant answer
 its SYNC after the TPDO deadline. Synthetic cycles of 20 ms with a 12.75 ms deadline (GUEST_RT's),
 as the controller's CSV and the plant's truth messages give them."""
 

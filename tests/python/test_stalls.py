@@ -39,8 +39,8 @@ def _legs(a: np.ndarray, name: str) -> np.ndarray:
     return np.column_stack([a[f"{name}{i}"] for i in range(1, 7)])
 
 
-# The guest's stalls that ended realtime soaks: truth gaps of 54-86 ms (docs/reliability.md
-# "Soak"), 2.7-4.3 periods at 50 Hz: up to 4 missed periods.
+# The guest's stalls that can end a realtime soak: truth gaps of 54-86 ms (docs/soak.md),
+# 2.7-4.3 periods at 50 Hz: up to 4 missed periods.
 @pytest.mark.parametrize("periods", [1, 2, 3, 4])
 def test_late_tpdos_after_a_stall_run_on_the_estimate_carried_over_it(tmp_path, periods):
     on_time, a = _sil(tmp_path / "on-time", f"{AT_S}:{periods}")
@@ -89,7 +89,7 @@ def test_late_tpdos_after_a_stall_run_on_the_estimate_carried_over_it(tmp_path, 
 # one before), two late cycles in a row, within the tolerance below. Fed a mix of measured and
 # carried lengths, each of these gave one force-limited command in the cycle the late legs came
 # back (leg 6 at -1500 N where the cycles around it had -1123 N; the realtime soak met such a
-# chain and ended in a stop of centimetres, docs/reliability.md "Soak").
+# chain and ended in a stop of centimetres, docs/soak.md).
 @pytest.mark.parametrize(
     "stalls",
     [
@@ -107,7 +107,7 @@ def test_two_late_cycles_in_a_row_give_no_force_limited_command(tmp_path, stalls
     assert js["peak_force_N"] == base["peak_force_N"], (js, base)
 
 
-# The hour-long realtime soak's cycle 51426 (docs/reliability.md "Soak"): nodes 5 and 6 answered
+# The hour-long realtime soak's cycle 51426 (docs/soak.md): nodes 5 and 6 answered
 # SYNC k after SYNC k+1 had gone out, and their answers to k+1 came after the cycle had closed.
 # `judged`: the late answers lie far enough from the prediction for k+1 to be told from fresh
 # ones (more than 4 r, r the largest error of the prediction over the legs measured at k); after

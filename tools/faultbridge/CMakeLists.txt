@@ -1,4 +1,4 @@
-# stewart-faultbridge: joins two CAN interfaces and applies a fault rules file (docs/reliability.md).
+# stewart-faultbridge: joins two CAN interfaces and applies a fault rules file (docs/fault-bridge.md).
 add_library(stewart_faultbridge src/bridge.cpp)
 add_library(stewart::faultbridge ALIAS stewart_faultbridge)
 target_include_directories(stewart_faultbridge PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

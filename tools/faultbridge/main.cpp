@@ -45,7 +45,7 @@ Options parse(int argc, char** argv) {
   Options o;
   CLI::App app{
       "Forwards every CAN frame between the controller's interface and the plant's, both "
-      "ways, with the faults of RULES.toml (docs/reliability.md) applied; each application "
+      "ways, with the faults of RULES.toml (docs/fault-bridge.md) applied; each application "
       "is published on LCM channel FAULT_INJECTION. Without --rules it only forwards. Runs "
       "until SIGINT/SIGTERM or --duration, then prints a JSON summary.",
       "stewart-faultbridge"};

@@ -96,7 +96,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--faults",
         type=Path,
-        help="fault rules (docs/reliability.md): the plant on vcan1, stewart-faultbridge between",
+        help="fault rules (docs/fault-bridge.md): the plant on vcan1, stewart-faultbridge between",
     )
     run.add_argument("--out", type=Path, help="output directory (default: results/run/<time>)")
     run.add_argument(
@@ -127,7 +127,7 @@ def _parser() -> argparse.ArgumentParser:
     flt.add_argument("--cases", help="comma-separated case numbers (default: all)")
     flt.add_argument("--out", type=Path, help="output directory (default: results/faults/<time>)")
     flt.add_argument(
-        "--write-docs", action="store_true", help="replace docs/reliability.md's catalog table"
+        "--write-docs", action="store_true", help="replace docs/fault-catalog.md's catalog table"
     )
     flt.add_argument(
         "--repeat", type=int, default=1, help="run each case this many times (false alarms)"

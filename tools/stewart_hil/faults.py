@@ -1,5 +1,5 @@
 """`stewart-hil faults`: the fault catalog, each case injected into a realtime rig run, measured
-and written as one table (docs/reliability.md) with one plot per case.
+and written as one table (docs/fault-catalog.md) with one plot per case.
 
 Each case runs the rig as the guest's realtime tests do (50 Hz, controller on vcan0, plant on
 vcan1, stewart-faultbridge between them, lcm-logger recording the telemetry, the plant's truth
@@ -973,7 +973,7 @@ def open_loop_bound_um(
     )
 
 
-# Cases whose stop is not bounded so, and why (the table says it; docs/reliability.md measures).
+# Cases whose stop is not bounded so, and why (the table says it; docs/fault-catalog.md measures).
 UNBOUNDED = {
     "4": "no plant truth once the plant is killed",
     "18": "a leg without power: free for the brake's closing time under its load, with the "
@@ -1000,7 +1000,7 @@ UNBOUNDED = {
 # closing time under the old forces. Not case 22: in realtime the reset lands anywhere in the
 # period, and one within a substep before the SYNC that shows it has the other legs' ramps
 # start before the brake holds (their constraint then carries the free leg: 3.6 m/s^2 instead
-# of 42 for leg 3, docs/reliability.md).
+# of 42 for leg 3, docs/fault-catalog.md).
 BRAKE_CLOSE_S = float(_RIG["plant"]["brake_close_delay_s"])
 CLOSE_SUBSTEP_S = float(RT.get("contact_substep_s", _RIG["plant"]["contact_substep_s"]))
 
@@ -1874,15 +1874,15 @@ def table(results: list[Result]) -> str:
 BEGIN, END = "<!-- fault catalog: begin (stewart-hil faults) -->", "<!-- fault catalog: end -->"
 
 
-def write_doc(table_md: str, doc: Path, out: Path) -> None:
+def write_doc(table_md: str, doc: Path) -> None:
     """Replaces the catalog block of `doc` (between BEGIN and END) with `table_md`."""
     text = doc.read_text()
-    where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
     realtime = ", ".join(c.number for c in CASES if c.clock == "realtime")
+    # The plots stay with the run (results/ is no part of a clone): the doc names no folder.
     block = (
         f"{BEGIN}\nMade by `./hil faults --write-docs` on {time.strftime('%Y-%m-%d')} (the test "
-        f"guest, 50 Hz, lockstep but for cases {realtime} in realtime; plots in {where}/).\n\n"
-        f"{table_md}{END}"
+        f"guest, 50 Hz, lockstep but for cases {realtime} in realtime; plots next to the run's "
+        f"`table.md`).\n\n{table_md}{END}"
     )
     if BEGIN in text and END in text:
         a, b = text.index(BEGIN), text.index(END) + len(END)
@@ -1922,7 +1922,7 @@ def run_catalog(numbers: list[str] | None, out: Path, repeat: int = 1) -> list[R
 
 def main(cases: str | None, out: Path | None, write_docs: bool, repeat: int = 1) -> int:
     """`stewart-hil faults`: here where vcan0 and vcan1 exist, else in the test guest; writes
-    out/table.md and the plots, and with `write_docs` the table into docs/reliability.md.
+    out/table.md and the plots, and with `write_docs` the table into docs/fault-catalog.md.
     Returns 0 if every case met its expectation, 1 otherwise, 2 for an unknown case."""
     numbers = [n.strip() for n in cases.split(",")] if cases else None
     try:
@@ -1950,9 +1950,9 @@ def main(cases: str | None, out: Path | None, write_docs: bool, repeat: int = 1)
         cmd += ["--cases", cases] if cases else []
         rc = run_in_vm(cmd, rwdirs=[RESULTS_DIR.resolve(), out])
     if write_docs and (out / "table.md").exists():
-        doc = ROOT / "docs" / "reliability.md"
+        doc = ROOT / "docs" / "fault-catalog.md"
         try:
-            write_doc((out / "table.md").read_text(), doc, out)
+            write_doc((out / "table.md").read_text(), doc)
         except OSError as e:
             # In the test guest the repository is read-only: the table stays in `out`.
             print(

@@ -47,7 +47,7 @@ GUEST_LOCKSTEP_MIN_PERIOD_MS = 10.0
 # The wall-time watchdogs of a lockstep run in the guest (rig-file keys). Lockstep takes the guest's
 # timing out of the cycle, but the heartbeats are wall time, and the TCG guest at times freezes
 # whole, for up to about a second (the longest truth gap of a realtime soak: 996 ms). Freezes
-# made from outside (qemu SIGSTOP for 0.6 s every 4.6 s, docs/reliability.md) trip
+# made from outside (qemu SIGSTOP for 0.6 s every 4.6 s, docs/soak.md) trip
 # config/rig.toml's 200 ms consumer time (0x1016: EMCY from every drive) and its 250 ms drive
 # timeout ("drive heartbeat lost"); 1.2 s freezes trip the 0.5 s SDO timeout at boot. Twice the
 # longest freeze, 2 s, for all three. A real loss still shows, 2 s later; the catalog's heartbeat
@@ -86,7 +86,7 @@ GUEST_RT = {
     "rate_hz": "50.0",
     "observer_omega_rad_s": "50.0",
     # No disturbance observer in the guest's realtime runs: the fault catalog's bounds and its
-    # measured reactions (docs/reliability.md) were derived and measured without one.
+    # measured reactions (docs/fault-catalog.md) were derived and measured without one.
     "disturbance_observer_omega_rad_s": "0.0",
     "substep_s": "2.0e-3",
     # The same 2 ms near contacts, stops and brakes: finer steps there would take the TCG

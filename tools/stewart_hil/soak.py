@@ -129,7 +129,7 @@ class SoakResult:
 # its drives cannot hold it), with it only up to the watchdog, where the
 # drives' quick stop begins (Plant::poll runs each timer at its own time). 200 ms is the open
 # loop that the catalog's case 3 measures (a plant frozen for 0.2 s, then its quick stop: 0.35 mm
-# off, docs/reliability.md), and twice the 5-period stall the controller rides through without a
+# off, docs/fault-catalog.md), and twice the 5-period stall the controller rides through without a
 # reaction (case 25). Such a reaction is an EMCY (0x8100), explained like any by its truth gap.
 SOAK_REALTIME = {
     "enable_timeout_s": "10.0",

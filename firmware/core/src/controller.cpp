@@ -214,7 +214,7 @@ void Controller::beginCycle(std::int64_t now_ns, std::int64_t grid_index) {
   // A node that missed the last cycle may answer that SYNC after this one: its late TPDO1 then
   // arrives first in this cycle and, taken as this cycle's, completed it with a length one
   // period old next to five new ones (the hour-long realtime soak's cycle 51426: 0.3 mm behind
-  // on two legs, the law commanded the force limit, docs/reliability.md "Soak"). A TPDO carries
+  // on two legs, the law commanded the force limit, docs/soak.md). A TPDO carries
   // no SYNC counter, so its position tells: the estimate the law took at the last SYNC against
   // the prediction for this one (Master::expectAfterMiss: the nearer one). Judged only where the
   // two lie more than 4 r apart, r the largest error of the last cycle's prediction over its

@@ -21,7 +21,7 @@ constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
 // bit time (the TCG guest takes longer than a babbler's 65 us per send) caught up on ever longer
 // backlogs and read nothing in between: the SYNC that closes a window was counted seconds late,
 // and case 21's babbler ran for 7 s instead of its 10 SYNCs (105 376 frames, the plant starved
-// of SYNCs from then on; docs/reliability.md).
+// of SYNCs from then on; docs/fault-bridge.md).
 constexpr int kBusFramesPerServe = 16;
 using A = config::FaultRule::Action;
 using D = config::FaultRule::Direction;

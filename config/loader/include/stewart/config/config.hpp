@@ -213,7 +213,7 @@ struct Scenario {
 Scenario loadScenario(const std::filesystem::path& file);
 const char* toString(ScenarioEvent::Kind kind);
 
-/// One rule of stewart-faultbridge (docs/reliability.md): which frames, when, and what is done.
+/// One rule of stewart-faultbridge (docs/fault-bridge.md): which frames, when, and what is done.
 struct FaultRule {
   enum class Direction { kToPlant, kToController, kBoth };
   enum class Action {

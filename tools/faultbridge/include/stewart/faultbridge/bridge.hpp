@@ -2,7 +2,7 @@
 // every frame both ways, and applies the rules of a fault file (drop, delay, duplicate, hold,
 // corrupt, truncate, flags, inject, reorder, drift) in a SYNC-counted window; with a bus bitrate it
 // is also the one bus both sides share (arbitration by identifier, worst-case bit times). Written
-// against can::Transport; time is passed in (CLOCK_MONOTONIC ns). docs/reliability.md describes
+// against can::Transport; time is passed in (CLOCK_MONOTONIC ns). docs/fault-bridge.md describes
 // the rules.
 #pragma once
 
