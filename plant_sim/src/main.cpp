@@ -75,6 +75,7 @@ struct Options {
   std::string can, config = config::shippedConfigFile("rig.toml").string(), mode, scenario, lcm;
   bool bus_timing = false, dump_od = false;
   double duration_s = 0;
+  std::vector<std::string> set;  ///< --set section.key=value
 };
 
 Options parse(int argc, char** argv) {
@@ -99,6 +100,7 @@ Options parse(int argc, char** argv) {
       ->check(stewart::cli::kLocalLcmUrl);
   app.add_option("--duration", o.duration_s, "seconds of wall time (default: until a signal)")
       ->check(stewart::cli::kPositive);
+  stewart::cli::addSetFlag(app, o.set);
   app.add_flag("--dump-od", o.dump_od,
                "the object dictionary of node 1 as JSON (for the EDS cross-check), no CAN");
   stewart::cli::parse(app, argc, argv);
@@ -253,7 +255,7 @@ void summary(const Options& o, const config::RigConfig& rig, plant::Plant& p,
 
 int run(const Options& o) {
   if (o.dump_od) return dumpOd();
-  config::RigConfig rig = config::loadRigConfig(o.config);
+  config::RigConfig rig = config::loadRigConfig(o.config, config::parseOverrides(o.set));
   for (const auto& w : rig.warnings)
     std::fprintf(stderr, "stewart-plant: warning: %s\n", w.c_str());
   if (!o.mode.empty())

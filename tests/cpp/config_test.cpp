@@ -256,3 +256,51 @@ TEST(ShippedScenarios, EveryFileUnderConfigScenariosLoads) {
 
 }  // namespace
 }  // namespace stewart::test
+
+namespace stewart::test {
+namespace {
+
+const fs::path kRig = fs::path(STEWART_CONFIG_DIR) / "rig.toml";
+
+config::ConfigError overrideRefusal(const std::vector<std::string>& sets) {
+  try {
+    config::loadRigConfig(kRig, config::parseOverrides(sets));
+  } catch (const config::ConfigError& e) {
+    return e;
+  }
+  ADD_FAILURE() << "accepted";
+  return config::ConfigError("", 0, "", "", "");
+}
+
+TEST(RigOverrides, AValueIsTakenAsTheFilesOwnAndShowsInTheResolvedView) {
+  const config::RigConfig r = config::loadRigConfig(
+      kRig, config::parseOverrides({"control.rate_hz=250", "bus.interface=can0",
+                                    "control.pd.omega_r_rad_s=30", "legs.drive_limit_margin_m=0"}));
+  EXPECT_EQ(r.control.rate_hz, 250.0);
+  EXPECT_EQ(r.bus.interface, "can0");  // a bare word is the string it spells
+  EXPECT_EQ(r.control.pd.omega_r_rad_s, 30.0);
+  EXPECT_EQ(r.legs.drive_limit_margin_m, 0.0);
+  EXPECT_NE(r.resolved_toml.find("rate_hz = 250"), std::string::npos) << r.resolved_toml;
+  EXPECT_NE(r.resolved_toml.find("interface = 'can0'"), std::string::npos);
+  // The defaults of optional keys the shipped file leaves out are in the resolved view.
+  const config::RigConfig d = config::loadRigConfig(kRig);
+  EXPECT_NE(d.resolved_json.find("\"fk_tolerance_m\""), std::string::npos);
+}
+
+TEST(RigOverrides, AValueIsValidatedAsTheFilesOwnAndNamedAsAnOverride) {
+  auto e = overrideRefusal({"control.rate_hz=100000"});
+  EXPECT_EQ(e.key(), "control.rate_hz");
+  EXPECT_NE(e.file().find("(--set)"), std::string::npos) << e.what();
+  EXPECT_EQ(e.line(), 0);
+  e = overrideRefusal({"control.rate_Hz=5"});
+  EXPECT_NE(e.reason().find("unknown key"), std::string::npos) << e.what();
+  e = overrideRefusal({"bus.kind=fdx"});
+  EXPECT_NE(e.reason().find("must be one of"), std::string::npos) << e.what();
+  e = overrideRefusal({"control.rate_hz.x=5"});
+  EXPECT_NE(e.reason().find("is a value, not a table"), std::string::npos) << e.what();
+  EXPECT_THROW(config::parseOverride("rate_hz=5"), config::ConfigError);        // no section
+  EXPECT_THROW(config::parseOverride("control.rate_hz"), config::ConfigError);  // no value
+}
+
+}  // namespace
+}  // namespace stewart::test

@@ -10,7 +10,7 @@ import tomllib
 
 import pytest
 from conftest import project_binary
-from stewart_hil.paths import ROOT
+from stewart_hil.paths import ROOT, rig_settings, write_rig_variant
 
 TOOLS = [
     "stewart-controller",
@@ -53,13 +53,11 @@ def test_help_version_and_a_bad_flag(tool):
 def test_the_fault_bridge_runs_one_priority_above_the_controller(tmp_path):
     from stewart_hil.rig import bridge_fifo_priority
 
-    rig = tomllib.loads((ROOT / "config" / "rig.toml").read_text())
+    rig = rig_settings()["resolved"]
     assert bridge_fifo_priority() == rig["controller"]["fifo_priority"] + 1
-    plain = tmp_path / "rig.toml"
-    plain.write_text("[controller]\nfifo_priority = 0\n")
+    plain = write_rig_variant(tmp_path / "plain", {"fifo_priority": "0"})
     assert bridge_fifo_priority(plain) == 0  # a controller without one: the bridge neither
-    top = tmp_path / "top.toml"
-    top.write_text("[controller]\nfifo_priority = 99\n")
+    top = write_rig_variant(tmp_path / "top", {"controller.fifo_priority": "99"})
     assert bridge_fifo_priority(top) == 99
     exe = str(project_binary("stewart-faultbridge"))
     r = _run(exe, "--controller", "vcan0", "--plant", "vcan1", "--fifo-priority", "100")

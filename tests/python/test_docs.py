@@ -39,7 +39,9 @@ def test_no_process_history_in_readme_docs_or_source() -> None:
     files = [
         p
         for p in tracked()
-        if p.endswith(SOURCE_SUFFIXES) and p != "CHANGELOG.md" and (ROOT / p).is_file()
+        if p.endswith(SOURCE_SUFFIXES)
+        and p not in ("CHANGELOG.md", "tests/python/test_docs.py")  # history; the pattern's tests
+        and (ROOT / p).is_file()
     ]
     hits = []
     for p in files:

@@ -36,6 +36,7 @@ struct Options {
   double force_z = 0.0, force_at = 0.5, payload = 0.0, substep = 1e-4, step_at = 0.2;
   double disturbance_omega = -1;
   bool ideal_encoder = false, ideal_force = false, predict = true;
+  std::vector<std::string> set;  ///< --set section.key=value
 };
 
 Options parse(int argc, char** argv) {
@@ -50,7 +51,7 @@ Options parse(int argc, char** argv) {
       app,
       "stewart-loop --trajectory circle --outer-loop lqr --duration 4 --csv results/circle.csv");
   stewart::cli::addRunFlags(app, {o.config, o.trajectory, o.outer_loop, o.csv, o.duration, o.rate,
-                                  o.circle_radius, o.circle_period});
+                                  o.circle_radius, o.circle_period, o.set});
   app.add_option("--omega-r", o.omega_r, "PD natural frequency [rad/s] (default: the rig's)")
       ->check(kPositive);
   app.add_option("--xi", o.xi, "PD damping ratio (default: the rig's)")->check(kPositive);
@@ -81,7 +82,7 @@ Options parse(int argc, char** argv) {
 }
 
 int run(const Options& o) {
-  config::RigConfig rig = config::loadRigConfig(o.config);
+  config::RigConfig rig = config::loadRigConfig(o.config, config::parseOverrides(o.set));
   if (o.rate > 0) rig.control.rate_hz = o.rate;
   if (!o.outer_loop.empty())
     rig.control.outer_loop =

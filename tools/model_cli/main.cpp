@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -163,12 +164,24 @@ int run(int argc, char** argv) {
   std::string rig_file = config::shippedConfigFile("rig.toml").string();
   CLI::App* c_rig = app.add_subcommand("rig", "the parsed rig configuration as JSON");
   c_rig->add_option("--rig", rig_file, "rig file")->capture_default_str();
+  std::vector<std::string> rig_set;
+  std::string rig_write;
+  stewart::cli::addSetFlag(*c_rig, rig_set);
+  c_rig->add_option("--write", rig_write,
+                    "write the rig file as the loader read it (its values, the --set overrides, "
+                    "the defaults of optional keys) to FILE, after validating it");
   stewart::cli::parse(app, argc, argv);
   if (app.get_subcommands().empty())
     usage("missing COMMAND (params, ik, fk, dynamics, statics, simulate, linearize or rig)");
 
   if (c_rig->parsed()) {
-    const config::RigConfig c = config::loadRigConfig(rig_file);
+    const config::RigConfig c = config::loadRigConfig(rig_file, config::parseOverrides(rig_set));
+    if (!rig_write.empty()) {
+      std::ofstream out(rig_write);
+      out << "# " << c.file.string() << " as stewart-model rig read it (--set applied)\n"
+          << c.resolved_toml << '\n';
+      if (!out) usage("cannot write --write " + rig_write);
+    }
     for (const auto& w : c.warnings) std::cerr << "stewart-model: warning: " << w << '\n';
     const Json o = {
         {"file", c.file.string()},
@@ -204,6 +217,8 @@ int run(int argc, char** argv) {
            {{"q_position", c.control.lqr.q_position},
             {"q_velocity", c.control.lqr.q_velocity},
             {"r", c.control.lqr.r}}}}},
+        // Every key of the file as the loader read it (with --set and the defaults).
+        {"resolved", Json::parse(c.resolved_json)},
     };
     std::cout << o.dump(-1, ' ', false, Json::error_handler_t::replace) << '\n';
     return 0;

@@ -30,6 +30,7 @@ struct Options {
               trajectory = "hold", outer_loop, csv;
   std::vector<std::string> stalls;  ///< --stall, in the order given
   std::vector<double> resets_s;     ///< --fault-reset, run times [s], not decreasing
+  std::vector<std::string> set;     ///< --set section.key=value
   double duration_s = 2.0, rate_hz = -1;
   controller::TrajectoryOptions traj;
 };
@@ -45,8 +46,9 @@ Options parse(int argc, char** argv) {
       "stewart-sil"};
   stewart::cli::conventions(
       app, "stewart-sil --trajectory circle --outer-loop lqr --duration 4 --csv results/sil.csv");
-  stewart::cli::addRunFlags(app, {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s,
-                                  o.rate_hz, o.traj.circle_radius_m, o.traj.circle_period_s});
+  stewart::cli::addRunFlags(app,
+                            {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s, o.rate_hz,
+                             o.traj.circle_radius_m, o.traj.circle_period_s, o.set});
   app.add_option("--scenario", o.scenario, "plant scenario (docs/plant.md)");
   app.add_option("--stall", o.stalls,
                  "AT_S:PERIODS[:NODES[:after-sync]]: after the cycle at AT_S s of the run the "
@@ -122,7 +124,7 @@ int run(const Options& o) {
     if (stalls.size() > 1 && stalls.back().at_s < stalls[stalls.size() - 2].at_s)
       usage("--stall '" + text + "': AT_S is before the --stall given before it");
   }
-  config::RigConfig rig = config::loadRigConfig(o.config);
+  config::RigConfig rig = config::loadRigConfig(o.config, config::parseOverrides(o.set));
   if (o.rate_hz > 0) rig.control.rate_hz = o.rate_hz;
   if (!o.outer_loop.empty())
     rig.control.outer_loop =

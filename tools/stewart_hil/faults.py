@@ -23,7 +23,6 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -32,12 +31,12 @@ import numpy as np
 
 from .model import fk, open_loop_rate, simulate, statics
 from .paths import (
-    CONFIG_DIR,
     RESULTS_DIR,
     ROOT,
     binary,
     import_lcm_types,
     require,
+    rig_settings,
     use_mpl_config_dir,
     write_rig_variant,
 )
@@ -59,7 +58,7 @@ LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 # (stewart_hil.rig.GUEST_RT_SLOW_PEER says why: 16 ms to answer, five late cycles tolerated). A
 # case that needs one of the drives' watchdogs (off there) turns it on in its own `rig`.
 RT = GUEST_RT_SLOW_PEER
-_RIG = tomllib.loads((CONFIG_DIR / "rig.toml").read_text())  # the keys RT does not change
+_RIG = rig_settings()["resolved"]  # the keys RT does not change, as the loader reads them
 T_S = 1.0 / float(RT["rate_hz"])  # the cycle [s]
 N_MISSING = int(RT["missing_tpdo_cycles"])
 AT_SYNC = 60  # bridge rules start at the bridge's 60th SYNC: 1.1 s after the law took over

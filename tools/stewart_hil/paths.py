@@ -9,7 +9,9 @@ source tree's build/bin, else (an installed package) the PATH.
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import json
 import os
 import shutil
 import subprocess
@@ -172,20 +174,64 @@ def warm_mpl_cache() -> None:
     subprocess.run(cmd, env=env, capture_output=True, timeout=300, check=False)
 
 
+def rig_settings(rig_file: Path | None = None, overrides: tuple[str, ...] = ()) -> dict:
+    """The rig file (default config/rig.toml) as the config loader reads it, with `overrides`
+    ("section.key=value"): `stewart-model rig --json`'s object, whose "resolved" holds every
+    key with the value the tools use (the file's, the overrides', the defaults). The one reader
+    of rig files; ValueError with the loader's message when it refuses one."""
+    return dict(_rig_settings(str(Path(rig_file or CONFIG_DIR / "rig.toml").resolve()), overrides))
+
+
+@functools.lru_cache(maxsize=64)
+def _rig_settings(rig_file: str, overrides: tuple[str, ...]) -> dict:
+    cmd = [str(binary("stewart-model")), "rig", "--rig", rig_file]
+    for o in overrides:
+        cmd += ["--set", o]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
+    if r.returncode != 0:
+        raise ValueError(r.stderr.strip() or f"stewart-model rig exited {r.returncode}")
+    return json.loads(r.stdout)
+
+
+def rig_key(name: str, resolved: dict) -> str:
+    """The dotted path of the rig-file key `name` ("rate_hz" -> "control.rate_hz"); a dotted
+    name is taken as it is. ValueError unless exactly one key of the file has that name."""
+    if "." in name:
+        return name
+    found: list[str] = []
+
+    def walk(d: dict, prefix: str) -> None:
+        for k, v in d.items():
+            path = f"{prefix}.{k}" if prefix else k
+            if isinstance(v, dict):
+                walk(v, path)
+            elif k == name:
+                found.append(path)
+
+    walk(resolved, "")
+    if len(found) != 1:
+        raise ValueError(f"config/rig.toml: key {name} not found exactly once ({found or 'none'})")
+    return found[0]
+
+
 def write_rig_variant(out_dir: Path, values: dict[str, str]) -> Path:
-    """config/rig.toml with the lines of `values`' keys replaced (values as TOML text), written
-    to out_dir/rig.toml next to the paper.toml it includes; ValueError if a key is not found
-    exactly once."""
-    lines = (CONFIG_DIR / "rig.toml").read_text().splitlines()
-    for key, value in values.items():
-        hits = [i for i, line in enumerate(lines) if line.startswith(f"{key} =")]
-        if len(hits) != 1:
-            raise ValueError(f"config/rig.toml: key {key} not found exactly once")
-        lines[hits[0]] = f"{key} = {value}"
+    """config/rig.toml with `values` (rig-file keys, by name or dotted path, values as TOML
+    text) as the config loader writes it (`stewart-model rig --set ... --write`: validated, no
+    text edited), to out_dir/rig.toml next to the paper.toml it names; model files the values
+    name (e.g. a true model) must be in out_dir. ValueError for an unknown key or a refused
+    value."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "paper.toml").write_text((CONFIG_DIR / "paper.toml").read_text())
+    resolved = rig_settings()["resolved"]
+    sets = [f"{rig_key(k, resolved)}={v}" for k, v in values.items()]
+    shutil.copyfile(CONFIG_DIR / "paper.toml", out_dir / "paper.toml")
     path = out_dir / "rig.toml"
-    path.write_text("\n".join(lines) + "\n")
+    shutil.copyfile(CONFIG_DIR / "rig.toml", path)
+    cmd = [str(binary("stewart-model")), "rig", "--rig", str(path), "--write", str(path)]
+    for x in sets:
+        cmd += ["--set", x]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
+    if r.returncode != 0:
+        raise ValueError(r.stderr.strip() or f"stewart-model rig exited {r.returncode}")
     return path
 
 

@@ -15,17 +15,16 @@ import signal
 import subprocess
 import sys
 import time
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from . import progress, report
 from .paths import (
-    CONFIG_DIR,
     RESULTS_DIR,
     ROOT,
     bin_dir,
     binary,
+    rig_settings,
     use_mpl_config_dir,
     write_rig_variant,
 )
@@ -325,9 +324,8 @@ def bridge_fifo_priority(rig_file: Path | None = None) -> int:
     (a duplicate) preempts it on their CPU, runs its cycle and sends the next SYNC before the
     second (in catalog case 10 such a reordered duplicate made a false reaction)."""
     try:
-        rig = tomllib.loads((rig_file or CONFIG_DIR / "rig.toml").read_text())
-        prio = int(rig.get("controller", {}).get("fifo_priority", 0))
-    except (OSError, ValueError):
+        prio = int(rig_settings(rig_file)["resolved"]["controller"]["fifo_priority"])
+    except ValueError:
         return 0  # the controller refuses a broken file with its line; the bridge need not
     return min(99, prio + 1) if prio > 0 else 0
 

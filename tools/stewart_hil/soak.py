@@ -304,11 +304,10 @@ def _check(res: SoakResult, out: Path) -> None:
     gaps = [(b - a, a, b) for a, b in zip(times, times[1:], strict=False) if b - a >= STALL_GAP_S]
     res.stalls = len(gaps)
     res.longest_gap_s = max((b - a for a, b in zip(times, times[1:], strict=False)), default=0.0)
-    import tomllib
-
+    from .paths import rig_settings
     from .report import FAULTS
 
-    rig = tomllib.loads((out / "rig.toml").read_text())
+    rig = rig_settings(out / "rig.toml")["resolved"]
     deadline_s = _tpdo_deadline_s(out / "controller.log")
     prev = "running"
     for k, r in enumerate(rows):

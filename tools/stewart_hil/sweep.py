@@ -25,7 +25,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from . import progress
-from .paths import CONFIG_DIR, RESULTS_DIR, binary, require, run_sil_variant
+from .paths import CONFIG_DIR, RESULTS_DIR, binary, require, rig_settings, run_sil_variant
 
 RUN_KEYS = {"trajectory": "circle", "outer_loop": "lqr", "duration_s": "4.0"}
 MODEL_KEYS = ("payload_kg", "inertia_scale")
@@ -84,10 +84,17 @@ def random_runs(ranges: dict[str, tuple[float, float]], n: int, seed: int) -> li
 
 
 def _rig_keys() -> set[str]:
-    keys = set()
-    for line in (CONFIG_DIR / "rig.toml").read_text().splitlines():
-        if m := re.match(r"^([a-z_]+) =", line):
-            keys.add(m.group(1))
+    """Every key name of the rig file as the loader reads it (paths.rig_settings)."""
+    keys: set[str] = set()
+
+    def walk(d: dict) -> None:
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(v)
+            else:
+                keys.add(k)
+
+    walk(rig_settings()["resolved"])
     return keys
 
 

@@ -11,6 +11,8 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <tuple>
+#include <variant>
 
 #include "stewart/model/model.hpp"
 
@@ -63,22 +65,38 @@ std::string show(const toml::node& n) {
   return s;
 }
 
-int lineOf(const toml::node& n) {
-  return static_cast<int>(n.source().begin.line);
+/// The source name of a value a --set override gave (toml::parse's path for it).
+constexpr std::string_view kSetSource = "--set";
+
+bool fromSet(const toml::node& n) {
+  const auto& path = n.source().path;
+  return path && path->rfind(kSetSource, 0) == 0;
 }
+
+int lineOf(const toml::node& n) {
+  return fromSet(n) ? 0 : static_cast<int>(n.source().begin.line);
+}
+
+/// The defaults the readers used for optional keys the file left out: (table path, key, value),
+/// put into the resolved view once everything is read (RigConfig::resolved_toml).
+using Defaults =
+    std::vector<std::tuple<std::string, std::string, std::variant<double, std::string>>>;
 
 /// Reads one table, remembering the keys it consumed so that unknown keys can be refused.
 class TableReader {
  public:
-  TableReader(const toml::table& t, std::string prefix, std::string file)
-      : t_(t), prefix_(std::move(prefix)), file_(std::move(file)) {}
+  TableReader(const toml::table& t, std::string prefix, std::string file,
+              Defaults* defaults = nullptr)
+      : t_(t), prefix_(std::move(prefix)), file_(std::move(file)), defaults_(defaults) {}
 
   std::string path(std::string_view key) const {
     return prefix_.empty() ? std::string(key) : prefix_ + "." + std::string(key);
   }
 
+  /// Refuses `key`: the file and line, or for a value a --set gave the file and "(--set)".
   [[noreturn]] void fail(std::string_view key, const toml::node* n, const std::string& why) const {
-    throw ConfigError(file_, n ? lineOf(*n) : lineOf(t_), path(key), n ? show(*n) : "", why);
+    const std::string where = n && fromSet(*n) ? file_ + " (--set)" : file_;
+    throw ConfigError(where, n ? lineOf(*n) : lineOf(t_), path(key), n ? show(*n) : "", why);
   }
 
   const toml::node& require(std::string_view key, const char* what) {
@@ -100,12 +118,25 @@ class TableReader {
     return toNumber(key, n, what);
   }
 
+  /// An optional number; its default is recorded for the resolved view.
   double number(std::string_view key, double fallback, const char* what) {
     if (!has(key)) {
       used_.insert(std::string(key));
+      if (defaults_) defaults_->emplace_back(prefix_, std::string(key), fallback);
       return fallback;
     }
     return number(key, what);
+  }
+
+  /// An optional string, recorded as number(key, fallback) is.
+  std::string string(std::string_view key, std::string_view fallback,
+                     std::initializer_list<const char*> allowed, const char* what) {
+    if (!has(key)) {
+      used_.insert(std::string(key));
+      if (defaults_) defaults_->emplace_back(prefix_, std::string(key), std::string(fallback));
+      return std::string(fallback);
+    }
+    return string(key, allowed, what);
   }
 
   double toNumber(std::string_view key, const toml::node& n, const char* what) const {
@@ -177,7 +208,7 @@ class TableReader {
     const toml::node& n = require(key, "a table");
     const toml::table* t = n.as_table();
     if (!t) fail(key, &n, "expected a table [" + path(key) + "]");
-    return TableReader(*t, path(key), file_);
+    return TableReader(*t, path(key), file_, defaults_);
   }
 
   /// Refuses every key that no reader consumed.
@@ -190,11 +221,13 @@ class TableReader {
   }
 
   const std::string& file() const { return file_; }
+  const toml::array* array(std::string_view key) const { return t_.get_as<toml::array>(key); }
 
  private:
   const toml::table& t_;
   std::string prefix_;
   std::string file_;
+  Defaults* defaults_;
   std::set<std::string> used_;
 };
 
@@ -297,9 +330,67 @@ LoadedParameters loadParameters(const std::filesystem::path& file) {
   return out;
 }
 
-RigConfig loadRigConfig(const std::filesystem::path& file) {
-  const toml::table root = parseFile(file);
-  TableReader top(root, "", file.string());
+Override parseOverride(const std::string& text) {
+  const auto eq = text.find('=');
+  const std::string key = text.substr(0, eq);
+  const bool dotted = key.find('.') != std::string::npos && key.front() != '.' &&
+                      key.back() != '.' && key.find("..") == std::string::npos;
+  if (eq == std::string::npos || eq == 0 || !dotted)
+    throw ConfigError("--set", 0, text, "",
+                      "expected section.key=value (a TOML value; a bare word is a string), e.g. "
+                      "control.rate_hz=250 or bus.interface=can0");
+  return {key, text.substr(eq + 1)};
+}
+
+std::vector<Override> parseOverrides(const std::vector<std::string>& texts) {
+  std::vector<Override> out;
+  for (const auto& t : texts) out.push_back(parseOverride(t));
+  return out;
+}
+
+namespace {
+
+/// Puts each override into `root` (tables made where missing), before anything reads it: the
+/// loader then validates it as it does the file's own values.
+void applyOverrides(toml::table& root, const std::vector<Override>& overrides,
+                    const std::filesystem::path& file) {
+  for (const Override& o : overrides) {
+    const std::string source = std::string(kSetSource) + " " + o.key;
+    toml::table parsed;
+    try {
+      parsed = toml::parse("v = " + o.value, std::string_view(source));
+    } catch (const toml::parse_error&) {
+      // Not a TOML value: a bare word is the string it spells (bus.interface=can0).
+      if (o.value.find_first_of("'\n") != std::string::npos)
+        throw ConfigError(file.string() + " (--set)", 0, o.key, o.value,
+                          "neither a TOML value nor a bare word");
+      parsed = toml::parse("v = '" + o.value + "'", std::string_view(source));
+    }
+    toml::node* value = parsed.get("v");
+    if (!value)
+      throw ConfigError(file.string() + " (--set)", 0, o.key, o.value, "not one TOML value");
+    toml::table* at = &root;
+    std::string_view rest = o.key;
+    for (std::size_t dot; (dot = rest.find('.')) != std::string_view::npos;
+         rest = rest.substr(dot + 1)) {
+      const std::string_view part = rest.substr(0, dot);
+      if (!at->contains(part)) at->insert(part, toml::table{});
+      at = at->get_as<toml::table>(part);
+      if (!at)
+        throw ConfigError(file.string() + " (--set)", 0, o.key, o.value,
+                          "'" + std::string(part) + "' is a value, not a table");
+    }
+    at->insert_or_assign(rest, std::move(*value));
+  }
+}
+
+}  // namespace
+
+RigConfig loadRigConfig(const std::filesystem::path& file, const std::vector<Override>& overrides) {
+  toml::table root = parseFile(file);
+  applyOverrides(root, overrides, file);
+  Defaults defaults;
+  TableReader top(root, "", file.string(), &defaults);
   RigConfig cfg;
   cfg.file = file;
   const std::filesystem::path dir = file.parent_path();
@@ -463,10 +554,9 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
         t.number("fk_tolerance_m", 1e-12, "forward kinematics' leg residual, m");
     if (!(cfg.control.fk_tolerance_m > 0.0) || cfg.control.fk_tolerance_m > 1e-6)
       t.fail("fk_tolerance_m", root["control"]["fk_tolerance_m"].node(), "must be in (0, 1e-6] m");
-    if (t.has("force_quantiser"))
-      cfg.control.error_feedback_quantiser =
-          t.string("force_quantiser", {"error_feedback", "round"},
-                   "per-mille rounding of the command") == "error_feedback";
+    cfg.control.error_feedback_quantiser =
+        t.string("force_quantiser", "error_feedback", {"error_feedback", "round"},
+                 "per-mille rounding of the command") == "error_feedback";
     const std::string loop = t.string("outer_loop", {"pd", "lqr"}, "outer-loop design");
     cfg.control.outer_loop = loop == "pd" ? OuterLoop::kPd : OuterLoop::kLqr;
     {
@@ -633,6 +723,21 @@ RigConfig loadRigConfig(const std::filesystem::path& file) {
     t.finish();
   }
   top.finish();
+  // The table as read: the file, its --set overrides and the defaults of optional keys.
+  for (auto& [table, key, value] : defaults) {
+    toml::table* at = &root;
+    for (std::string_view rest = table; !rest.empty();) {
+      const std::size_t dot = rest.find('.');
+      at = at->get_as<toml::table>(rest.substr(0, dot));
+      rest = dot == std::string_view::npos ? std::string_view{} : rest.substr(dot + 1);
+    }
+    std::visit([&, &k = key](auto& v) { at->insert(k, v); }, value);
+  }
+  std::ostringstream toml_text, json_text;
+  toml_text << toml::toml_formatter{root};
+  json_text << toml::json_formatter{root};
+  cfg.resolved_toml = toml_text.str();
+  cfg.resolved_json = json_text.str();
   return cfg;
 }
 
@@ -663,7 +768,7 @@ void eachTable(TableReader& top, const char* key, const std::string& file, Fn&& 
   if (!top.has(key)) return;
   const std::string tables = std::string("[[") + key + "]] tables";
   const toml::node& n = top.require(key, tables.c_str());
-  const toml::array* arr = n.as_array();
+  const toml::array* arr = top.array(key);
   if (!arr || !arr->is_array_of_tables()) top.fail(key, &n, "expected " + tables);
   for (std::size_t k = 0; k < arr->size(); ++k) {
     const toml::table& tt = *arr->get(k)->as_table();
@@ -675,7 +780,7 @@ void eachTable(TableReader& top, const char* key, const std::string& file, Fn&& 
 }  // namespace
 
 Scenario loadScenario(const std::filesystem::path& file) {
-  const toml::table root = parseFile(file);
+  toml::table root = parseFile(file);
   TableReader top(root, "", file.string());
   Scenario sc;
   sc.file = file;
@@ -758,7 +863,7 @@ std::vector<int> intList(TableReader& t, const toml::table& tt, std::string_view
 }  // namespace
 
 FaultRules loadFaultRules(const std::filesystem::path& file) {
-  const toml::table root = parseFile(file);
+  toml::table root = parseFile(file);
   TableReader top(root, "", file.string());
   FaultRules fr;
   fr.file = file;

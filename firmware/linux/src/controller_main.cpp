@@ -58,6 +58,7 @@ struct Options {
   double progress_s = 0;  ///< wall time between progress lines [s]; 0: none
   int cpu = -2;           ///< -2: the config's
   bool configure_only = false, print_plan = false;
+  std::vector<std::string> set;  ///< --set section.key=value
   controller::TrajectoryOptions traj;
 };
 
@@ -74,8 +75,9 @@ Options parse(int argc, char** argv) {
   stewart::cli::conventions(
       app, "stewart-controller --can vcan0 --trajectory circle --duration 4 --csv results/ctl.csv");
   app.add_option("--can", o.can, "SocketCAN interface (default: the rig file's)");
-  stewart::cli::addRunFlags(app, {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s,
-                                  o.rate_hz, o.traj.circle_radius_m, o.traj.circle_period_s});
+  stewart::cli::addRunFlags(app,
+                            {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s, o.rate_hz,
+                             o.traj.circle_radius_m, o.traj.circle_period_s, o.set});
   app.add_option("--clock", o.clock,
                  "realtime, or lockstep: SYNC k+1 as soon as all TPDOs of cycle k are in (with "
                  "stewart-plant --mode lockstep: deterministic, equal to stewart-sil)")
@@ -418,7 +420,7 @@ int configureOnlyReport(controller::Controller& ctl, can::SocketCanTransport& bu
 }
 
 int run(const Options& o) {
-  config::RigConfig rig = config::loadRigConfig(o.config);
+  config::RigConfig rig = config::loadRigConfig(o.config, config::parseOverrides(o.set));
   for (const auto& w : rig.warnings)
     std::fprintf(stderr, "stewart-controller: warning: %s\n", w.c_str());
   if (o.rate_hz > 0) rig.control.rate_hz = o.rate_hz;

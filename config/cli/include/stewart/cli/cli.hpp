@@ -86,15 +86,26 @@ inline const CLI::Validator kLocalLcmUrl(
 
 /// Where the flags of a rig run go (stewart-controller and stewart-sil share them).
 struct RunFlagTargets {
-  std::string& config;      ///< --config RIG.toml
-  std::string& trajectory;  ///< --trajectory hold|circle|step|FILE
-  std::string& outer_loop;  ///< --outer-loop lqr|pd ("" : the rig file's)
-  std::string& csv;         ///< --csv FILE
-  double& duration_s;       ///< --duration [s] of trajectory time
-  double& rate_hz;          ///< --rate [Hz] (< 0: the rig file's)
-  double& circle_radius_m;  ///< --circle-radius [m]
-  double& circle_period_s;  ///< --circle-period [s]
+  std::string& config;            ///< --config RIG.toml
+  std::string& trajectory;        ///< --trajectory hold|circle|step|FILE
+  std::string& outer_loop;        ///< --outer-loop lqr|pd ("" : the rig file's)
+  std::string& csv;               ///< --csv FILE
+  double& duration_s;             ///< --duration [s] of trajectory time
+  double& rate_hz;                ///< --rate [Hz] (< 0: the rig file's)
+  double& circle_radius_m;        ///< --circle-radius [m]
+  double& circle_period_s;        ///< --circle-period [s]
+  std::vector<std::string>& set;  ///< --set section.key=value, repeatable
 };
+
+/// --set section.key=value (repeatable): a rig-file value for this run, validated by the loader
+/// as the file's own (config::parseOverrides, config::loadRigConfig).
+inline void addSetFlag(CLI::App& app, std::vector<std::string>& set) {
+  app.add_option("--set", set,
+                 "override a rig-file value for this run: section.key=value (TOML, or a bare "
+                 "word as a string), e.g. --set control.rate_hz=250; repeatable")
+      ->type_name("KEY=VALUE")
+      ->allow_extra_args(false);
+}
 
 /// The flags of a rig run, one definition for every tool that runs the controller.
 inline void addRunFlags(CLI::App& app, const RunFlagTargets& t) {
@@ -113,6 +124,7 @@ inline void addRunFlags(CLI::App& app, const RunFlagTargets& t) {
       ->check(kPositive)
       ->capture_default_str();
   app.add_option("--csv", t.csv, "one row per cycle");
+  addSetFlag(app, t.set);
 }
 
 /// Runs `body` (a main() after parsing); an exception that escapes it is reported as

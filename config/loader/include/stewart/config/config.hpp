@@ -168,11 +168,26 @@ struct RigConfig {
   SupervisorSettings supervisor;
   PlantConfig plant;
   std::vector<std::string> warnings;
+  /// The rig file as the loader read it: its values, the --set overrides and the defaults of
+  /// the optional keys, as TOML and as JSON (`stewart-model rig --set ... --write FILE`).
+  std::string resolved_toml, resolved_json;
 };
 
-/// Loads a rig file and the two parameter files it names (paths relative to the rig file).
-/// Throws ConfigError.
-RigConfig loadRigConfig(const std::filesystem::path& file);
+/// One `--set section.key=value` of a tool's command line: `value` is TOML ("250", "[1, 2]",
+/// "\"can0\"") or a bare word, taken as the string it spells.
+struct Override {
+  std::string key;    ///< dotted path in the rig file, e.g. "control.rate_hz"
+  std::string value;  ///< its TOML text
+};
+/// "section.key=value" as an Override; ConfigError naming the text when it is not one.
+Override parseOverride(const std::string& text);
+std::vector<Override> parseOverrides(const std::vector<std::string>& texts);
+
+/// Loads a rig file and the two parameter files it names (paths relative to the rig file), with
+/// `overrides` put in before anything is read, so that they are validated as the file's own
+/// values (an error names the key and "(--set)"). Throws ConfigError.
+RigConfig loadRigConfig(const std::filesystem::path& file,
+                        const std::vector<Override>& overrides = {});
 
 /// A rig file shipped with the project (`rig.toml`, `paper.toml`, `scenarios/...`): in an
 /// installed prefix <prefix>/share/stewart_hil/config/NAME next to the running executable's
