@@ -15,9 +15,10 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from .interface import check_interface
-from .paths import binary
+from .paths import binary, rig_settings
 
 
 class DrivesError(RuntimeError):
@@ -168,12 +169,12 @@ def probe(
     return out
 
 
-def _probe_node(net: object, n: int, timeout_s: float) -> NodeProbe:
+def _probe_node(net: Any, n: int, timeout_s: float) -> NodeProbe:
     import canopen
 
     p = NodeProbe(n)
     # A remote node without an object dictionary: raw uploads, nothing sent on adding it.
-    node = net.add_node(canopen.RemoteNode(n, canopen.ObjectDictionary()))  # type: ignore[attr-defined]
+    node = net.add_node(canopen.RemoteNode(n, canopen.ObjectDictionary()))
     client = node.sdo
     client.RESPONSE_TIMEOUT = timeout_s
     client.MAX_RETRIES = 1  # attempts, not retries (canopen: 0 retries for ever)
@@ -264,7 +265,7 @@ def rig_fragment(probes: list[NodeProbe], feed_unit_m: float | None = None) -> s
     def same(key: str) -> int | None:
         vals = {p.values.get(key) for p in ok}
         if len(vals) == 1 and isinstance(next(iter(vals)), int):
-            return next(iter(vals))  # type: ignore[return-value]
+            return next(iter(vals))
         if len(vals) > 1:
             lines.append(f"# {key}: the nodes disagree ({sorted(map(str, vals))}): check each")
         return None
@@ -337,7 +338,7 @@ class Verdict:
         return f"{self.row:>3}  {self.obj:<9} {self.value:>#12x}  {mark}  {self.why}"
 
 
-def load_eds(path: Path, node_id: int = 1) -> object:
+def load_eds(path: Path, node_id: int = 1) -> Any:
     """The EDS or DCF at `path`, parsed by the canopen package; DrivesError naming the file."""
     import canopen
 
@@ -349,10 +350,10 @@ def load_eds(path: Path, node_id: int = 1) -> object:
         raise DrivesError(f"{path}: not a readable EDS/DCF ({type(e).__name__}: {e})") from e
 
 
-def _var(od: object, index: int, sub: int) -> object | None:
+def _var(od: Any, index: int, sub: int) -> Any:
     import canopen
 
-    obj = od.get(index)  # type: ignore[attr-defined]
+    obj = od.get(index)
     if obj is None:
         return None
     if isinstance(obj, canopen.objectdictionary.ODVariable):
@@ -368,13 +369,13 @@ def _signed(value: int, size: int) -> int:
     return value - (1 << bits) if value & (1 << (bits - 1)) else value
 
 
-def _is_signed(var: object) -> bool:
+def _is_signed(var: Any) -> bool:
     import canopen.objectdictionary as od
 
-    return var.data_type in (od.INTEGER8, od.INTEGER16, od.INTEGER32)  # type: ignore[attr-defined]
+    return var.data_type in (od.INTEGER8, od.INTEGER16, od.INTEGER32)
 
 
-def check_rows(od: object, rows: list[dict]) -> list[Verdict]:
+def check_rows(od: Any, rows: list[dict]) -> list[Verdict]:
     """Each plan row held against the EDS `od`: exists, writable, type, limits, option codes,
     CST in 0x6502, mappable entries and room in the mapping."""
     out = []
@@ -392,16 +393,15 @@ def check_rows(od: object, rows: list[dict]) -> list[Verdict]:
             continue
         v.optional = False
         problems = []
-        if var.access_type not in WRITABLE:  # type: ignore[attr-defined]
-            problems.append(f"not writable (AccessType={var.access_type})")  # type: ignore[attr-defined]
-        bits = len(var)  # type: ignore[arg-type]
+        if var.access_type not in WRITABLE:
+            problems.append(f"not writable (AccessType={var.access_type})")
+        bits = len(var)
         if bits != 8 * size:
             problems.append(
-                f"data type 0x{var.data_type:04X} is {bits} bit, the master writes "  # type: ignore[attr-defined]
-                f"{8 * size}"
+                f"data type 0x{var.data_type:04X} is {bits} bit, the master writes {8 * size}"
             )
         shown = _signed(value, size) if _is_signed(var) else value
-        lo, hi = var.min, var.max  # type: ignore[attr-defined]
+        lo, hi = var.min, var.max
         what = f"option code {shown} not offered:" if index in OPTION_CODES else f"{shown}"
         if lo is not None and shown < lo:
             problems.append(f"{what} below LowLimit {lo}")
@@ -433,11 +433,11 @@ def _ok_text(index: int, sub: int, shown: int) -> str:
     return "exists, writable, type and limits match"
 
 
-def _cst_problems(od: object) -> list[str]:
+def _cst_problems(od: Any) -> list[str]:
     var = _var(od, 0x6502, 0)
     if var is None:
         return ["0x6502 (supported drive modes) is not in the EDS: CST cannot be confirmed"]
-    modes = var.default  # type: ignore[attr-defined]
+    modes = var.default
     if modes is None:
         return ["0x6502 has no DefaultValue in the EDS: CST cannot be confirmed"]
     if not modes & CST_BIT:
@@ -445,18 +445,18 @@ def _cst_problems(od: object) -> list[str]:
     return []
 
 
-def _entry_problems(od: object, map_index: int, entry: int) -> list[str]:
+def _entry_problems(od: Any, map_index: int, entry: int) -> list[str]:
     idx, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
     mapped = _var(od, idx, sub)
     what = f"mapped object 0x{idx:04X}:{sub}"
     if mapped is None:
         return [f"{what} is not in the EDS"]
     problems = []
-    if not mapped.pdo_mappable:  # type: ignore[attr-defined]
+    if not mapped.pdo_mappable:
         problems.append(f"{what} is not PDO-mappable (PDOMapping=0)")
-    if len(mapped) != bits:  # type: ignore[arg-type]
-        problems.append(f"{what} is {len(mapped)} bit, the entry says {bits}")  # type: ignore[arg-type]
-    acc = mapped.access_type  # type: ignore[attr-defined]
+    if len(mapped) != bits:
+        problems.append(f"{what} is {len(mapped)} bit, the entry says {bits}")
+    acc = mapped.access_type
     if MAPPING[map_index] == "RPDO" and acc not in WRITABLE:
         problems.append(f"{what} is not writable ({acc}): an RPDO cannot carry it")
     return problems
@@ -498,14 +498,14 @@ def write_dcfs(eds: Path, plan: dict, out: Path) -> list[Path]:
     for node in plan["nodes"]:
         n = node["node"]
         od = load_eds(eds, n)
-        od.node_id = n  # type: ignore[attr-defined]
-        od.bitrate = int(plan["bus"]["nominal_bitrate_bps"])  # type: ignore[attr-defined]
+        od.node_id = n
+        od.bitrate = int(plan["bus"]["nominal_bitrate_bps"])
         # The final value of each object: the last row that writes it (e.g. 0x1600:0 = 2).
         for r in node["rows"]:
             var = _var(od, r["index"], r["sub"])
             if var is not None:
                 v = r["value"]
-                var.value = _signed(v, r["size"]) if _is_signed(var) else v  # type: ignore[attr-defined]
+                var.value = _signed(v, r["size"]) if _is_signed(var) else v
         path = out / f"node{n}.dcf"
         canopen.export_od(od, str(path), doc_type="dcf")
         paths.append(path)
@@ -519,7 +519,7 @@ def run_drives(a: argparse.Namespace) -> int:
             nodes = parse_nodes(a.nodes)
         except ValueError as e:
             raise DrivesError(f"--nodes {a.nodes}: {e}") from e
-        bus = master_plan(a.config)["bus"] if a.config else None
+        bus = rig_settings(a.config)["resolved"]["bus"] if a.config else None
         probes = probe(a.can, nodes, a.timeout, bus)
         if a.json:
             for p in probes:

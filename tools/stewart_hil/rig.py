@@ -390,7 +390,6 @@ def _run_in_netns(o: RunOptions) -> int:
 def _run_on_interface(o: RunOptions) -> int:
     """The rig on an interface the user names (--can, or the rig file's bus.interface), here:
     checked first (exists, up, CAN, the rig file's bitrate), then with or without the plant."""
-    from .drives import master_plan
     from .interface import InterfaceError, check_interface
 
     if o.drives not in ("plant", "external"):
@@ -400,7 +399,10 @@ def _run_on_interface(o: RunOptions) -> int:
             "--faults runs the plant behind stewart-faultbridge on the rig's own vcan0 and vcan1:"
             " not with --can or --drives external"
         )
-    bus = master_plan(o.config)["bus"]
+    try:
+        bus = rig_settings(o.config)["resolved"]["bus"]
+    except ValueError as e:
+        raise RigError(str(e)) from e
     iface = o.can or bus["interface"]
     try:
         link = check_interface(iface, bus)
