@@ -1,6 +1,6 @@
 // The CiA 402 power state machine of one emulated drive, driven by the controlword (pure: no
 // I/O, no clock). The drive applies force only in "operation enabled"; a fault or a quick stop
-// takes it out of that state as CiA 402 says. The rest of the drive (NMT, SDO, PDOs) is drive.hpp's.
+// takes it out of that state as CiA 402 says. The rest of the drive (NMT, SDO, PDOs): drive.hpp.
 #pragma once
 
 #include <cstdint>
