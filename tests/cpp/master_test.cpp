@@ -111,9 +111,15 @@ TEST_F(Bus, BootsConfiguresVerifiesAndStartsTheSixDrives) {
     EXPECT_EQ(d->od().get(0x1400, 1), 0x200u + d->node());
   }
   int count = 0;
-  master_.plan(1, count);
-  // Every item written and read back on each drive.
+  const SdoItem* items = master_.plan(1, count);
+  // Every item written and read back on each drive, and recorded so (--configure-only's lines).
   EXPECT_EQ(master_.counters().sdo_requests, static_cast<std::uint64_t>(2 * count * kDrives));
+  for (int n = 1; n <= kDrives; ++n)
+    for (int k = 0; k < count; ++k) {
+      const SdoOutcome& o = master_.outcome(n, k);
+      EXPECT_EQ(o.status, SdoOutcome::Status::kVerified) << "node " << n << " row " << k + 1;
+      if (n == 1) EXPECT_EQ(o.read_back, items[k].value) << "row " << k + 1;
+    }
 }
 
 TEST_F(Bus, EnableSequenceOverRpdoAndTheSyncCounter) {
@@ -167,6 +173,10 @@ TEST_F(Bus, AReadBackThatDisagreesIsRefusedWithNodeObjectAndBothValues) {
   EXPECT_NE(e.find("read back 500000"), std::string::npos) << e;
   EXPECT_NE(e.find("wrote 400000"), std::string::npos) << e;
   EXPECT_EQ(drives_[3]->nmtState(), can::NmtState::kPreOperational) << "never started";
+  const SdoOutcome& o = master_.outcome(4, 8);  // row 9: 0x6076
+  EXPECT_EQ(o.status, SdoOutcome::Status::kMismatch);
+  EXPECT_EQ(o.read_back, 500000u);
+  EXPECT_EQ(master_.outcome(4, 9).status, SdoOutcome::Status::kPending) << "not reached";
 }
 
 /// The master's SDO downloads to `node`, in the order they went on the bus.
@@ -256,6 +266,9 @@ TEST_F(Bus, APdoTheDriveDoesNotHaveIsSkippedAnyOtherAbortStopsTheBootNamingIt) {
   };
   bootToStarted();
   EXPECT_EQ(master_.counters().sdo_absent, 2u);
+  EXPECT_EQ(master_.outcome(2, 21).status, SdoOutcome::Status::kAbsent);  // row 22: 0x1403:1
+  EXPECT_EQ(master_.outcome(2, 21).abort_code, 0x06020000u);
+  EXPECT_EQ(master_.outcome(2, 31).status, SdoOutcome::Status::kAbsent);  // row 32: 0x1803:1
 }
 
 TEST_F(Bus, ARefusedPdoWriteStopsTheBootWithNodeObjectValueAndAbortCode) {
@@ -271,6 +284,8 @@ TEST_F(Bus, ARefusedPdoWriteStopsTheBootWithNodeObjectValueAndAbortCode) {
   const std::string e = master_.error();
   for (const char* want : {"node 5", "0x1401:1", "0x80000305", "0x06090030", "invalid value"})
     EXPECT_NE(e.find(want), std::string::npos) << want << " in: " << e;
+  EXPECT_EQ(master_.outcome(5, 19).status, SdoOutcome::Status::kRefused);  // row 20: 0x1401:1
+  EXPECT_EQ(master_.outcome(5, 19).abort_code, 0x06090030u);
 }
 
 TEST_F(Bus, ALostDriveHeartbeatIsSeenAfterTheConsumerTimeNotBefore) {
