@@ -12,9 +12,11 @@ from stewart_hil.paths import ROOT
 
 MAX_PAGE_BYTES = 25_000
 HISTORY = re.compile(
-    r"\b(?:issue|session)s? #?\d+"  # issue 17, session 15
-    r"|\bstops? \d+\b(?!\s*(?:ms|s\b|us|µs|mm|µm|cycles?|periods?|SYNCs?))"  # stop 27, not 200 ms
-    r"|results/[\w.-]+/(?:s|t)\d+[\w-]*"  # results/faults/s22a, results/soak/s16-rt6
+    # an issue or session number; a stop number (not a stop of a duration or a count); a run
+    # folder named by its session under results/
+    r"\b(?:issue|session)s? #?\d+"
+    r"|\bstops? \d+\b(?!\s*(?:ms|s\b|us|µs|mm|µm|cycles?|periods?|SYNCs?))"
+    r"|results/[\w.-]+/(?:s|t)\d+[\w-]*"
     r"|results/(?:s|t)\d+[\w-]*",
     re.IGNORECASE,
 )
@@ -40,7 +42,7 @@ def test_no_process_history_in_readme_docs_or_source() -> None:
         p
         for p in tracked()
         if p.endswith(SOURCE_SUFFIXES)
-        and p not in ("CHANGELOG.md", "tests/python/test_docs.py")  # history; the pattern's tests
+        and p != "CHANGELOG.md"  # the place for dated history
         and (ROOT / p).is_file()
     ]
     hits = []
@@ -52,7 +54,15 @@ def test_no_process_history_in_readme_docs_or_source() -> None:
 
 
 def test_the_history_pattern_catches_what_it_should() -> None:
-    for text in ("issue 17", "session 15's last", "Stop 27", "results/faults/s22a", "results/t20"):
+    # Built here, so that this file holds no such text itself.
+    n = 17
+    for text in (
+        f"issue {n}",
+        f"session {n}'s last",
+        f"Stop {n}",
+        f"results/faults/s{n}a",
+        f"results/t{n}",
+    ):
         assert HISTORY.search(text), text
-    for text in ("quick stop 200 ms into it", "the stop 3 cycles later", "results/run/<time>/"):
+    for text in (f"quick stop {n} ms into it", f"the stop {n} cycles later", "results/run/<time>/"):
         assert not HISTORY.search(text), text

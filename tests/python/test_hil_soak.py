@@ -7,9 +7,8 @@ the TCG guest freezes for up to about 0.5 s and starves a process for longer, fa
 tolerance, so reactions come; each must be explained by such a stall, seen independently of the
 supervisor (the soak's attribution), and the fault reset must bring the rig back. The drives'
 SYNC watchdog is on (soak.SOAK_REALTIME): a freeze of the whole guest then ends in the drives'
-quick stop 200 ms into it, not in an open-loop flight as long as the freeze. The false-alarm
-rate, measured in repeated
-runs at this code, is in docs/soak.md."""
+quick stop once 200 ms of it have passed, not in an open-loop flight as long as the freeze.
+The false-alarm rate, measured in repeated runs, is in docs/soak.md."""
 
 from __future__ import annotations
 

@@ -193,22 +193,21 @@ def _rig_settings(rig_file: str, overrides: tuple[str, ...]) -> dict:
     return json.loads(r.stdout)
 
 
+def rig_leaf_paths(resolved: dict, prefix: str = "") -> list[str]:
+    """Every value's dotted path in the loader's resolved view ("control.pd.xi", ...)."""
+    out: list[str] = []
+    for k, v in resolved.items():
+        path = f"{prefix}.{k}" if prefix else k
+        out += rig_leaf_paths(v, path) if isinstance(v, dict) else [path]
+    return out
+
+
 def rig_key(name: str, resolved: dict) -> str:
     """The dotted path of the rig-file key `name` ("rate_hz" -> "control.rate_hz"); a dotted
     name is taken as it is. ValueError unless exactly one key of the file has that name."""
     if "." in name:
         return name
-    found: list[str] = []
-
-    def walk(d: dict, prefix: str) -> None:
-        for k, v in d.items():
-            path = f"{prefix}.{k}" if prefix else k
-            if isinstance(v, dict):
-                walk(v, path)
-            elif k == name:
-                found.append(path)
-
-    walk(resolved, "")
+    found = [p for p in rig_leaf_paths(resolved) if p.rsplit(".", 1)[-1] == name]
     if len(found) != 1:
         raise ValueError(f"config/rig.toml: key {name} not found exactly once ({found or 'none'})")
     return found[0]

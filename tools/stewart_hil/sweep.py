@@ -25,7 +25,15 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from . import progress
-from .paths import CONFIG_DIR, RESULTS_DIR, binary, require, rig_settings, run_sil_variant
+from .paths import (
+    CONFIG_DIR,
+    RESULTS_DIR,
+    binary,
+    require,
+    rig_leaf_paths,
+    rig_settings,
+    run_sil_variant,
+)
 
 RUN_KEYS = {"trajectory": "circle", "outer_loop": "lqr", "duration_s": "4.0"}
 MODEL_KEYS = ("payload_kg", "inertia_scale")
@@ -85,17 +93,7 @@ def random_runs(ranges: dict[str, tuple[float, float]], n: int, seed: int) -> li
 
 def _rig_keys() -> set[str]:
     """Every key name of the rig file as the loader reads it (paths.rig_settings)."""
-    keys: set[str] = set()
-
-    def walk(d: dict) -> None:
-        for k, v in d.items():
-            if isinstance(v, dict):
-                walk(v)
-            else:
-                keys.add(k)
-
-    walk(rig_settings()["resolved"])
-    return keys
+    return {p.rsplit(".", 1)[-1] for p in rig_leaf_paths(rig_settings()["resolved"])}
 
 
 def check_params(names: list[str]) -> None:

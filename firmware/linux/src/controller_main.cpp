@@ -133,18 +133,13 @@ nlohmann::ordered_json planJson(const master::Master& m, const config::RigConfig
     }
     nodes.push_back({{"node", n}, {"rows", rows}});
   }
-  // What a bring-up tool checks the interface and the EDS against, as this rig file's loader
-  // reads it (the one reader of the rig file).
+  // The bus the plan is for (a DCF names its bitrate).
   return {{"rate_hz", rig.control.rate_hz},
           {"bus",
            {{"interface", rig.bus.interface},
             {"kind", config::toString(rig.bus.kind)},
             {"nominal_bitrate_bps", rig.bus.nominal_bitrate_bps},
             {"data_bitrate_bps", rig.bus.data_bitrate_bps}}},
-          {"drive",
-           {{"encoder_resolution_m", rig.drive.encoder_resolution_m},
-            {"rated_force_N", rig.drive.rated_force_N},
-            {"max_force_per_mille", rig.drive.max_force_per_mille}}},
           {"nodes", nodes}};
 }
 
