@@ -118,7 +118,9 @@ TEST_F(Bus, BootsConfiguresVerifiesAndStartsTheSixDrives) {
     for (int k = 0; k < count; ++k) {
       const SdoOutcome& o = master_.outcome(n, k);
       EXPECT_EQ(o.status, SdoOutcome::Status::kVerified) << "node " << n << " row " << k + 1;
-      if (n == 1) EXPECT_EQ(o.read_back, items[k].value) << "row " << k + 1;
+      if (n == 1) {
+        EXPECT_EQ(o.read_back, items[k].value) << "row " << k + 1;
+      }
     }
 }
 
