@@ -13,7 +13,7 @@ int main(int argc, char** argv) {
   double ceiling_percent = 70.0, heartbeat_ms = in.heartbeat_period_s * 1000.0;
   CLI::App app{"The worst-case bus load of the rig's cycle (spec.md), as JSON.", "stewart-busload"};
   stewart::cli::conventions(app, "stewart-busload --rate 500 --bitrate 1000000 --ceiling 70");
-  app.add_option("--drives", in.drives, "number of drives")->capture_default_str();
+  app.add_option("--drive-count", in.drives, "number of drives")->capture_default_str();
   app.add_option("--rate", in.rate_hz, "cycle rate [Hz]")
       ->check(kNonNegative)
       ->capture_default_str();

@@ -74,7 +74,7 @@ std::int64_t arrivalNs(const can::Frame& f, std::int64_t read_ns, std::int64_t r
 struct Options {
   std::string can, config = config::shippedConfigFile("rig.toml").string(), mode, scenario, lcm;
   bool bus_timing = false, dump_od = false;
-  double duration_s = 0;
+  double wall_limit_s = 0;       ///< --wall-limit [s], 0: until a signal
   std::vector<std::string> set;  ///< --set section.key=value
 };
 
@@ -82,24 +82,25 @@ Options parse(int argc, char** argv) {
   Options o;
   CLI::App app{
       "Emulates the six drives (nodes 1..6) of the rig on IFACE and integrates the "
-      "platform's dynamics; runs until SIGINT/SIGTERM or --duration seconds of wall "
+      "platform's dynamics; runs until SIGINT/SIGTERM or --wall-limit seconds of wall "
       "time, then prints a JSON summary on stdout. Flags override the rig file ([plant], "
       "docs/config.md).",
       "stewart-plant"};
   stewart::cli::conventions(
-      app, "stewart-plant --can vcan0 --mode lockstep --scenario config/scenarios/z_step.toml");
-  app.add_option("--can", o.can, "SocketCAN interface (default: the rig file's bus.interface)");
+      app, "stewart-plant --can vcan0 --clock lockstep --scenario config/scenarios/z_step.toml");
+  stewart::cli::addCanFlag(app, o.can, "(default: the rig file's bus.interface)");
   app.add_option("--config", o.config, "rig file (docs/config.md)")->capture_default_str();
-  app.add_option("--mode", o.mode,
-                 "realtime, or lockstep: exactly one period 0x1006 of physics per SYNC")
+  app.add_option("--clock", o.mode,
+                 "realtime, or lockstep: exactly one period 0x1006 of physics per SYNC "
+                 "(default: the rig file's plant.mode)")
       ->check(CLI::IsMember({"realtime", "lockstep"}));
   app.add_flag("--bus-timing", o.bus_timing,
                "every frame the drives send waits for its worst-case bit time, serialized");
-  app.add_option("--scenario", o.scenario, "timed disturbances and faults (docs/plant.md)");
+  app.add_option("--scenario", o.scenario,
+                 "plant scenario: timed disturbances and faults (docs/plant.md)");
   app.add_option("--lcm", o.lcm, "plant truth on channel PLANT_TRUTH (udpm:// needs ttl=0)")
       ->check(stewart::cli::kLocalLcmUrl);
-  app.add_option("--duration", o.duration_s, "seconds of wall time (default: until a signal)")
-      ->check(stewart::cli::kPositive);
+  stewart::cli::addWallLimitFlag(app, o.wall_limit_s);
   stewart::cli::addSetFlag(app, o.set);
   app.add_flag("--dump-od", o.dump_od,
                "the object dictionary of node 1 as JSON (for the EDS cross-check), no CAN");
@@ -302,7 +303,7 @@ int run(const Options& o) {
                config::toString(rig.plant.mode), rig.plant.bus_timing ? ", bus timing" : "",
                o.config.c_str(), o.scenario.empty() ? "" : ", scenario ", o.scenario.c_str());
   const std::int64_t end_ns =
-      o.duration_s > 0 ? t0 + static_cast<std::int64_t>(o.duration_s * 1e9) : INT64_MAX;
+      o.wall_limit_s > 0 ? t0 + static_cast<std::int64_t>(o.wall_limit_s * 1e9) : INT64_MAX;
   constexpr std::int64_t kMaxWaitNs = 1'000'000;  // wake at least every 1 ms (signals)
   constexpr std::int64_t kSpinNs = 300'000;       // busy-wait the last 300 us of a release
   constexpr int kDrainMax = 64;                   // frames read at most before the timers

@@ -256,8 +256,8 @@ def _write(case: Case, tmp: Path) -> tuple[Path, list[str]]:
     path = tmp / ("rig.toml" if case.kind == "rig" else "params.toml")
     path.write_text(text)
     if case.kind == "rig":
-        return path, [str(binary("stewart-model")), "rig", "--rig", str(path)]
-    return path, [str(binary("stewart-model")), "--config", str(path), "params"]
+        return path, [str(binary("stewart-model")), "rig", "--config", str(path)]
+    return path, [str(binary("stewart-model")), "--params", str(path), "params"]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
@@ -282,7 +282,7 @@ def test_the_catalog_has_at_least_25_cases() -> None:
 
 def test_a_directory_instead_of_a_file_is_refused(tmp_path: Path) -> None:
     r = subprocess.run(
-        [str(binary("stewart-model")), "rig", "--rig", str(tmp_path)],
+        [str(binary("stewart-model")), "rig", "--config", str(tmp_path)],
         capture_output=True,
         text=True,
         timeout=30,
@@ -299,7 +299,7 @@ def test_an_interface_that_does_not_exist_is_refused(tmp_path: Path) -> None:
     path.write_text(RIG.replace('interface = "vcan0"', 'interface = "vcan9"'))
     shutil.copy(CONFIG_DIR / "paper.toml", tmp_path / "paper.toml")
     r = subprocess.run(
-        [str(binary("stewart-plant")), "--config", str(path), "--duration", "1"],
+        [str(binary("stewart-plant")), "--config", str(path), "--wall-limit", "1"],
         capture_output=True,
         text=True,
         timeout=30,

@@ -91,7 +91,7 @@ def test_cli_vcan_error_is_one_clear_line():
     if vcan.kernel_has_can():
         pytest.fail("this check is for kernels without CAN; the branch above covers the other")
     r = subprocess.run(
-        [sys.executable, "-m", "stewart_hil.cli", "vcan", "up", "vcan9"],
+        [sys.executable, "-m", "stewart_hil.cli", "vcan", "up", "--can", "vcan9"],
         capture_output=True,
         text=True,
         check=False,

@@ -48,7 +48,7 @@ def start_drives(processes, config: Path, mode: str = "realtime"):
             str(project_binary("stewart-plant")),
             "--can",
             IFACE,
-            "--mode",
+            "--clock",
             mode,
             "--config",
             str(config),

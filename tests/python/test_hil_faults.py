@@ -23,11 +23,11 @@ def plant_on_vcan1(processes, cfg: Path, *args: str):
 
 
 def bridge(processes, tmp: Path, rules: str | None):
-    argv = [str(project_binary("stewart-faultbridge")), "--controller", "vcan0"]
-    argv += ["--plant", PLANT_IFACE, "--ready-file", str(tmp / "bridge.ready")]
+    argv = [str(project_binary("stewart-faultbridge")), "--controller-can", "vcan0"]
+    argv += ["--plant-can", PLANT_IFACE, "--ready-file", str(tmp / "bridge.ready")]
     if rules is not None:
         (tmp / "rules.toml").write_text(rules)
-        argv += ["--rules", str(tmp / "rules.toml")]
+        argv += ["--faults", str(tmp / "rules.toml")]
     b = processes.start("bridge", argv)
     deadline = time.monotonic() + 20
     while not (tmp / "bridge.ready").exists():
@@ -42,7 +42,7 @@ def test_through_the_bridge_without_rules_the_lockstep_rig_equals_the_sil(proces
     # number; the bound is equality (assert_equal_runs: 1e-9, the CSV's printing).
     cfg = rig_file(tmp_path)
     b = bridge(processes, tmp_path, None)
-    p = plant_on_vcan1(processes, cfg, "--mode", "lockstep")
+    p = plant_on_vcan1(processes, cfg, "--clock", "lockstep")
     argv = ["--clock", "lockstep", "--trajectory", "circle", "--duration", "1.0"]
     js = finish(processes, controller(processes, cfg, tmp_path, *argv), 300)
     pj = json.loads(stop(processes, p))

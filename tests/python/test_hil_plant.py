@@ -206,7 +206,7 @@ def test_master_heartbeat_loss_quick_stops_at_the_consumer_time(
     cfg = rig_file(
         tmp_path, substep_s="1.0e-3", contact_substep_s="1.0e-3", actuator_time_constant_s="0.0"
     )
-    start_plant(processes, cfg, "--mode", "realtime").boot(master)
+    start_plant(processes, cfg, "--clock", "realtime").boot(master)
     configure_realtime(master)
     master.start_heartbeat(0.05)  # consumed by the drives with 0x1016:1 = 200 ms
     master.nmt(NMT_START)
@@ -240,7 +240,7 @@ def test_sync_loss_quick_stops_at_the_sync_timeout(master, monitor, processes, t
     cfg = rig_file(
         tmp_path, substep_s="1.0e-3", contact_substep_s="1.0e-3", sync_timeout_periods="10"
     )
-    plant = start_plant(processes, cfg, "--mode", "realtime")
+    plant = start_plant(processes, cfg, "--clock", "realtime")
     plant.boot(master)
     configure_realtime(master)
     master.nmt(NMT_START)

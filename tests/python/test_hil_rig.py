@@ -257,7 +257,7 @@ COMPARED = ("L", "L_ref", "L_pred", "Ldot_est", "f_cmd", "f_pm")
 
 
 def run_lockstep(processes, cfg: Path, tmp: Path, duration_s: float) -> tuple[dict, dict]:
-    p = plant(processes, cfg, "--mode", "lockstep")
+    p = plant(processes, cfg, "--clock", "lockstep")
     argv = ["--clock", "lockstep", "--trajectory", "circle", "--duration", str(duration_s)]
     js = finish(processes, controller(processes, cfg, tmp, *argv), 300)
     pj = json.loads(stop(processes, p))

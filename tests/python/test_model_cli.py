@@ -199,11 +199,11 @@ def test_bad_arguments_get_one_line_and_exit_2(run_model, args, message):
 def test_broken_parameter_file_is_refused_with_key_value_reason(run_model, tmp_path, paper_toml):
     bad = tmp_path / "bad.toml"
     bad.write_text(paper_toml.read_text().replace("mass_kg = 40.0", "mass_kg = -40.0"))
-    r = run_model("--config", str(bad), "params")
+    r = run_model("--params", str(bad), "params")
     assert r.returncode == 2
     line = r.stderr.strip()
     assert str(bad) in line and "platform.mass_kg = -40" in line and "must be" in line
-    r = run_model("--config", str(tmp_path / "absent.toml"), "params")
+    r = run_model("--params", str(tmp_path / "absent.toml"), "params")
     assert r.returncode == 2
     assert "absent.toml" in r.stderr and "no such file" in r.stderr
 

@@ -83,7 +83,7 @@ def test_broken_config_and_scenario_name_the_key(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("args", "needle"),
-    [(["--mode", "fast"], "--mode"), (["--duration", "-1"], "--duration"), (["--x"], "--x")],
+    [(["--clock", "fast"], "--clock"), (["--wall-limit", "-1"], "--wall-limit"), (["--x"], "--x")],
 )
 def test_bad_flags_are_refused(args: list[str], needle: str) -> None:
     r = run_plant(*args)

@@ -318,7 +318,7 @@ def test_export_writes_the_decoded_series_and_a_candump_log(tmp_path):
             "stewart_hil.cli",
             "export",
             str(log),
-            "--csv",
+            "--csv-dir",
             str(tmp_path / "c2"),
         ],
         capture_output=True,
@@ -332,7 +332,7 @@ def test_export_writes_the_decoded_series_and_a_candump_log(tmp_path):
         text=True,
         timeout=60,
     )
-    assert r.returncode == 2 and "--csv DIR, --candump FILE and/or --mcap FILE" in r.stderr
+    assert r.returncode == 2 and "--csv-dir DIR, --candump FILE and/or --mcap FILE" in r.stderr
 
 
 def test_a_truncated_bus_log_keeps_the_frames_before_the_damage(tmp_path):

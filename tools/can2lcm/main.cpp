@@ -44,7 +44,7 @@ struct Options {
   std::string iface, url, ready_file;
   can2lcm::BatchOptions batch;
   int rcvbuf_bytes = 8 << 20;
-  double duration_s = 0;
+  double wall_limit_s = 0;  ///< --wall-limit [s], 0: until a signal
 };
 
 Options parse(int argc, char** argv) {
@@ -53,13 +53,13 @@ Options parse(int argc, char** argv) {
   CLI::App app{
       "Publishes every CAN frame seen on IFACE (classic, FD, error frames) with its kernel "
       "receive timestamp on LCM as stewart_lcm.can_batch_t, at most N frames per message "
-      "and none older than MS in the bridge. Runs until SIGINT/SIGTERM or --duration, "
+      "and none older than MS in the bridge. Runs until SIGINT/SIGTERM or --wall-limit, "
       "then publishes what it holds and prints a JSON summary (frames, messages, "
       "kernel_drops, own_drops).",
       "stewart-can2lcm"};
   stewart::cli::conventions(app,
                             "stewart-can2lcm --can vcan0 --lcm 'udpm://239.255.76.67:7667?ttl=0'");
-  app.add_option("--can", o.iface, "SocketCAN interface")->required();
+  stewart::cli::addCanFlag(app, o.iface)->required();
   app.add_option("--lcm", o.url, "LCM URL (udpm:// needs ttl=0)")
       ->required()
       ->check(stewart::cli::kLocalLcmUrl);
@@ -77,8 +77,7 @@ Options parse(int argc, char** argv) {
   app.add_option("--rcvbuf", o.rcvbuf_bytes, "SO_RCVBUF [bytes] (SO_RCVBUFFORCE as root)")
       ->check(CLI::Range(4096, 1 << 30))
       ->capture_default_str();
-  app.add_option("--duration", o.duration_s, "seconds to run (0: until a signal)")
-      ->check(CLI::Range(0.0, 1e7));
+  stewart::cli::addWallLimitFlag(app, o.wall_limit_s);
   app.add_option("--ready-file", o.ready_file, "written once the socket is open");
   stewart::cli::parse(app, argc, argv);
   o.batch.max_age_ns = static_cast<std::int64_t>(batch_age_ms * 1e6);
@@ -176,7 +175,7 @@ int main(int argc, char** argv) {
 
   const std::int64_t t0 = monoNs();
   const std::int64_t end_ns =
-      o.duration_s > 0 ? t0 + static_cast<std::int64_t>(o.duration_s * 1e9) : INT64_MAX;
+      o.wall_limit_s > 0 ? t0 + static_cast<std::int64_t>(o.wall_limit_s * 1e9) : INT64_MAX;
   can::Frame f;
   std::int64_t frames_in = 0;
   auto drain = [&] {

@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
       "stewart-can-pacer"};
   stewart::cli::conventions(
       app, "stewart-can-pacer --can vcan0 --frames 10000 --rate 500 --per-cycle 13");
-  app.add_option("--can", iface, "SocketCAN interface")->required();
+  stewart::cli::addCanFlag(app, iface)->required();
   app.add_option("--frames", frames, "frames to send")
       ->check(CLI::Range(1L, 100'000'000L))
       ->capture_default_str();

@@ -37,8 +37,8 @@ void onSignal(int sig) {
 
 struct Options {
   std::string ctrl, plant, rules, url, ready_file;
-  double duration_s = 0;
-  int fifo_priority = 0;  ///< SCHED_FIFO priority, 0: none
+  double wall_limit_s = 0;  ///< --wall-limit [s], 0: until a signal
+  int fifo_priority = 0;    ///< SCHED_FIFO priority, 0: none
 };
 
 Options parse(int argc, char** argv) {
@@ -46,19 +46,23 @@ Options parse(int argc, char** argv) {
   CLI::App app{
       "Forwards every CAN frame between the controller's interface and the plant's, both "
       "ways, with the faults of RULES.toml (docs/fault-bridge.md) applied; each application "
-      "is published on LCM channel FAULT_INJECTION. Without --rules it only forwards. Runs "
-      "until SIGINT/SIGTERM or --duration, then prints a JSON summary.",
+      "is published on LCM channel FAULT_INJECTION. Without --faults it only forwards. Runs "
+      "until SIGINT/SIGTERM or --wall-limit, then prints a JSON summary.",
       "stewart-faultbridge"};
   stewart::cli::conventions(app,
-                            "stewart-faultbridge --controller vcan0 --plant vcan1 --rules "
-                            "faults.toml --lcm 'udpm://239.255.76.67:7667?ttl=0'");
-  app.add_option("--controller", o.ctrl, "the controller's interface")->required();
-  app.add_option("--plant", o.plant, "the plant's interface")->required();
-  app.add_option("--rules", o.rules, "fault rules (TOML)");
+                            "stewart-faultbridge --controller-can vcan0 --plant-can vcan1 "
+                            "--faults faults.toml --lcm 'udpm://239.255.76.67:7667?ttl=0'");
+  app.add_option("--controller-can", o.ctrl, "the controller's SocketCAN interface")
+      ->type_name("IFACE")
+      ->required();
+  app.add_option("--plant-can", o.plant, "the plant's (or the drives') SocketCAN interface")
+      ->type_name("IFACE")
+      ->required();
+  app.add_option("--faults", o.rules, "fault rules (TOML, docs/fault-bridge.md)")
+      ->type_name("RULES");
   app.add_option("--lcm", o.url, "LCM URL for FAULT_INJECTION (udpm:// needs ttl=0)")
       ->check(stewart::cli::kLocalLcmUrl);
-  app.add_option("--duration", o.duration_s, "seconds to run (default: until a signal)")
-      ->check(stewart::cli::kPositive);
+  stewart::cli::addWallLimitFlag(app, o.wall_limit_s);
   app.add_option("--ready-file", o.ready_file, "written once both sockets are open");
   app.add_option("--fifo-priority", o.fifo_priority,
                  "SCHED_FIFO priority (0: none). The bridge is the wire: set it above the "
@@ -67,7 +71,8 @@ Options parse(int argc, char** argv) {
       ->check(CLI::Range(0, 99));
   stewart::cli::parse(app, argc, argv);
   if (o.ctrl == o.plant)
-    stewart::cli::fail("stewart-faultbridge", "--controller and --plant must be two interfaces");
+    stewart::cli::fail("stewart-faultbridge",
+                       "--controller-can and --plant-can must be two interfaces");
   return o;
 }
 
@@ -171,8 +176,9 @@ int main(int argc, char** argv) {
   Latency lat;
   const std::int64_t t_start = clockNs(CLOCK_MONOTONIC);
   const std::int64_t t_end =
-      o.duration_s > 0 ? clockNs(CLOCK_MONOTONIC) + static_cast<std::int64_t>(o.duration_s * 1e9)
-                       : std::numeric_limits<std::int64_t>::max();
+      o.wall_limit_s > 0
+          ? clockNs(CLOCK_MONOTONIC) + static_cast<std::int64_t>(o.wall_limit_s * 1e9)
+          : std::numeric_limits<std::int64_t>::max();
   std::array<pollfd, 2> fds{pollfd{ctrl->fd(), POLLIN, 0}, pollfd{plant->fd(), POLLIN, 0}};
   can::Frame f;
   while (g_signal.load() == 0) {

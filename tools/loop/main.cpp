@@ -17,6 +17,7 @@
 #include "stewart/config/config.hpp"
 #include "stewart/control/ctc.hpp"
 #include "stewart/controller/controller.hpp"
+#include "stewart/controller/run_io.hpp"
 #include "stewart/model/integrator.hpp"
 
 namespace {
@@ -32,8 +33,13 @@ struct Options {
   std::string config = config::shippedConfigFile("rig.toml").string(), trajectory = "hold",
               outer_loop, csv;
   double omega_r = -1, xi = -1, duration = 2.0, rate = -1;
-  double circle_radius = 0.02, circle_period = 2.0, circle_ramp = 1.0, step_z = 0.005;
-  double force_z = 0.0, force_at = 0.5, payload = 0.0, substep = 1e-4, step_at = 0.2;
+  // The trajectory's defaults are stewart-controller's and stewart-sil's (one definition).
+  double circle_radius = controller::TrajectoryOptions{}.circle_radius_m,
+         circle_period = controller::TrajectoryOptions{}.circle_period_s,
+         circle_ramp = controller::TrajectoryOptions{}.circle_ramp_s,
+         step_z = controller::TrajectoryOptions{}.step_z_m;
+  double force_z = 0.0, force_at = 0.5, payload = 0.0, substep = 1e-4,
+         step_at = controller::TrajectoryOptions{}.step_at_s;
   double disturbance_omega = -1;
   bool ideal_encoder = false, ideal_force = false, predict = true;
   std::vector<std::string> set;  ///< --set section.key=value

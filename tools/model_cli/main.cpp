@@ -128,9 +128,22 @@ int run(int argc, char** argv) {
       "Rz(gamma); twist = vx vy vz wx wy wz in the base frame.",
       "stewart-model"};
   stewart::cli::conventions(app, "stewart-model ik --pose 0 0 0.395 0 0 0");
-  std::string params_file = config::shippedConfigFile("paper.toml").string();
-  app.add_option("--config", params_file, "model parameter file")->capture_default_str();
+  // --config is the rig file, as in every tool; the model is the one it names (model.nominal,
+  // or model.true with --model true), or --params FILE, a parameter file by itself.
+  std::string rig_file = config::shippedConfigFile("rig.toml").string(), params_file;
+  std::string which_model = "nominal";
+  std::vector<std::string> rig_set;
+  app.add_option("--config", rig_file, "rig file (docs/config.md)")->capture_default_str();
+  app.add_option("--model", which_model,
+                 "the rig file's model: nominal (the controller's, model.nominal) or true (the "
+                 "plant's, model.true)")
+      ->check(CLI::IsMember({"nominal", "true"}))
+      ->capture_default_str();
+  app.add_option("--params", params_file,
+                 "a model parameter file instead of the rig file's (e.g. config/paper.toml)");
+  stewart::cli::addSetFlag(app, rig_set);
   app.require_subcommand(0, 1);
+  app.fallthrough();  // --config, --set and the rest also after the command
 
   CLI::App* c_params = app.add_subcommand("params", "the parameter set as JSON");
   std::vector<double> pose, twist, lengths, guess, forces;
@@ -153,7 +166,9 @@ int run(int argc, char** argv) {
   c_sim->add_option("--stiffness", sim.stiffness, "leg spring K [N/m]")->check(kNonNegative);
   c_sim->add_option("--gravity", sim.gravity, "overrides g [m/s^2]")->check(kNonNegative);
   c_sim->add_flag("--no-friction", sim.frictionless, "c_p = c_s = 0");
-  c_sim->add_option("--duration", sim.duration, "simulated time [s]")->required()->check(kPositive);
+  c_sim->add_option("--duration", sim.duration, "seconds of trajectory time, simulated [s]")
+      ->required()
+      ->check(kPositive);
   c_sim->add_option("--dt", sim.dt, "step [s]")->required()->check(kPositive);
   std::optional<double> lin_gravity;
   CLI::App* c_lin =
@@ -161,12 +176,8 @@ int run(int argc, char** argv) {
   six(c_lin, "--pose", pose, "pose")->required();
   six(c_lin, "--forces", forces, "leg forces [N]")->required();
   c_lin->add_option("--gravity", lin_gravity, "overrides g [m/s^2]")->check(kFinite);
-  std::string rig_file = config::shippedConfigFile("rig.toml").string();
   CLI::App* c_rig = app.add_subcommand("rig", "the parsed rig configuration as JSON");
-  c_rig->add_option("--rig", rig_file, "rig file")->capture_default_str();
-  std::vector<std::string> rig_set;
   std::string rig_write;
-  stewart::cli::addSetFlag(*c_rig, rig_set);
   c_rig->add_option("--write", rig_write,
                     "write the rig file as the loader read it (its values, the --set overrides, "
                     "the defaults of optional keys) to FILE, after validating it");
@@ -224,9 +235,18 @@ int run(int argc, char** argv) {
     return 0;
   }
 
-  const config::LoadedParameters loaded = config::loadParameters(params_file);
-  for (const auto& w : loaded.warnings) std::cerr << "stewart-model: warning: " << w << '\n';
-  const Model model(loaded.params);
+  Parameters chosen;
+  if (!params_file.empty()) {
+    if (!rig_set.empty()) usage("--set changes the rig file, which --params replaces");
+    const config::LoadedParameters loaded = config::loadParameters(params_file);
+    for (const auto& w : loaded.warnings) std::cerr << "stewart-model: warning: " << w << '\n';
+    chosen = loaded.params;
+  } else {
+    const config::RigConfig c = config::loadRigConfig(rig_file, config::parseOverrides(rig_set));
+    for (const auto& w : c.warnings) std::cerr << "stewart-model: warning: " << w << '\n';
+    chosen = which_model == "true" ? c.truth : c.nominal;
+  }
+  const Model model(chosen);
 
   if (c_params->parsed()) {
     printParams(model.params());

@@ -5,7 +5,7 @@
 //
 // On CLOCK_MONOTONIC absolute deadlines: stall k starts at t0 + k * (every * period + offset), so
 // a non-zero offset sweeps the stall's phase across the controller's period. Exit status:
-// 0 at the end (SIGINT/SIGTERM or --duration), 2 on bad arguments or when SCHED_FIFO or the CPU
+// 0 at the end (SIGINT/SIGTERM or --wall-limit), 2 on bad arguments or when SCHED_FIFO or the CPU
 // affinity is refused (a negative control that cannot preempt proves nothing).
 #include <sched.h>
 
@@ -38,11 +38,11 @@ std::int64_t nowNs() {
 int main(int argc, char** argv) {
   int cpu = -1, priority = 0;
   long every = 0;
-  double period_us = 0, stall_us = 0, duration_s = 0, offset_us = 0;
+  double period_us = 0, stall_us = 0, wall_limit_s = 0, offset_us = 0;
   CLI::App app{
       "Every N periods of T us plus D us, busy-spins S us at SCHED_FIFO priority P on "
       "CPU C (the controller's CPU, above its priority) until SIGINT/SIGTERM or "
-      "--duration seconds; a JSON summary on exit. The timing tests' negative control.",
+      "--wall-limit seconds; a JSON summary on exit. The timing tests' negative control.",
       "stewart-stall"};
   stewart::cli::conventions(
       app, "stewart-stall --cpu 1 --priority 90 --period-us 20000 --stall-us 30000 --every 20");
@@ -59,8 +59,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1L, 1000000L));
   app.add_option("--offset-us", offset_us, "added to each step, sweeps the phase [us]")
       ->check(CLI::Range(0.0, 1e7));
-  app.add_option("--duration", duration_s, "seconds to run (0: until a signal)")
-      ->check(CLI::Range(0.0, 1e6));
+  stewart::cli::addWallLimitFlag(app, wall_limit_s);
   stewart::cli::parse(app, argc, argv);
   if (stall_us >= period_us * static_cast<double>(every) + offset_us)
     stewart::cli::fail(
@@ -90,7 +89,7 @@ int main(int argc, char** argv) {
   const auto stall_ns = static_cast<std::int64_t>(stall_us * 1e3);
   const std::int64_t t0 = nowNs();
   const std::int64_t end_ns =
-      duration_s > 0 ? t0 + static_cast<std::int64_t>(duration_s * 1e9) : INT64_MAX;
+      wall_limit_s > 0 ? t0 + static_cast<std::int64_t>(wall_limit_s * 1e9) : INT64_MAX;
   long stalls = 0;
   std::int64_t next = t0 + step_ns, spun_ns = 0;
   while (!g_stop && next < end_ns) {

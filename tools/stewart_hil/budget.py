@@ -155,7 +155,12 @@ def table(b: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
-def run_budget(outer_loop: str = "lqr", rate_hz: float = 500.0) -> int:
-    """Measures and prints the budget; returns 0."""
+def run_budget(outer_loop: str | None = None, rate_hz: float | None = None) -> int:
+    """Measures and prints the budget (None: the rig file's outer loop and rate); returns 0."""
+    from .paths import rig_settings
+
+    control = rig_settings()["control"]
+    outer_loop = outer_loop or control["outer_loop"]
+    rate_hz = rate_hz or control["rate_hz"]
     print(table(measure(outer_loop, rate_hz)), end="")
     return 0

@@ -20,7 +20,7 @@ def busload(args: list[str]) -> dict:
 
 def run_busload(a: argparse.Namespace) -> int:
     """Prints the per-frame times, the cycle, the load and the highest rate under the ceiling."""
-    args = ["--drives", str(a.drives), "--rate", str(a.rate), "--bitrate", str(a.bitrate)]
+    args = ["--drive-count", str(a.drive_count), "--rate", str(a.rate), "--bitrate", str(a.bitrate)]
     args += ["--heartbeat-ms", str(a.heartbeat_ms), "--ceiling", str(a.ceiling)]
     if a.fd:
         args += ["--fd", "--data-bitrate", str(a.data_bitrate)]

@@ -73,24 +73,35 @@ def _parser() -> argparse.ArgumentParser:
     add = _adder(sub)
     demo = add("demo", help="the rig's main job: the circle on the whole rig")
     demo.add_argument("--out", help="output directory (default: results/demo/<time>)")
-    demo.add_argument("--outer-loop", choices=("lqr", "pd"), default="lqr")
-    demo.add_argument("--clock", choices=("auto", "realtime", "lockstep"), default="auto")
+    demo.add_argument(
+        "--outer-loop", choices=("lqr", "pd"), help="lqr or pd (default: the rig file's)"
+    )
+    demo.add_argument(
+        "--clock",
+        choices=("auto", "realtime", "lockstep"),
+        default="auto",
+        help="auto: realtime with native vcan, lockstep in the TCG guest",
+    )
     demo.add_argument(
         "--no-animate", action="store_true", help="skip the animation of the platform"
     )
     md = add("model-demo", help="the model alone: open loop and leg springs")
     md.add_argument("--out", help="output directory (default: results/model-demo/<time>)")
     run = add("run", help="plant, controller and LCM logger on vcan; summary, log, plots")
-    run.add_argument("--trajectory", default="circle", help="circle | hold | step | CSV file")
-    run.add_argument("--outer-loop", choices=("lqr", "pd"), default="lqr")
-    run.add_argument("--duration", type=float, default=4.0, help="trajectory time [s]")
+    run.add_argument(
+        "--trajectory", default="circle", help="hold, circle, step or a trajectory FILE"
+    )
+    run.add_argument(
+        "--outer-loop", choices=("lqr", "pd"), help="lqr or pd (default: the rig file's)"
+    )
+    run.add_argument("--duration", type=float, default=4.0, help="seconds of trajectory time [s]")
     run.add_argument(
         "--clock",
         choices=("auto", "realtime", "lockstep"),
         default="auto",
         help="auto: realtime with native vcan, lockstep in the TCG guest",
     )
-    run.add_argument("--rate", type=float, help="SYNC rate [Hz] (default: the config's)")
+    run.add_argument("--rate", type=float, help="control rate [Hz] (default: the rig file's)")
     run.add_argument("--config", type=Path, help="rig file (default: config/rig.toml)")
     run.add_argument("--scenario", type=Path, help="plant scenario (config/scenarios/*.toml)")
     run.add_argument(
@@ -133,7 +144,9 @@ def _parser() -> argparse.ArgumentParser:
         "--repeat", type=int, default=1, help="run each case this many times (false alarms)"
     )
     soak = add("soak", help="the realtime rig for minutes: lost frames, unexplained reactions")
-    soak.add_argument("--minutes", type=float, default=5.0, help="how long (default 5)")
+    soak.add_argument(
+        "--duration", type=float, default=300.0, help="seconds of trajectory time (the circle) [s]"
+    )
     soak.add_argument("--out", type=Path, help="output directory (default: results/soak/<time>)")
     soak.add_argument(
         "--clock",
@@ -158,12 +171,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     exp.add_argument("log", type=Path)
     exp.add_argument(
-        "--csv", type=Path, metavar="DIR", help="write frames/cycles/telemetry CSV here"
+        "--csv-dir", type=Path, metavar="DIR", help="write frames/cycles/telemetry CSV here"
     )
     exp.add_argument(
         "--candump", type=Path, metavar="FILE", help="write a can-utils log (canplayer)"
     )
-    exp.add_argument("--iface", default="vcan0", help="interface name in the candump log")
+    exp.add_argument(
+        "--can", default="vcan0", metavar="IFACE", help="interface name in the candump log"
+    )
     exp.add_argument(
         "--mcap", type=Path, metavar="FILE", help="write every message as MCAP (Foxglove)"
     )
@@ -207,21 +222,26 @@ def _parser() -> argparse.ArgumentParser:
     vm.add_argument("cmd", nargs=argparse.REMAINDER, help="-- CMD [ARGS...]")
     vcan = add("vcan", help="create or remove a native vcan interface")
     vcan.add_argument("action", choices=("up", "down"))
-    vcan.add_argument("iface", nargs="?", default="vcan0")
+    vcan.add_argument("--can", default="vcan0", metavar="IFACE", help="the interface")
     vcan.add_argument("--fd", action="store_true", help="CAN FD MTU (72)")
     busload = add("busload", help="worst-case bus load of the rig's cycle")
-    busload.add_argument("--drives", type=int, default=6)
-    busload.add_argument("--rate", type=float, default=500.0, help="SYNC rate [Hz]")
-    busload.add_argument("--bitrate", type=float, default=1e6, help="nominal bitrate [bit/s]")
-    busload.add_argument("--fd", action="store_true", help="CAN FD with bit-rate switch")
-    busload.add_argument("--data-bitrate", type=float, default=0.0, help="FD data bitrate")
-    busload.add_argument("--tpdo2", action="store_true", help="TPDO2 (velocity, force) too")
-    busload.add_argument("--tpdo2-every", type=int, default=1, help="TPDO2 every n-th SYNC")
-    busload.add_argument("--heartbeat-ms", type=float, default=100.0)
-    busload.add_argument("--ceiling", type=float, default=70.0, help="budget ceiling [%%]")
+    # The flags and defaults of stewart-busload, which this prints in words.
+    busload.add_argument("--drive-count", type=int, default=6, help="number of drives")
+    busload.add_argument("--rate", type=float, default=500.0, help="cycle rate [Hz]")
+    busload.add_argument("--bitrate", type=float, default=1e6, help="nominal bit rate [bit/s]")
+    busload.add_argument("--fd", action="store_true", help="PDOs as CAN FD frames")
+    busload.add_argument(
+        "--data-bitrate", type=float, default=0.0, help="CAN FD data bit rate [bit/s]"
+    )
+    busload.add_argument("--tpdo2", action="store_true", help="add TPDO2 (velocity, force)")
+    busload.add_argument("--tpdo2-every", type=int, default=1, help="TPDO2 every N SYNCs")
+    busload.add_argument("--heartbeat-ms", type=float, default=100.0, help="heartbeat period [ms]")
+    busload.add_argument("--ceiling", type=float, default=70.0, help="load ceiling [%%]")
     bud = add("budget", help="the circle's tracking error budget, effect by effect (SIL)")
-    bud.add_argument("--outer-loop", choices=["lqr", "pd"], default="lqr")
-    bud.add_argument("--rate", type=float, default=500.0, help="SYNC rate [Hz]")
+    bud.add_argument(
+        "--outer-loop", choices=("lqr", "pd"), help="lqr or pd (default: the rig file's)"
+    )
+    bud.add_argument("--rate", type=float, help="control rate [Hz] (default: the rig file's)")
     swp = add("sweep", help="many SIL runs over a grid or random sample, in parallel")
     swp.add_argument(
         "--param",
@@ -255,8 +275,10 @@ def _parser() -> argparse.ArgumentParser:
     tim.add_argument("--rates", default="100,250,500,1000", help="SYNC rates [Hz], comma separated")
     tim.add_argument("--load", action="store_true", help="each rate also under stress-ng CPU load")
     tim.add_argument("--fd", action="store_true", help="CAN FD bus (1 / 5 Mbit/s)")
-    tim.add_argument("--duration", type=float, default=10.0, help="controller run per point [s]")
-    tim.add_argument("--out", type=Path, help="output directory (default results/timing/<time>)")
+    tim.add_argument(
+        "--duration", type=float, default=10.0, help="seconds of trajectory time per point [s]"
+    )
+    tim.add_argument("--out", type=Path, help="output directory (default: results/timing/<time>)")
     tim.add_argument("--repeat", type=int, default=1, help="measure each point this many times")
     tim.add_argument(
         "--stall-every",
@@ -278,7 +300,7 @@ def _parser() -> argparse.ArgumentParser:
     tst.add_argument("dirs", nargs="+", type=Path, help="output directories of stewart-hil timing")
     tst.add_argument("--k", type=float, help="the p99 ratio bound to evaluate (default K_P99)")
     b2l = add("bench-can2lcm", help="throughput of the CAN->LCM bridge on vcan")
-    b2l.add_argument("--out", type=Path, help="output directory (default results/bench-can2lcm/)")
+    b2l.add_argument("--out", type=Path, help="output directory (default: results/bench-can2lcm/)")
     model = add("model", help="run stewart-model of the build under test")
     model.add_argument("args", nargs=argparse.REMAINDER)
     return p
@@ -339,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "soak":
             from .soak import main as soak_main
 
-            return soak_main(args.minutes, args.out, args.clock)
+            return soak_main(args.duration, args.out, args.clock)
         if args.command == "report":
             from .report import report, summary_text
 
@@ -352,14 +374,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "export":
             from .report import export
 
-            if not args.csv and not args.candump and not args.mcap:
+            if not args.csv_dir and not args.candump and not args.mcap:
                 print(
-                    "stewart-hil export: error: give --csv DIR, --candump FILE and/or --mcap FILE",
+                    "stewart-hil export: error: give --csv-dir DIR, --candump FILE and/or "
+                    "--mcap FILE",
                     file=sys.stderr,
                 )
                 return 2
-            if args.csv or args.candump:
-                for line in export(args.log, args.csv, args.candump, args.iface):
+            if args.csv_dir or args.candump:
+                for line in export(args.log, args.csv_dir, args.candump, args.can):
                     print(line)
             if args.mcap:
                 from .mcap_export import export_mcap
@@ -393,9 +416,9 @@ def main(argv: list[str] | None = None) -> int:
             from .vcan import vcan_down, vcan_up
 
             if args.action == "up":
-                print(vcan_up(args.iface, fd=args.fd))
+                print(vcan_up(args.can, fd=args.fd))
             else:
-                print(vcan_down(args.iface))
+                print(vcan_down(args.can))
             return 0
         if args.command == "sweep":
             from .sweep import run_sweep

@@ -41,10 +41,17 @@ def _rig() -> dict:
 
 
 def run_demo(
-    out_dir: Path | None, outer_loop: str = "lqr", clock: str = "auto", animate: bool = True
+    out_dir: Path | None,
+    outer_loop: str | None = None,
+    clock: str = "auto",
+    animate: bool = True,
 ) -> int:
-    """The rig end to end: home figures, then the circle on plant + controller over vcan."""
+    """The rig end to end: home figures, then the circle on plant + controller over vcan;
+    `outer_loop` None: the rig file's."""
+    from .paths import rig_settings
     from .rig import RunOptions, run_rig
+
+    outer_loop = outer_loop or rig_settings()["control"]["outer_loop"]
 
     out = out_dir or RESULTS_DIR / "demo" / time.strftime("%Y%m%d-%H%M%S")
     _home_figures()

@@ -1172,7 +1172,7 @@ def run_case(c: Case, out: Path, plot: bool = True) -> Result:
         bridge = start_faultbridge(out, url, rules, cfg)
         procs.append(bridge)
         plant_cmd = [str(binary("stewart-plant")), "--can", PLANT_IFACE, "--config", str(cfg)]
-        plant_cmd += ["--lcm", url, "--mode", c.clock]
+        plant_cmd += ["--lcm", url, "--clock", c.clock]
         if c.scenario:
             (out / "scenario.toml").write_text(c.scenario)
             plant_cmd += ["--scenario", str(out / "scenario.toml")]

@@ -31,11 +31,12 @@ def _nums(values: Sequence[float]) -> list[str]:
     return [repr(float(v)) for v in values]
 
 
-def run_model(args: Sequence[str], config: Path | None = None, timeout_s: float = 60.0) -> str:
-    """Runs stewart-model with `args` and returns its stdout; raises ModelCommandError."""
+def run_model(args: Sequence[str], params_file: Path | None = None, timeout_s: float = 60.0) -> str:
+    """Runs stewart-model with `args` and returns its stdout; raises ModelCommandError. The
+    model is the shipped rig file's nominal one, or `params_file`'s (stewart-model --params)."""
     cmd = [str(binary("stewart-model"))]
-    if config is not None:
-        cmd += ["--config", str(config)]
+    if params_file is not None:
+        cmd += ["--params", str(params_file)]
     cmd += list(args)
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=False)
     if proc.returncode != 0:
@@ -43,31 +44,31 @@ def run_model(args: Sequence[str], config: Path | None = None, timeout_s: float 
     return proc.stdout
 
 
-def query(args: Sequence[str], config: Path | None = None) -> dict[str, Any]:
+def query(args: Sequence[str], params_file: Path | None = None) -> dict[str, Any]:
     """Runs a JSON-printing subcommand; lists become numpy arrays."""
-    raw = json.loads(run_model(args, config))
+    raw = json.loads(run_model(args, params_file))
     return {k: np.asarray(v) if isinstance(v, list) else v for k, v in raw.items()}
 
 
-def params(config: Path | None = None) -> dict[str, Any]:
+def params(params_file: Path | None = None) -> dict[str, Any]:
     """The parameter set (keys a, b, m_p, r_p, I_p, m_d, m_u, r_d, r_u, I_d, I_u, c_p, c_s, g)."""
-    return query(["params"], config)
+    return query(["params"], params_file)
 
 
-def ik(pose: Sequence[float], config: Path | None = None) -> dict[str, Any]:
+def ik(pose: Sequence[float], params_file: Path | None = None) -> dict[str, Any]:
     """Leg lengths L [m] and Jacobian H at pose [m, rad]."""
-    return query(["ik", "--pose", *_nums(pose)], config)
+    return query(["ik", "--pose", *_nums(pose)], params_file)
 
 
-def fk(lengths: Sequence[float], config: Path | None = None) -> dict[str, Any]:
+def fk(lengths: Sequence[float], params_file: Path | None = None) -> dict[str, Any]:
     """The pose [m, rad] with these leg lengths [m] (Newton-Raphson from the home pose), and
     whether it converged."""
-    return query(["fk", "--lengths", *_nums(lengths)], config)
+    return query(["fk", "--lengths", *_nums(lengths)], params_file)
 
 
-def statics(pose: Sequence[float], config: Path | None = None) -> dict[str, Any]:
+def statics(pose: Sequence[float], params_file: Path | None = None) -> dict[str, Any]:
     """Leg forces f [N] holding the pose at rest."""
-    return query(["statics", "--pose", *_nums(pose)], config)
+    return query(["statics", "--pose", *_nums(pose)], params_file)
 
 
 def simulate(
@@ -79,7 +80,7 @@ def simulate(
     stiffness_n_per_m: float | None = None,
     gravity_m_s2: float | None = None,
     frictionless: bool = False,
-    config: Path | None = None,
+    params_file: Path | None = None,
 ) -> dict[str, np.ndarray]:
     """Runs `stewart-model simulate`; returns one numpy column per CSV header field."""
     args = ["simulate", "--pose", *_nums(pose), "--twist", *_nums(twist)]
@@ -90,23 +91,23 @@ def simulate(
         args += ["--gravity", repr(gravity_m_s2)]
     if frictionless:
         args.append("--no-friction")
-    text = run_model(args, config, timeout_s=600.0)
+    text = run_model(args, params_file, timeout_s=600.0)
     reader = csv.reader(io.StringIO(text))
     header = next(reader)
     rows = np.array([[float(v) for v in row] for row in reader])
     return {name: rows[:, i] for i, name in enumerate(header)}
 
 
-def open_loop_rate(pose: Sequence[float], config: Path | None = None) -> float:
+def open_loop_rate(pose: Sequence[float], params_file: Path | None = None) -> float:
     """The fastest growth of the open loop at rest at `pose` [1/s]: the largest real part of the
     eigenvalues of the platform linearised there with its static forces held."""
-    f = statics(pose, config)["f"]
-    lin = query(["linearize", "--pose", *_nums(pose), "--forces", *_nums(f)], config)
+    f = statics(pose, params_file)["f"]
+    lin = query(["linearize", "--pose", *_nums(pose), "--forces", *_nums(f)], params_file)
     return float(lin["max_real"])
 
 
 def dynamics(
-    pose: Sequence[float], twist: Sequence[float], config: Path | None = None
+    pose: Sequence[float], twist: Sequence[float], params_file: Path | None = None
 ) -> dict[str, Any]:
     """L, Ldot, H, J, eta, A, B at (pose [m, rad], twist [m/s, rad/s])."""
-    return query(["dynamics", "--pose", *_nums(pose), "--twist", *_nums(twist)], config)
+    return query(["dynamics", "--pose", *_nums(pose), "--twist", *_nums(twist)], params_file)

@@ -184,7 +184,7 @@ def rig_settings(rig_file: Path | None = None, overrides: tuple[str, ...] = ()) 
 
 @functools.lru_cache(maxsize=64)
 def _rig_settings(rig_file: str, overrides: tuple[str, ...]) -> dict:
-    cmd = [str(binary("stewart-model")), "rig", "--rig", rig_file]
+    cmd = [str(binary("stewart-model")), "rig", "--config", rig_file]
     for o in overrides:
         cmd += ["--set", o]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
@@ -225,7 +225,7 @@ def write_rig_variant(out_dir: Path, values: dict[str, str]) -> Path:
     shutil.copyfile(CONFIG_DIR / "paper.toml", out_dir / "paper.toml")
     path = out_dir / "rig.toml"
     shutil.copyfile(CONFIG_DIR / "rig.toml", path)
-    cmd = [str(binary("stewart-model")), "rig", "--rig", str(path), "--write", str(path)]
+    cmd = [str(binary("stewart-model")), "rig", "--config", str(path), "--write", str(path)]
     for x in sets:
         cmd += ["--set", x]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)

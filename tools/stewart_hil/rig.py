@@ -123,7 +123,7 @@ class RigError(RuntimeError):
 @dataclass
 class RunOptions:
     trajectory: str = "circle"
-    outer_loop: str = "lqr"
+    outer_loop: str | None = None  # lqr or pd; None: the rig file's control.outer_loop
     duration_s: float = 4.0
     clock: str = "auto"  # auto: realtime with native vcan, lockstep in the TCG guest
     rate_hz: float | None = None
@@ -149,7 +149,8 @@ def _here() -> bool:
 
 
 def _args(o: RunOptions) -> list[str]:
-    a = ["--trajectory", o.trajectory, "--outer-loop", o.outer_loop]
+    a = ["--trajectory", o.trajectory]
+    a += ["--outer-loop", o.outer_loop] if o.outer_loop else []
     a += ["--duration", repr(float(o.duration_s)), "--clock", o.clock]
     if o.rate_hz:
         a += ["--rate", repr(float(o.rate_hz))]
@@ -341,8 +342,14 @@ def start_faultbridge(
     ready = out / "faultbridge.ready"
     ready.unlink(missing_ok=True)
     err = out / "faultbridge.log"
-    cmd = [str(binary("stewart-faultbridge")), "--controller", IFACE, "--plant", PLANT_IFACE]
-    cmd += ["--rules", str(rules), "--lcm", url, "--ready-file", str(ready)]
+    cmd = [
+        str(binary("stewart-faultbridge")),
+        "--controller-can",
+        IFACE,
+        "--plant-can",
+        PLANT_IFACE,
+    ]
+    cmd += ["--faults", str(rules), "--lcm", url, "--ready-file", str(ready)]
     cmd += ["--fifo-priority", str(bridge_fifo_priority(rig_file))]
     p = subprocess.Popen(cmd, stdout=(out / "faultbridge.json").open("w"), stderr=err.open("w"))
     _wait_for_file(ready, p, "stewart-faultbridge", err)
@@ -440,7 +447,7 @@ def _start_plant(
     out: Path, iface: str, clock: str, url: str | None, config: list[str], scenario: Path | None
 ) -> subprocess.Popen:
     plant_err = out / "plant.log"
-    cmd = [str(binary("stewart-plant")), "--can", iface, "--mode", clock]
+    cmd = [str(binary("stewart-plant")), "--can", iface, "--clock", clock]
     cmd += ["--lcm", url] if url else []
     cmd += config + (["--scenario", str(scenario)] if scenario else [])
     plant = subprocess.Popen(cmd, stdout=(out / "plant.json").open("w"), stderr=plant_err.open("w"))
@@ -483,7 +490,8 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
             procs.append(plant)
         ctl_cmd = [str(binary("stewart-controller")), "--can", iface, "--clock", clock]
         ctl_cmd += lockstep_pace_args(clock)
-        ctl_cmd += ["--trajectory", o.trajectory, "--outer-loop", o.outer_loop]
+        ctl_cmd += ["--trajectory", o.trajectory]
+        ctl_cmd += ["--outer-loop", o.outer_loop] if o.outer_loop else []
         ctl_cmd += ["--duration", repr(float(o.duration_s)), "--lcm", url]
         ctl_cmd += ["--csv", str(out / "controller.csv")]
         ctl_cmd += ["--fault-record", str(out / "fault-record.csv")] + config

@@ -234,7 +234,7 @@ def run_soak(
     procs: list[subprocess.Popen] = [start_logger(log, url)]
     try:
         plant_cmd = [str(binary("stewart-plant")), "--can", IFACE, "--config", str(cfg)]
-        plant_cmd += ["--lcm", url, "--mode", clock]
+        plant_cmd += ["--lcm", url, "--clock", clock]
         if scenario:
             (out / "scenario.toml").write_text(scenario)
             plant_cmd += ["--scenario", str(out / "scenario.toml")]
@@ -374,13 +374,13 @@ def summary_text(r: SoakResult) -> str:
     return "\n".join(lines)
 
 
-def main(minutes: float, out: Path | None, clock: str = "realtime") -> int:
+def main(duration_s: float, out: Path | None, clock: str = "realtime") -> int:
     """`stewart-hil soak`: here where vcan0 exists, else in the test guest. 0 if the soak met
     every check, 1 otherwise."""
     out = Path(out or RESULTS_DIR / "soak" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if Path(f"/sys/class/net/{IFACE}").exists():
-        r = run_soak(60.0 * minutes, out, clock=clock)
+        r = run_soak(duration_s, out, clock=clock)
         text = summary_text(r)
         (out / "summary.txt").write_text(text + "\n")
         print(text)
@@ -393,10 +393,10 @@ def main(minutes: float, out: Path | None, clock: str = "realtime") -> int:
 
     print("stewart-hil soak: no vcan0 here; running the soak in the test guest (TCG)")
     cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]
-    cmd += ["soak", "--minutes", repr(minutes), "--out", str(out), "--clock", clock]
+    cmd += ["soak", "--duration", repr(duration_s), "--out", str(out), "--clock", clock]
     # The guest's limit: the soak, its boot and its analysis of the log in the guest's Python
     # (TCG: about 40 times the host's 9 s for an hour's log): more than the default 3600 s for
     # an hour-long soak.
     return run_in_vm(
-        cmd, rwdirs=[RESULTS_DIR.resolve(), out], timeout_s=max(3600.0, 90.0 * minutes + 1800.0)
+        cmd, rwdirs=[RESULTS_DIR.resolve(), out], timeout_s=max(3600.0, 1.5 * duration_s + 1800.0)
     )

@@ -403,7 +403,7 @@ class _Session:
         self.procs["bridge"] = start_bridge(d, LCM_URL)
         plant_err = d / "plant.log"
         plant_cmd = ["taskset", "-c", str(plant_cpu), str(binary("stewart-plant"))]
-        plant_cmd += ["--can", IFACE, "--config", str(cfg), "--mode", "realtime"]
+        plant_cmd += ["--can", IFACE, "--config", str(cfg), "--clock", "realtime"]
         self.procs["plant"] = subprocess.Popen(
             plant_cmd, stdout=(d / "plant.json").open("w"), stderr=plant_err.open("w")
         )

@@ -1,4 +1,4 @@
-"""`stewart-hil vcan up|down [--fd] [IFACE]`: native vcan interfaces, and the probe of whether
+"""`stewart-hil vcan up|down [--fd] [--can IFACE]`: native vcan interfaces, and the probe of whether
 this kernel has them (if not, the HIL tier runs in the guest of `stewart-hil vm`)."""
 
 from __future__ import annotations

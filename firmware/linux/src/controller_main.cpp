@@ -74,13 +74,13 @@ Options parse(int argc, char** argv) {
       "stewart-controller"};
   stewart::cli::conventions(
       app, "stewart-controller --can vcan0 --trajectory circle --duration 4 --csv results/ctl.csv");
-  app.add_option("--can", o.can, "SocketCAN interface (default: the rig file's)");
+  stewart::cli::addCanFlag(app, o.can, "(default: the rig file's bus.interface)");
   stewart::cli::addRunFlags(app,
                             {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s, o.rate_hz,
                              o.traj.circle_radius_m, o.traj.circle_period_s, o.set});
   app.add_option("--clock", o.clock,
                  "realtime, or lockstep: SYNC k+1 as soon as all TPDOs of cycle k are in (with "
-                 "stewart-plant --mode lockstep: deterministic, equal to stewart-sil)")
+                 "stewart-plant --clock lockstep: deterministic, equal to stewart-sil)")
       ->check(CLI::IsMember({"realtime", "lockstep"}))
       ->capture_default_str();
   app.add_option("--lockstep-min-period-ms", o.lockstep_min_period_ms,

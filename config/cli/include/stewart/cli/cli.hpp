@@ -84,6 +84,22 @@ inline const CLI::Validator kLocalLcmUrl(
     },
     "URL");
 
+/// --can IFACE: the one SocketCAN interface a tool works on. `what` completes the help text
+/// (e.g. "(default: the rig file's bus.interface)").
+inline CLI::Option* addCanFlag(CLI::App& app, std::string& iface, const std::string& what = "") {
+  return app.add_option("--can", iface, "SocketCAN interface" + (what.empty() ? "" : " " + what))
+      ->type_name("IFACE");
+}
+
+/// --wall-limit S: a limit on the tool's wall-clock time, never trajectory time (--duration is
+/// always seconds of the run's trajectory). 0 or absent: until SIGINT/SIGTERM.
+inline void addWallLimitFlag(CLI::App& app, double& wall_limit_s) {
+  app.add_option("--wall-limit", wall_limit_s,
+                 "stop as on SIGTERM after this many seconds of wall time [s] (default: until "
+                 "SIGINT/SIGTERM)")
+      ->check(kPositive);
+}
+
 /// Where the flags of a rig run go (stewart-controller and stewart-sil share them).
 struct RunFlagTargets {
   std::string& config;            ///< --config RIG.toml
@@ -116,7 +132,9 @@ inline void addRunFlags(CLI::App& app, const RunFlagTargets& t) {
       ->check(CLI::IsMember({"lqr", "pd"}));
   app.add_option("--rate", t.rate_hz, "control rate [Hz] (default: the rig file's)")
       ->check(kPositive);
-  app.add_option("--duration", t.duration_s, "trajectory time [s]")->check(kNonNegative);
+  app.add_option("--duration", t.duration_s, "seconds of trajectory time [s]")
+      ->check(kNonNegative)
+      ->capture_default_str();
   app.add_option("--circle-radius", t.circle_radius_m, "circle radius [m]")
       ->check(kPositive)
       ->capture_default_str();
