@@ -29,7 +29,7 @@ def test_run_takes_the_native_path_where_the_kernel_has_vcan(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     assert "running the rig natively in a network namespace of its own" in r.stdout, r.stdout
     assert "stewart-hil vm:" not in r.stdout, r.stdout  # no guest was booted
-    ctl = json.loads((out / "controller.json").read_text())
+    ctl = json.loads((out / "logs" / "controller.json").read_text())
     summary = json.loads((out / "summary.json").read_text())
     assert ctl["state"] == "stopped" and not ctl["reaction"] and ctl["allocations_in_tick"] == 0
     assert summary["running_cycles"] >= 150 and summary["bus"]["frames"] > 0

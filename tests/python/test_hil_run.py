@@ -14,6 +14,7 @@ import tomllib
 
 import pytest
 from stewart_hil import report, rig
+from stewart_hil.provenance import version
 
 pytestmark = pytest.mark.hil
 
@@ -33,18 +34,33 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
         assert (out / name).stat().st_size > 0, name
     printed = json.loads((out / "summary.json").read_text())
     again = report.summarize(report.read_log(out / "rig.lcmlog"))
-    assert again == printed
+    assert again == {k: v for k, v in printed.items() if k not in report.RUN_KEYS}
     assert report.summary_text(again) in r.stdout
+    # The verdict first, over the log and the processes; where the run came from; the files by
+    # their names in the run folder, the processes' own output in logs/, nothing left over.
+    assert printed["verdict"] == "ok" and r.stdout.count("verdict: ok (") == 1, r.stdout
+    assert printed["provenance"]["command"].startswith("stewart-hil run --clock lockstep")
+    commit = printed["provenance"]["commit"]  # None where git cannot read the checkout
+    assert printed["provenance"]["version"] == version()
+    assert commit is None or re.fullmatch(r"[0-9a-f]{12}(-dirty)?", commit), commit
+    assert printed["files"]["log"] == "rig.lcmlog" and printed["files"]["processes"] == "logs"
+    assert set(printed["processes"]) == {"controller", "plant", "can2lcm"}, printed["processes"]
+    assert not list(out.rglob("*.ready")) and all(f.stat().st_size for f in out.rglob("*.log"))
+    assert str(out) not in (out / "summary.md").read_text()
+    # Lockstep: the SYNC intervals are the loop's pace, never given as jitter.
+    assert "sync_jitter_std_us" not in printed["bus"] and "sync_period_std_ms" not in printed
+    assert "jitter std" not in report.summary_text(printed)
+    assert "not a clock's jitter" in r.stdout
     # Every cycle's telemetry reached the log (the logger is subscribed before the rig starts
     # and stopped by its own SIGINT handler, which writes what it holds), as did every frame.
-    ctl = json.loads((out / "controller.json").read_text())
+    ctl = json.loads((out / "logs" / "controller.json").read_text())
     assert f"telemetry in the log: {ctl['cycles']} of {ctl['lcm_published']}" in r.stdout
     assert ctl["lcm_published"] == ctl["cycles"] == again["cycles"]
     # And one plant truth per SYNC the plant read, also where it read two in one pass of its
     # loop (each has its own sample).
-    plant = json.loads((out / "plant.json").read_text())
+    plant = json.loads((out / "logs" / "plant.json").read_text())
     assert plant["lcm_published"] == plant["syncs"] > 0, plant
-    bridged = json.loads((out / "can2lcm.json").read_text())
+    bridged = json.loads((out / "logs" / "can2lcm.json").read_text())
     assert again["bus"]["frames"] == bridged["frames"] > 0 and bridged["kernel_drops"] == 0
     assert "allocations in tick: 0" in r.stdout and ctl["state"] == "stopped"
     # 0.5 s at 500 Hz: 250 running cycles in the CSV, each with its reference and measurement.
@@ -53,7 +69,9 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
     assert sum(r["state"] == "running" for r in rows) >= 250 and not ctl["reaction"]
     # Progress: the controller's --progress lines (one per second of wall time, in its log)
     # became the run's "rig: ..." lines; a pipe gets the first at once, then one per 10 s.
-    lines = [ln for ln in (out / "controller.log").read_text().splitlines() if "progress:" in ln]
+    lines = [
+        ln for ln in (out / "logs" / "controller.log").read_text().splitlines() if "progress:" in ln
+    ]
     shown = [ln for ln in r.stdout.splitlines() if ln.startswith("rig: ")]
     assert lines and shown, r.stdout
     assert re.match(r"rig: +\d+ % \(t [0-9.]+ of 0.5 s\), cycle \d+, ", shown[0]), shown[0]
@@ -82,9 +100,9 @@ def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(tmp_pat
     cmd += ["--duration", "0.5", "--faults", str(rules), "--out", str(out), "--no-plots"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
     assert r.returncode == 0, r.stdout + r.stderr
-    fb = json.loads((out / "faultbridge.json").read_text())
+    fb = json.loads((out / "logs" / "faultbridge.json").read_text())
     applied = fb["rules"][0]["applied"]
-    ctl = json.loads((out / "controller.json").read_text())
+    ctl = json.loads((out / "logs" / "controller.json").read_text())
     # From SYNC 100 to the last TPDO1 of node 1 the plant sent (it stops with the controller).
     assert ctl["state"] == "stopped" and not ctl["reaction"]
     assert 0 < applied <= ctl["cycles"] - 99

@@ -8,13 +8,14 @@ import csv
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import lcm
 import numpy as np
 import pytest
 from stewart_hil import report
-from stewart_hil.paths import import_lcm_types
+from stewart_hil.paths import ROOT, import_lcm_types
 
 N = 200
 E_UM = 2.0  # leg 3's tracking error in the synthetic log [um]
@@ -469,3 +470,52 @@ def test_a_log_without_plant_truth_draws_the_controllers_fk_and_says_so(tmp_path
     assert fk.truth_t_s[0] == 0 and fk.truth_t_s[-1] == (s.utime_us[-1] - s.utime_us[0]) * 1e-6
     path = animate.animate(log, tmp_path / "anim", seconds=0.2)
     assert path.stat().st_size > 0
+
+
+def test_the_verdict_names_each_problem_and_the_summary_starts_with_it(tmp_path):
+    # The known log ends while running, with one overrun: two problems, in words.
+    log = tmp_path / "rig.lcmlog"
+    write_log(log)
+    s = report.report(log, tmp_path / "out")
+    assert s["verdict"] == "problem"
+    assert s["verdict_reasons"] == ["ended in state running, not stopped", "1 overruns"]
+    text = report.summary_text(s)
+    assert text.splitlines()[0] == (
+        "verdict: PROBLEM: ended in state running, not stopped; 1 overruns"
+    )
+    # A clean run's figures (the same log's, with the end and the overrun as a clean run has
+    # them) and its processes: ok, and each process problem named.
+    clean = {**s, "final_state": "stopped", "overruns": 0}
+    assert report.verdict(clean) == []
+    assert report.verdict_line(clean).startswith(f"verdict: ok ({N - 3} running cycles")
+    ctl = {"allocations_in_tick": 2, "kernel_drops": 0, "cycles": 10, "lcm_published": 9}
+    assert report.verdict({**clean, "processes": {"controller": ctl}}) == [
+        "2 allocations in the tick",
+        "telemetry of 1 cycles unpublished",
+    ]
+    # A reaction is a problem, except under injected faults (the bridge among the processes).
+    reacted = {**clean, "reaction": True, "reaction_cause": "missing TPDO"}
+    assert report.verdict(reacted) == ["the supervisor reacted (missing TPDO)"]
+    assert report.verdict({**reacted, "processes": {"faultbridge": {}}}) == []
+    # Paths in the summary are names in the run folder; one outside it stays as given.
+    assert s["files"] == {"log": str(log)}
+    inside = report.report(log, tmp_path, plots=False)
+    assert inside["files"] == {"log": "rig.lcmlog"}
+    assert str(tmp_path) not in (tmp_path / "summary.md").read_text()
+
+
+def test_provenance_is_this_checkouts_commit_and_the_command(tmp_path):
+    from stewart_hil import provenance
+
+    head = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    p = provenance.provenance(["run", "--duration", "1", "--out", "a b"])
+    assert p["commit"].removesuffix("-dirty") == head
+    assert p["command"] == "stewart-hil run --duration 1 --out 'a b'"
+    assert (
+        p["version"] == tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    )

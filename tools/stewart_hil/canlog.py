@@ -180,8 +180,10 @@ def _pct(x: np.ndarray, q: float) -> float:
     return float(np.percentile(x, q)) if x.size else 0.0
 
 
-def bus_summary(fr: Frames, c: Cycles) -> dict:
-    """The bus figures of the report (all from kernel timestamps of the bridge's socket)."""
+def bus_summary(fr: Frames, c: Cycles, lockstep: bool = False) -> dict:
+    """The bus figures of the report (all from kernel timestamps of the bridge's socket). A
+    `lockstep` run's SYNC intervals are its loop's pace (SYNC k+1 once cycle k's TPDOs are in):
+    given as intervals, not as jitter about a period no clock keeps."""
     kinds: dict[str, int] = {}
     for i in range(fr.n):
         k = decode(fr, i)[0]
@@ -191,7 +193,7 @@ def bus_summary(fr: Frames, c: Cycles) -> dict:
     t_ok = c.tpdo_last_ns[c.tpdo_last_ns >= 0] / 1e3
     r_ok = c.rpdo_margin_ns[c.rpdo_margin_ns >= 0] / 1e3
     windows = int(c.n_tpdo.size)
-    return {
+    out = {
         "frames": fr.n,
         "frames_by_kind": dict(sorted(kinds.items())),
         "bridge_messages": fr.messages,
@@ -203,11 +205,6 @@ def bus_summary(fr: Frames, c: Cycles) -> dict:
         "sync_period_nominal_ms": c.period_s * 1e3,
         "sync_period_source": c.period_source,
         "sync_interval_mean_ms": float(np.mean(c.interval_ns)) / 1e6 if c.interval_ns.size else 0.0,
-        "sync_jitter_std_us": float(np.std(jitter)) if jitter.size else 0.0,
-        "sync_jitter_p01_us": _pct(jitter, 1),
-        "sync_jitter_p50_us": _pct(jitter, 50),
-        "sync_jitter_p99_us": _pct(jitter, 99),
-        "sync_closer_than_half_period": int(np.sum(c.interval_ns < period_ns / 2)),
         "tpdo_last_after_sync_p50_us": _pct(t_ok, 50),
         "tpdo_last_after_sync_p99_us": _pct(t_ok, 99),
         "cycles_without_all_tpdos": int(windows - t_ok.size),
@@ -216,6 +213,16 @@ def bus_summary(fr: Frames, c: Cycles) -> dict:
         "cycles_without_all_rpdos": int(windows - r_ok.size),
         "drives": c.drives,
     }
+    if lockstep:
+        out["sync_interval_p01_ms"] = _pct(c.interval_ns, 1) / 1e6
+        out["sync_interval_p99_ms"] = _pct(c.interval_ns, 99) / 1e6
+    else:
+        out["sync_jitter_std_us"] = float(np.std(jitter)) if jitter.size else 0.0
+        out["sync_jitter_p01_us"] = _pct(jitter, 1)
+        out["sync_jitter_p50_us"] = _pct(jitter, 50)
+        out["sync_jitter_p99_us"] = _pct(jitter, 99)
+        out["sync_closer_than_half_period"] = int(np.sum(c.interval_ns < period_ns / 2))
+    return out
 
 
 def bus_text(b: dict) -> list[str]:
@@ -224,10 +231,18 @@ def bus_text(b: dict) -> list[str]:
         f"bus (kernel timestamps, CAN_RAW): {b['frames']} frames, {b['syncs']} SYNCs; bridge "
         f"kernel drops {b['bridge_kernel_drops']}, own drops {b['bridge_own_drops']}, frames "
         f"missing from the log {b['frames_missing_from_log']}",
-        f"SYNC interval: nominal {b['sync_period_nominal_ms']:.3f} ms ({b['sync_period_source']}),"
-        f" mean {b['sync_interval_mean_ms']:.4f} ms; jitter std {b['sync_jitter_std_us']:.1f} us,"
-        f" p1 {b['sync_jitter_p01_us']:.1f} us, p99 {b['sync_jitter_p99_us']:.1f} us; closer than"
-        f" half a period: {b['sync_closer_than_half_period']}",
+        (
+            f"SYNC interval (lockstep: the loop's pace, not jitter): mean "
+            f"{b['sync_interval_mean_ms']:.3f} ms, p1 {b['sync_interval_p01_ms']:.3f} ms, p99 "
+            f"{b['sync_interval_p99_ms']:.3f} ms of wall time for "
+            f"{b['sync_period_nominal_ms']:.3f} ms of trajectory ({b['sync_period_source']})"
+            if "sync_interval_p01_ms" in b
+            else f"SYNC interval: nominal {b['sync_period_nominal_ms']:.3f} ms "
+            f"({b['sync_period_source']}), mean {b['sync_interval_mean_ms']:.4f} ms; jitter std "
+            f"{b['sync_jitter_std_us']:.1f} us, p1 {b['sync_jitter_p01_us']:.1f} us, p99 "
+            f"{b['sync_jitter_p99_us']:.1f} us; closer than half a period: "
+            f"{b['sync_closer_than_half_period']}"
+        ),
         f"last TPDO after SYNC: p50 {b['tpdo_last_after_sync_p50_us']:.0f} us, p99 "
         f"{b['tpdo_last_after_sync_p99_us']:.0f} us ({b['cycles_without_all_tpdos']} cycles "
         f"without all); RPDO margin before the next SYNC: p50 "
@@ -237,8 +252,9 @@ def bus_text(b: dict) -> list[str]:
 
 
 def plots(c: Cycles, out: Path, lockstep: bool = False) -> list[Path]:
-    """sync_jitter.png (histogram) and bus_timing.png (per-cycle timing and the RPDO forces);
-    `lockstep`: the SYNC intervals are the pace of the lockstep loop, not a clock's jitter."""
+    """sync_jitter.png (a histogram) and bus_timing.png (per-cycle timing and the RPDO forces);
+    `lockstep`: the SYNC intervals are the pace of the lockstep loop, not a clock's jitter, and
+    the histogram is sync_pace.png."""
     matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
@@ -260,7 +276,7 @@ def plots(c: Cycles, out: Path, lockstep: bool = False) -> list[Path]:
         fontsize=9 if lockstep else None,
     )
     fig.tight_layout()
-    paths.append(out / "sync_jitter.png")
+    paths.append(out / ("sync_pace.png" if lockstep else "sync_jitter.png"))
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
 

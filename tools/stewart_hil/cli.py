@@ -15,21 +15,12 @@ from .interface import InterfaceError
 from .model import ModelCommandError
 from .netns import NetnsError
 from .paths import RESULTS_DIR, MissingBinaryError, MissingDependencyError, binary
+from .provenance import version
 from .report import LogError
 from .rig import RigError
 from .sweep import SweepError
 from .vcan import VcanError
 from .vm import VmError
-
-
-def _version() -> str:
-    """The installed package's version (pyproject.toml's)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("stewart-hil")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
 
 
 class _Help(argparse.HelpFormatter):
@@ -68,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
         epilog="Examples: ./hil demo; ./hil test; ./hil test --quick; ./hil model ik --pose "
         "0 0 0.395 0 0 0",
     )
-    p.add_argument("--version", action="version", version=f"stewart-hil {_version()}")
+    p.add_argument("--version", action="version", version=f"stewart-hil {version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     add = _adder(sub)
     demo = add("demo", help="the rig's main job: the circle on the whole rig")

@@ -201,7 +201,9 @@ def summarize(s: Series, cycles: canlog.Cycles | None = None) -> dict:
     out["log_damage"] = s.damage
     out["log_skipped"] = s.skipped
     if s.frames is not None:
-        out["bus"] = canlog.bus_summary(s.frames, cycles or canlog.cycles(s.frames))
+        out["bus"] = canlog.bus_summary(
+            s.frames, cycles or canlog.cycles(s.frames), lockstep=s.lockstep
+        )
     return out
 
 
@@ -232,25 +234,91 @@ def _telemetry_summary(s: Series) -> dict:
         "faults_seen": [FAULTS[k] for k in range(len(FAULTS)) if seen & (1 << k)],
         "overruns": int(s.overruns[-1]),
         "clock": "lockstep" if s.lockstep else "realtime",
-        "wakeup_latency_p50_us": _pct(wake, 50),
-        "wakeup_latency_p99_us": _pct(wake, 99),
         "tpdo_after_sync_p50_us": _pct(tpdo, 50),
         "tpdo_after_sync_p99_us": _pct(tpdo, 99),
         "compute_p50_us": _pct(comp, 50),
         "compute_p99_us": _pct(comp, 99),
-        "sync_period_mean_ms": float(np.mean(sync_period)) if sync_period.size else 0.0,
-        "sync_period_std_ms": float(np.std(sync_period)) if sync_period.size else 0.0,
         "plant_truth_messages": int(s.truth_t_s.size),
         # Where the drawn platform comes from: without plant truth (external drives) the
         # controller's FK of the measured lengths is all there is.
         "pose_source": "plant truth" if s.truth_t_s.size else "controller FK (no plant truth)",
         # The controller's running statistics (Welford, constant memory) at its last cycle.
         "loop_period_mean_ms": float(s.loop_stats[-1, 0]) * 1e3,
-        "loop_period_std_us": float(s.loop_stats[-1, 1]) * 1e6,
         "loop_exec_mean_us": float(s.loop_stats[-1, 2]) * 1e6,
         "loop_exec_std_us": float(s.loop_stats[-1, 3]) * 1e6,
     }
+    if s.lockstep:
+        # No clock paces a lockstep loop: SYNC k+1 leaves once cycle k's TPDOs are in, so the
+        # intervals are the loop's own pace (the plant's compute, the guest's speed), not jitter.
+        out["sync_pace_mean_ms"] = float(np.mean(sync_period)) if sync_period.size else 0.0
+        out["sync_pace_p01_ms"] = _pct(sync_period, 1)
+        out["sync_pace_p99_ms"] = _pct(sync_period, 99)
+    else:
+        out["wakeup_latency_p50_us"] = _pct(wake, 50)
+        out["wakeup_latency_p99_us"] = _pct(wake, 99)
+        out["sync_period_mean_ms"] = float(np.mean(sync_period)) if sync_period.size else 0.0
+        out["sync_period_std_ms"] = float(np.std(sync_period)) if sync_period.size else 0.0
+        out["loop_period_std_us"] = float(s.loop_stats[-1, 1]) * 1e6
     return out
+
+
+# What report() adds to summarize()'s figures of the log: where the run came from, the
+# processes' own summaries, the files of the run folder, and the verdict over all of it.
+RUN_KEYS = ("verdict", "verdict_reasons", "provenance", "processes", "files")
+
+
+def verdict(summary: dict) -> list[str]:
+    """What went wrong in a run, each in words; an empty list is a clean run: ended in the safe
+    stop of its end, no supervisor reaction (or only under injected faults), no overrun, every
+    frame and cycle in the log, no allocation in the tick, nothing dropped by a socket."""
+    s = summary
+    problems = []
+    if s.get("log_damage"):
+        problems.append(f"log damaged: read up to {s['log_damage']}")
+    if "cycles" not in s:
+        problems.append("no controller telemetry in the log")
+    else:
+        if s["running_cycles"] == 0:
+            problems.append("the law never ran (no running cycle)")
+        if s["final_state"] != "stopped":
+            problems.append(f"ended in state {s['final_state']}, not stopped")
+        if s["reaction"] and "faultbridge" not in s.get("processes", {}):
+            problems.append(f"the supervisor reacted ({s['reaction_cause']})")
+        if s["overruns"]:
+            problems.append(f"{s['overruns']} overruns")
+    bus = s.get("bus", {})
+    for key, what in (
+        ("frames_missing_from_log", "frames missing from the log"),
+        ("bridge_kernel_drops", "frames dropped by the bridge's socket"),
+        ("bridge_own_drops", "frames dropped by the bridge"),
+    ):
+        if bus.get(key):
+            problems.append(f"{bus[key]} {what}")
+    ctl = s.get("processes", {}).get("controller", {})
+    if ctl.get("allocations_in_tick"):
+        problems.append(f"{ctl['allocations_in_tick']} allocations in the tick")
+    if ctl.get("kernel_drops"):
+        problems.append(f"{ctl['kernel_drops']} frames dropped by the controller's socket")
+    if "cycles" in s and ctl and ctl.get("lcm_published") != ctl.get("cycles"):
+        problems.append(
+            f"telemetry of {ctl.get('cycles', 0) - ctl.get('lcm_published', 0)} cycles unpublished"
+        )
+    return problems
+
+
+def verdict_line(summary: dict) -> str:
+    """'verdict: ok (...)' or 'verdict: PROBLEM: ...', the printed summary's first line."""
+    reasons = verdict(summary)
+    if reasons:
+        return "verdict: PROBLEM: " + "; ".join(reasons)
+    s = summary
+    if "cycles" not in s:
+        return "verdict: ok (the bus only: no controller telemetry expected)"
+    reacted = f", reacted under injected faults ({s['reaction_cause']})" if s["reaction"] else ""
+    return (
+        f"verdict: ok ({s['running_cycles']} running cycles to the safe stop{reacted}, "
+        f"no overrun, every logged frame and cycle in the log)"
+    )
 
 
 def summary_text(summary: dict) -> str:
@@ -277,21 +345,36 @@ def summary_text(summary: dict) -> str:
             f"{s['tpdo_after_sync_p50_us']:.0f} us, p99 {s['tpdo_after_sync_p99_us']:.0f} us; "
             f"compute p50 {s['compute_p50_us']:.0f} us, p99 {s['compute_p99_us']:.0f} us; "
             f"overruns {s['overruns']}",
-            f"SYNC period (controller clock): mean {s['sync_period_mean_ms']:.4f} ms, "
-            f"std {s['sync_period_std_ms']:.4f} ms; loop statistics (Welford): period "
-            f"{s['loop_period_mean_ms']:.4f} ms +- {s['loop_period_std_us']:.1f} us, execution "
-            f"{s['loop_exec_mean_us']:.1f} +- {s['loop_exec_std_us']:.1f} us",
+            (
+                f"pace (lockstep, controller clock; the loop's own, not a clock's jitter): a SYNC "
+                f"every {s['sync_pace_mean_ms']:.3f} ms of wall time on average (p1 "
+                f"{s['sync_pace_p01_ms']:.3f} ms, p99 {s['sync_pace_p99_ms']:.3f} ms); "
+                f"execution {s['loop_exec_mean_us']:.1f} +- {s['loop_exec_std_us']:.1f} us"
+                if s.get("clock") == "lockstep"
+                else f"SYNC period (controller clock): mean {s['sync_period_mean_ms']:.4f} ms, "
+                f"std {s['sync_period_std_ms']:.4f} ms; loop statistics (Welford): period "
+                f"{s['loop_period_mean_ms']:.4f} ms +- {s['loop_period_std_us']:.1f} us, "
+                f"execution {s['loop_exec_mean_us']:.1f} +- {s['loop_exec_std_us']:.1f} us"
+            ),
             f"platform pose: {s.get('pose_source', 'plant truth')} "
             f"({s.get('plant_truth_messages', 0)} plant truth messages)",
         ]
     )
     if "bus" in s:
         lines += canlog.bus_text(s["bus"])
+    if "verdict" in s:
+        lines.insert(0, verdict_line(s))
     if s["log_damage"]:
         lines.append(f"log damaged: read up to {s['log_damage']}")
     if s.get("log_skipped"):
         lines.append(f"log: {s['log_skipped']}")
     return "\n".join(lines)
+
+
+def _relative(path: Path, base: Path) -> str:
+    """`path` relative to the run folder `base` where it lies inside it, else as given."""
+    p, b = Path(path).resolve(), Path(base).resolve()
+    return str(p.relative_to(b)) if p.is_relative_to(b) else str(path)
 
 
 def _plots(s: Series, out: Path) -> list[Path]:
@@ -430,19 +513,31 @@ def export(
     return done
 
 
-def report(log: Path, out: Path | None = None, plots: bool = True) -> dict:
+def report(log: Path, out: Path | None = None, plots: bool = True, run: dict | None = None) -> dict:
     """Reads `log`, writes summary.json, summary.md and (with `plots`) PNG plots into `out`
-    (default: the log's directory) and returns the summary."""
+    (default: the log's directory) and returns the summary: summarize()'s figures, and
+    RUN_KEYS: `run`'s provenance and processes (a rig run's; none for a bare log), the files
+    (relative to `out`), and the verdict over all of them."""
     s = read_log(log)
     out = out or log.parent
     out.mkdir(parents=True, exist_ok=True)
     cycles = canlog.cycles(s.frames) if s.frames is not None else None
     summary = summarize(s, cycles)
+    summary["provenance"] = (run or {}).get("provenance", {})
+    summary["processes"] = (run or {}).get("processes", {})
+    summary["files"] = {
+        "log": _relative(log, out),
+        **{k: _relative(Path(v), out) for k, v in (run or {}).get("files", {}).items()},
+    }
+    summary["verdict_reasons"] = verdict(summary)
+    summary["verdict"] = "problem" if summary["verdict_reasons"] else "ok"
+    # Written before the plots: without matplotlib (the [plots] extra) the figures are kept.
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     pngs = _plots(s, out) if s.has_telemetry and plots else []
     if cycles is not None and plots:
         pngs += canlog.plots(cycles, out, lockstep=s.lockstep)
-    md = ["# Rig run", "", f"Log: `{log}`", "", "```", summary_text(summary), "```", ""]
+    md = ["# Rig run", "", f"Log: `{_relative(log, out)}`", "", "```", summary_text(summary)]
+    md += ["```", ""]
     md += _table(summary)
     md += [f"![{p.stem}]({p.name})" for p in pngs]
     (out / "summary.md").write_text("\n".join(md) + "\n")

@@ -57,6 +57,14 @@ GUEST_LOCKSTEP = {
     "drive_heartbeat_timeout_ms": "2000",
     "sdo_timeout_s": "2.0",
 }
+RUN_LOGS = "logs"  # the processes' own output in a run folder (run_logs)
+# The run folder's results besides the log and the plots (summary.json's `files`).
+RUN_FILES = {
+    "controller_csv": "controller.csv",
+    "fault_record": "fault-record.csv",
+    "processes": RUN_LOGS,
+    "rig_file": "guest-lockstep/rig.toml",
+}
 REPORT_ENV = "STEWART_HIL_REPORT"  # "host": the guest's run leaves the report to the host
 
 
@@ -141,6 +149,21 @@ class RunOptions:
     # (real ones, or any other process on `can`).
     drives: str = "plant"
     configure_only: bool = False  # stewart-controller --configure-only, nothing else
+
+
+def run_logs(out: Path) -> Path:
+    """The run folder's `logs/`: each process's stderr (NAME.log) and JSON summary (NAME.json),
+    beside the results a user opens first (summary, plots, log, CSV)."""
+    logs = out / RUN_LOGS
+    logs.mkdir(parents=True, exist_ok=True)
+    return logs
+
+
+def _drop_empty(logs: Path) -> None:
+    """Removes the empty process logs (a helper that said nothing leaves nothing)."""
+    for f in logs.glob("*.log"):
+        if f.stat().st_size == 0:
+            f.unlink()
 
 
 def _here() -> bool:
@@ -266,10 +289,15 @@ def lcm_tool(name: str) -> Path:
     return exe
 
 
-def start_logger(log: Path, url: str, timeout_s: float = 20.0) -> subprocess.Popen:
+def start_logger(
+    log: Path, url: str, timeout_s: float = 20.0, logs: Path | None = None
+) -> subprocess.Popen:
     """Starts lcm-logger on `url` (a large receive buffer) writing `log`; returns once a probe
-    message published here has reached the log (the logger is subscribed and writing)."""
+    message published here has reached the log (the logger is subscribed and writing). Its own
+    output goes to `logs`/lcm-logger.log (default: the log's directory)."""
     import lcm
+
+    own = (logs or log.parent) / "lcm-logger.log"
 
     sep = "&" if "?" in url else "?"
     p = subprocess.Popen(
@@ -281,7 +309,7 @@ def start_logger(log: Path, url: str, timeout_s: float = 20.0) -> subprocess.Pop
             f"--lcm-url={url}{sep}recv_buf_size={LOGGER_RCVBUF}",
             str(log),
         ],
-        stdout=(log.parent / "lcm-logger.log").open("w"),
+        stdout=own.open("w"),
         stderr=subprocess.STDOUT,
     )
     try:
@@ -295,7 +323,7 @@ def start_logger(log: Path, url: str, timeout_s: float = 20.0) -> subprocess.Pop
     deadline = time.monotonic() + timeout_s
     while not (log.exists() and log.stat().st_size > 0):
         if p.poll() is not None:
-            text = (log.parent / "lcm-logger.log").read_text().strip()
+            text = own.read_text().strip()
             raise RigError(f"lcm-logger exited ({p.returncode}): {text}")
         if time.monotonic() > deadline:
             _stop(p)
@@ -365,6 +393,7 @@ def _wait_for_file(ready: Path, p: subprocess.Popen, name: str, err: Path) -> No
             _stop(p)
             raise RigError(f"{name} did not start within 20 s: {err.read_text()}")
         time.sleep(0.05)
+    ready.unlink()  # a signal between two processes, nothing a run folder keeps
 
 
 def _run_in_netns(o: RunOptions) -> int:
@@ -425,19 +454,20 @@ def _configure_only(o: RunOptions, iface: str) -> int:
     """stewart-controller --configure-only on `iface` (with the plant first for --drives
     plant); its JSON lines on stdout, its exit code."""
     out = Path(o.out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
+    logs = run_logs(out)
     config = ["--config", str(o.config)] if o.config else []
     plant = None
     try:
         if o.drives == "plant":
-            plant = _start_plant(out, iface, "realtime", None, config, o.scenario)
+            plant = _start_plant(logs, iface, "realtime", None, config, o.scenario)
         cmd = [str(binary("stewart-controller")), "--can", iface, "--configure-only", *config]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
     finally:
         if plant:
             _stop(plant)
     (out / "configure.json").write_text(r.stdout)
-    (out / "controller.log").write_text(r.stderr)
+    (logs / "controller.log").write_text(r.stderr)
+    _drop_empty(logs)
     sys.stdout.write(r.stdout)
     sys.stderr.write(r.stderr)
     return r.returncode
@@ -471,13 +501,14 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
         times = ", ".join(f"{k} {v}" for k, v in GUEST_LOCKSTEP.items())
         print(f"stewart-hil run: lockstep in the TCG guest: config/rig.toml with {times}")
     log = out / "rig.lcmlog"
+    logs = run_logs(out)
     procs: list[subprocess.Popen] = []
     try:
-        procs.append(start_logger(log, url))
-        bridge = start_bridge(out, url, iface)
+        procs.append(start_logger(log, url, logs=logs))
+        bridge = start_bridge(logs, url, iface)
         procs.append(bridge)
         faults = (
-            start_faultbridge(out, url, Path(o.faults), Path(o.config) if o.config else None)
+            start_faultbridge(logs, url, Path(o.faults), Path(o.config) if o.config else None)
             if o.faults
             else None
         )
@@ -486,7 +517,7 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
         plant = None
         if not external:
             plant_iface = PLANT_IFACE if faults else iface
-            plant = _start_plant(out, plant_iface, clock, url, config, o.scenario)
+            plant = _start_plant(logs, plant_iface, clock, url, config, o.scenario)
             procs.append(plant)
         ctl_cmd = [str(binary("stewart-controller")), "--can", iface, "--clock", clock]
         ctl_cmd += lockstep_pace_args(clock)
@@ -499,10 +530,10 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
         if o.rate_hz:
             ctl_cmd += ["--rate", repr(float(o.rate_hz))]
         print(f"stewart-hil run: {clock} rig on {iface}: {' '.join(ctl_cmd[1:])}", flush=True)
-        ctl_err = out / "controller.log"
+        ctl_err = logs / "controller.log"
         # Boot (<= 3 s + 0.5 s per SDO), the run, and the safe stop; the guest is slow.
         timeout_s = 120.0 + 60.0 * o.duration_s
-        with (out / "controller.json").open("w") as js, ctl_err.open("w") as err:
+        with (logs / "controller.json").open("w") as js, ctl_err.open("w") as err:
             ctl = subprocess.Popen(ctl_cmd, stdout=js, stderr=err)
             procs.append(ctl)
             rc = _follow(ctl, ctl_err, timeout_s)
@@ -516,13 +547,13 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
     finally:
         for p in reversed(procs):
             _stop(p)
-    ctl_text = (out / "controller.json").read_text().strip()
+        _drop_empty(logs)
+    ctl_text = (logs / "controller.json").read_text().strip()
     if rc != 0 or not ctl_text:
         raise RigError(f"stewart-controller failed ({rc}): {ctl_err.read_text().strip()[-2000:]}")
-    if bridge.returncode != 0 or not (out / "can2lcm.json").read_text().strip():
-        raise RigError(
-            f"stewart-can2lcm failed ({bridge.returncode}): {(out / 'can2lcm.log').read_text()}"
-        )
+    if bridge.returncode != 0 or not (logs / "can2lcm.json").read_text().strip():
+        text = (logs / "can2lcm.log").read_text() if (logs / "can2lcm.log").exists() else ""
+        raise RigError(f"stewart-can2lcm failed ({bridge.returncode}): {text}")
     if os.environ.get(REPORT_ENV) == "host":
         return 0
     return finish(out, bool(o.faults), o.animate_s, o.plots)
@@ -533,11 +564,17 @@ def finish(out: Path, faults: bool, animate_s: float | None = None, plots: bool 
     printed; where the processes ran (the guest) need not be where this runs. `plots`: also the
     PNGs."""
     log = out / "rig.lcmlog"
-    process = json.loads((out / "controller.json").read_text())
-    bridged = json.loads((out / "can2lcm.json").read_text())
+    logs = out / RUN_LOGS
+    process = json.loads((logs / "controller.json").read_text())
+    bridged = json.loads((logs / "can2lcm.json").read_text())
+    from .provenance import provenance
+
+    processes = {p.stem: json.loads(p.read_text() or "{}") for p in sorted(logs.glob("*.json"))}
+    files = {k: out / f for k, f in RUN_FILES.items() if (out / f).exists()}
+    run = {"provenance": provenance(), "processes": processes, "files": files}
     t0 = time.monotonic()
     print(f"stewart-hil run: the report from {log.name} ...", flush=True)
-    summary = report.report(log, out, plots=plots)
+    summary = report.report(log, out, plots=plots, run=run)
     print(f"stewart-hil run: report done in {time.monotonic() - t0:.0f} s", flush=True)
     print(report.summary_text(summary))
     print(
@@ -558,7 +595,7 @@ def finish(out: Path, faults: bool, animate_s: float | None = None, plots: bool 
         f"{bridged['own_drops']})"
     )
     if faults:
-        fb = json.loads((out / "faultbridge.json").read_text() or "{}")
+        fb = json.loads((logs / "faultbridge.json").read_text() or "{}")
         applied = ", ".join(
             f"{r['name'] or r['action']} x{r['applied']}" for r in fb.get("rules", [])
         )

@@ -1,0 +1,56 @@
+"""Where a run came from: the package's version, the checkout's commit, and the command, as
+recorded in each run folder's summary.json (`provenance`)."""
+
+from __future__ import annotations
+
+import shlex
+import subprocess
+import sys
+
+from .paths import ROOT
+
+
+def version() -> str:
+    """The installed package's version (pyproject.toml's), or 'unknown (not installed)'."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("stewart-hil")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def commit() -> str | None:
+    """The checkout's commit (12 hex digits, '-dirty' with uncommitted changes to tracked
+    files), or None outside a git checkout (an installed package)."""
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(
+            ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+def command(argv: list[str] | None = None) -> str:
+    """The stewart-hil command line this process runs (sys.argv's arguments)."""
+    return shlex.join(["stewart-hil", *(sys.argv[1:] if argv is None else argv)])
+
+
+def provenance(argv: list[str] | None = None) -> dict:
+    """{"version", "commit", "command"} of this process."""
+    return {"version": version(), "commit": commit(), "command": command(argv)}
