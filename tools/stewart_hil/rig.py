@@ -166,6 +166,17 @@ def _drop_empty(logs: Path) -> None:
             f.unlink()
 
 
+def _in_folder(value: object, out: Path) -> object:
+    """`value` (a process's JSON) with each path inside the run folder `out` as its name there."""
+    if isinstance(value, dict):
+        return {k: _in_folder(v, out) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_in_folder(v, out) for v in value]
+    if isinstance(value, str) and value.startswith(f"{out}/"):
+        return value[len(str(out)) + 1 :]
+    return value
+
+
 def _here() -> bool:
     """True where vcan0 exists: the guest or namespace of hil-env.sh, or a native vcan."""
     return Path(f"/sys/class/net/{IFACE}").exists()
@@ -569,7 +580,10 @@ def finish(out: Path, faults: bool, animate_s: float | None = None, plots: bool 
     bridged = json.loads((logs / "can2lcm.json").read_text())
     from .provenance import provenance
 
-    processes = {p.stem: json.loads(p.read_text() or "{}") for p in sorted(logs.glob("*.json"))}
+    processes = {
+        p.stem: _in_folder(json.loads(p.read_text() or "{}"), out)
+        for p in sorted(logs.glob("*.json"))
+    }
     files = {k: out / f for k, f in RUN_FILES.items() if (out / f).exists()}
     run = {"provenance": provenance(), "processes": processes, "files": files}
     t0 = time.monotonic()
