@@ -19,8 +19,8 @@ from pathlib import Path
 
 import can
 import pytest
-from stewart_hil import cyclictest
-from stewart_hil.cyclictest import LatencyBaseline
+from stewart_hil.experiments import cyclictest
+from stewart_hil.experiments.cyclictest import LatencyBaseline
 from stewart_hil.paths import write_rig_variant
 
 IFACE = "vcan0"

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from stewart_hil import budget
+from stewart_hil.experiments import budget
 
 # 1 um rms = 10 encoder counts (the goal for the exact model at 500 Hz, docs/control.md).
 GOAL_RMS_M = 1e-6

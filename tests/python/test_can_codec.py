@@ -12,7 +12,7 @@ import pytest
 from conftest import project_binary
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from stewart_hil import can_codec
+from stewart_hil.logs import can_codec
 from stewart_hil.paths import ROOT
 
 VECTORS = sorted((ROOT / "can_protocol" / "vectors").glob("*.json"))

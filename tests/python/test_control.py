@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from conftest import project_binary
 from stewart_hil import model
-from stewart_hil.loop_model import (
+from stewart_hil.experiments.loop_model import (
     Loop,
     homogeneous_response,
     l1_disturbance_gain,

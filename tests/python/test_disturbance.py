@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from stewart_hil.experiments.sweep import write_true_model
 from stewart_hil.paths import CONFIG_DIR, run_sil_variant
-from stewart_hil.sweep import write_true_model
 
 COUNT_M = 1e-7  # drive.encoder_resolution_m of config/rig.toml
 CIRCLE_RMS_M = 20e-6  # the circle's goal under the model mismatch (docs/control.md)

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import canopen
 import pytest
-from stewart_hil import drives, interface
 from stewart_hil.paths import ROOT
+from stewart_hil.rig import drives, interface
 
 EDS = ROOT / "can_protocol" / "drive.eds"
 

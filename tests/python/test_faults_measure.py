@@ -4,7 +4,8 @@ series whose answer is known, so a measuring error cannot pass for a plant or co
 from __future__ import annotations
 
 import numpy as np
-from stewart_hil import faults, model
+from stewart_hil import model
+from stewart_hil.experiments import faults
 
 T_NS = 20_000_000  # the catalog's 50 Hz period [ns]
 WALL_NS = 10_000_000  # a lockstep cycle's wall time in the guest (docs/fault-catalog.md) [ns]

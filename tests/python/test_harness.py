@@ -11,7 +11,7 @@ import time
 
 import pytest
 from hil_fixtures import ProcessRunner
-from stewart_hil import vcan, vm
+from stewart_hil.rig import vcan, vm
 
 
 def test_process_runner_stops_with_sigint_first(tmp_path):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import signal
 
 import pytest
-from stewart_hil import faults
+from stewart_hil.experiments import faults
 
 pytestmark = pytest.mark.hil
 

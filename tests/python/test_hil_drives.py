@@ -23,8 +23,8 @@ import canopen
 import pytest
 from conftest import project_binary
 from hil_fixtures import IFACE, read_all, rig_file
-from stewart_hil import rig
 from stewart_hil.paths import ROOT
+from stewart_hil.rig import run as rig
 
 pytestmark = pytest.mark.hil
 

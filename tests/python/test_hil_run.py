@@ -13,8 +13,9 @@ import sys
 import tomllib
 
 import pytest
-from stewart_hil import report, rig
+from stewart_hil.logs import report
 from stewart_hil.provenance import version
+from stewart_hil.rig import run as rig
 
 pytestmark = pytest.mark.hil
 

@@ -13,7 +13,7 @@ The false-alarm rate, measured in repeated runs, is in docs/soak.md."""
 from __future__ import annotations
 
 import pytest
-from stewart_hil import soak
+from stewart_hil.experiments import soak
 
 pytestmark = pytest.mark.hil
 

@@ -11,7 +11,7 @@ import time
 import pytest
 from conftest import project_binary
 from hil_fixtures import IFACE
-from stewart_hil import can_codec
+from stewart_hil.logs import can_codec
 
 
 @pytest.mark.hil

@@ -16,7 +16,7 @@ import tempfile
 import venv
 from pathlib import Path
 
-from stewart_hil import can_codec
+from stewart_hil.logs import can_codec
 from stewart_hil.paths import ROOT, bin_dir
 
 CONSUMER = ROOT / "tests" / "install" / "consumer"

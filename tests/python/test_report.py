@@ -14,7 +14,7 @@ from pathlib import Path
 import lcm
 import numpy as np
 import pytest
-from stewart_hil import report
+from stewart_hil.logs import report
 from stewart_hil.paths import ROOT, import_lcm_types
 
 N = 200
@@ -126,7 +126,7 @@ def test_progress_lines_give_done_rate_and_eta():
     """The controller's --progress line format (firmware/linux/src/controller_main.cpp) into
     the shown line: percent of the duration, cycles per second between two lines, the ETA at
     that pace; anything else is not a progress line."""
-    from stewart_hil import progress
+    from stewart_hil.rig import progress
 
     p = progress.RunProgress(start=0.0)
     first = "stewart-controller: progress: cycle 100, t 0.200 s of 4 s, running\n"
@@ -167,7 +167,7 @@ def test_events_of_another_version_of_a_type_are_skipped_and_named(tmp_path):
     )
     assert f"log: {s.skipped}" in report.summary_text(report.summarize(s))
     # The MCAP export the same: the rest written, the older events counted.
-    from stewart_hil.mcap_export import export_mcap
+    from stewart_hil.logs.mcap_export import export_mcap
 
     n = export_mcap(mixed, tmp_path / "old.mcap")
     assert n.messages["/controller/status"] == N
@@ -407,7 +407,8 @@ def test_the_animation_draws_the_models_geometry_and_every_frame(tmp_path):
     """The animation's own kinematics (for drawing) are the model's: its leg lengths at a pose
     equal `stewart-model ik` to 1e-12 m, and its FK inverts them. A log with telemetry and
     plant truth renders FPS frames per second of plant time into one video."""
-    from stewart_hil import animate, model
+    from stewart_hil import model
+    from stewart_hil.logs import animate
 
     p = model.params()
     a, b = np.array(p["a"]), np.array(p["b"])
@@ -456,7 +457,7 @@ def test_the_animation_draws_the_models_geometry_and_every_frame(tmp_path):
 
 def test_a_log_without_plant_truth_draws_the_controllers_fk_and_says_so(tmp_path):
     # A run on external drives: CONTROLLER_STATUS only (write_log has no PLANT_TRUTH).
-    from stewart_hil import animate
+    from stewart_hil.logs import animate
 
     log = tmp_path / "rig.lcmlog"
     write_log(log)

@@ -6,7 +6,7 @@ as the controller's CSV and the plant's truth messages give them."""
 from __future__ import annotations
 
 import pytest
-from stewart_hil.soak import _plant_late_ms
+from stewart_hil.experiments.soak import _plant_late_ms
 
 T = 0.020  # s
 DEADLINE = 0.01275  # s

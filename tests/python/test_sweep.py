@@ -9,7 +9,7 @@ import csv
 import json
 
 import pytest
-from stewart_hil import sweep
+from stewart_hil.experiments import sweep
 
 GRID = ["payload_kg=0,1", "disturbance_observer_omega_rad_s=0,40", "duration_s=1.5"]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from stewart_hil.testrun import Tally, _junit_counts, run_pytest
+from stewart_hil.commands.test import Tally, _junit_counts, run_pytest
 
 
 def test_pytest_collecting_nothing_is_a_failure(tmp_path):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import pytest
 from hil_fixtures import require_hil_env
-from stewart_hil import timing
+from stewart_hil.experiments import timing
 
 pytestmark = [pytest.mark.hil, pytest.mark.timing]
 

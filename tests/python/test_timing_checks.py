@@ -11,7 +11,8 @@ import tomllib
 
 import numpy as np
 import pytest
-from stewart_hil import canlog, timing
+from stewart_hil.experiments import timing
+from stewart_hil.logs import canlog
 
 
 def good_point() -> timing.Point:
@@ -162,7 +163,7 @@ def test_a_rate_over_the_bus_budget_is_reported_not_run(tmp_path):
 
 
 def test_two_cyclictest_runs_pool_into_one_histogram():
-    from stewart_hil import cyclictest
+    from stewart_hil.experiments import cyclictest
 
     def run(rows: str, mx: int, over: int):
         text = rows + f"\n# Max Latencies: {mx:05d}\n# Histogram Overflows: {over:05d}\n"

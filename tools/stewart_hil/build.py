@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 
-from .paths import PRESET_DIRS, ROOT
+from stewart_hil.paths import PRESET_DIRS, ROOT
 
 
 class BuildError(RuntimeError):

@@ -8,19 +8,19 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .budget import BudgetError
-from .build import BuildError
-from .drives import DrivesError
-from .interface import InterfaceError
-from .model import ModelCommandError
-from .netns import NetnsError
-from .paths import RESULTS_DIR, MissingBinaryError, MissingDependencyError, binary
-from .provenance import version
-from .report import LogError
-from .rig import RigError
-from .sweep import SweepError
-from .vcan import VcanError
-from .vm import VmError
+from stewart_hil.build import BuildError
+from stewart_hil.experiments.budget import BudgetError
+from stewart_hil.experiments.sweep import SweepError
+from stewart_hil.logs.report import LogError
+from stewart_hil.model import ModelCommandError
+from stewart_hil.paths import RESULTS_DIR, MissingBinaryError, MissingDependencyError, binary
+from stewart_hil.provenance import version
+from stewart_hil.rig.drives import DrivesError
+from stewart_hil.rig.interface import InterfaceError
+from stewart_hil.rig.netns import NetnsError
+from stewart_hil.rig.run import RigError
+from stewart_hil.rig.vcan import VcanError
+from stewart_hil.rig.vm import VmError
 
 
 class _Help(argparse.HelpFormatter):
@@ -299,13 +299,13 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
-    from .paths import restore_stop_signals
+    from stewart_hil.paths import restore_stop_signals
 
     restore_stop_signals()
     args = _parser().parse_args(argv)
     try:
         if args.command == "demo":
-            from .demo import run_demo
+            from stewart_hil.experiments.demo import run_demo
 
             return run_demo(
                 Path(args.out) if args.out else None,
@@ -314,12 +314,12 @@ def main(argv: list[str] | None = None) -> int:
                 animate=not args.no_animate,
             )
         if args.command == "model-demo":
-            from .demo import run_model_demo
+            from stewart_hil.experiments.demo import run_model_demo
 
             run_model_demo(Path(args.out) if args.out else None)
             return 0
         if args.command == "run":
-            from .rig import RunOptions, run_rig
+            from stewart_hil.rig.run import RunOptions, run_rig
 
             return run_rig(
                 RunOptions(
@@ -339,31 +339,31 @@ def main(argv: list[str] | None = None) -> int:
                 )
             )
         if args.command == "drives":
-            from .drives import run_drives
+            from stewart_hil.rig.drives import run_drives
 
             return run_drives(args)
         if args.command == "faults":
-            from .faults import main as faults_main
+            from stewart_hil.experiments.faults import main as faults_main
 
             if args.repeat < 1 or (args.repeat > 1 and args.write_docs):
                 print("stewart-hil faults: error: --repeat must be >= 1, and 1 with --write-docs")
                 return 2
             return faults_main(args.cases, args.out, args.write_docs, args.repeat)
         if args.command == "soak":
-            from .soak import main as soak_main
+            from stewart_hil.experiments.soak import main as soak_main
 
             return soak_main(args.duration, args.out, args.clock)
         if args.command == "report":
-            from .report import report, summary_text
+            from stewart_hil.logs.report import report, summary_text
 
             print(summary_text(report(args.log, args.out)))
             if args.animate:
-                from .animate import animate
+                from stewart_hil.logs.animate import animate
 
                 print(f"animation: {animate(args.log, args.out or args.log.parent, args.seconds)}")
             return 0
         if args.command == "export":
-            from .report import export
+            from stewart_hil.logs.report import export
 
             if not args.csv_dir and not args.candump and not args.mcap:
                 print(
@@ -376,7 +376,7 @@ def main(argv: list[str] | None = None) -> int:
                 for line in export(args.log, args.csv_dir, args.candump, args.can):
                     print(line)
             if args.mcap:
-                from .mcap_export import export_mcap
+                from stewart_hil.logs.mcap_export import export_mcap
 
                 n = export_mcap(args.log, args.mcap)
                 per = ", ".join(f"{t} {k}" for t, k in n.messages.items())
@@ -385,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{args.mcap}: skipped {k} events of {ch}")
             return 0
         if args.command == "test":
-            from .testrun import run_tests
+            from stewart_hil.commands.test import run_tests
 
             presets = args.preset or (["default"] if args.quick else ["default", "asan"])
             if args.no_hil and os.environ.get("CI") == "true":
@@ -395,7 +395,7 @@ def main(argv: list[str] | None = None) -> int:
                 presets, lint=not args.no_lint, pytest_args=args.pytest_args, hil=not args.no_hil
             )
         if args.command == "vm":
-            from .vm import run_in_vm
+            from stewart_hil.rig.vm import run_in_vm
 
             cmd = args.cmd[1:] if args.cmd[:1] == ["--"] else args.cmd
             if not cmd:
@@ -404,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
             rw = [Path(d).resolve() for d in args.rwdir] or [RESULTS_DIR]
             return run_in_vm(cmd, rwdirs=rw, kvm=args.kvm)
         if args.command == "vcan":
-            from .vcan import vcan_down, vcan_up
+            from stewart_hil.rig.vcan import vcan_down, vcan_up
 
             if args.action == "up":
                 print(vcan_up(args.can, fd=args.fd))
@@ -412,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(vcan_down(args.can))
             return 0
         if args.command == "sweep":
-            from .sweep import run_sweep
+            from stewart_hil.experiments.sweep import run_sweep
 
             return run_sweep(
                 args.param,
@@ -424,29 +424,29 @@ def main(argv: list[str] | None = None) -> int:
                 Path(args.out) if args.out else None,
             )
         if args.command == "budget":
-            from .budget import run_budget
+            from stewart_hil.experiments.budget import run_budget
 
             return run_budget(args.outer_loop, args.rate)
         if args.command == "paper":
-            from .paper import run_paper
+            from stewart_hil.experiments.paper import run_paper
 
             run_paper(Path(args.out) if args.out else None)
             return 0
         if args.command == "busload":
-            from .busload import run_busload
+            from stewart_hil.experiments.busload import run_busload
 
             return run_busload(args)
         if args.command == "bench":
-            from .bench import run_bench
+            from stewart_hil.experiments.bench import run_bench
 
             return run_bench(args.repetitions)
         if args.command == "timing-stats":
-            from .timing import K_P99, false_alarm_report, load_points
+            from stewart_hil.experiments.timing import K_P99, false_alarm_report, load_points
 
             print(false_alarm_report(load_points(args.dirs), args.k or K_P99))
             return 0
         if args.command == "timing":
-            from .timing import run_timing
+            from stewart_hil.experiments.timing import run_timing
 
             try:
                 rates = [float(r) for r in args.rates.split(",") if r.strip()]
@@ -473,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.baseline,
             )
         if args.command == "bench-can2lcm":
-            from .can2lcm_bench import run_bench_can2lcm
+            from stewart_hil.experiments.can2lcm_bench import run_bench_can2lcm
 
             return run_bench_can2lcm(args.out)
         if args.command == "model":

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .paths import binary
+from stewart_hil.paths import binary
 
 
 class ModelCommandError(RuntimeError):

@@ -7,7 +7,7 @@ import shlex
 import subprocess
 import sys
 
-from .paths import ROOT
+from stewart_hil.paths import ROOT
 
 
 def version() -> str:

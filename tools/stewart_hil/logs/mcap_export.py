@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import canlog
-from .paths import import_lcm_types, other_version
-from .report import LogError
+from stewart_hil.logs import canlog
+from stewart_hil.logs.report import LogError
+from stewart_hil.paths import import_lcm_types, other_version
 
 # LCM channel -> (MCAP topic, LCM type name)
 TOPICS = {

@@ -12,7 +12,7 @@ import struct
 from functools import lru_cache
 from typing import Any
 
-from .paths import CAN_PROTOCOL_DIR
+from stewart_hil.paths import CAN_PROTOCOL_DIR
 
 DBC_PATH = CAN_PROTOCOL_DIR / "stewart.dbc"
 SYNC_COUNTER_MAX = 240

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import canlog
-from .paths import import_lcm_types, require
-from .paths import other_version as is_other_version
+from stewart_hil.logs import canlog
+from stewart_hil.paths import import_lcm_types, require
+from stewart_hil.paths import other_version as is_other_version
 
 RUN_STATES = ("booting", "enabling", "running", "reacting", "stopping", "stopped", "failed")
 FAULTS = (

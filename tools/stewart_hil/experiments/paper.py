@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import model
-from .loop_model import Loop, step_metrics
-from .paths import RESULTS_DIR, binary, require
+from stewart_hil import model
+from stewart_hil.experiments.loop_model import Loop, step_metrics
+from stewart_hil.paths import RESULTS_DIR, binary, require
 
 # The paper's controllers without the disturbance observer (as the paper has them), and LQR with
 # it at the rig's default pole (config/rig.toml).

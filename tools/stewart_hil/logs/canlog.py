@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import can_codec
-from .paths import require
+from stewart_hil.logs import can_codec
+from stewart_hil.paths import require
 
 CAN_CHANNEL = "CAN_RAW"
 FLAG_RTR, FLAG_EXT, FLAG_FD, FLAG_ERR, FLAG_BRS = 1, 2, 4, 8, 16

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import model
-from .paths import RESULTS_DIR, require
+from stewart_hil import model
+from stewart_hil.paths import RESULTS_DIR, require
 
 LEGS = range(1, 7)
 # The demo's animation: the platform's first seconds of plant time (the ramp into the circle
@@ -48,8 +48,8 @@ def run_demo(
 ) -> int:
     """The rig end to end: home figures, then the circle on plant + controller over vcan;
     `outer_loop` None: the rig file's."""
-    from .paths import rig_settings
-    from .rig import RunOptions, run_rig
+    from stewart_hil.paths import rig_settings
+    from stewart_hil.rig.run import RunOptions, run_rig
 
     outer_loop = outer_loop or rig_settings()["control"]["outer_loop"]
 

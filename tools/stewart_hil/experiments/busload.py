@@ -7,7 +7,7 @@ import argparse
 import json
 import subprocess
 
-from .paths import binary
+from stewart_hil.paths import binary
 
 
 def busload(args: list[str]) -> dict:

@@ -32,9 +32,17 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .faults import IFACE, LCM_URL
-from .paths import RESULTS_DIR, binary, import_lcm_types, write_rig_variant
-from .rig import GUEST_LOCKSTEP, GUEST_RT, RigError, _settle, _stop, _wait_for, start_logger
+from stewart_hil.experiments.faults import IFACE, LCM_URL
+from stewart_hil.paths import RESULTS_DIR, binary, import_lcm_types, write_rig_variant
+from stewart_hil.rig.run import (
+    GUEST_LOCKSTEP,
+    GUEST_RT,
+    RigError,
+    _settle,
+    _stop,
+    _wait_for,
+    start_logger,
+)
 
 T_S = 1.0 / float(GUEST_RT["rate_hz"])  # the cycle [s]
 # A gap between two truth messages that shows a stall: the plant publishes once per SYNC, so a
@@ -304,8 +312,8 @@ def _check(res: SoakResult, out: Path) -> None:
     gaps = [(b - a, a, b) for a, b in zip(times, times[1:], strict=False) if b - a >= STALL_GAP_S]
     res.stalls = len(gaps)
     res.longest_gap_s = max((b - a for a, b in zip(times, times[1:], strict=False)), default=0.0)
-    from .paths import rig_settings
-    from .report import FAULTS
+    from stewart_hil.logs.report import FAULTS
+    from stewart_hil.paths import rig_settings
 
     rig = rig_settings(out / "rig.toml")["resolved"]
     deadline_s = _tpdo_deadline_s(out / "controller.log")
@@ -388,8 +396,8 @@ def main(duration_s: float, out: Path | None, clock: str = "realtime") -> int:
         return 0 if r.ok else 1
     import sys
 
-    from .paths import bin_dir
-    from .vm import run_in_vm
+    from stewart_hil.paths import bin_dir
+    from stewart_hil.rig.vm import run_in_vm
 
     print("stewart-hil soak: no vcan0 here; running the soak in the test guest (TCG)")
     cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]

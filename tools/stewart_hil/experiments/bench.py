@@ -9,8 +9,8 @@ from __future__ import annotations
 import subprocess
 import time
 
-from .build import build_preset
-from .paths import PRESET_DIRS, RESULTS_DIR, ROOT
+from stewart_hil.build import build_preset
+from stewart_hil.paths import PRESET_DIRS, RESULTS_DIR, ROOT
 
 PROGRAMS = ("model_bench", "control_bench", "can2lcm_bench")
 

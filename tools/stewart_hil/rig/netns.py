@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 
-from .vm import HIL_ENV
+from stewart_hil.rig.vm import HIL_ENV
 
 
 class NetnsError(RuntimeError):

@@ -18,8 +18,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import progress, report
-from .paths import (
+from stewart_hil.logs import report
+from stewart_hil.paths import (
     RESULTS_DIR,
     ROOT,
     bin_dir,
@@ -28,6 +28,7 @@ from .paths import (
     use_mpl_config_dir,
     write_rig_variant,
 )
+from stewart_hil.rig import progress
 
 IFACE = "vcan0"
 PLANT_IFACE = "vcan1"  # the plant's bus when stewart-faultbridge sits between (--faults)
@@ -212,11 +213,11 @@ def run_rig(o: RunOptions) -> int:
         raise RigError("--configure-only needs --can IFACE (or --drives external)")
     if _here():
         return _run_here(o)
-    from .vcan import kernel_has_can
+    from stewart_hil.rig.vcan import kernel_has_can
 
     if kernel_has_can():
         return _run_in_netns(o)
-    from .vm import run_in_vm
+    from stewart_hil.rig.vm import run_in_vm
 
     print("stewart-hil run: no vcan0 on this machine; running the rig in the test guest (TCG)")
     cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", f"{progress.ENV}=forward"]
@@ -410,7 +411,7 @@ def _wait_for_file(ready: Path, p: subprocess.Popen, name: str, err: Path) -> No
 def _run_in_netns(o: RunOptions) -> int:
     """The native path without a vcan0 here: the rig in a network namespace of its own
     (tools/vm/hil-env.sh makes vcan0, vcan1 and LCM's loopback multicast inside it)."""
-    from .netns import NetnsError, run_in_netns
+    from stewart_hil.rig.netns import NetnsError, run_in_netns
 
     if os.geteuid() != 0:
         raise RigError(
@@ -437,7 +438,7 @@ def _run_in_netns(o: RunOptions) -> int:
 def _run_on_interface(o: RunOptions) -> int:
     """The rig on an interface the user names (--can, or the rig file's bus.interface), here:
     checked first (exists, up, CAN, the rig file's bitrate), then with or without the plant."""
-    from .interface import InterfaceError, check_interface
+    from stewart_hil.rig.interface import InterfaceError, check_interface
 
     if o.drives not in ("plant", "external"):
         raise RigError(f"--drives {o.drives}: give plant or external")
@@ -578,7 +579,7 @@ def finish(out: Path, faults: bool, animate_s: float | None = None, plots: bool 
     logs = out / RUN_LOGS
     process = json.loads((logs / "controller.json").read_text())
     bridged = json.loads((logs / "can2lcm.json").read_text())
-    from .provenance import provenance
+    from stewart_hil.provenance import provenance
 
     processes = {
         p.stem: _in_folder(json.loads(p.read_text() or "{}"), out)
@@ -619,7 +620,7 @@ def finish(out: Path, faults: bool, animate_s: float | None = None, plots: bool 
             f"p99 {lat.get('p99')} us; send failures {fb.get('send_failures')}"
         )
     if animate_s:
-        from .animate import animate
+        from stewart_hil.logs.animate import animate
 
         t0 = time.monotonic()
         path = animate(log, out, animate_s)

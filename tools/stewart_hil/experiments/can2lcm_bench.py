@@ -14,8 +14,8 @@ import sys
 import time
 from pathlib import Path
 
-from .paths import RESULTS_DIR, bin_dir, binary
-from .rig import IFACE, LCM_URL, RigError, _settle, _stop, start_bridge, start_logger
+from stewart_hil.paths import RESULTS_DIR, bin_dir, binary
+from stewart_hil.rig.run import IFACE, LCM_URL, RigError, _settle, _stop, start_bridge, start_logger
 
 # (cycles per second, frames per cycle): 6,500 frames/s is the rig at 500 Hz (13 per cycle).
 LOADS = ((500, 13), (1000, 13), (2000, 13), (4000, 13), (1000, 100), (1000, 200))
@@ -23,7 +23,7 @@ FRAMES_PER_LOAD_S = 2.0  # each load runs this long [s]
 
 
 def _logged_frames(log: Path) -> int:
-    from . import report
+    from stewart_hil.logs import report
 
     s = report.read_log(log)
     return s.frames.n if s.frames is not None else 0
@@ -86,7 +86,7 @@ def run_bench_can2lcm(out: Path | None = None) -> int:
     out = (out or RESULTS_DIR / "bench-can2lcm" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if not Path(f"/sys/class/net/{IFACE}").exists():
-        from .vm import run_in_vm
+        from stewart_hil.rig.vm import run_in_vm
 
         print("stewart-hil bench-can2lcm: no vcan0 here; measuring in the test guest (TCG)")
         cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]

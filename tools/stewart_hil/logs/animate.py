@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import model
-from .paths import require
-from .report import RUN_STATES, LogError, Series, read_log
+from stewart_hil import model
+from stewart_hil.logs.report import RUN_STATES, LogError, Series, read_log
+from stewart_hil.paths import require
 
 FPS = 20  # frames per second of plant time, shown at real speed
 

@@ -24,8 +24,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from . import progress
-from .paths import (
+from stewart_hil.paths import (
     CONFIG_DIR,
     RESULTS_DIR,
     binary,
@@ -34,6 +33,7 @@ from .paths import (
     rig_settings,
     run_sil_variant,
 )
+from stewart_hil.rig import progress
 
 RUN_KEYS = {"trajectory": "circle", "outer_loop": "lqr", "duration_s": "4.0"}
 MODEL_KEYS = ("payload_kg", "inertia_scale")

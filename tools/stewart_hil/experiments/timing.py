@@ -29,9 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import canlog, cyclictest, report
-from .busload import busload
-from .paths import (
+from stewart_hil.experiments import cyclictest
+from stewart_hil.experiments.busload import busload
+from stewart_hil.logs import canlog, report
+from stewart_hil.paths import (
     RESULTS_DIR,
     ROOT,
     bin_dir,
@@ -40,7 +41,7 @@ from .paths import (
     use_mpl_config_dir,
     write_rig_variant,
 )
-from .rig import (
+from stewart_hil.rig.run import (
     IFACE,
     LCM_URL,
     RigError,
@@ -812,7 +813,7 @@ def run_timing(
     out = (out or RESULTS_DIR / "timing" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if not Path(f"/sys/class/net/{IFACE}").exists():
-        from .vm import run_in_vm
+        from stewart_hil.rig.vm import run_in_vm
 
         print("stewart-hil timing: no vcan0 here; measuring in the test guest (TCG)")
         cmd = ["env", f"STEWART_HIL_BIN={bin_dir()}", sys.executable, "-m", "stewart_hil.cli"]

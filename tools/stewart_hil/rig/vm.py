@@ -19,8 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import progress
-from .paths import MPL_CONFIG_DIR, ROOT, warm_mpl_cache
+from stewart_hil.paths import MPL_CONFIG_DIR, ROOT, warm_mpl_cache
+from stewart_hil.rig import progress
 
 KERNEL_DIR = ROOT / ".cache" / "vm-kernel"
 HIL_ENV = ROOT / "tools" / "vm" / "hil-env.sh"
@@ -119,7 +119,7 @@ def probe_in_background() -> None:
     try:
         KVM_PROBE_PID.parent.mkdir(parents=True, exist_ok=True)
         proc = subprocess.Popen(
-            [sys.executable, "-m", "stewart_hil.vm", "probe"],
+            [sys.executable, "-m", "stewart_hil.rig.vm", "probe"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             start_new_session=True,
@@ -238,7 +238,7 @@ def run_in_vm(
 
 
 if __name__ == "__main__":
-    # `python -m stewart_hil.vm probe`: the background probe of probe_in_background().
+    # `python -m stewart_hil.rig.vm probe`: the background probe of probe_in_background().
     if sys.argv[1:] == ["probe"]:
         try:
             kvm_works()

@@ -18,7 +18,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .paths import run_sil_variant
+from stewart_hil.paths import run_sil_variant
 
 # Each effect and the rig-file keys that switch it off (values as TOML text).
 EFFECTS: dict[str, dict[str, str]] = {
@@ -157,7 +157,7 @@ def table(b: dict) -> str:
 
 def run_budget(outer_loop: str | None = None, rate_hz: float | None = None) -> int:
     """Measures and prints the budget (None: the rig file's outer loop and rate); returns 0."""
-    from .paths import rig_settings
+    from stewart_hil.paths import rig_settings
 
     control = rig_settings()["control"]
     outer_loop = outer_loop or control["outer_loop"]

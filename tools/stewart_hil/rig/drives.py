@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .interface import check_interface
-from .paths import binary, rig_settings
+from stewart_hil.paths import binary, rig_settings
+from stewart_hil.rig.interface import check_interface
 
 
 class DrivesError(RuntimeError):

@@ -17,11 +17,11 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .build import BuildError, build_preset
-from .netns import NetnsError, run_in_netns
-from .paths import PRESET_DIRS, RESULTS_DIR, ROOT
-from .vcan import kernel_has_can
-from .vm import VmError, run_in_vm
+from stewart_hil.build import BuildError, build_preset
+from stewart_hil.paths import PRESET_DIRS, RESULTS_DIR, ROOT
+from stewart_hil.rig.netns import NetnsError, run_in_netns
+from stewart_hil.rig.vcan import kernel_has_can
+from stewart_hil.rig.vm import VmError, run_in_vm
 
 CXX_DIRS = ("model", "config", "tools", "tests", "firmware", "plant_sim", "can_protocol")
 TIMES = ROOT / ".cache" / "hil" / "test-step-times.json"  # each step's last duration [s]
