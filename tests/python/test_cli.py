@@ -53,7 +53,7 @@ def test_help_version_and_a_bad_flag(tool):
 
 
 def test_the_fault_bridge_runs_one_priority_above_the_controller(tmp_path):
-    from stewart_hil.rig.run import bridge_fifo_priority
+    from stewart_hil.rig.processes import bridge_fifo_priority
 
     rig = rig_settings()["resolved"]
     assert bridge_fifo_priority() == rig["controller"]["fifo_priority"] + 1

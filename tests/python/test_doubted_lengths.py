@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from stewart_hil.paths import run_sil_variant
-from stewart_hil.rig.run import GUEST_RT_SLOW_PEER
+from stewart_hil.rig.guest import GUEST_RT_SLOW_PEER
 
 COUNT_M = 1e-7  # drive.encoder_resolution_m of config/rig.toml
 AT_S = 1.7  # on the circle at full speed (its ramp ends at 1 s)

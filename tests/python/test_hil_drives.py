@@ -24,7 +24,7 @@ import pytest
 from conftest import project_binary
 from hil_fixtures import IFACE, read_all, rig_file
 from stewart_hil.paths import ROOT
-from stewart_hil.rig import run as rig
+from stewart_hil.rig import guest
 
 pytestmark = pytest.mark.hil
 
@@ -64,9 +64,9 @@ def start_drives(processes, config: Path, mode: str = "realtime"):
 
 @pytest.fixture()
 def guest_config(tmp_path: Path) -> Path:
-    """The rig file with the guest's lockstep watchdog times (rig.GUEST_LOCKSTEP): a TCG guest
+    """The rig file with the guest's lockstep watchdog times (guest.GUEST_LOCKSTEP): a TCG guest
     freezes for up to a second, which wall-time SDO and heartbeat timeouts must outlast."""
-    return rig_file(tmp_path / "cfg", **rig.GUEST_LOCKSTEP)
+    return rig_file(tmp_path / "cfg", **guest.GUEST_LOCKSTEP)
 
 
 def test_probe_reads_identity_and_scaling_as_the_eds_gives_them(processes, monitor, tmp_path):

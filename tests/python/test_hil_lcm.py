@@ -17,7 +17,7 @@ import can
 import pytest
 from hil_fixtures import IFACE, RCVBUF_BYTES, SO_RCVBUFFORCE, require_hil_env
 from stewart_hil.logs import report
-from stewart_hil.rig.run import LCM_URL, _settle, _stop, lcm_tool, start_logger
+from stewart_hil.rig.processes import LCM_URL, _settle, _stop, lcm_tool, start_logger
 
 pytestmark = pytest.mark.hil
 

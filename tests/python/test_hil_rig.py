@@ -20,7 +20,7 @@ from conftest import project_binary
 from hil_fixtures import IFACE, measure_cyclictest, read_all, rig_file
 from mini_drives import MiniDrives
 from stewart_hil import model
-from stewart_hil.rig.run import GUEST_RT, GUEST_RT_SLOW_PEER
+from stewart_hil.rig.guest import GUEST_RT, GUEST_RT_SLOW_PEER
 
 pytestmark = pytest.mark.hil
 

@@ -15,7 +15,7 @@ import tomllib
 import pytest
 from stewart_hil.logs import report
 from stewart_hil.provenance import version
-from stewart_hil.rig import run as rig
+from stewart_hil.rig import guest
 
 pytestmark = pytest.mark.hil
 
@@ -78,8 +78,8 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
     assert re.match(r"rig: +\d+ % \(t [0-9.]+ of 0.5 s\), cycle \d+, ", shown[0]), shown[0]
     # The lockstep run says so instead of showing wake-up latencies of zero.
     assert printed["clock"] == "lockstep" and "lockstep: no wake-up latency" in r.stdout
-    # In the TCG guest its wall-time watchdogs outlast the guest's freezes (rig.GUEST_LOCKSTEP).
-    if rig.in_guest():
+    # In the TCG guest its wall-time watchdogs outlast the guest's freezes (guest.GUEST_LOCKSTEP).
+    if guest.in_guest():
         assert "lockstep in the TCG guest: config/rig.toml with" in r.stdout, r.stdout
         assert ctl_config_value(out / "guest-lockstep" / "rig.toml", "sdo_timeout_s") == 2.0
 

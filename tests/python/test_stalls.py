@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from stewart_hil.paths import run_sil_variant
-from stewart_hil.rig.run import GUEST_RT
+from stewart_hil.rig.guest import GUEST_RT
 
 AT_S = 1.7  # on the circle at full speed (its ramp ends at 1 s)
 LATE = "3456"  # the hour-long soak's cycle 11 129: the TPDOs of nodes 3-6 missing after a stall

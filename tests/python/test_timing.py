@@ -1,7 +1,7 @@
 """Timing tier (markers `timing` and `hil`, in the HIL environment of `./hil test`): the rig's
 controller with the wall clock against cyclictest measured in the same run, on the same CPU, at
 the same interval and priority, with the rig's traffic on the bus from a lower-priority copy of
-the controller (stewart_hil.timing.run_point); and the negative control, a higher-priority
+the controller (stewart_hil.timing_run.run_point); and the negative control, a higher-priority
 SCHED_FIFO process on the controller's CPU stalling it for 1.5 periods, that makes the same
 checks fail. Every bound is relative to the same run's baseline or the period; docs/timing.md
 has the repeated runs behind K_P99 and the measured false-alarm rate.
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import pytest
 from hil_fixtures import require_hil_env
-from stewart_hil.experiments import timing
+from stewart_hil.experiments import timing, timing_run
 
 pytestmark = [pytest.mark.hil, pytest.mark.timing]
 
@@ -34,7 +34,7 @@ def _report(pt: timing.Point, verdicts: list[timing.Verdict]) -> str:
 
 def test_timing_is_within_the_same_run_baseline(tmp_path):
     require_hil_env()
-    pt = timing.run_point(RATE_HZ, False, False, DURATION_S, tmp_path, plot=False)
+    pt = timing_run.run_point(RATE_HZ, False, False, DURATION_S, tmp_path, plot=False)
     verdicts = timing.evaluate(pt)
     print(_report(pt, verdicts))
     assert pt.cycles >= 0.9 * DURATION_S * RATE_HZ, pt.cycles
@@ -44,7 +44,7 @@ def test_timing_is_within_the_same_run_baseline(tmp_path):
 
 def test_the_negative_control_makes_the_timing_checks_fail(tmp_path):
     require_hil_env()
-    pt = timing.run_point(
+    pt = timing_run.run_point(
         RATE_HZ, False, False, DURATION_S, tmp_path, stall_every=STALL_EVERY, plot=False
     )
     verdicts = {v.check: v for v in timing.evaluate(pt)}

@@ -11,7 +11,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from stewart_hil.experiments import timing
+from stewart_hil.experiments import timing, timing_run
 from stewart_hil.logs import canlog
 
 
@@ -106,7 +106,7 @@ def test_the_false_alarm_bounds_are_prediction_bounds_of_the_runs(tmp_path):
     for r, ratio in enumerate([0.8, 1.0, 1.2, 2.0], start=1):
         pt = good_point()
         pt.repeat, pt.ctl_p99_us = r, ratio * pt.cyc_p99_us
-        pts.append(timing._public(pt))
+        pts.append(timing_run._public(pt))
     (tmp_path / "points.json").write_text(json.dumps(pts))
     text = timing.false_alarm_report(timing.load_points([tmp_path]), k=1.5)
     assert "1 x p99 wake-up latency" in text and "0 x late wake-up fraction" in text, text
@@ -116,8 +116,8 @@ def test_the_false_alarm_bounds_are_prediction_bounds_of_the_runs(tmp_path):
 def test_a_baseline_phase_reads_cpu_time_of_a_live_process():
     import os
 
-    assert timing._cpu_s(os.getpid()) >= 0.0
-    assert math.isnan(timing._cpu_s(2**22 + 12345))  # no such process: not a number, no error
+    assert timing_run._cpu_s(os.getpid()) >= 0.0
+    assert math.isnan(timing_run._cpu_s(2**22 + 12345))  # no such process: not a number, no error
 
 
 def _sync_train(intervals_us: list[float]) -> canlog.Frames:
@@ -143,21 +143,23 @@ def test_a_catch_up_burst_is_seen_in_the_kernel_timestamps():
 
 
 def test_the_timing_rig_file_carries_the_rate(tmp_path):
-    cfg = tomllib.loads(timing.timing_config(250.0, False, tmp_path).read_text())
+    cfg = tomllib.loads(timing_run.timing_config(250.0, False, tmp_path).read_text())
     assert cfg["control"]["rate_hz"] == 250.0 and cfg["control"]["observer_omega_rad_s"] == 200.0
     # TPDO deadline at T/2: drive response = 2 ms - (SYNC 65 us + 6 x TPDO1 115 us).
     assert cfg["controller"]["drive_response_s"] == pytest.approx(0.002 - 755e-6)
     assert cfg["supervisor"]["missing_tpdo_cycles"] == 100000
     assert cfg["plant"]["sync_timeout_periods"] == cfg["plant"]["rpdo_timeout_periods"] == 0
     assert cfg["controller"]["fifo_priority"] == timing.PRIORITY
-    traffic = timing.timing_config(250.0, False, tmp_path / "t", priority=timing.TRAFFIC_PRIORITY)
+    traffic = timing_run.timing_config(
+        250.0, False, tmp_path / "t", priority=timing.TRAFFIC_PRIORITY
+    )
     assert tomllib.loads(traffic.read_text())["controller"]["fifo_priority"] == timing.PRIORITY - 1
-    fd = tomllib.loads(timing.timing_config(1000.0, True, tmp_path / "fd").read_text())
+    fd = tomllib.loads(timing_run.timing_config(1000.0, True, tmp_path / "fd").read_text())
     assert fd["bus"]["kind"] == "fd" and fd["bus"]["data_bitrate_bps"] == 5_000_000
 
 
 def test_a_rate_over_the_bus_budget_is_reported_not_run(tmp_path):
-    pt = timing.run_point(1000.0, False, False, 1.0, tmp_path)
+    pt = timing_run.run_point(1000.0, False, False, 1.0, tmp_path)
     assert pt.refused.startswith("refused by the bus budget") and pt.bus_load_worst_percent > 100
     assert "refused by the bus budget: load 133.0 % over the 70 % ceiling" in timing.table_row(pt)
 

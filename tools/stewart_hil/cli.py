@@ -18,7 +18,7 @@ from stewart_hil.provenance import version
 from stewart_hil.rig.drives import DrivesError
 from stewart_hil.rig.interface import InterfaceError
 from stewart_hil.rig.netns import NetnsError
-from stewart_hil.rig.run import RigError
+from stewart_hil.rig.processes import RigError
 from stewart_hil.rig.vcan import VcanError
 from stewart_hil.rig.vm import VmError
 
@@ -446,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
             print(false_alarm_report(load_points(args.dirs), args.k or K_P99))
             return 0
         if args.command == "timing":
-            from stewart_hil.experiments.timing import run_timing
+            from stewart_hil.experiments.timing_run import run_timing
 
             try:
                 rates = [float(r) for r in args.rates.split(",") if r.strip()]

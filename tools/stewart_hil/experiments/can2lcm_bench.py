@@ -15,7 +15,15 @@ import time
 from pathlib import Path
 
 from stewart_hil.paths import RESULTS_DIR, bin_dir, binary
-from stewart_hil.rig.run import IFACE, LCM_URL, RigError, _settle, _stop, start_bridge, start_logger
+from stewart_hil.rig.processes import (
+    IFACE,
+    LCM_URL,
+    RigError,
+    _settle,
+    _stop,
+    start_bridge,
+    start_logger,
+)
 
 # (cycles per second, frames per cycle): 6,500 frames/s is the rig at 500 Hz (13 per cycle).
 LOADS = ((500, 13), (1000, 13), (2000, 13), (4000, 13), (1000, 100), (1000, 200))

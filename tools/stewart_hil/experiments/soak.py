@@ -34,15 +34,8 @@ from pathlib import Path
 
 from stewart_hil.experiments.faults import IFACE, LCM_URL
 from stewart_hil.paths import RESULTS_DIR, binary, import_lcm_types, write_rig_variant
-from stewart_hil.rig.run import (
-    GUEST_LOCKSTEP,
-    GUEST_RT,
-    RigError,
-    _settle,
-    _stop,
-    _wait_for,
-    start_logger,
-)
+from stewart_hil.rig.guest import GUEST_LOCKSTEP, GUEST_RT
+from stewart_hil.rig.processes import RigError, _settle, _stop, _wait_for, start_logger
 
 T_S = 1.0 / float(GUEST_RT["rate_hz"])  # the cycle [s]
 # A gap between two truth messages that shows a stall: the plant publishes once per SYNC, so a

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -30,34 +29,20 @@ from stewart_hil.paths import (
 )
 from stewart_hil.rig import progress
 
-IFACE = "vcan0"
-PLANT_IFACE = "vcan1"  # the plant's bus when stewart-faultbridge sits between (--faults)
-LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
-# The logger's receive buffer [bytes]: a lockstep run publishes bursts faster than the logger
-# writes; 16 MiB holds seconds of the rig's traffic (net.core.rmem_max caps it: hil-env.sh
-# raises that in the guest).
-LOGGER_RCVBUF = 16 << 20
-LOGGER_PROBE = "STEWART_LOGGER_PROBE"  # published until the logger has written it
-# The lockstep rig's pace in the TCG guest: at least this long between SYNCs [ms]. lcm-logger's
-# LCM library queues at most 2000 received messages (1 MB) for its writer, and an unpaced
-# lockstep cycle in the guest (about 3 ms) publishes faster than the guest's logger writes: its
-# log loses frames and telemetry. At a 10 ms pace the logger keeps every message
-# (test_hil_run checks that the log has them all).
-GUEST_LOCKSTEP_MIN_PERIOD_MS = 10.0
-# The wall-time watchdogs of a lockstep run in the guest (rig-file keys). Lockstep takes the guest's
-# timing out of the cycle, but the heartbeats are wall time, and the TCG guest at times freezes
-# whole, for up to about a second (the longest truth gap of a realtime soak: 996 ms). Freezes
-# made from outside (qemu SIGSTOP for 0.6 s every 4.6 s, docs/soak.md) trip
-# config/rig.toml's 200 ms consumer time (0x1016: EMCY from every drive) and its 250 ms drive
-# timeout ("drive heartbeat lost"); 1.2 s freezes trip the 0.5 s SDO timeout at boot. Twice the
-# longest freeze, 2 s, for all three. A real loss still shows, 2 s later; the catalog's heartbeat
-# cases use their own settings (faults.RT). The enable and stop timeouts count cycles, which a
-# freeze does not run.
-GUEST_LOCKSTEP = {
-    "drive_consumer_time_ms": "2000",
-    "drive_heartbeat_timeout_ms": "2000",
-    "sdo_timeout_s": "2.0",
-}
+from .guest import GUEST_LOCKSTEP, in_guest, lockstep_pace_args
+from .processes import (
+    IFACE,
+    LCM_URL,
+    PLANT_IFACE,
+    RigError,
+    _settle,
+    _start_plant,
+    _stop,
+    start_bridge,
+    start_faultbridge,
+    start_logger,
+)
+
 RUN_LOGS = "logs"  # the processes' own output in a run folder (run_logs)
 # The run folder's results besides the log and the plots (summary.json's `files`).
 RUN_FILES = {
@@ -67,66 +52,6 @@ RUN_FILES = {
     "rig_file": "guest-lockstep/rig.toml",
 }
 REPORT_ENV = "STEWART_HIL_REPORT"  # "host": the guest's run leaves the report to the host
-
-
-def in_guest() -> bool:
-    """True inside the test guest (stewart_hil.vm sets STEWART_HIL_GUEST=1 there)."""
-    return os.environ.get("STEWART_HIL_GUEST") == "1"
-
-
-def lockstep_pace_args(clock: str) -> list[str]:
-    """stewart-controller's arguments for the guest's lockstep pace (GUEST_LOCKSTEP_MIN_PERIOD_MS):
-    none outside the guest or in realtime."""
-    if clock == "lockstep" and in_guest():
-        return ["--lockstep-min-period-ms", repr(GUEST_LOCKSTEP_MIN_PERIOD_MS)]
-    return []
-
-
-# The realtime settings of the test guest (rig-file keys; tests/python/test_hil_*.py, the fault
-# catalog). 50 Hz in the guest: the controller's tick takes up to ~7 ms there and the plant's
-# physics catch-up delays its TPDOs by up to ~8 ms (docs/controller.md); at 100 Hz cycles overran.
-# The observer's poles follow the rate (omega T = 1), the plant steps 2 ms, and the drive's
-# response allowance is 12 ms of the 20 ms period (the worst TPDO seen was 8.2 ms after SYNC).
-# The TCG guest at times freezes both processes for 20-40 ms (a run's cycle 144: no TPDO within
-# 12.7 ms, the next cycle 40 ms later, wake-up latency normal): two cycles in a row can miss, so
-# the supervisor's tolerance here is 3 (docs/controller.md); the default config keeps 2.
-GUEST_RT = {
-    "rate_hz": "50.0",
-    "observer_omega_rad_s": "50.0",
-    # No disturbance observer in the guest's realtime runs: the fault catalog's bounds and its
-    # measured reactions (docs/fault-catalog.md) were derived and measured without one.
-    "disturbance_observer_omega_rad_s": "0.0",
-    "substep_s": "2.0e-3",
-    # The same 2 ms near contacts, stops and brakes: finer steps there would take the TCG
-    # guest's plant more CPU than a 20 ms period has during every quick stop.
-    "contact_substep_s": "2.0e-3",
-    "drive_response_s": "0.012",
-    "missing_tpdo_cycles": "3",
-    # The drives' own watchdogs are not what the rig's realtime tests check (test_hil_plant and
-    # the C++ tests do): off, and the master's heartbeat timed out after 2 s, over three times
-    # the longest stall of the guest's plant measured (0.64 s, docs/timing.md). With them on, the
-    # drives reacted to such a stall before the muted heartbeat did (1 of 7 repeated runs: EMCY
-    # first).
-    "sync_timeout_periods": "0",
-    "rpdo_timeout_periods": "0",
-    "drive_consumer_time_ms": "2000",
-}
-# A peer slower to answer: Python drives in the guest (tests/python/mini_drives.py) answer a SYNC
-# 2.3-3.5 ms after it at the median but up to 16.9 ms (10 runs; p50 5.2-8.1 ms while they built
-# each answer in the interpreter; docs/timing.md): at 50 Hz they get 16 ms to answer (the tick
-# computes in ~1 ms, the RPDOs take 0.6 ms of bus) and a tolerance of 4 late cycles in a row.
-# A lower rate is no way out: at 25 Hz (omega_r T = 1.4) the controller's prediction diverges
-# even against fixed positions. If the peer is late more often than that, the supervisor's quick
-# stop is the right answer: a test then checks that it was justified and does its other checks
-# on the cycles before.
-GUEST_RT_SLOW_PEER = {**GUEST_RT, "drive_response_s": "0.016", "missing_tpdo_cycles": "5"}
-# The same holds for the rig behind stewart-faultbridge, which every TPDO crosses twice (SYNC out,
-# TPDO back; p50 1.6 ms, p99 12.5 ms each in the guest, docs/benchmarks.md): the fault catalog
-# runs with it (with GUEST_RT a healthy catalog case reacted to late TPDOs in 1 of 20 runs).
-
-
-class RigError(RuntimeError):
-    """A rig run that could not start or did not finish; says which process and why."""
 
 
 @dataclass
@@ -233,17 +158,6 @@ def run_rig(o: RunOptions) -> int:
     return finish(out.resolve(), bool(o.faults), o.animate_s, o.plots) if rc == 0 else rc
 
 
-def _wait_for(path: Path, text: str, proc: subprocess.Popen, name: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if text in path.read_text(errors="replace"):
-            return
-        if proc.poll() is not None:
-            raise RigError(f"{name} exited ({proc.returncode}): {path.read_text().strip()}")
-        time.sleep(0.05)
-    raise RigError(f"{name} did not start within {timeout_s} s: {path.read_text().strip()}")
-
-
 def _follow(ctl: subprocess.Popen, log: Path, timeout_s: float) -> int:
     """Waits for the controller, showing its progress lines (cycles, rate, ETA) as they come."""
     shown = progress.RunProgress()
@@ -263,149 +177,6 @@ def _follow(ctl: subprocess.Popen, log: Path, timeout_s: float) -> int:
                     f"stewart-controller did not finish within {timeout_s:.0f} s (see {log})"
                 )
             time.sleep(0.25)
-
-
-def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
-    """SIGINT (the safe stop), SIGKILL after `timeout_s`; a SIGSTOPped process is continued."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGCONT)
-        proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-
-
-def start_bridge(out: Path, url: str, iface: str = IFACE) -> subprocess.Popen:
-    """Starts stewart-can2lcm on `iface` and waits until its socket is open."""
-    ready = out / "can2lcm.ready"
-    ready.unlink(missing_ok=True)
-    err = out / "can2lcm.log"
-    cmd = [str(binary("stewart-can2lcm")), "--can", iface, "--lcm", url]
-    cmd += ["--ready-file", str(ready)]
-    p = subprocess.Popen(cmd, stdout=(out / "can2lcm.json").open("w"), stderr=err.open("w"))
-    _wait_for_file(ready, p, "stewart-can2lcm", err)
-    return p
-
-
-def lcm_tool(name: str) -> Path:
-    """The lcm wheel's own binary `name` (lcm-logger, lcm-logplayer, ...). Not .venv/bin's
-    wrapper: that runs it as a child and, on SIGINT, exits without passing the signal on, so
-    the real logger never flushes; and its Python start-up takes seconds in the guest."""
-    import lcm
-
-    exe = (Path(lcm.__file__).parent.parent / "bin" / name).resolve()
-    if not exe.is_file():
-        raise RigError(f"{name} not found at {exe} (./hil installs the lcm wheel)")
-    return exe
-
-
-def start_logger(
-    log: Path, url: str, timeout_s: float = 20.0, logs: Path | None = None
-) -> subprocess.Popen:
-    """Starts lcm-logger on `url` (a large receive buffer) writing `log`; returns once a probe
-    message published here has reached the log (the logger is subscribed and writing). Its own
-    output goes to `logs`/lcm-logger.log (default: the log's directory)."""
-    import lcm
-
-    own = (logs or log.parent) / "lcm-logger.log"
-
-    sep = "&" if "?" in url else "?"
-    p = subprocess.Popen(
-        [
-            str(lcm_tool("lcm-logger")),
-            "-q",
-            "-f",
-            "--flush-interval=20",
-            f"--lcm-url={url}{sep}recv_buf_size={LOGGER_RCVBUF}",
-            str(log),
-        ],
-        stdout=own.open("w"),
-        stderr=subprocess.STDOUT,
-    )
-    try:
-        probe = lcm.LCM(url)
-    except (RuntimeError, OSError) as e:
-        _stop(p)
-        raise RigError(
-            f"cannot open LCM at {url} ({e}): is there a multicast route? "
-            "(tools/vm/hil-env.sh adds one on lo)"
-        ) from e
-    deadline = time.monotonic() + timeout_s
-    while not (log.exists() and log.stat().st_size > 0):
-        if p.poll() is not None:
-            text = own.read_text().strip()
-            raise RigError(f"lcm-logger exited ({p.returncode}): {text}")
-        if time.monotonic() > deadline:
-            _stop(p)
-            raise RigError(f"lcm-logger wrote nothing to {log} within {timeout_s} s")
-        probe.publish(LOGGER_PROBE, b"")
-        time.sleep(0.05)
-    return p
-
-
-def _settle(log: Path, quiet_s: float = 0.6, timeout_s: float = 15.0) -> None:
-    """Waits until lcm-logger has written what it received: the log stops growing."""
-    deadline = time.monotonic() + timeout_s
-    size, since = -1, time.monotonic()
-    while time.monotonic() < deadline:
-        now_size = log.stat().st_size if log.exists() else 0
-        if now_size != size:
-            size, since = now_size, time.monotonic()
-        elif time.monotonic() - since >= quiet_s:
-            return
-        time.sleep(0.1)
-
-
-def bridge_fifo_priority(rig_file: Path | None = None) -> int:
-    """The fault bridge's SCHED_FIFO priority: one above the controller's (`rig_file`'s, or
-    config/rig.toml's), 0 where the controller runs without one. The bridge is the wire: below
-    the controller, a controller woken by the first of two frames the bridge sends back to back
-    (a duplicate) preempts it on their CPU, runs its cycle and sends the next SYNC before the
-    second (in catalog case 10 such a reordered duplicate made a false reaction)."""
-    try:
-        prio = int(rig_settings(rig_file)["resolved"]["controller"]["fifo_priority"])
-    except ValueError:
-        return 0  # the controller refuses a broken file with its line; the bridge need not
-    return min(99, prio + 1) if prio > 0 else 0
-
-
-def start_faultbridge(
-    out: Path, url: str, rules: Path, rig_file: Path | None = None
-) -> subprocess.Popen:
-    """Starts stewart-faultbridge between vcan0 (the controller) and vcan1 (the plant) with
-    `rules`, publishing its injections on `url`, above the controller's priority
-    (bridge_fifo_priority); returns once both sockets are open."""
-    if not Path(f"/sys/class/net/{PLANT_IFACE}").exists():
-        raise RigError(f"--faults needs a second interface {PLANT_IFACE} (tools/vm/hil-env.sh)")
-    ready = out / "faultbridge.ready"
-    ready.unlink(missing_ok=True)
-    err = out / "faultbridge.log"
-    cmd = [
-        str(binary("stewart-faultbridge")),
-        "--controller-can",
-        IFACE,
-        "--plant-can",
-        PLANT_IFACE,
-    ]
-    cmd += ["--faults", str(rules), "--lcm", url, "--ready-file", str(ready)]
-    cmd += ["--fifo-priority", str(bridge_fifo_priority(rig_file))]
-    p = subprocess.Popen(cmd, stdout=(out / "faultbridge.json").open("w"), stderr=err.open("w"))
-    _wait_for_file(ready, p, "stewart-faultbridge", err)
-    return p
-
-
-def _wait_for_file(ready: Path, p: subprocess.Popen, name: str, err: Path) -> None:
-    deadline = time.monotonic() + 20.0
-    while not ready.exists():
-        if p.poll() is not None:
-            raise RigError(f"{name} exited ({p.returncode}): {err.read_text().strip()}")
-        if time.monotonic() > deadline:
-            _stop(p)
-            raise RigError(f"{name} did not start within 20 s: {err.read_text()}")
-        time.sleep(0.05)
-    ready.unlink()  # a signal between two processes, nothing a run folder keeps
 
 
 def _run_in_netns(o: RunOptions) -> int:
@@ -483,18 +254,6 @@ def _configure_only(o: RunOptions, iface: str) -> int:
     sys.stdout.write(r.stdout)
     sys.stderr.write(r.stderr)
     return r.returncode
-
-
-def _start_plant(
-    out: Path, iface: str, clock: str, url: str | None, config: list[str], scenario: Path | None
-) -> subprocess.Popen:
-    plant_err = out / "plant.log"
-    cmd = [str(binary("stewart-plant")), "--can", iface, "--clock", clock]
-    cmd += ["--lcm", url] if url else []
-    cmd += config + (["--scenario", str(scenario)] if scenario else [])
-    plant = subprocess.Popen(cmd, stdout=(out / "plant.json").open("w"), stderr=plant_err.open("w"))
-    _wait_for(plant_err, "6 drives on", plant, "stewart-plant", 20.0)
-    return plant
 
 
 def _run_here(o: RunOptions, iface: str = IFACE) -> int:

@@ -15,14 +15,8 @@ from stewart_hil.paths import (
     binary,
     write_rig_variant,
 )
-from stewart_hil.rig.run import (
-    _settle,
-    _stop,
-    _wait_for,
-    lockstep_pace_args,
-    start_faultbridge,
-    start_logger,
-)
+from stewart_hil.rig.guest import lockstep_pace_args
+from stewart_hil.rig.processes import _settle, _stop, _wait_for, start_faultbridge, start_logger
 
 from .bounds import CIRCLE_PERIOD_S, CIRCLE_RADIUS_M
 from .case import Case, Result

@@ -8,9 +8,7 @@ import numpy as np
 from stewart_hil.paths import (
     rig_settings,
 )
-from stewart_hil.rig.run import (
-    GUEST_RT_SLOW_PEER,
-)
+from stewart_hil.rig.guest import GUEST_RT_SLOW_PEER
 
 IFACE, PLANT_IFACE = "vcan0", "vcan1"
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
