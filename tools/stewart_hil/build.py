@@ -5,10 +5,11 @@ from __future__ import annotations
 import os
 import subprocess
 
+from stewart_hil.errors import HilError
 from stewart_hil.paths import PRESET_DIRS, ROOT
 
 
-class BuildError(RuntimeError):
+class BuildError(HilError):
     """CMake configure or build failed for a preset."""
 
 

@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from stewart_hil.errors import HilError
 from stewart_hil.paths import binary
 
 
-class ModelCommandError(RuntimeError):
+class ModelCommandError(HilError):
     """stewart-model refused its input or failed; carries its exit code and message."""
 
     def __init__(self, args: Sequence[str], returncode: int, stderr: str) -> None:

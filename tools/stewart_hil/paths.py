@@ -17,6 +17,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from stewart_hil.errors import HilError
+
 _PACKAGE = Path(__file__).resolve().parent
 _TREE = _PACKAGE.parents[1]
 # Run from a source tree (editable install or the clone's PYTHONPATH), or installed elsewhere.
@@ -34,11 +36,11 @@ MPL_CONFIG_DIR = ROOT / ".cache" / "matplotlib"
 PRESET_DIRS = {"default": "build", "asan": "build-asan", "release": "build-release"}
 
 
-class MissingBinaryError(RuntimeError):
+class MissingBinaryError(HilError):
     """A project executable is not where the build under test should have put it."""
 
 
-class MissingDependencyError(RuntimeError):
+class MissingDependencyError(HilError):
     """A Python package an optional part needs (an extra of pyproject.toml) is not installed."""
 
 

@@ -8,6 +8,7 @@ guest of `stewart-hil vm`, one boot for the whole tier. Counts come from JUnit X
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from stewart_hil.build import BuildError, build_preset
+from stewart_hil.commands.common import Adder
 from stewart_hil.paths import PRESET_DIRS, RESULTS_DIR, ROOT
 from stewart_hil.rig.netns import NetnsError, run_in_netns
 from stewart_hil.rig.vcan import kernel_has_can
@@ -233,3 +235,26 @@ def run_tests(presets: list[str], lint: bool, pytest_args: list[str], hil: bool 
     skipped = f", {tally.skipped} skipped" if tally.skipped else ""
     print(f"summary: {tally.passed} passed, {tally.failed} failed{skipped}")
     return 1 if tally.failures or tally.failed else 0
+
+
+def register(add: Adder) -> argparse.ArgumentParser:
+    """The subcommand's parser, its options and defaults."""
+    p = add("test", help="every test tier with one summary")
+    p.add_argument("--quick", action="store_true", help="default preset only, no ASan build")
+    p.add_argument("--preset", action="append", help="run only this preset (repeatable)")
+    p.add_argument("--no-lint", action="store_true", help="skip ruff and clang-format")
+    p.add_argument("--no-hil", action="store_true", help="skip the HIL tier (never in CI)")
+    p.add_argument("pytest_args", nargs="*", help="extra pytest arguments (after --)")
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Runs `stewart-hil test`; the exit code."""
+    presets = args.preset or (["default"] if args.quick else ["default", "asan"])
+    if args.no_hil and os.environ.get("CI") == "true":
+        print("stewart-hil: error: --no-hil is refused in CI", file=sys.stderr)
+        return 2
+    return run_tests(
+        presets, lint=not args.no_lint, pytest_args=args.pytest_args, hil=not args.no_hil
+    )

@@ -18,6 +18,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from stewart_hil.errors import HilError
 from stewart_hil.paths import run_sil_variant
 
 # Each effect and the rig-file keys that switch it off (values as TOML text).
@@ -55,7 +56,7 @@ class Line:
         return math.sqrt(max(0.0, nominal_m**2 - self.rms_m**2))
 
 
-class BudgetError(RuntimeError):
+class BudgetError(HilError):
     """A budget run that failed or reacted; says which variant and why."""
 
 

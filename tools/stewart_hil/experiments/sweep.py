@@ -24,6 +24,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from stewart_hil.errors import HilError
 from stewart_hil.paths import (
     CONFIG_DIR,
     RESULTS_DIR,
@@ -49,7 +50,7 @@ RESULT_COLUMNS = (
 )
 
 
-class SweepError(RuntimeError):
+class SweepError(HilError):
     """A sweep that cannot run as asked; says which parameter or run and why."""
 
 

@@ -12,6 +12,7 @@ import struct
 from functools import lru_cache
 from typing import Any
 
+from stewart_hil.errors import HilError
 from stewart_hil.paths import CAN_PROTOCOL_DIR
 
 DBC_PATH = CAN_PROTOCOL_DIR / "stewart.dbc"
@@ -35,7 +36,7 @@ _PDO_LIKE: dict[str, tuple[int, int, str, dict[str, str]]] = {
 _SDO_KINDS = ("download", "upload", "upload_reply", "download_ack", "abort")
 
 
-class CodecError(ValueError):
+class CodecError(HilError, ValueError):
     """A frame that is not the rig's, or a field out of range; `error` is the vectors' name."""
 
     def __init__(self, error: str, detail: str = "") -> None:

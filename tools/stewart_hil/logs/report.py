@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stewart_hil.errors import HilError
 from stewart_hil.logs import canlog
 from stewart_hil.paths import import_lcm_types, require
 from stewart_hil.paths import other_version as is_other_version
@@ -39,7 +40,7 @@ FAULTS = (
 )
 
 
-class LogError(RuntimeError):
+class LogError(HilError):
     """A log that cannot be read at all (missing, not an LCM log, neither telemetry nor frames)."""
 
 

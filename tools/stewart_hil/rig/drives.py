@@ -17,11 +17,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from stewart_hil.errors import HilError
 from stewart_hil.paths import binary, rig_settings
 from stewart_hil.rig.interface import check_interface
 
 
-class DrivesError(RuntimeError):
+class DrivesError(HilError):
     """A bring-up command that cannot run: names the file, interface or node, and why."""
 
 

@@ -13,8 +13,10 @@ import shutil
 import subprocess
 from dataclasses import dataclass
 
+from stewart_hil.errors import HilError
 
-class InterfaceError(RuntimeError):
+
+class InterfaceError(HilError):
     """The interface cannot carry the rig's bus: says which one and why (exit code 2)."""
 
 

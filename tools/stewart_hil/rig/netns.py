@@ -6,10 +6,11 @@ from __future__ import annotations
 import os
 import subprocess
 
+from stewart_hil.errors import HilError
 from stewart_hil.rig.vm import HIL_ENV
 
 
-class NetnsError(RuntimeError):
+class NetnsError(HilError):
     """The namespace could not be created (rights, iproute2)."""
 
 

@@ -8,6 +8,7 @@ import subprocess
 import time
 from pathlib import Path
 
+from stewart_hil.errors import HilError
 from stewart_hil.paths import (
     binary,
     rig_settings,
@@ -26,7 +27,7 @@ LOGGER_PROBE = "STEWART_LOGGER_PROBE"  # published until the logger has written 
 # runs with it (with GUEST_RT a healthy catalog case reacted to late TPDOs in 1 of 20 runs).
 
 
-class RigError(RuntimeError):
+class RigError(HilError):
     """A rig run that could not start or did not finish; says which process and why."""
 
 

@@ -8,8 +8,10 @@ import socket
 import subprocess
 from pathlib import Path
 
+from stewart_hil.errors import HilError
 
-class VcanError(RuntimeError):
+
+class VcanError(HilError):
     """A vcan interface could not be created or removed; the message says why."""
 
 

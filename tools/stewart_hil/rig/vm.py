@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from stewart_hil.errors import HilError
 from stewart_hil.paths import MPL_CONFIG_DIR, ROOT, warm_mpl_cache
 from stewart_hil.rig import progress
 
@@ -33,7 +34,7 @@ KVM_PROBE_CACHE = (
 )
 
 
-class VmError(RuntimeError):
+class VmError(HilError):
     """The guest could not be started (missing kernel or virtme-ng) or did not boot."""
 
 
