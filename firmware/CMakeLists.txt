@@ -25,7 +25,7 @@ target_link_libraries(stewart_master PUBLIC stewart::can_codec PRIVATE stewart::
 add_library(stewart_rt linux/src/realtime.cpp linux/src/clocks.cpp)
 add_library(stewart::rt ALIAS stewart_rt)
 target_include_directories(stewart_rt PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
-target_link_libraries(stewart_rt PUBLIC stewart::control PRIVATE stewart::warnings)
+target_link_libraries(stewart_rt PUBLIC stewart::control stewart::cli PRIVATE stewart::warnings)
 add_library(stewart_alloc_counter OBJECT linux/src/alloc_counter.cpp)
 add_library(stewart::alloc_counter ALIAS stewart_alloc_counter)
 target_include_directories(stewart_alloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
@@ -42,7 +42,7 @@ target_link_libraries(stewart_controller_core PUBLIC stewart::master stewart::co
 
 # stewart-controller: the process (SocketCAN, clocks, real-time set-up, telemetry thread, LCM).
 find_package(Threads REQUIRED)
-add_executable(stewart_controller_main linux/src/controller_main.cpp)
+add_executable(stewart_controller_main linux/src/controller_main.cpp linux/src/telemetry_writer.cpp)
 add_executable(stewart::controller ALIAS stewart_controller_main)
 set_target_properties(stewart_controller_main PROPERTIES OUTPUT_NAME stewart-controller)
 target_include_directories(stewart_controller_main PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)

@@ -2,6 +2,7 @@
 #include <cstdio>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <stdexcept>
 #include <string>
 
 #include "stewart/can/busload.hpp"
@@ -34,34 +35,31 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   stewart::cli::parse(app, argc, argv);
   in.heartbeat_period_s = heartbeat_ms / 1000.0;
-  return stewart::cli::guarded(
-      "stewart-busload",
-      [&] {
-        const auto b = stewart::can::busLoad(in);
-        const nlohmann::ordered_json j = {
-            {"drives", in.drives},
-            {"rate_hz", in.rate_hz},
-            {"fd", in.fd},
-            {"nominal_bps", in.nominal_bps},
-            {"data_bps", in.data_bps},
-            {"tpdo2", in.tpdo2},
-            {"tpdo2_every", in.tpdo2_every},
-            {"sync_us", b.sync_s * 1e6},
-            {"rpdo1_us", b.rpdo1_s * 1e6},
-            {"tpdo1_us", b.tpdo1_s * 1e6},
-            {"tpdo2_us", b.tpdo2_s * 1e6},
-            {"heartbeat_us", b.heartbeat_s * 1e6},
-            {"cycle_us", b.cycle_s * 1e6},
-            {"cycle_bits", b.cycle_bits},
-            {"load_percent", 100 * b.load},
-            {"heartbeat_load_percent", 100 * b.heartbeat_load},
-            {"ceiling_percent", ceiling_percent},
-            {"fits", b.load * 100 <= ceiling_percent},
-            {"max_rate_hz", b.maxRateHz(ceiling_percent / 100)},
-            {"summary", stewart::can::describe(in, b)},
-        };
-        std::cout << j.dump() << '\n';
-        return 0;
-      },
-      2);
+  return stewart::cli::guarded<std::invalid_argument>("stewart-busload", [&] {
+    const auto b = stewart::can::busLoad(in);
+    const nlohmann::ordered_json j = {
+        {"drives", in.drives},
+        {"rate_hz", in.rate_hz},
+        {"fd", in.fd},
+        {"nominal_bps", in.nominal_bps},
+        {"data_bps", in.data_bps},
+        {"tpdo2", in.tpdo2},
+        {"tpdo2_every", in.tpdo2_every},
+        {"sync_us", b.sync_s * 1e6},
+        {"rpdo1_us", b.rpdo1_s * 1e6},
+        {"tpdo1_us", b.tpdo1_s * 1e6},
+        {"tpdo2_us", b.tpdo2_s * 1e6},
+        {"heartbeat_us", b.heartbeat_s * 1e6},
+        {"cycle_us", b.cycle_s * 1e6},
+        {"cycle_bits", b.cycle_bits},
+        {"load_percent", 100 * b.load},
+        {"heartbeat_load_percent", 100 * b.heartbeat_load},
+        {"ceiling_percent", ceiling_percent},
+        {"fits", b.load * 100 <= ceiling_percent},
+        {"max_rate_hz", b.maxRateHz(ceiling_percent / 100)},
+        {"summary", stewart::can::describe(in, b)},
+    };
+    std::cout << j.dump() << '\n';
+    return 0;
+  });
 }

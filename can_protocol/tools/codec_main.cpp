@@ -176,7 +176,9 @@ int decodeCmd(const DecodeArgs& a) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int mainBody(int argc, char** argv) {
   CLI::App app{"The rig's C++ codec as a command: frames as JSON, for checking other codecs.",
                "stewart-can-codec"};
   stewart::cli::conventions(app,
@@ -196,4 +198,10 @@ int main(int argc, char** argv) {
   dec->add_flag("--ext", d.ext, "a 29-bit identifier");
   stewart::cli::parse(app, argc, argv);
   return enc->parsed() ? encodeCmd(kind, fields) : decodeCmd(d);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return stewart::cli::guarded<>("stewart-can-codec", [&] { return mainBody(argc, argv); });
 }

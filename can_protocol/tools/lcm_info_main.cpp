@@ -41,7 +41,9 @@ stewart_lcm::can_frame_t sampleFrame() {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int mainBody(int argc, char** argv) {
   CLI::App app{
       "The LCM types' hashes and a sample encoding of each, as JSON (checked against the "
       "Python encoding by test_lcm_types.py).",
@@ -84,4 +86,10 @@ int main(int argc, char** argv) {
   };
   std::cout << j.dump() << '\n';
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return stewart::cli::guarded<>("stewart-lcm-info", [&] { return mainBody(argc, argv); });
 }

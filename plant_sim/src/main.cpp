@@ -18,6 +18,7 @@
 
 #include "stewart/can/socketcan.hpp"
 #include "stewart/cli/cli.hpp"
+#include "stewart/cli/process.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/plant/bus_timing.hpp"
 #include "stewart/plant/loop_stats.hpp"
@@ -33,12 +34,6 @@ void onSignal(int) {
   g_stop = 1;
 }
 
-std::int64_t nowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
-
 /// CLOCK_REALTIME minus CLOCK_MONOTONIC [ns], from the tightest of 8 MONOTONIC-REALTIME-
 /// MONOTONIC reads. A clock read in the TCG guest can wait milliseconds (its clocksource is an
 /// emulated device): aging each frame's stamp by a REALTIME read of its own made a SYNC's
@@ -47,13 +42,12 @@ std::int64_t nowNs() {
 std::int64_t realtimeOffsetNs() {
   std::int64_t best_gap = INT64_MAX, offset = 0;
   for (int k = 0; k < 8; ++k) {
-    const std::int64_t m0 = nowNs();
-    timespec rt{};
-    clock_gettime(CLOCK_REALTIME, &rt);
-    const std::int64_t m1 = nowNs();
+    const std::int64_t m0 = cli::monotonicNs();
+    const std::int64_t rt = cli::clockNs(CLOCK_REALTIME);
+    const std::int64_t m1 = cli::monotonicNs();
     if (m1 - m0 < best_gap) {
       best_gap = m1 - m0;
-      offset = static_cast<std::int64_t>(rt.tv_sec) * 1'000'000'000 + rt.tv_nsec - (m0 + m1) / 2;
+      offset = rt - (m0 + m1) / 2;
     }
   }
   return offset;
@@ -131,7 +125,7 @@ int dumpOd() {
 void publish(lcm::LCM& lc, plant::Plant& p, std::int64_t seq) {
   const plant::Truth t = p.truth();
   stewart_lcm::plant_truth_t m{};
-  m.utime = nowNs() / 1000;
+  m.utime = cli::monotonicNs() / 1000;
   m.seq = seq;
   m.t_s = t.t_s;
   m.sync_utime = t.sync_arrival_ns / 1000;
@@ -284,21 +278,18 @@ int run(const Options& o) {
   so.rcvbuf_bytes = 1 << 20;
   can::SocketCanTransport bus(iface, so);
   std::optional<plant::BusTimedTransport> timed;
-  if (rig.plant.bus_timing) timed.emplace(bus, rig.bus, &nowNs);
+  if (rig.plant.bus_timing) timed.emplace(bus, rig.bus, &cli::monotonicNs);
   can::Transport& tx = timed ? static_cast<can::Transport&>(*timed) : bus;
 
   prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);  // ns-accurate sleeps for the bus timing
-  struct sigaction sa {};
-  sa.sa_handler = onSignal;
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
+  cli::onStopSignals(onSignal, cli::OnStop::kInterruptCalls);
 
   const bool lockstep = rig.plant.mode == config::PlantMode::kLockstep;
   plant::Plant p(rig, scenario, lockstep, tx);
-  const std::int64_t t0 = nowNs();
+  const std::int64_t t0 = cli::monotonicNs();
   if (timed) timed->setNow(t0);
   p.powerOn(t0);
-  if (timed) timed->pump(nowNs());
+  if (timed) timed->pump(cli::monotonicNs());
   std::fprintf(stderr, "stewart-plant: 6 drives on %s (%s%s), config %s%s%s\n", iface.c_str(),
                config::toString(rig.plant.mode), rig.plant.bus_timing ? ", bus timing" : "",
                o.config.c_str(), o.scenario.empty() ? "" : ", scenario ", o.scenario.c_str());
@@ -315,7 +306,7 @@ int run(const Options& o) {
   // guest a few times in 150 lockstep cycles), and a sample missing just before a reaction
   // would move its measured start a period back.
   // The clocks' offset, read again once a second (a clock set while the plant runs).
-  std::int64_t rt_offset_ns = realtimeOffsetNs(), rt_offset_read_ns = nowNs();
+  std::int64_t rt_offset_ns = realtimeOffsetNs(), rt_offset_read_ns = cli::monotonicNs();
   const auto handle = [&](const can::Frame& fr, std::int64_t t_ns) {
     if (t_ns - rt_offset_read_ns > 1'000'000'000) {
       rt_offset_ns = realtimeOffsetNs();
@@ -331,24 +322,25 @@ int run(const Options& o) {
   // bus. Its parts are timed to say what ran in the longest.
   plant::LoopStats loop;
   plant::PassParts parts;
-  std::int64_t pass_start_ns = nowNs();
+  std::int64_t pass_start_ns = cli::monotonicNs();
   std::uint64_t pass_substeps0 = p.stats().substeps;
   double pass_t0_s = p.time();
   // Each part of a pass ends where the next begins: one clock read per part (a read can be
   // slow in the guest).
   std::int64_t lap_ns = pass_start_ns;
   const auto lap = [&lap_ns](std::int64_t& sum_ns) {
-    const std::int64_t t = nowNs();
+    const std::int64_t t = cli::monotonicNs();
     sum_ns += t - lap_ns;
     lap_ns = t;
   };
   while (!g_stop) {
-    std::int64_t now = nowNs();
+    std::int64_t now = cli::monotonicNs();
     if (now >= end_ns) break;
     if (timed) {
       // Busy-wait for a release that is close: a sleep would wake up too late in a guest.
       lap_ns = now;
-      while (timed->nextRelease() - now < kSpinNs && timed->nextRelease() > now) now = nowNs();
+      while (timed->nextRelease() - now < kSpinNs && timed->nextRelease() > now)
+        now = cli::monotonicNs();
       timed->pump(now);
       lap(parts.release_ns);
     }
@@ -356,11 +348,11 @@ int run(const Options& o) {
     if (timed) deadline = std::min(deadline, timed->nextRelease() - kSpinNs);
     parts.substeps = p.stats().substeps - pass_substeps0;
     parts.physics_s = p.time() - pass_t0_s;
-    now = nowNs();
+    now = cli::monotonicNs();
     loop.record(now - pass_start_ns, parts);
     const std::int64_t wait = std::clamp<std::int64_t>(deadline - now, 0, kMaxWaitNs);
     can::ReceiveStatus st = bus.receive(f, std::chrono::nanoseconds(wait));
-    now = nowNs();
+    now = cli::monotonicNs();
     pass_start_ns = lap_ns = now;
     parts = {};
     pass_substeps0 = p.stats().substeps;
@@ -384,7 +376,7 @@ int run(const Options& o) {
       st = bus.receive(f, std::chrono::nanoseconds::zero());
       if (st != can::ReceiveStatus::kFrame) break;
       ++parts.frames;
-      now = nowNs();
+      now = cli::monotonicNs();
       if (timed) timed->setNow(now);
       if (!f.error) handle(f, now);
     }
@@ -409,16 +401,6 @@ int run(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    return run(parse(argc, argv));
-  } catch (const config::ConfigError& e) {
-    std::fprintf(stderr, "stewart-plant: error: %s\n", e.what());
-    return 2;
-  } catch (const can::TransportError& e) {
-    std::fprintf(stderr, "stewart-plant: error: %s\n", e.what());
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "stewart-plant: error: %s\n", e.what());
-    return 1;
-  }
+  return stewart::cli::guarded<stewart::config::ConfigError, stewart::can::TransportError>(
+      "stewart-plant", [&] { return run(parse(argc, argv)); });
 }

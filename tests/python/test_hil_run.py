@@ -47,7 +47,9 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
     assert printed["files"]["log"] == "rig.lcmlog" and printed["files"]["processes"] == "logs"
     assert set(printed["processes"]) == {"controller", "plant", "can2lcm"}, printed["processes"]
     assert not list(out.rglob("*.ready")) and all(f.stat().st_size for f in out.rglob("*.log"))
-    assert str(out) not in (out / "summary.md").read_text() + (out / "summary.json").read_text()
+    # (The command is the user's, as typed: its --out may name this folder.)
+    paths = {k: v for k, v in printed.items() if k != "provenance"}
+    assert str(out) not in (out / "summary.md").read_text() + json.dumps(paths)
     # Lockstep: the SYNC intervals are the loop's pace, never given as jitter.
     assert "sync_jitter_std_us" not in printed["bus"] and "sync_period_std_ms" not in printed
     assert "jitter std" not in report.summary_text(printed)

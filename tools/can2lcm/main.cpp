@@ -23,6 +23,7 @@
 #include "stewart/can/socketcan.hpp"
 #include "stewart/can2lcm/batcher.hpp"
 #include "stewart/cli/cli.hpp"
+#include "stewart/cli/process.hpp"
 #include "stewart/linux/spsc_ring.hpp"
 
 namespace {
@@ -32,12 +33,6 @@ using namespace stewart;
 std::atomic<int> g_signal{0};
 void onSignal(int sig) {
   g_signal.store(sig);
-}
-
-std::int64_t monoNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
 struct Options {
@@ -118,10 +113,11 @@ void readLoop(can::SocketCanTransport& bus, Ring& ring, ReaderState& st) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int mainBody(int argc, char** argv) {
   const Options o = parse(argc, argv);
-  std::signal(SIGINT, onSignal);
-  std::signal(SIGTERM, onSignal);
+  cli::onStopSignals(onSignal, cli::OnStop::kRestartCalls);
 
   std::unique_ptr<can::SocketCanTransport> bus;
   try {
@@ -173,7 +169,7 @@ int main(int argc, char** argv) {
                o.iface.c_str(), o.url.c_str(), o.batch.channel.c_str(), o.batch.max_frames,
                static_cast<double>(o.batch.max_age_ns) / 1e6);
 
-  const std::int64_t t0 = monoNs();
+  const std::int64_t t0 = cli::monotonicNs();
   const std::int64_t end_ns =
       o.wall_limit_s > 0 ? t0 + static_cast<std::int64_t>(o.wall_limit_s * 1e9) : INT64_MAX;
   can::Frame f;
@@ -185,22 +181,22 @@ int main(int argc, char** argv) {
       ++frames_in;
       batcher->setDrops(st.kernel_drops.load(std::memory_order_relaxed),
                         static_cast<std::int64_t>(ring->dropped()));
-      batcher->add(f, monoNs());
+      batcher->add(f, cli::monotonicNs());
     }
     return any;
   };
   while (g_signal.load() == 0 && st.error.load(std::memory_order_acquire) == 0 &&
-         monoNs() < end_ns) {
+         cli::monotonicNs() < end_ns) {
     if (!drain()) std::this_thread::sleep_for(std::chrono::microseconds(200));
-    batcher->flush(monoNs());
+    batcher->flush(cli::monotonicNs());
   }
   // Stop reading, then publish everything that was received.
   st.stop = true;
   reader.join();
   drain();
   batcher->setDrops(st.kernel_drops.load(), static_cast<std::int64_t>(ring->dropped()));
-  batcher->flush(monoNs(), true);
-  const double wall_s = static_cast<double>(monoNs() - t0) / 1e9;
+  batcher->flush(cli::monotonicNs(), true);
+  const double wall_s = static_cast<double>(cli::monotonicNs() - t0) / 1e9;
   const int err = st.error.load(std::memory_order_acquire);
   if (err != 0)
     std::fprintf(stderr, "stewart-can2lcm: error: %s: %s\n", o.iface.c_str(),
@@ -222,4 +218,11 @@ int main(int argc, char** argv) {
             << std::endl;
   if (err != 0 || batcher->publishFailures() > 0) return 1;
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return stewart::cli::guarded<stewart::can::TransportError>("stewart-can2lcm",
+                                                             [&] { return mainBody(argc, argv); });
 }

@@ -25,6 +25,7 @@
 #include <string>
 
 #include "stewart/cli/cli.hpp"
+#include "stewart/cli/process.hpp"
 
 namespace {
 
@@ -34,10 +35,7 @@ void onSignal(int sig) {
 }
 
 std::uint32_t realtimeMicros() {
-  timespec ts{};
-  clock_gettime(CLOCK_REALTIME, &ts);
-  const auto us = static_cast<std::uint64_t>(ts.tv_sec) * 1'000'000u +
-                  static_cast<std::uint64_t>(ts.tv_nsec) / 1000u;
+  const auto us = static_cast<std::uint64_t>(stewart::cli::clockNs(CLOCK_REALTIME)) / 1000u;
   return static_cast<std::uint32_t>(us & 0xffffffffu);
 }
 
@@ -47,7 +45,9 @@ void put32(std::uint8_t* p, std::uint32_t v) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int mainBody(int argc, char** argv) {
   std::string iface;
   long frames = 10000, rate_hz = 500, per_cycle = 13, id_base = 0x100;
   CLI::App app{
@@ -100,8 +100,7 @@ int main(int argc, char** argv) {
 
   // Send only: an empty filter list receives nothing, so no receive queue fills up.
   setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, nullptr, 0);
-  std::signal(SIGINT, onSignal);
-  std::signal(SIGTERM, onSignal);
+  stewart::cli::onStopSignals(onSignal, stewart::cli::OnStop::kRestartCalls);
   const long period_ns = 1'000'000'000L / rate_hz;
   timespec deadline{};
   clock_gettime(CLOCK_MONOTONIC, &deadline);
@@ -168,4 +167,10 @@ int main(int argc, char** argv) {
       sent, cycles, skipped_slots, enobufs, rate_hz, per_cycle);
   if (g_signal != 0) return 128 + g_signal;
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return stewart::cli::guarded<>("stewart-can-pacer", [&] { return mainBody(argc, argv); });
 }

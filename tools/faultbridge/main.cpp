@@ -22,6 +22,7 @@
 
 #include "stewart/can/socketcan.hpp"
 #include "stewart/cli/cli.hpp"
+#include "stewart/cli/process.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/faultbridge/bridge.hpp"
 #include "stewart_lcm/fault_injection_t.hpp"
@@ -76,12 +77,6 @@ Options parse(int argc, char** argv) {
   return o;
 }
 
-std::int64_t clockNs(clockid_t c) {
-  timespec ts{};
-  clock_gettime(c, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
-
 /// Forwarding latency histogram: 1 us bins up to 100 ms, one overflow bin.
 struct Latency {
   std::vector<std::uint64_t> bins = std::vector<std::uint64_t>(100'001, 0);
@@ -105,10 +100,11 @@ struct Latency {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int mainBody(int argc, char** argv) {
   const Options o = parse(argc, argv);
-  std::signal(SIGINT, onSignal);
-  std::signal(SIGTERM, onSignal);
+  cli::onStopSignals(onSignal, cli::OnStop::kRestartCalls);
   config::FaultRules rules;
   if (!o.rules.empty()) {
     try {
@@ -174,15 +170,15 @@ int main(int argc, char** argv) {
                o.plant.c_str(), rules.rules.size(),
                o.rules.empty() ? "" : (" from " + o.rules).c_str());
   Latency lat;
-  const std::int64_t t_start = clockNs(CLOCK_MONOTONIC);
+  const std::int64_t t_start = cli::clockNs(CLOCK_MONOTONIC);
   const std::int64_t t_end =
       o.wall_limit_s > 0
-          ? clockNs(CLOCK_MONOTONIC) + static_cast<std::int64_t>(o.wall_limit_s * 1e9)
+          ? cli::clockNs(CLOCK_MONOTONIC) + static_cast<std::int64_t>(o.wall_limit_s * 1e9)
           : std::numeric_limits<std::int64_t>::max();
   std::array<pollfd, 2> fds{pollfd{ctrl->fd(), POLLIN, 0}, pollfd{plant->fd(), POLLIN, 0}};
   can::Frame f;
   while (g_signal.load() == 0) {
-    const std::int64_t now = clockNs(CLOCK_MONOTONIC);
+    const std::int64_t now = cli::clockNs(CLOCK_MONOTONIC);
     if (now >= t_end) break;
     const std::int64_t next = std::min(bridge.nextDeadline(), t_end);
     // To the nanosecond: the modelled bus ends a frame every 65-135 us at 1 Mbit/s.
@@ -198,12 +194,12 @@ int main(int argc, char** argv) {
       can::Transport& in = s == 0 ? static_cast<can::Transport&>(*ctrl) : *plant;
       while (in.receive(f, std::chrono::nanoseconds::zero()) == can::ReceiveStatus::kFrame) {
         bridge.onFrame(s == 0 ? faultbridge::Side::kController : faultbridge::Side::kPlant, f,
-                       clockNs(CLOCK_MONOTONIC));
+                       cli::clockNs(CLOCK_MONOTONIC));
         if (f.timestamp_ns > 0)
-          lat.add(static_cast<double>(clockNs(CLOCK_REALTIME) - f.timestamp_ns) / 1e3);
+          lat.add(static_cast<double>(cli::clockNs(CLOCK_REALTIME) - f.timestamp_ns) / 1e3);
       }
     }
-    bridge.poll(clockNs(CLOCK_MONOTONIC));
+    bridge.poll(cli::clockNs(CLOCK_MONOTONIC));
   }
   const faultbridge::BridgeStats& st = bridge.stats();
   const auto cs = ctrl->stats(), ps = plant->stats();
@@ -233,7 +229,7 @@ int main(int argc, char** argv) {
       {"rules", applied},
   };
   if (rules.bus_bitrate_bps > 0) {
-    const double elapsed_s = static_cast<double>(clockNs(CLOCK_MONOTONIC) - t_start) / 1e9;
+    const double elapsed_s = static_cast<double>(cli::clockNs(CLOCK_MONOTONIC) - t_start) / 1e9;
     j["bus"] = {{"bitrate_bps", rules.bus_bitrate_bps},
                 {"frames", st.bus_frames},
                 {"overflow", st.bus_overflow},
@@ -243,4 +239,11 @@ int main(int argc, char** argv) {
   }
   std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return stewart::cli::guarded<stewart::config::ConfigError, stewart::can::TransportError>(
+      "stewart-faultbridge", [&] { return mainBody(argc, argv); });
 }

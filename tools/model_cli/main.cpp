@@ -337,13 +337,6 @@ int run(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    return run(argc, argv);
-  } catch (const config::ConfigError& e) {
-    std::cerr << "stewart-model: error: " << e.what() << '\n';
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "stewart-model: error: " << e.what() << '\n';
-    return 1;
-  }
+  return stewart::cli::guarded<stewart::config::ConfigError>("stewart-model",
+                                                             [&] { return run(argc, argv); });
 }

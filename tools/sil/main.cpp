@@ -262,13 +262,6 @@ int run(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    return run(parse(argc, argv));
-  } catch (const config::ConfigError& e) {
-    std::fprintf(stderr, "stewart-sil: error: %s\n", e.what());
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "stewart-sil: error: %s\n", e.what());
-    return 1;
-  }
+  return stewart::cli::guarded<stewart::config::ConfigError>(
+      "stewart-sil", [&] { return run(parse(argc, argv)); });
 }

@@ -19,6 +19,7 @@
 #include <string>
 
 #include "stewart/cli/cli.hpp"
+#include "stewart/cli/process.hpp"
 
 namespace {
 
@@ -27,15 +28,11 @@ void onSignal(int) {
   g_stop = 1;
 }
 
-std::int64_t nowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
-
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int mainBody(int argc, char** argv) {
   int cpu = -1, priority = 0;
   long every = 0;
   double period_us = 0, stall_us = 0, wall_limit_s = 0, offset_us = 0;
@@ -81,13 +78,12 @@ int main(int argc, char** argv) {
                  std::strerror(errno));
     return 2;
   }
-  std::signal(SIGINT, onSignal);
-  std::signal(SIGTERM, onSignal);
+  stewart::cli::onStopSignals(onSignal, stewart::cli::OnStop::kRestartCalls);
 
   const auto step_ns = static_cast<std::int64_t>(period_us * 1e3) * every +
                        static_cast<std::int64_t>(offset_us * 1e3);
   const auto stall_ns = static_cast<std::int64_t>(stall_us * 1e3);
-  const std::int64_t t0 = nowNs();
+  const std::int64_t t0 = stewart::cli::monotonicNs();
   const std::int64_t end_ns =
       wall_limit_s > 0 ? t0 + static_cast<std::int64_t>(wall_limit_s * 1e9) : INT64_MAX;
   long stalls = 0;
@@ -96,16 +92,22 @@ int main(int argc, char** argv) {
     const timespec ts{static_cast<time_t>(next / 1'000'000'000),
                       static_cast<long>(next % 1'000'000'000)};
     if (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) continue;
-    const std::int64_t start = nowNs();
-    while (nowNs() - start < stall_ns) {
+    const std::int64_t start = stewart::cli::monotonicNs();
+    while (stewart::cli::monotonicNs() - start < stall_ns) {
     }
-    spun_ns += nowNs() - start;
+    spun_ns += stewart::cli::monotonicNs() - start;
     ++stalls;
     next += step_ns;
     // Never catch up: a late wake-up starts the next stall one step after this one.
-    while (next <= nowNs()) next += step_ns;
+    while (next <= stewart::cli::monotonicNs()) next += step_ns;
   }
   std::printf("{\"stalls\": %ld, \"spun_s\": %.6f, \"cpu\": %d, \"priority\": %d}\n", stalls,
               static_cast<double>(spun_ns) / 1e9, cpu, priority);
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return stewart::cli::guarded<>("stewart-stall", [&] { return mainBody(argc, argv); });
 }

@@ -43,7 +43,9 @@ int solve() {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int mainBody(int argc, char** argv) {
   CLI::App app{
       "Solves the CARE with the controller's solver for an N-state, M-input system read "
       "from stdin (A, B, Q, R row-major) and prints P as JSON; exit 1 if unsolvable.",
@@ -58,4 +60,10 @@ int main(int argc, char** argv) {
   if (n == "4" && m == "2") return solve<4, 2>();
   if (n == "6" && m == "3") return solve<6, 3>();
   stewart::cli::fail("stewart-care", "sizes N M must be one of 2 1, 3 1, 4 2, 6 3");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return stewart::cli::guarded<>("stewart-care", [&] { return mainBody(argc, argv); });
 }

@@ -6,12 +6,6 @@
 
 namespace stewart::linux_rt {
 
-std::int64_t monotonicNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
-
 WallClock::WallClock(std::int64_t period_ns, std::int64_t first_deadline_ns)
     : period_ns_(period_ns), t0_ns_(first_deadline_ns), next_ns_(first_deadline_ns) {}
 

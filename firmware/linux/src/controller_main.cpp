@@ -22,6 +22,7 @@
 #include "stewart/can/memory_bus.hpp"
 #include "stewart/can/socketcan.hpp"
 #include "stewart/cli/cli.hpp"
+#include "stewart/cli/process.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/control/welford.hpp"
 #include "stewart/controller/controller.hpp"
@@ -30,12 +31,15 @@
 #include "stewart/linux/clocks.hpp"
 #include "stewart/linux/realtime.hpp"
 #include "stewart/linux/spsc_ring.hpp"
-#include "stewart_lcm/controller_status_t.hpp"
+#include "telemetry_writer.hpp"
 
 namespace {
 
 using namespace stewart;
 using linux_rt::monotonicNs;
+using linux_rt::Ring;
+using linux_rt::Telemetry;
+using linux_rt::TelemetryWriter;
 
 volatile std::sig_atomic_t g_stop = 0, g_reset = 0;
 void onStop(int) {
@@ -183,125 +187,6 @@ nlohmann::ordered_json configuredJson(const master::Master& m, int n, bool nmt_s
           {"nmt", nmt_seen ? nmtName(d.nmt) : "unknown"},
           {"rows", rows}};
 }
-
-/// What crosses the ring: the cycle and the running statistics at that cycle.
-struct Telemetry {
-  controller::CycleRecord r;
-  double period_mean_s = 0, period_std_s = 0, exec_mean_s = 0, exec_std_s = 0;
-  char notice[160] = "";  ///< printed by the telemetry thread (e.g. a refused fault reset)
-};
-using Ring = linux_rt::SpscRing<Telemetry, 8192>;
-
-/// The telemetry thread: drains the ring into LCM and the CSV; the tick never waits for it.
-class TelemetryWriter {
- public:
-  /// progress_s > 0: a progress line every progress_s of wall time, of duration_s (0: open).
-  TelemetryWriter(Ring& ring, lcm::LCM* lc, std::FILE* csv, double progress_s, double duration_s)
-      : ring_(ring), lc_(lc), csv_(csv), progress_s_(progress_s), duration_s_(duration_s) {
-    thread_ = std::thread([this] { loop(); });
-  }
-  ~TelemetryWriter() { finish(); }
-  void finish() {
-    if (!thread_.joinable()) return;
-    done_.store(true, std::memory_order_release);
-    thread_.join();
-  }
-  std::int64_t published() const { return published_; }
-
- private:
-  void loop() {
-    Telemetry t;
-    for (;;) {
-      const bool done = done_.load(std::memory_order_acquire);
-      bool any = false;
-      while (ring_.pop(t)) {
-        any = true;
-        write(t);
-      }
-      if (done) break;
-      if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
-    if (csv_) std::fflush(csv_);
-  }
-  void write(const Telemetry& t) {
-    const controller::CycleRecord& r = t.r;
-    if (t.notice[0])
-      std::fprintf(stderr, "stewart-controller: cycle %lld: %s\n", static_cast<long long>(r.cycle),
-                   t.notice);
-    // Each change of the run state, once (e.g. "enabling -> running": the drives hold; a timing
-    // run starts its measurement there). Printed here, never from the tick.
-    if (r.state != last_state_) {
-      std::fprintf(stderr, "stewart-controller: cycle %lld: %s -> %s\n",
-                   static_cast<long long>(r.cycle), controller::toString(last_state_),
-                   controller::toString(r.state));
-      last_state_ = r.state;
-    }
-    if (progress_s_ > 0) progress(r);
-    if (csv_) controller::writeCsvRow(csv_, r);
-    if (!lc_) return;
-    stewart_lcm::controller_status_t m{};
-    m.utime = r.sync_ns / 1000;
-    m.seq = published_++;
-    m.cycle = r.cycle;
-    m.supervisor_state = r.state == controller::RunState::kReacting ? 2
-                         : r.state == controller::RunState::kFailed ? 3
-                                                                    : 0;
-    for (int i = 0; i < 6; ++i) {
-      const auto k = static_cast<std::size_t>(i);
-      m.pose_m_rad[i] = r.pose(i);
-      m.leg_length_m[i] = r.L_m(i);
-      m.leg_length_ref_m[i] = r.L_ref_m(i);
-      m.leg_velocity_m_s[i] = r.Ldot_est_m_s(i);
-      m.force_cmd_n[i] = r.force_N(i);
-      m.leg_length_pred_m[i] = r.L_pred_m(i);
-      m.force_per_mille[i] = r.force_per_mille[k];
-      m.statusword[i] = r.statusword[k];
-    }
-    m.fk_iterations = r.fk_iterations;
-    m.overruns = static_cast<std::int64_t>(r.overruns);
-    m.period_mean_s = t.period_mean_s;
-    m.period_std_s = t.period_std_s;
-    m.exec_mean_s = t.exec_mean_s;
-    m.exec_std_s = t.exec_std_s;
-    m.t_s = r.t_s;
-    m.run_state = static_cast<std::int8_t>(r.state);
-    m.faults = r.faults;
-    m.cause = r.cause;
-    m.tpdo_missing = r.tpdo_missing;
-    m.wakeup_latency_ns = r.wakeup_latency_ns;
-    m.tpdo_last_after_sync_ns = r.tpdo_last_after_sync_ns;
-    m.compute_ns = r.compute_ns;
-    m.heartbeat_lost = r.heartbeat_lost;
-    m.nmt_lost = r.nmt_lost;
-    m.tpdo_conflict = r.tpdo_conflict;
-    m.foreign_syncs = r.foreign_syncs;
-    for (std::size_t i = 0; i < r.bus_anomalies.size(); ++i)
-      m.bus_anomalies[i] = static_cast<std::int64_t>(r.bus_anomalies[i]);
-    lc_->publish("CONTROLLER_STATUS", &m);
-  }
-
-  /// "progress: cycle N, t X s of D s, STATE" when progress_s_ of wall time have passed.
-  void progress(const controller::CycleRecord& r) {
-    const auto now = std::chrono::steady_clock::now();
-    if (now - last_progress_ < std::chrono::duration<double>(progress_s_)) return;
-    last_progress_ = now;
-    char total[32] = "";
-    if (duration_s_ > 0) std::snprintf(total, sizeof total, " of %.6g s", duration_s_);
-    std::fprintf(stderr, "stewart-controller: progress: cycle %lld, t %.3f s%s, %s\n",
-                 static_cast<long long>(r.cycle), r.t_s < 0 ? 0.0 : r.t_s, total,
-                 controller::toString(r.state));
-  }
-
-  Ring& ring_;
-  lcm::LCM* lc_;
-  std::FILE* csv_;
-  double progress_s_, duration_s_;
-  std::chrono::steady_clock::time_point last_progress_{};
-  std::atomic<bool> done_{false};
-  std::int64_t published_ = 0;
-  controller::RunState last_state_ = controller::RunState::kBooting;
-  std::thread thread_;
-};
 
 /// Per-cycle timing figures, in constant memory (histograms of 10 us bins up to 100 ms).
 struct TimingStats {
@@ -473,10 +358,8 @@ int run(const Options& o) {
   so.rcvbuf_bytes = 1 << 20;
   can::SocketCanTransport bus(iface, so);
 
+  cli::onStopSignals(onStop, cli::OnStop::kInterruptCalls);
   struct sigaction sa {};
-  sa.sa_handler = onStop;
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
   sa.sa_handler = onReset;
   sigaction(SIGUSR1, &sa, nullptr);
   prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);
@@ -715,16 +598,6 @@ int run(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    return run(parse(argc, argv));
-  } catch (const config::ConfigError& e) {
-    std::fprintf(stderr, "stewart-controller: error: %s\n", e.what());
-    return 2;
-  } catch (const can::TransportError& e) {
-    std::fprintf(stderr, "stewart-controller: error: %s\n", e.what());
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "stewart-controller: error: %s\n", e.what());
-    return 1;
-  }
+  return stewart::cli::guarded<stewart::config::ConfigError, stewart::can::TransportError>(
+      "stewart-controller", [&] { return run(parse(argc, argv)); });
 }

@@ -145,14 +145,18 @@ inline void addRunFlags(CLI::App& app, const RunFlagTargets& t) {
   addSetFlag(app, t.set);
 }
 
-/// Runs `body` (a main() after parsing); an exception that escapes it is reported as
-/// "NAME: error: WHAT" with exit code `code` (1: a run-time failure; 2: bad input).
-inline int guarded(const std::string& name, const std::function<int()>& body, int code = 1) {
+/// Runs `body` (a main()'s work); an exception that escapes it is reported as one line
+/// "NAME: error: WHAT", with exit code 2 if it is one of `BadInput` (a broken rig file, an
+/// interface that cannot be opened: the user's input) and 1 otherwise (a run-time failure).
+/// Every main() of the project is `return guarded<...>(NAME, [&] { ... });`.
+template <typename... BadInput>
+int guarded(const std::string& name, const std::function<int()>& body) {
   try {
     return body();
   } catch (const std::exception& e) {
+    const bool input = (false || ... || (dynamic_cast<const BadInput*>(&e) != nullptr));
     std::fprintf(stderr, "%s: error: %s\n", name.c_str(), e.what());
-    return code;
+    return input ? 2 : 1;
   }
 }
 

@@ -9,11 +9,12 @@
 
 #include <cstdint>
 
+#include "stewart/cli/process.hpp"
 #include "stewart/control/cycle_clock.hpp"
 
 namespace stewart::linux_rt {
 
-std::int64_t monotonicNs();
+using cli::monotonicNs;  // CLOCK_MONOTONIC [ns], the one definition (stewart/cli/process.hpp)
 
 class WallClock final : public control::CycleClock {
  public:
