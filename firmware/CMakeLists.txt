@@ -14,7 +14,8 @@ target_link_libraries(stewart_care PRIVATE stewart::control stewart::cli nlohman
                                            stewart::warnings)
 
 # The CANopen master of the six drives (portable; on the transport interface).
-add_library(stewart_master core/src/master.cpp)
+add_library(stewart_master core/src/master.cpp core/src/master_nmt.cpp core/src/master_sdo.cpp
+                           core/src/master_pdo.cpp)
 add_library(stewart::master ALIAS stewart_master)
 target_include_directories(stewart_master PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/core/include>
                                          $<INSTALL_INTERFACE:include>)

@@ -159,6 +159,14 @@ class Master {
 
  private:
   void send(const can::Frame& f);
+  // The services' handlers of received frames (false: the frame does not decode).
+  bool onTpdo1(const can::Frame& f, std::int64_t now_ns);      // master_pdo.cpp
+  bool onEmcy(const can::Frame& f);                            // master_pdo.cpp
+  bool onHeartbeat(const can::Frame& f, std::int64_t now_ns);  // master_nmt.cpp
+  bool onSdoFrame(const can::Frame& f, std::int64_t now_ns);   // master_sdo.cpp
+  void pollBoot(std::int64_t now_ns);                          // master_nmt.cpp
+  void pollConfigure(std::int64_t now_ns);                     // master_sdo.cpp
+  void pollStarted(std::int64_t now_ns);                       // master_nmt.cpp
   void sendSdo(int i, std::int64_t now_ns);
   void onSdo(int i, const can::Sdo& r, std::int64_t now_ns);
   /// Drive `i`'s next SDO of the plan, or NMT start once every drive is done.
