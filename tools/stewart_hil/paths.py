@@ -44,6 +44,13 @@ class MissingDependencyError(HilError):
     """A Python package an optional part needs (an extra of pyproject.toml) is not installed."""
 
 
+def within(path: Path, base: Path) -> Path:
+    """`path` relative to `base` where it lies inside it (both resolved), else as given: how a
+    run folder names its files, and how a command shows a folder under the checkout."""
+    p, b = Path(path).resolve(), Path(base).resolve()
+    return p.relative_to(b) if p.is_relative_to(b) else Path(path)
+
+
 def require(module: str, extra: str) -> object:
     """`module` imported, or MissingDependencyError naming the extra that brings it."""
     import importlib

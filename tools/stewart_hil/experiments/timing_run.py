@@ -25,6 +25,7 @@ from stewart_hil.paths import (
     binary,
     require,
     use_mpl_config_dir,
+    within,
     write_rig_variant,
 )
 from stewart_hil.rig.guest import in_guest
@@ -561,6 +562,6 @@ def run_timing(
     ]
     (out / "timing.md").write_text("\n".join(md))
     (out / "points.json").write_text(json.dumps([_public(p) for p in points], indent=2) + "\n")
-    where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
+    where = within(out, ROOT)
     print(f"wrote {where}/timing.md, points.json and the histograms")
     return 0

@@ -18,7 +18,7 @@ import numpy as np
 
 from stewart_hil.errors import HilError
 from stewart_hil.logs import canlog
-from stewart_hil.paths import import_lcm_types, require
+from stewart_hil.paths import import_lcm_types, require, within
 from stewart_hil.paths import other_version as is_other_version
 
 RUN_STATES = ("booting", "enabling", "running", "reacting", "stopping", "stopped", "failed")
@@ -372,12 +372,6 @@ def summary_text(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def _relative(path: Path, base: Path) -> str:
-    """`path` relative to the run folder `base` where it lies inside it, else as given."""
-    p, b = Path(path).resolve(), Path(base).resolve()
-    return str(p.relative_to(b)) if p.is_relative_to(b) else str(path)
-
-
 def _plots(s: Series, out: Path) -> list[Path]:
     matplotlib = require("matplotlib", "plots")
 
@@ -527,8 +521,8 @@ def report(log: Path, out: Path | None = None, plots: bool = True, run: dict | N
     summary["provenance"] = (run or {}).get("provenance", {})
     summary["processes"] = (run or {}).get("processes", {})
     summary["files"] = {
-        "log": _relative(log, out),
-        **{k: _relative(Path(v), out) for k, v in (run or {}).get("files", {}).items()},
+        "log": str(within(log, out)),
+        **{k: str(within(Path(v), out)) for k, v in (run or {}).get("files", {}).items()},
     }
     summary["verdict_reasons"] = verdict(summary)
     summary["verdict"] = "problem" if summary["verdict_reasons"] else "ok"
@@ -537,7 +531,7 @@ def report(log: Path, out: Path | None = None, plots: bool = True, run: dict | N
     pngs = _plots(s, out) if s.has_telemetry and plots else []
     if cycles is not None and plots:
         pngs += canlog.plots(cycles, out, lockstep=s.lockstep)
-    md = ["# Rig run", "", f"Log: `{_relative(log, out)}`", "", "```", summary_text(summary)]
+    md = ["# Rig run", "", f"Log: `{within(log, out)}`", "", "```", summary_text(summary)]
     md += ["```", ""]
     md += _table(summary)
     md += [f"![{p.stem}]({p.name})" for p in pngs]

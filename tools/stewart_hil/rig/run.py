@@ -25,6 +25,7 @@ from stewart_hil.paths import (
     binary,
     rig_settings,
     use_mpl_config_dir,
+    within,
     write_rig_variant,
 )
 from stewart_hil.rig import progress
@@ -386,6 +387,6 @@ def finish(out: Path, faults: bool, animate_s: float | None = None, plots: bool 
         print(
             f"animation of the first {animate_s:g} s: {path.name} ({time.monotonic() - t0:.0f} s)"
         )
-    where = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
+    where = within(out, ROOT)
     print(f"log, CSV, summary{' and plots' if plots else ' (no plots: --no-plots)'}: {where}")
     return 0
