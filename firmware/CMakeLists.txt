@@ -32,9 +32,10 @@ add_library(stewart::alloc_counter ALIAS stewart_alloc_counter)
 target_include_directories(stewart_alloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
 target_link_libraries(stewart_alloc_counter PRIVATE stewart::warnings)
 
-# The controller application (portable): master + enable sequence + CTC + supervisor, per cycle.
+# The controller application (portable): master + TPDO intake + enable sequence + CTC +
+# supervisor, per cycle.
 # stewart-controller (linux/) and stewart-sil (tools/sil) both run it.
-add_library(stewart_controller_core core/src/controller.cpp core/src/run_io.cpp)
+add_library(stewart_controller_core core/src/controller.cpp core/src/tpdo_intake.cpp core/src/run_io.cpp)
 add_library(stewart::controller_core ALIAS stewart_controller_core)
 target_include_directories(stewart_controller_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/core/include>
                                          $<INSTALL_INTERFACE:include>)

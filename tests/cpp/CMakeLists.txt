@@ -50,6 +50,12 @@ target_link_libraries(master_test PRIVATE stewart::master stewart::drive stewart
                                           GTest::gtest_main stewart::warnings)
 gtest_discover_tests(master_test DISCOVERY_TIMEOUT 60)
 
+# The controller's TPDO1 intake alone: its frames are made up, not sent by drives.
+add_executable(tpdo_intake_test tpdo_intake_test.cpp)
+target_link_libraries(tpdo_intake_test PRIVATE stewart::controller_core GTest::gtest_main
+                                               stewart::warnings)
+gtest_discover_tests(tpdo_intake_test DISCOVERY_TIMEOUT 60)
+
 add_executable(supervisor_test supervisor_test.cpp)
 target_link_libraries(supervisor_test PRIVATE stewart::control GTest::gtest_main stewart::warnings)
 gtest_discover_tests(supervisor_test DISCOVERY_TIMEOUT 60)

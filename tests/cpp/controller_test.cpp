@@ -247,7 +247,7 @@ TEST(Controller, MoreTpdo1sThanSyncsFromANodeReactAfterTheConfiguredCycles) {
   Rig rg(rig());
   runClean(rg, 50);
   const auto forge = [&rg] {
-    const master::DriveView& d = rg.ctl().master().drive(2);
+    const TpdoNode& d = rg.ctl().tpdoIntake().node(2);
     rg.ctl().onFrame(*can::encode(can::Tpdo1{2, d.statusword, d.position + 5000}), rg.sim->now());
   };
   forge();
@@ -273,7 +273,7 @@ TEST(Controller, AnOldMissDoesNotHideAForgedTpdo1) {
   }
   ASSERT_EQ(missed, 1);
   const auto forge = [&rg] {
-    const master::DriveView& d = rg.ctl().master().drive(2);
+    const TpdoNode& d = rg.ctl().tpdoIntake().node(2);
     rg.ctl().onFrame(*can::encode(can::Tpdo1{2, d.statusword, d.position + 5000}), rg.sim->now());
   };
   forge();
@@ -290,13 +290,13 @@ TEST(Controller, ALateTpdo1MakesUpForItsMissAndIsNoConflict) {
   for (int k = 0; k < 300; ++k) {
     const CycleRecord& c = rg.cycle();
     if (c.tpdo_missing & 0x08) {
-      const master::DriveView& d = rg.ctl().master().drive(4);
+      const TpdoNode& d = rg.ctl().tpdoIntake().node(4);
       rg.ctl().onFrame(*can::encode(can::Tpdo1{4, d.statusword, d.position}), rg.sim->now());
     }
     ASSERT_EQ(c.tpdo_conflict, 0) << c.cycle;
     ASSERT_NE(c.state, RunState::kReacting) << c.cycle;
   }
-  EXPECT_EQ(rg.ctl().master().drive(4).tpdo_frames, rg.ctl().master().drive(3).tpdo_frames);
+  EXPECT_EQ(rg.ctl().tpdoIntake().node(4).frames, rg.ctl().tpdoIntake().node(3).frames);
 }
 
 /// Rest pads `below_m` under the lowest platform joint at home, so a quick stop ends close to home.

@@ -1,13 +1,15 @@
 // The CANopen master core against the plant's emulated drives on the in-memory bus (a test may
 // link both; firmware itself never links plant_sim): boot, SDO configuration verified by
 // read-back, NMT start, the enable sequence over RPDO1, the SYNC counter, a missing drive, a
-// read-back mismatch refused with node, object and both values, and a lost drive heartbeat. The
+// read-back mismatch refused with node, object and both values, a lost drive heartbeat, and the
+// anomalies the master counts. The
 // drives power on with the predefined connection set (PDO1-4 valid, event-driven), so the PDO
 // configuration must follow the CiA 301 procedure or they refuse it.
 #include "stewart/master/master.hpp"
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <functional>
 #include <memory>
 #include <string>
@@ -58,7 +60,10 @@ class Bus : public ::testing::Test {
         moved = true;
         if (rewrite_) rewrite_(f);
         to_master_.push_back(f);
-        master_.onFrame(f, now_);
+        if (const auto t = master_.onFrame(f, now_)) {
+          tpdo_[t->node - 1u] = *t;
+          tpdo_in_ |= 1u << (t->node - 1u);
+        }
       }
     }
   }
@@ -79,16 +84,20 @@ class Bus : public ::testing::Test {
   /// One 2 ms cycle: SYNC, the drives sample and answer, RPDOs from enableStep().
   void cycle(bool enable = true) {
     step(2 * kMs);
-    master_.sendSync(now_);
+    master_.sendSync();
+    tpdo_in_ = 0;
     pump();
     for (auto& d : drives_) d->onSync(master_.syncCounter(), now_, drive::Sample{2'000'000, 0, 0});
     pump();
     std::array<std::uint16_t, kDrives> cw{};
     for (int n = 1; n <= kDrives; ++n)
-      cw[static_cast<std::size_t>(n - 1)] = enable ? enableStep(master_.drive(n).statusword) : 0;
+      cw[static_cast<std::size_t>(n - 1)] = enable ? enableStep(tpdo(n).statusword) : 0;
     master_.sendRpdos(cw, {});
     pump();
   }
+
+  /// Node n's last TPDO1 as the master handed it on (onFrame).
+  const can::Tpdo1& tpdo(int n) const { return tpdo_[static_cast<std::size_t>(n - 1)]; }
 
   can::MemoryBus bus_;
   can::MemoryEndpoint& master_ep_;
@@ -97,6 +106,8 @@ class Bus : public ::testing::Test {
   std::vector<std::unique_ptr<drive::Drive>> drives_;
   std::function<void(can::Frame&)> rewrite_;       ///< edits frames on their way to the master
   std::vector<can::Frame> to_drives_, to_master_;  ///< every frame on the bus, by direction
+  std::array<can::Tpdo1, kDrives> tpdo_{};
+  unsigned tpdo_in_ = 0;  ///< bit n-1: node n's TPDO1 handed on since the last SYNC
   std::int64_t now_ = 5'000 * kMs;
 };
 
@@ -128,16 +139,16 @@ TEST_F(Bus, EnableSequenceOverRpdoAndTheSyncCounter) {
   bootToStarted();
   for (int k = 0; k < 5; ++k) cycle();
   for (int n = 1; n <= kDrives; ++n) {
-    EXPECT_EQ(can::cia402::stateOf(master_.drive(n).statusword),
-              can::cia402::State::kOperationEnabled)
+    EXPECT_EQ(can::cia402::stateOf(tpdo(n).statusword), can::cia402::State::kOperationEnabled)
         << "node " << n;
-    EXPECT_EQ(master_.drive(n).position, 2'000'000);
+    EXPECT_EQ(tpdo(n).position, 2'000'000);
+    EXPECT_TRUE(master_.drive(n).operational_seen) << "node " << n;
   }
-  EXPECT_TRUE(master_.allTpdosIn());
+  EXPECT_EQ(tpdo_in_, 0x3Fu) << "every drive's TPDO1 of the cycle handed on";
+  const std::uint64_t tpdos = master_.counters().tpdos;
   for (int k = 0; k < 240; ++k) cycle();
   EXPECT_EQ(master_.syncCounter(), 5) << "245 SYNCs: the counter wrapped from 240 to 1";
-  EXPECT_EQ(master_.counters().duplicate_tpdos, 0u);
-  EXPECT_EQ(master_.counters().conflicting_tpdos, 0u);
+  EXPECT_EQ(master_.counters().tpdos, tpdos + 240u * kDrives) << "one TPDO1 per drive and SYNC";
   // The drives consumed the master's heartbeat all along: no connection abort.
   for (auto& d : drives_) EXPECT_EQ(d->counters().heartbeat_timeouts, 0u);
 }
@@ -305,69 +316,9 @@ TEST_F(Bus, ALostDriveHeartbeatIsSeenAfterTheConsumerTimeNotBefore) {
   EXPECT_FALSE(master_.drive(2).heartbeat_lost);
 }
 
-// What a third node on the bus can do to the master (issue: a fault bridge's catalog): every
-// anomaly is counted, and the ones that are faults are flagged for the supervisor.
-TEST_F(Bus, ASecondTpdo1InACycleIsCountedAsDuplicateOrConflictTheNewestCounts) {
-  bootToStarted();
-  for (int k = 0; k < 5; ++k) cycle();
-  const DriveView& d2 = master_.drive(2);
-  const can::Tpdo1 same{2, d2.statusword, d2.position};
-  const std::uint32_t frames = d2.tpdo_frames;  // one per cycle so far
-  master_.onFrame(*can::encode(same), now_);
-  EXPECT_EQ(master_.counters().duplicate_tpdos, 1u);
-  EXPECT_EQ(d2.tpdo_frames, frames) << "a same-data duplicate is not another frame";
-  master_.onFrame(*can::encode(can::Tpdo1{2, same.statusword, same.position + 1000}), now_);
-  EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
-  EXPECT_EQ(d2.tpdo_frames, frames + 1);
-  EXPECT_EQ(d2.position, same.position + 1000) << "newest wins";
-  cycle();  // the next SYNC starts a clean cycle
-  EXPECT_EQ(d2.tpdo_frames, frames + 2);
-  EXPECT_EQ(d2.position, 2'000'000);
-  EXPECT_EQ(master_.counters().conflicting_tpdos, 1u);
-  // A duplicate that crosses the next SYNC (it comes right after the original, the SYNC in
-  // between) is still a duplicate, not a second frame for the new cycle.
-  const std::uint32_t before = d2.tpdo_frames;
-  master_.sendSync(now_);
-  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, d2.position}), now_);
-  EXPECT_EQ(master_.counters().duplicate_tpdos, 2u);
-  EXPECT_EQ(d2.tpdo_frames, before);
-}
-
-TEST_F(Bus, AfterAMissTheFirstTpdo1NearerTheLastSyncsEstimateIsItsLateAnswer) {
-  bootToStarted();
-  for (int k = 0; k < 3; ++k) cycle();
-  const DriveView& d2 = master_.drive(2);
-  const std::int32_t at = d2.position;
-  const std::uint32_t frames = d2.tpdo_frames;
-  // The controller expects node 2 at `at` for the last SYNC and at + 3000 for this one.
-  master_.sendSync(now_);
-  master_.expectAfterMiss(2, at, at + 3000.0);
-  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, at + 1000}), now_);
-  EXPECT_FALSE(d2.tpdo_in) << "the late answer does not complete this cycle";
-  EXPECT_EQ(d2.position, at) << "nor is it this cycle's position";
-  EXPECT_EQ(d2.tpdo_frames, frames + 1) << "it makes up for the miss";
-  EXPECT_EQ(master_.counters().late_tpdos, 1u);
-  // Only the first frame is judged: the next one is this cycle's, wherever it lies.
-  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, at + 1200}), now_);
-  EXPECT_TRUE(d2.tpdo_in);
-  EXPECT_EQ(d2.position, at + 1200);
-  EXPECT_EQ(master_.counters().late_tpdos, 1u);
-  EXPECT_EQ(master_.counters().conflicting_tpdos, 0u);
-  // Nearer this SYNC's prediction (past the midpoint): this cycle's answer.
-  master_.sendSync(now_);
-  master_.expectAfterMiss(2, at, at + 3000.0);
-  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, at + 1600}), now_);
-  EXPECT_TRUE(d2.tpdo_in);
-  EXPECT_EQ(master_.counters().late_tpdos, 1u);
-  // The next SYNC clears an expectation nobody used.
-  master_.sendSync(now_);
-  master_.expectAfterMiss(2, at, at + 3000.0);
-  master_.sendSync(now_);
-  master_.onFrame(*can::encode(can::Tpdo1{2, d2.statusword, at}), now_);
-  EXPECT_TRUE(d2.tpdo_in);
-  EXPECT_EQ(master_.counters().late_tpdos, 1u);
-}
-
+// What a third node on the bus can do to the master: every anomaly is counted, and the ones
+// that are faults are flagged for the supervisor (a second TPDO1 in a cycle, a late one:
+// tpdo_intake_test).
 TEST_F(Bus, ForeignSyncsMalformedFramesAndAnUnexpectedNmtStateAreCounted) {
   bootToStarted();
   for (int k = 0; k < 3; ++k) cycle();
@@ -378,7 +329,6 @@ TEST_F(Bus, ForeignSyncsMalformedFramesAndAnUnexpectedNmtStateAreCounted) {
   EXPECT_EQ(master_.counters().foreign_syncs, 1u) << "the master's own SYNC is not counted";
   // The rig's identifiers as a remote frame, a 29-bit frame, a 3-byte TPDO1, an empty
   // heartbeat: four malformed frames, none taken as data.
-  const std::int32_t before = master_.drive(1).position;
   can::Frame f = *can::encode(can::Tpdo1{1, 0x0637, 42});
   can::Frame rtr = f, ext = f, short_f = f, hb{};
   rtr.rtr = true;
@@ -387,9 +337,10 @@ TEST_F(Bus, ForeignSyncsMalformedFramesAndAnUnexpectedNmtStateAreCounted) {
   short_f.len = 3;
   hb.id = 0x701;
   hb.len = 0;
-  for (const can::Frame& g : {rtr, ext, short_f, hb}) master_.onFrame(g, now_);
+  for (const can::Frame& g : {rtr, ext, short_f, hb})
+    EXPECT_FALSE(master_.onFrame(g, now_).has_value()) << "not handed on as a TPDO1";
   EXPECT_EQ(master_.counters().malformed_frames, 4u);
-  EXPECT_EQ(master_.drive(1).position, before);
+  EXPECT_EQ(master_.onFrame(f, now_), (can::Tpdo1{1, 0x0637, 42})) << "the well-formed one is";
   // Another node's traffic on other identifiers is not ours to count.
   can::Frame other{};
   other.id = 0x321;
@@ -431,13 +382,13 @@ struct RefusingTransport final : can::Transport {
 TEST(Master, RefusedSendsAreCountedByWhy) {
   RefusingTransport tx;
   Master m(config(), tx);
-  m.sendSync(0);
+  m.sendSync();
   EXPECT_EQ(m.counters().send_failures, 0u);
   tx.status = can::SendStatus::kBufferFull;
-  m.sendSync(kMs);
-  m.sendSync(2 * kMs);
+  m.sendSync();
+  m.sendSync();
   tx.status = can::SendStatus::kNetworkDown;
-  m.sendSync(3 * kMs);
+  m.sendSync();
   EXPECT_EQ(m.counters().send_failures, 3u);
   EXPECT_EQ(m.counters().tx_refused, 2u);
   EXPECT_EQ(m.counters().tx_net_down, 1u);

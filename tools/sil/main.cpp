@@ -253,7 +253,9 @@ int run(const Options& o) {
     j["stalled_periods"] = stalled_periods;
     j["stalls"] = next_stall;
   }
-  for (const auto& [name, n] : controller::anomalyCounts(ctl.master().counters())) j[name] = n;
+  for (const auto& [name, n] :
+       controller::anomalyCounts(ctl.master().counters(), ctl.tpdoIntake().counters()))
+    j[name] = n;
   j["wall_s"] = wall;
   std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';
   return ctl.state() == controller::RunState::kFailed ? 1 : 0;

@@ -146,10 +146,11 @@ Controller::Controller(const model::Model& nominal, const Settings& settings,
       hold_(settings.home),
       active_(&trajectory),
       master_(settings.master, tx),
+      intake_(settings.master.period_us,
+              settings.supervisor.cycles[control::kindIndex(control::fault::kMissingTpdo)],
+              settings.encoder_resolution_m, settings.legs),
       ctc_(nominal, settings.ctc),
       supervisor_(settings.supervisor, settings.legs.min_length_m, settings.legs.max_length_m) {
-  const int missing = s_.supervisor.cycles[control::kindIndex(control::fault::kMissingTpdo)];
-  missed_window_mask_ = static_cast<std::uint8_t>((1u << std::clamp(missing + 1, 1, 8)) - 1u);
   model::DynamicsData d;
   f_hold_ = model::staticForces(model_, s_.home, d);
   f_last_ = f_hold_;
@@ -161,7 +162,7 @@ void Controller::startBoot(std::int64_t now_ns) {
 }
 
 void Controller::onFrame(const can::Frame& f, std::int64_t now_ns) {
-  master_.onFrame(f, now_ns);
+  if (const auto tpdo = master_.onFrame(f, now_ns)) intake_.onTpdo1(*tpdo, now_ns);
 }
 
 void Controller::onBusState(can::BusState s) {
@@ -192,7 +193,8 @@ bool Controller::cyclic() const {
 }
 
 void Controller::beginCycle(std::int64_t now_ns, std::int64_t grid_index) {
-  master_.sendSync(now_ns);
+  master_.sendSync();
+  intake_.onSync();
   // A skipped period (an overrun) invalidates the one-period prediction: the platform moved for
   // more than T since the last SYNC, so plausibility cannot be judged against it this cycle.
   // The law still needs a length for a leg whose TPDO is missing: the estimate carried over the
@@ -211,38 +213,11 @@ void Controller::beginCycle(std::int64_t now_ns, std::int64_t grid_index) {
     prediction_valid_ = false;
   }
   grid_index_ = grid_index;
-  // A node that missed the last cycle may answer that SYNC after this one: its late TPDO1 then
-  // arrives first in this cycle and, taken as this cycle's, completed it with a length one
-  // period old next to five new ones (the hour-long realtime soak's cycle 51426: 0.3 mm behind
-  // on two legs, the law commanded the force limit, docs/soak.md). A TPDO carries
-  // no SYNC counter, so its position tells: the estimate the law took at the last SYNC against
-  // the prediction for this one (Master::expectAfterMiss: the nearer one). Judged only where the
-  // two lie more than 4 r apart, r the largest error of the last cycle's prediction over its
-  // measured legs (at least one count): a fresh frame is then taken for a late one only when it
-  // lies more than 2 r from its prediction, twice the worst of the last cycle. Where they lie
-  // closer (a leg at a turning point, a prediction carried over a stall), or no leg was measured
-  // to know r by, the node's frame is taken as this cycle's, for the supervisor, but the law
-  // runs every leg on the estimate (running()): it may be the late answer. Nothing to judge
-  // where the late answer came before this SYNC.
-  unjudged_ = 0;
-  const bool judge = law && law_ran_ && (prediction_valid_ || prediction_coasted_);
-  law_ran_ = false;
-  if (judge) {
-    const double q = s_.encoder_resolution_m;
-    const double separation = 4.0 * std::max(law_residual_m_, q);
-    for (int n = 1; n <= master::kDrives; ++n) {
-      const int i = n - 1;
-      const auto k = static_cast<std::size_t>(i);
-      if (((law_missing_ >> i) & 1u) == 0 || master_.drive(n).tpdo_frames != tpdo_frames_seen_[k])
-        continue;
-      if (law_residual_m_ < 0.0 || std::abs(L_pred_(i) - L_law_last_(i)) <= separation) {
-        unjudged_ |= static_cast<std::uint8_t>(1u << i);
-        continue;
-      }
-      const double zero = s_.legs.zero_length_m(i);
-      master_.expectAfterMiss(n, (L_law_last_(i) - zero) / q, (L_pred_(i) - zero) / q);
-    }
-  }
+  // A node that missed the last cycle may answer that SYNC after this one (a TPDO carries no
+  // SYNC counter): the intake tells that late answer from this cycle's by its position, against
+  // the estimate the law ran on and the prediction for this SYNC. A node it cannot judge runs
+  // every leg on the estimate (running()).
+  unjudged_ = intake_.expectLateAnswers(law && (prediction_valid_ || prediction_coasted_), L_pred_);
   record_.cycle = static_cast<std::int64_t>(master_.counters().syncs);
   record_.sync_ns = now_ns;
   record_.sync_counter = master_.syncCounter();
@@ -258,8 +233,9 @@ void Controller::measure() {
   r.foreign_syncs = static_cast<std::uint8_t>(
       std::min<std::uint64_t>(mc.foreign_syncs - foreign_syncs_seen_, 255));
   foreign_syncs_seen_ = mc.foreign_syncs;
-  r.bus_anomalies = {mc.duplicate_tpdos, mc.conflicting_tpdos, mc.foreign_syncs,
-                     mc.malformed_frames, mc.unexpected_nmt};
+  const TpdoCounters& tc = intake_.counters();
+  r.bus_anomalies = {tc.duplicates, tc.conflicts, mc.foreign_syncs, mc.malformed_frames,
+                     mc.unexpected_nmt};
   r.tpdo_last_after_sync_ns = -1;
   // The bus: a send or receive that met ENETDOWN since the last cycle, or bus-off; frames the
   // TX queue refused (the RPDOs of the last cycle, the SYNC of this one).
@@ -279,11 +255,12 @@ void Controller::measure() {
   for (int n = 1; n <= master::kDrives; ++n) {
     const auto i = static_cast<std::size_t>(n - 1);
     const master::DriveView& d = master_.drive(n);
+    const TpdoNode& t = intake_.node(n);
     const auto bit = static_cast<std::uint8_t>(1u << (n - 1));
-    if (d.tpdo_in) {
-      r.L_m(n - 1) = s_.legs.zero_length_m(n - 1) + d.position * s_.encoder_resolution_m;
-      r.statusword[i] = d.statusword;
-      r.tpdo_last_after_sync_ns = std::max(r.tpdo_last_after_sync_ns, d.tpdo_ns - r.sync_ns);
+    if (t.in) {
+      r.L_m(n - 1) = intake_.lengthM(n);
+      r.statusword[i] = t.statusword;
+      r.tpdo_last_after_sync_ns = std::max(r.tpdo_last_after_sync_ns, t.arrival_ns - r.sync_ns);
     } else {
       r.tpdo_missing |= bit;
       // Within the supervisor's tolerance the law runs on the one-cycle prediction (or, after
@@ -292,31 +269,16 @@ void Controller::measure() {
     }
     if (d.heartbeat_lost) r.heartbeat_lost |= bit;
     if (d.nmt_lost) r.nmt_lost |= bit;
-    if (commanded_enabled && d.tpdo_in &&
-        can::cia402::stateOf(d.statusword) != State::kOperationEnabled)
+    if (commanded_enabled && t.in && can::cia402::stateOf(t.statusword) != State::kOperationEnabled)
       r.drive_disabled |= bit;
-    // One TPDO1 per SYNC: a frame that missed its deadline arrives later and makes up for one
-    // recent miss; a frame beyond that is a second producer of the node's COB-ID.
-    if (cyclic()) {
-      const auto received = static_cast<int>(d.tpdo_frames - tpdo_frames_seen_[i]);
-      tpdo_frames_seen_[i] = d.tpdo_frames;
-      std::uint8_t& missed = tpdo_missed_[i];
-      missed = static_cast<std::uint8_t>((missed << 1) & missed_window_mask_);
-      if (received == 0) missed |= 1;
-      for (int extra = received - 1; extra > 0; --extra) {
-        if (missed == 0) {
-          r.tpdo_conflict |= bit;
-          break;
-        }
-        missed &= static_cast<std::uint8_t>(missed - 1);  // one miss made up for
-      }
-    }
     if (d.emcys != emcys_seen_[i]) {
       emcys_seen_[i] = d.emcys;
       if (d.last_emcy != 0) emcy |= bit;
     }
   }
   emcy_ = emcy;
+  // More TPDO1s than SYNCs, after crediting recent misses: a second producer.
+  if (cyclic()) r.tpdo_conflict = intake_.closeCycle();
 }
 
 control::SupervisorInput Controller::supervisorInput() const {
@@ -421,19 +383,8 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
       (prediction_valid_ || prediction_coasted_))
     L_law = L_pred_;
   // What the next cycle needs to judge a late TPDO1 of a leg missing now (beginCycle).
-  // (r unknown with all six missing: an older cycle's would not do, after a stall the carried
-  // estimate is far worse than the prediction before it, and a fresh frame was taken for a late
-  // one.)
-  law_ran_ = prediction_valid_ || prediction_coasted_;
-  if (law_ran_) {
-    double residual = -1.0;
-    for (int i = 0; i < 6; ++i)
-      if (((r.tpdo_missing >> i) & 1u) == 0)
-        residual = std::max(residual, std::abs(r.L_m(i) - L_pred_(i)));
-    law_residual_m_ = residual;
-    law_missing_ = r.tpdo_missing;
-    L_law_last_ = L_law;
-  }
+  if (prediction_valid_ || prediction_coasted_)
+    intake_.lawRan(L_law, r.L_m, L_pred_, r.tpdo_missing);
   // A cycle the supervisor doubted (any fault present, within its tolerance or not, a length
   // doubted now, a TPDO missing now) teaches the disturbance observer nothing: from a frozen
   // count it learned a disturbance that stopped the leg, and the law, asked for w - d, pushed

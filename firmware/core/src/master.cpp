@@ -130,24 +130,26 @@ bool rigId(std::uint32_t id) {
 
 }  // namespace
 
-void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
-  if (f.error) return;
+std::optional<can::Tpdo1> Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
+  if (f.error) return std::nullopt;
   const std::uint32_t id = f.id;
   if (f.extended || f.rtr || f.fd) {
     // Nothing the drives send looks like this; with a rig identifier it is counted (a third
     // node, a misconfigured drive), otherwise it is somebody else's traffic.
     if (rigId(id)) ++counters_.malformed_frames;
-    return;
+    return std::nullopt;
   }
   // Each CiA 301 service's frames to its handler (master_pdo.cpp, master_nmt.cpp,
   // master_sdo.cpp); a frame of the rig's identifiers that does not decode is counted.
   bool decoded = true;
+  std::optional<can::Tpdo1> tpdo;
   if (id == can::cob::kSync) {
     // This master is the SYNC producer and does not receive its own frames: any SYNC on the
     // bus is another producer's.
     ++counters_.foreign_syncs;
   } else if (ofDrive(id, can::cob::kTpdo1)) {
-    decoded = onTpdo1(f, now_ns);
+    tpdo = onTpdo1(f);
+    decoded = tpdo.has_value();
   } else if (ofDrive(id, can::cob::kEmcy)) {
     decoded = onEmcy(f);
   } else if (ofDrive(id, can::cob::kHeartbeat)) {
@@ -156,6 +158,7 @@ void Master::onFrame(const can::Frame& f, std::int64_t now_ns) {
     decoded = onSdoFrame(f, now_ns);
   }
   if (!decoded) ++counters_.malformed_frames;
+  return tpdo;
 }
 
 void Master::poll(std::int64_t now_ns) {

@@ -1,49 +1,19 @@
 // The master's SYNC and PDO services (CiA 301) and EMCY intake: the SYNC producer with its
-// counter, each cycle's TPDO1 collection and its judgement (late answers, duplicates,
-// conflicts), the RPDOs, and each drive's emergency messages.
-#include <cmath>
-#include <cstdarg>
-#include <cstdio>
+// counter, the TPDO1s decoded for their reader (controller::TpdoIntake), the RPDOs, and each
+// drive's emergency messages.
 
 #include "stewart/can/codec.hpp"
 #include "stewart/master/master.hpp"
 
 namespace stewart::master {
 
-bool Master::onTpdo1(const can::Frame& f, std::int64_t now_ns) {
+std::optional<can::Tpdo1> Master::onTpdo1(const can::Frame& f) {
   const auto t = can::decodeTpdo1(f);
-  if (!t) return false;
-  DriveView& d = drives_[t->node - 1u];
-  const bool late_answer =
-      d.judge_first && !d.tpdo_in &&
-      std::abs(t->position - d.late_position) < std::abs(t->position - d.fresh_position);
-  d.judge_first = false;
-  if (late_answer) {
-    // The answer to the last SYNC, after this one: not this cycle's length.
-    ++d.tpdo_frames;
-    ++counters_.late_tpdos;
-    ++counters_.tpdos;
-    return true;
-  }
-  // The same data again within the cycle, or less than half a period after the last one
-  // (a duplicate that crossed the next SYNC: in lockstep the SYNC follows the last TPDO at
-  // once), is a duplicate (harmless). Other data in the cycle means two producers or a frame
-  // from another cycle. The newest counts.
-  const bool same = t->statusword == d.statusword && t->position == d.position;
-  const bool soon = now_ns - d.tpdo_ns < static_cast<std::int64_t>(cfg_.period_us) * 500;
-  if (same && (d.tpdo_in || soon)) {
-    ++counters_.duplicate_tpdos;
-  } else {
-    ++d.tpdo_frames;
-    if (d.tpdo_in) ++counters_.conflicting_tpdos;
-  }
-  d.tpdo_in = true;
-  d.tpdo_ns = now_ns;
-  d.statusword = t->statusword;
-  d.position = t->position;
-  if (phase_ == Phase::kStarted) d.operational_seen = true;
+  if (!t) return std::nullopt;
+  // Only an operational drive sends PDOs.
+  if (phase_ == Phase::kStarted) drives_[t->node - 1u].operational_seen = true;
   ++counters_.tpdos;
-  return true;
+  return *t;
 }
 
 bool Master::onEmcy(const can::Frame& f) {
@@ -57,28 +27,10 @@ bool Master::onEmcy(const can::Frame& f) {
   return false;
 }
 
-void Master::sendSync(std::int64_t now_ns) {
-  (void)now_ns;
+void Master::sendSync() {
   counter_ = static_cast<std::uint8_t>(counter_ % can::kSyncCounterMax + 1);
-  for (auto& d : drives_) {
-    d.tpdo_in = false;
-    d.judge_first = false;
-  }
   send(*can::encode(can::Sync{counter_}));
   ++counters_.syncs;
-}
-
-void Master::expectAfterMiss(int node, double late_position, double fresh_position) {
-  DriveView& d = drives_[static_cast<std::size_t>(node - 1)];
-  d.judge_first = true;
-  d.late_position = late_position;
-  d.fresh_position = fresh_position;
-}
-
-bool Master::allTpdosIn() const {
-  for (const auto& d : drives_)
-    if (!d.tpdo_in) return false;
-  return true;
 }
 
 void Master::sendRpdos(const std::array<std::uint16_t, kDrives>& controlword,

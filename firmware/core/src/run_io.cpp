@@ -61,14 +61,14 @@ void writeCsvRow(std::FILE* f, const CycleRecord& r) {
                static_cast<unsigned long long>(r.overruns));
 }
 
-std::array<std::pair<const char*, std::uint64_t>, 6> anomalyCounts(
-    const master::MasterCounters& c) {
-  return {{{"duplicate_tpdos", c.duplicate_tpdos},
-           {"conflicting_tpdos", c.conflicting_tpdos},
-           {"foreign_syncs", c.foreign_syncs},
-           {"malformed_frames", c.malformed_frames},
-           {"unexpected_nmt", c.unexpected_nmt},
-           {"late_tpdos", c.late_tpdos}}};
+std::array<std::pair<const char*, std::uint64_t>, 6> anomalyCounts(const master::MasterCounters& m,
+                                                                   const TpdoCounters& t) {
+  return {{{"duplicate_tpdos", t.duplicates},
+           {"conflicting_tpdos", t.conflicts},
+           {"foreign_syncs", m.foreign_syncs},
+           {"malformed_frames", m.malformed_frames},
+           {"unexpected_nmt", m.unexpected_nmt},
+           {"late_tpdos", t.late}}};
 }
 
 }  // namespace stewart::controller

@@ -574,7 +574,8 @@ int run(const Options& o) {
       {"telemetry_dropped", u(ring->dropped())},
       {"lcm_published", writer.published()},
   };
-  for (const auto& [name, n] : controller::anomalyCounts(mc)) j[name] = n;
+  for (const auto& [name, n] : controller::anomalyCounts(mc, ctl.tpdoIntake().counters()))
+    j[name] = n;
   // The bus's own state: error frames and the changes they reported, cycles with the
   // interface down, frames the TX queue refused.
   j["error_frames"] = u(ts.error_frames);

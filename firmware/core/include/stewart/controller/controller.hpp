@@ -13,6 +13,7 @@
 #include "stewart/config/config.hpp"
 #include "stewart/control/ctc.hpp"
 #include "stewart/control/supervisor.hpp"
+#include "stewart/controller/tpdo_intake.hpp"
 #include "stewart/master/master.hpp"
 
 namespace stewart::controller {
@@ -99,7 +100,7 @@ struct CycleRecord {
   std::array<std::uint16_t, 6> controlword{};
   std::array<std::int16_t, 6> force_per_mille{};
   std::int64_t tpdo_last_after_sync_ns = -1;  ///< latest TPDO1 arrival after SYNC [ns]
-  /// The master's anomaly counters since the start: duplicate TPDO1, conflicting TPDO1,
+  /// The anomaly counters since the start: duplicate TPDO1, conflicting TPDO1 (TpdoCounters),
   /// foreign SYNC, malformed frames, unexpected NMT states (master::MasterCounters).
   std::array<std::uint64_t, 5> bus_anomalies{};
   // Filled by the process (its clock), not by the core:
@@ -134,7 +135,7 @@ class Controller {
   bool cyclic() const;
   /// Starts a cycle: SYNC. `grid_index`: the clock's period count (trajectory time runs on it).
   void beginCycle(std::int64_t now_ns, std::int64_t grid_index);
-  bool inputsComplete() const { return master_.allTpdosIn(); }
+  bool inputsComplete() const { return intake_.allIn(); }
   std::int64_t tpdoDeadlineNs() const { return record_.sync_ns + s_.tpdo_deadline_ns; }
   /// Closes the cycle: supervisor, enable sequence or CTC or reaction, RPDOs. No allocation.
   const CycleRecord& endCycle(std::int64_t now_ns);
@@ -157,6 +158,7 @@ class Controller {
   bool finished() const { return state_ == RunState::kStopped || state_ == RunState::kFailed; }
   const char* error() const { return error_; }
   const master::Master& master() const { return master_; }
+  const TpdoIntake& tpdoIntake() const { return intake_; }
   const control::Supervisor& supervisor() const { return supervisor_; }
   const Settings& settings() const { return s_; }
   const CycleRecord& last() const { return record_; }
@@ -180,6 +182,7 @@ class Controller {
   int slowdown_cycles_ = 0;  ///< its cycles (slowdown and settling) still to go
   const control::Trajectory* active_;
   master::Master master_;
+  TpdoIntake intake_;
   control::CtcController ctc_;
   control::Supervisor supervisor_;
   RunState state_ = RunState::kBooting;
@@ -193,21 +196,10 @@ class Controller {
   Vec6 quant_error_N_ = Vec6::Zero();
   bool prediction_valid_ = false, ctc_started_ = false;
   bool prediction_coasted_ = false;  ///< L_pred_ carried over skipped periods (beginCycle)
-  // The last cycle's law, to judge a TPDO1 that crosses the next SYNC (beginCycle):
-  bool law_ran_ = false;            ///< it ran on a valid estimate
-  Vec6 L_law_last_ = Vec6::Zero();  ///< the lengths it ran on: the estimate at its SYNC [m]
-  std::uint8_t law_missing_ = 0;    ///< its missing TPDO1s (bit n-1: node n)
-  /// Its largest |measured - predicted| over the measured legs [m]; < 0: none measured.
-  double law_residual_m_ = -1.0;
-  /// Nodes that missed the last cycle whose frame in this one could not be judged: the law runs
-  /// every leg on the estimate in this cycle.
+  /// Nodes that missed the last cycle whose frame in this one could not be judged
+  /// (TpdoIntake::expectLateAnswers): the law runs every leg on the estimate in this cycle.
   std::uint8_t unjudged_ = 0;
   std::array<std::uint32_t, 6> emcys_seen_{};
-  std::array<std::uint32_t, 6> tpdo_frames_seen_{};
-  /// Per node, bit k: the cycle k cycles ago had no TPDO1 that a late one has not made up for
-  /// since. Kept for missing_tpdo_cycles + 1 cycles (at most 8): a frame may be that late.
-  std::array<std::uint8_t, 6> tpdo_missed_{};
-  std::uint8_t missed_window_mask_ = 0;
   std::uint64_t foreign_syncs_seen_ = 0;
   std::uint64_t tx_refused_seen_ = 0, tx_net_down_seen_ = 0;
   bool net_down_seen_ = false;

@@ -36,9 +36,10 @@ std::unique_ptr<control::Trajectory> checkedTrajectory(
 void writeCsvHeader(std::FILE* f);
 /// All doubles with 17 significant digits (exact round trip).
 void writeCsvRow(std::FILE* f, const CycleRecord& r);
-/// The master's bus-anomaly counters by their summary names (stewart-controller's and
-/// stewart-sil's JSON summaries): duplicate_tpdos, conflicting_tpdos, foreign_syncs,
-/// malformed_frames, unexpected_nmt, late_tpdos.
-std::array<std::pair<const char*, std::uint64_t>, 6> anomalyCounts(const master::MasterCounters& c);
+/// The bus-anomaly counters of the master and the TPDO intake by their summary names
+/// (stewart-controller's and stewart-sil's JSON summaries): duplicate_tpdos, conflicting_tpdos,
+/// foreign_syncs, malformed_frames, unexpected_nmt, late_tpdos.
+std::array<std::pair<const char*, std::uint64_t>, 6> anomalyCounts(const master::MasterCounters& m,
+                                                                   const TpdoCounters& t);
 
 }  // namespace stewart::controller

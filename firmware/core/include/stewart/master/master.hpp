@@ -1,13 +1,14 @@
 // The CANopen master (node 127) of the six drives, portable: boot (NMT reset communication, wait
 // for the boot-ups), SDO configuration of every drive with read-back, NMT start, the SYNC
-// producer with its counter, the master's heartbeat, the CiA 402 enable sequence, TPDO
-// collection per cycle, a heartbeat consumer of every drive and EMCY bookkeeping. Frames go out
-// through can::Transport; time is passed in (CLOCK_MONOTONIC ns), never read; nothing allocates
-// after construction (the SDO plan is built in the constructor).
+// producer with its counter, the master's heartbeat, the CiA 402 enable sequence, TPDO1
+// decoding (controller::TpdoIntake judges them), a heartbeat consumer of every drive and EMCY
+// bookkeeping. Frames go out through can::Transport; time is passed in (CLOCK_MONOTONIC ns),
+// never read; nothing allocates after construction (the SDO plan is built in the constructor).
 #pragma once
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "stewart/can/busload.hpp"
@@ -70,16 +71,13 @@ enum class Phase : std::uint8_t {
 };
 const char* toString(Phase p);
 
-/// What the master knows about one drive.
+/// What the master knows about one drive. Its TPDO1s (statusword, position) are process data:
+/// the master decodes them and hands them on (onFrame), controller::TpdoIntake judges them.
 struct DriveView {
   bool booted = false;
   can::NmtState nmt = can::NmtState::kBootUp;
   std::int64_t last_heartbeat_ns = 0;
   bool heartbeat_lost = false;  ///< no heartbeat for drive_heartbeat_timeout_ms (until the next)
-  std::uint16_t statusword = 0;
-  std::int32_t position = 0;  ///< last TPDO1 [increments]
-  bool tpdo_in = false;       ///< TPDO1 of the current cycle received
-  std::int64_t tpdo_ns = 0;   ///< its arrival time
   std::uint16_t last_emcy = 0;
   std::uint32_t emcys = 0;
   /// Seen operational since NMT start (an operational heartbeat or a TPDO1, which only an
@@ -88,14 +86,6 @@ struct DriveView {
   /// Latched: the started drive sent a boot-up, or a heartbeat other than operational once it
   /// had been operational. It lost its PDO configuration (a reset) or stopped its PDOs.
   bool nmt_lost = false;
-  /// TPDO1s received since the start, not counting same-data duplicates within a cycle (the
-  /// controller compares them with the SYNCs sent: one per SYNC, more is a second producer).
-  std::uint32_t tpdo_frames = 0;
-  /// After a cycle the node missed (Master::expectAfterMiss): the first TPDO1 of this cycle is
-  /// judged, by its position, to be the late answer to the last SYNC or this SYNC's [increments].
-  bool judge_first = false;
-  double late_position = 0.0;   ///< what the late answer to the last SYNC would carry
-  double fresh_position = 0.0;  ///< what the answer to this SYNC would carry
 };
 
 struct MasterCounters {
@@ -104,17 +94,13 @@ struct MasterCounters {
   std::uint64_t tx_refused = 0;   ///< of send_failures: refused by a full TX queue (ENOBUFS)
   std::uint64_t tx_net_down = 0;  ///< of send_failures: the interface was down (ENETDOWN)
   std::uint64_t sdo_absent = 0;   ///< plan items a drive does not have (0x06020000, allowed)
-  // Anomalies on the bus (docs/reliability.md says which of them are faults):
-  std::uint64_t duplicate_tpdos = 0;    ///< a second TPDO1 of a node in a cycle, same data
-  std::uint64_t conflicting_tpdos = 0;  ///< a second TPDO1 of a node in a cycle, other data
-  std::uint64_t foreign_syncs = 0;      ///< a SYNC this master did not send (0x080 received)
+  // Anomalies on the bus (docs/reliability.md says which of them are faults; those of the
+  // TPDO1s are controller::TpdoIntake's):
+  std::uint64_t foreign_syncs = 0;  ///< a SYNC this master did not send (0x080 received)
   /// A frame with one of the rig's 11-bit identifiers that is not what the protocol sends
   /// there: a remote frame, a 29-bit or FD frame with that number, or a wrong length.
   std::uint64_t malformed_frames = 0;
   std::uint64_t unexpected_nmt = 0;  ///< boot-ups / non-operational heartbeats after start
-  /// A node's late answer to the last SYNC that came after this one (judged by its position,
-  /// Master::expectAfterMiss): it made up for that miss and was not taken as this cycle's.
-  std::uint64_t late_tpdos = 0;
 };
 
 class Master {
@@ -123,21 +109,14 @@ class Master {
 
   /// Starts the boot: NMT reset communication to all, then waits for the boot-ups.
   void startBoot(std::int64_t now_ns);
-  /// Every frame from the bus.
-  void onFrame(const can::Frame& f, std::int64_t now_ns);
+  /// Every frame from the bus. A drive's TPDO1 is returned decoded, for the process data's
+  /// reader (controller::TpdoIntake); the master only counts it.
+  std::optional<can::Tpdo1> onFrame(const can::Frame& f, std::int64_t now_ns);
   /// Boot progress and timeouts, the master's heartbeat, the drives' heartbeat consumer.
   void poll(std::int64_t now_ns);
 
-  /// The cycle: SYNC (counter 1..240); clears the per-cycle TPDO flags and the expectations.
-  void sendSync(std::int64_t now_ns);
-  /// After a cycle `node` (1..6) missed, called after this cycle's SYNC: its first TPDO1 from
-  /// now on may be its late answer to the last SYNC, which crossed this one on the bus (a TPDO
-  /// carries no SYNC counter). That frame is taken as the late answer when its position lies
-  /// closer to `late_position` (the estimate at the last SYNC) than to `fresh_position` (the
-  /// prediction for this SYNC) [increments]: counted in tpdo_frames (it makes up for the miss)
-  /// and in late_tpdos, not taken as this cycle's TPDO1, so the cycle waits for the next one.
-  void expectAfterMiss(int node, double late_position, double fresh_position);
-  bool allTpdosIn() const;
+  /// The cycle: SYNC (counter 1..240).
+  void sendSync();
   /// RPDO1 to every drive: controlword and target force [per-mille of 0x6076].
   void sendRpdos(const std::array<std::uint16_t, kDrives>& controlword,
                  const std::array<std::int16_t, kDrives>& force_per_mille);
@@ -160,7 +139,7 @@ class Master {
  private:
   void send(const can::Frame& f);
   // The services' handlers of received frames (false: the frame does not decode).
-  bool onTpdo1(const can::Frame& f, std::int64_t now_ns);      // master_pdo.cpp
+  std::optional<can::Tpdo1> onTpdo1(const can::Frame& f);      // master_pdo.cpp
   bool onEmcy(const can::Frame& f);                            // master_pdo.cpp
   bool onHeartbeat(const can::Frame& f, std::int64_t now_ns);  // master_nmt.cpp
   bool onSdoFrame(const can::Frame& f, std::int64_t now_ns);   // master_sdo.cpp
