@@ -60,6 +60,13 @@ stewart_forbid_links(TARGETS stewart_control stewart_master stewart_controller_c
 stewart_forbid_links(TARGETS stewart_drive stewart_plant stewart_plant_main
                      FORBIDDEN stewart_control stewart_master stewart_controller_core stewart_rt
                      REASON "plant_sim must never link firmware")
+# The lowest layer: the wire contract, its tools and the CLI conventions know no model, no rig
+# file, and neither side of the bus.
+stewart_forbid_links(TARGETS stewart_can_codec stewart_can_transport stewart_cli stewart_busload
+                             stewart_can_codec_cli stewart_lcm_info
+                     FORBIDDEN stewart_model stewart_config stewart_control stewart_master
+                               stewart_controller_core stewart_rt stewart_drive stewart_plant
+                     REASON "can_protocol is the lowest layer")
 
 # `rig`: every executable the rig and its tools run, without the tests and benchmarks (what
 # `./hil demo` and `./hil run` build; `./hil test` builds everything).

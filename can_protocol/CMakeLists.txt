@@ -12,6 +12,16 @@ add_library(stewart_can_transport src/socketcan.cpp src/memory_bus.cpp)
 add_library(stewart::can_transport ALIAS stewart_can_transport)
 target_link_libraries(stewart_can_transport PUBLIC stewart::can_codec PRIVATE stewart::warnings)
 
+# stewart::cli: the executables' shared command-line conventions on CLI11 (header only). It
+# depends on nothing of the project and sits in the lowest layer, with the wire contract, so
+# that every executable above (can_protocol's tools, firmware, plant_sim, tools) uses it without
+# reaching sideways or down into a layer it does not otherwise need.
+add_library(stewart_cli INTERFACE)
+add_library(stewart::cli ALIAS stewart_cli)
+target_include_directories(stewart_cli INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/cli/include)
+target_link_libraries(stewart_cli INTERFACE CLI11::CLI11)
+target_compile_definitions(stewart_cli INTERFACE STEWART_HIL_VERSION="${PROJECT_VERSION}")
+
 add_executable(stewart_busload tools/busload_main.cpp)
 add_executable(stewart::busload ALIAS stewart_busload)
 set_target_properties(stewart_busload PROPERTIES OUTPUT_NAME stewart-busload)

@@ -1,4 +1,4 @@
-"""Every C++ tool's command line (CLI11 through stewart::cli, config/cli): --help prints the
+"""Every C++ tool's command line (CLI11 through stewart::cli, can_protocol/cli): --help prints the
 usage and exits 0, --version prints "NAME VERSION" (the project's version from pyproject.toml,
 which CMake's project() carries too), and an unknown flag gets one line naming it, in the form
 "NAME: error: ... (see NAME --help)", and exit code 2."""
