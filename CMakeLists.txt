@@ -90,6 +90,19 @@ foreach(dir model config can_protocol firmware plant_sim tools)
   _stewart_executables(${CMAKE_CURRENT_SOURCE_DIR}/${dir} _stewart_rig_executables)
 endforeach()
 add_custom_target(rig DEPENDS ${_stewart_rig_executables})
+# In the sanitizer build the executables' own sources (main(), its flags on CLI11's inline code,
+# the process around the libraries) are compiled at -O0: still instrumented, with exact line
+# numbers, in two thirds of the compile time of -O1 (stewart-sil's main(): 21.6 s at -O1, 14.6 s
+# at -O0, docs/benchmarks.md). The libraries they call, where the cycles run, stay at the preset's -O1,
+# and so do the two tools whose main() computes itself (stewart-loop's cycles, stewart-model's
+# figures: the unit tests run them for minutes).
+if(STEWART_SANITIZE)
+  set(_stewart_o0_executables ${_stewart_rig_executables})
+  list(REMOVE_ITEM _stewart_o0_executables stewart_loop stewart_model_cli)
+  foreach(t IN LISTS _stewart_o0_executables)
+    target_compile_options(${t} PRIVATE -O0)
+  endforeach()
+endif()
 # `demo`: only what `./hil demo` runs (the model CLI for the home figures and the rig's four
 # processes; lcm-logger comes from the lcm package).
 add_custom_target(demo DEPENDS stewart_model_cli stewart_controller_main stewart_plant_main

@@ -137,7 +137,10 @@ def _tier(preset: str, tally: Tally, python: str, pytest_args: list[str]) -> Non
     ctest_xml.unlink(missing_ok=True)
     _run(
         f"ctest [{preset}]",
-        ["ctest", "--preset", preset, "--output-junit", str(ctest_xml), "--timeout", "300"],
+        # One test per core: ctest's tests are independent processes, and the timed ones (the
+        # wall clock's) assert what their own measured times imply, not an absolute bound.
+        ["ctest", "--preset", preset, "--parallel", str(os.cpu_count() or 1)]
+        + ["--output-junit", str(ctest_xml), "--timeout", "300"],
         tally,
     )
     if ctest_xml.is_file():
