@@ -1,6 +1,8 @@
-# C++ unit tests (GoogleTest, run by ctest) and benchmarks (Google Benchmark).
+# C++ unit tests (GoogleTest, run by ctest), the compute budget (callgrind) and benchmarks
+# (Google Benchmark).
 add_subdirectory(cpp)
 add_subdirectory(fuzz)
+add_subdirectory(budget)
 if(STEWART_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)

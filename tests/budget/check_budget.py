@@ -1,0 +1,182 @@
+#!/usr/bin/env python3
+"""The compute budget (ctest `compute_budget`, docs/benchmarks.md "Instruction budget"): counts
+the instructions of the tick (CtcController::step), the controller's intake of a cycle's frames
+(Controller::onFrame) and the plant's period (Plant::onFrame) per cycle with callgrind, over the
+fixed workload of compute_workload, and fails where one is above its budget in
+compute_budget.json. The count is repeatable for the same binary whatever else the machine does;
+the budget is the recorded count of this build (compiler, version, build type) plus the margin
+the file derives. On a failure it prints the function's per-callee breakdown.
+
+  check_budget.py --workload build/bin/compute_workload --config config/rig.toml \\
+      --budget tests/budget/compute_budget.json --build "GNU-12.2.0 RelWithDebInfo"
+  ... --record     writes this build's counts into the budget file (a change that legitimately
+                   raises the cost does so in the same commit, with the derivation)
+
+Exit codes: 0 within budget, 1 over it (or the workload failed), 77 nothing to compare against
+(no valgrind, or no budget recorded for this build): ctest reports that as skipped, and the CI,
+where every test must run, fails on it. Python's standard library only."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+# Each budgeted function: callgrind's --toggle-collect pattern (collect only inside it).
+FUNCTIONS = {
+    "tick": "stewart::control::CtcController::step(*",
+    "intake": "stewart::controller::Controller::onFrame(*",
+    "plant": "stewart::plant::Plant::onFrame(*",
+}
+SKIP = 77
+# glibc picks memcpy's and libm's variants by the CPU's features (FMA, AVX2, ...): counted, they
+# would differ between machines. These tunables make every machine take the baseline x86-64 ones.
+GLIBC_TUNABLES = (
+    "glibc.cpu.hwcaps=-AVX,-AVX2,-FMA,-FMA4,-AVX512F,-AVX512VL,-AVX512BW,-ERMS,-FSRM,-BMI1,"
+    "-BMI2,-LZCNT,-MOVBE,-POPCNT,-SSE4_1,-SSE4_2,-SSSE3,-XSAVE,-XSAVEC"
+)
+
+
+def count(valgrind: str, workload: list[str], pattern: str, out: Path) -> tuple[int, dict]:
+    """Instructions collected inside `pattern` over the workload, and the workload's JSON."""
+    env = dict(os.environ, GLIBC_TUNABLES=GLIBC_TUNABLES)
+    # Collected only inside `pattern`; the workload zeroes the counters before its measured
+    # cycles and dumps them after (to `out`.1), so the boot and the ramp are not in it.
+    cmd = [
+        valgrind,
+        "--tool=callgrind",
+        "--collect-atstart=no",
+        f"--toggle-collect={pattern}",
+        f"--callgrind-out-file={out}",
+        *workload,
+    ]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    if r.returncode != 0:
+        sys.exit(f"check_budget: error: {' '.join(cmd)} exited {r.returncode}:\n{r.stderr[-3000:]}")
+    try:
+        info = json.loads(r.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        sys.exit(f"check_budget: error: the workload printed no JSON line:\n{r.stdout[-2000:]}")
+    dump = out.with_name(out.name + ".1")
+    text = dump.read_text() if dump.is_file() else ""
+    m = re.search(r"^summary:\s+(\d+)", text, re.MULTILINE)
+    if "Trigger: Client Request: measured cycles" not in text or not m:
+        sys.exit(f"check_budget: error: {dump} is not the dump of the measured cycles")
+    return int(m.group(1)), info
+
+
+def breakdown(annotate: str | None, dump: Path, cycles: int, rows: int = 25) -> str:
+    """The functions inside the budgeted one by inclusive instructions per cycle, the largest
+    first (callgrind_annotate's table of `dump`; its callers above, at 100 %, left out)."""
+    if annotate is None:
+        return "(callgrind_annotate not found: no breakdown)"
+    r = subprocess.run(
+        [annotate, "--inclusive=yes", "--threshold=100", str(dump)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if r.returncode != 0:
+        return r.stderr
+    table = r.stdout.split("file:function", 1)[-1].splitlines()
+    out = [f"{'instructions/cycle':>19}  function (its own entry: file:function [object])"]
+    for line in table:
+        # "1,234 (12.3%)  path/file.cpp:ns::function(args) [object]"; rows without an object are
+        # the parts of a function inlined from another file.
+        m = re.match(r"\s*([\d,]+)\s+\(\s*([\d.]+)%\)\s+[^:]*:(.*) \[.*\]$", line)
+        if not m or float(m.group(2)) >= 100.0:
+            continue
+        name = m.group(3) if len(m.group(3)) <= 140 else m.group(3)[:137] + "..."
+        out.append(f"{int(m.group(1).replace(',', '')) / cycles:>19.1f}  {name}")
+        if len(out) > rows:
+            break
+    return "\n".join(out)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--workload", required=True, help="compute_workload")
+    p.add_argument("--config", required=True, help="the rig file it runs")
+    p.add_argument("--budget", required=True, type=Path, help="compute_budget.json")
+    p.add_argument("--build", required=True, help='"COMPILER-VERSION BUILD_TYPE"')
+    p.add_argument("--valgrind", default=shutil.which("valgrind"))
+    p.add_argument("--cycles", type=int, default=500, help="measured cycles (default: 500)")
+    p.add_argument(
+        "--slow-tick",
+        type=int,
+        default=0,
+        help="the negative control: N multiply-adds more per reference evaluation in the tick",
+    )
+    p.add_argument(
+        "--repeat", type=int, default=2, help="runs per function, their counts must be equal"
+    )
+    p.add_argument("--record", action="store_true", help="write this build's counts")
+    p.add_argument("--keep", type=Path, help="keep the callgrind files in this folder")
+    a = p.parse_args()
+    if not a.valgrind or not Path(a.valgrind).exists():
+        print("check_budget: valgrind not found (./hil setup installs it): nothing measured")
+        return SKIP
+    annotate = shutil.which("callgrind_annotate") or shutil.which(
+        "callgrind_annotate", path=str(Path(a.valgrind).parent)
+    )
+    budget = json.loads(a.budget.read_text())
+    margin = float(budget["margin"])
+    recorded = budget["builds"].get(a.build)
+    workload = [a.workload, "--config", a.config, "--cycles", str(a.cycles)]
+    if a.slow_tick:
+        workload += ["--slow-tick", str(a.slow_tick)]
+    folder = a.keep or Path(tempfile.mkdtemp(prefix="compute_budget."))
+    folder.mkdir(parents=True, exist_ok=True)
+    measured: dict[str, float] = {}
+    over: list[str] = []
+    print(f"build: {a.build}; margin {100 * margin:.1f} %; {a.cycles} cycles of the circle")
+    print(f"{'function':<8} {'instructions/cycle':>19} {'recorded':>12} {'budget':>12}  verdict")
+    for name, pattern in FUNCTIONS.items():
+        out = folder / f"callgrind.{name}.out"
+        totals = set()
+        for _ in range(a.repeat):
+            out.with_name(out.name + ".1").unlink(missing_ok=True)
+            total, info = count(a.valgrind, workload, pattern, out)
+            totals.add(total)
+        if len(totals) > 1:
+            # The premise of an instruction budget: the same binary and input, the same count.
+            print(f"{name}: NOT REPEATABLE: {sorted(totals)} instructions in {a.repeat} runs")
+            return 1
+        per_cycle = total / info["cycles"]
+        measured[name] = per_cycle
+        if recorded is None or name not in recorded:
+            print(f"{name:<8} {per_cycle:>19.1f} {'-':>12} {'-':>12}  (no budget recorded)")
+            continue
+        limit = recorded[name] * (1.0 + margin)
+        verdict = "ok" if per_cycle <= limit else "OVER BUDGET"
+        if per_cycle > limit:
+            over.append(name)
+        elif per_cycle < recorded[name] * (1.0 - margin):
+            verdict = "ok (below the record by more than the margin: record it again)"
+        print(f"{name:<8} {per_cycle:>19.1f} {recorded[name]:>12.1f} {limit:>12.1f}  {verdict}")
+    for name in over:
+        print(f"\n{name} ({FUNCTIONS[name]}) over budget; where its instructions go:")
+        print(breakdown(annotate, folder / f"callgrind.{name}.out.1", a.cycles))
+    if a.record:
+        budget["builds"][a.build] = {k: round(v, 1) for k, v in measured.items()}
+        a.budget.write_text(json.dumps(budget, indent=2) + "\n")
+        print(f"recorded for {a.build} in {a.budget}")
+        return 0
+    if a.keep is None:
+        shutil.rmtree(folder, ignore_errors=True)
+    if over:
+        return 1
+    if recorded is None:
+        print(f"check_budget: no budget recorded for {a.build} in {a.budget} (--record adds it)")
+        return SKIP
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
