@@ -35,12 +35,25 @@ FUNCTIONS = {
     "plant": "stewart::plant::Plant::onFrame(*",
 }
 SKIP = 77
+# A workload run under callgrind takes 1-15 s here; one that takes this long does not end.
+RUN_LIMIT_S = 300
 # glibc picks memcpy's and libm's variants by the CPU's features (FMA, AVX2, ...): counted, they
 # would differ between machines. These tunables make every machine take the baseline x86-64 ones.
 GLIBC_TUNABLES = (
     "glibc.cpu.hwcaps=-AVX,-AVX2,-FMA,-FMA4,-AVX512F,-AVX512VL,-AVX512BW,-ERMS,-FSRM,-BMI1,"
     "-BMI2,-LZCNT,-MOVBE,-POPCNT,-SSE4_1,-SSE4_2,-SSSE3,-XSAVE,-XSAVEC"
 )
+
+
+def run_bounded(cmd: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    """The command's run, or an error naming it after RUN_LIMIT_S (a workload that never ends:
+    a run that does not finish, or a loop in the counted code that does not)."""
+    try:
+        return subprocess.run(
+            cmd, capture_output=True, text=True, env=env, check=False, timeout=RUN_LIMIT_S
+        )
+    except subprocess.TimeoutExpired:
+        sys.exit(f"check_budget: error: {' '.join(cmd)} did not end within {RUN_LIMIT_S} s")
 
 
 def count(valgrind: str, workload: list[str], pattern: str, out: Path) -> tuple[int, dict]:
@@ -56,7 +69,7 @@ def count(valgrind: str, workload: list[str], pattern: str, out: Path) -> tuple[
         f"--callgrind-out-file={out}",
         *workload,
     ]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    r = run_bounded(cmd, env)
     if r.returncode != 0:
         sys.exit(f"check_budget: error: {' '.join(cmd)} exited {r.returncode}:\n{r.stderr[-3000:]}")
     try:
@@ -99,6 +112,74 @@ def breakdown(annotate: str | None, dump: Path, cycles: int, rows: int = 25) -> 
     return "\n".join(out)
 
 
+# The worst-case runs (--worst-case): the circle, and the fault paths on it. Each event at 1.7 s,
+# the circle at full speed (docs/plant.md "Scenarios"); node 3.
+WORST_CASE_RUNS = {
+    "circle": "",
+    "missing TPDO (2 cycles)": 'kind = "drop_tpdo"\nnode = 3\nduration_s = 0.004\n',
+    "position jump (FK restart, reaction)": (
+        'kind = "encoder_jump"\nnode = 3\njump_m = 0.0065536\nduration_s = 0.003\n'
+    ),
+    "frozen encoder (reaction)": 'kind = "freeze_encoder"\nnode = 3\nduration_s = 1.0\n',
+    "drive fault (reaction)": 'kind = "drive_fault"\nnode = 3\ncode = 0x2310\n',
+}
+WORST_CASE_FUNCTIONS = {
+    "tick": FUNCTIONS["tick"],
+    "cycle": "stewart::controller::Controller::endCycle(*",
+}
+
+
+def per_cycle_counts(
+    valgrind: str, workload: list[str], pattern: str, out: Path
+) -> tuple[list[int], list[dict]]:
+    """One count per cycle of an --each-cycle run (its dumps, combined in one file)."""
+    env = dict(os.environ, GLIBC_TUNABLES=GLIBC_TUNABLES)
+    cmd = [valgrind, "--tool=callgrind", "--collect-atstart=no", "--combine-dumps=yes"]
+    cmd += ["--dump-line=no", f"--toggle-collect={pattern}", f"--callgrind-out-file={out}"]
+    r = run_bounded([*cmd, *workload], env)
+    if r.returncode != 0:
+        sys.exit(f"check_budget: error: {' '.join(cmd)} exited {r.returncode}:\n{r.stderr[-3000:]}")
+    counts, trigger = [], ""
+    with out.open() as f:
+        for line in f:
+            if line.startswith("desc: Trigger:"):
+                trigger = line
+            elif line.startswith("summary:") and "Client Request" in trigger:
+                counts.append(int(line.split()[1]))
+    out.unlink()
+    return counts, [json.loads(line) for line in r.stdout.splitlines()]
+
+
+def worst_case(a: argparse.Namespace, folder: Path) -> int:
+    """Median and max of each function's count per cycle over the runs, and where the max is (a
+    report: docs/compute-budget.md "The worst case")."""
+    print(f"build: {a.build}; instructions per cycle (cycles where the function ran)")
+    head = f"{'run':<38} {'function':<6} {'cycles':>6} {'median':>8} {'max':>8} {'max/med':>7}"
+    print(head + "  the max's cycle")
+    for run, event in WORST_CASE_RUNS.items():
+        workload = [a.workload, "--config", a.config, "--each-cycle", "--duration", "3"]
+        if event:
+            scenario = folder / "scenario.toml"
+            scenario.write_text(f"[[event]]\nat_s = 1.7\n{event}")
+            workload += ["--scenario", str(scenario)]
+        for name, pattern in WORST_CASE_FUNCTIONS.items():
+            counts, cycles = per_cycle_counts(a.valgrind, workload, pattern, folder / "each.out")
+            if len(counts) != len(cycles):
+                sys.exit(f"check_budget: error: {len(counts)} dumps for {len(cycles)} cycles")
+            ran = [(n, c) for n, c in zip(counts, cycles, strict=True) if n > 0]
+            values = sorted(n for n, _ in ran)
+            median = values[len(values) // 2]
+            top, where = max(ran, key=lambda x: x[0])
+            what = (
+                f"k {where['k']}, t {where['t_s']:.3f} s, {where['state']}, FK "
+                f"{where['fk_iterations']}, TPDO missing 0x{where['tpdo_missing']:02X}, "
+                f"faults 0x{where['faults']:04X}"
+            )
+            ratio = f"{top / median:>7.2f}"
+            print(f"{run:<38} {name:<6} {len(ran):>6} {median:>8} {top:>8} {ratio}  {what}")
+    return 0
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--workload", required=True, help="compute_workload")
@@ -118,6 +199,11 @@ def main() -> int:
     )
     p.add_argument("--record", action="store_true", help="write this build's counts")
     p.add_argument("--keep", type=Path, help="keep the callgrind files in this folder")
+    p.add_argument(
+        "--worst-case",
+        action="store_true",
+        help="each cycle's count over the circle and its fault paths: median, max, where",
+    )
     a = p.parse_args()
     if not a.valgrind or not Path(a.valgrind).exists():
         print("check_budget: valgrind not found (./hil setup installs it): nothing measured")
@@ -125,6 +211,12 @@ def main() -> int:
     annotate = shutil.which("callgrind_annotate") or shutil.which(
         "callgrind_annotate", path=str(Path(a.valgrind).parent)
     )
+    if a.worst_case:
+        folder = Path(tempfile.mkdtemp(prefix="compute_budget."))
+        try:
+            return worst_case(a, folder)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
     budget = json.loads(a.budget.read_text())
     margin = float(budget["margin"])
     recorded = budget["builds"].get(a.build)

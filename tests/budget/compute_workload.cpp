@@ -11,6 +11,13 @@
 // trajectory's virtual at(); wrapped, each evaluation does N dependent multiply-adds more, so the
 // tick costs a known amount more without a change to the shipped code.
 //
+//   compute_workload --config config/rig.toml --each-cycle [--scenario FILE] [--duration S]
+//
+// --each-cycle: the worst case (check_budget.py --worst-case). The whole run, from the first
+// cycle after the boot to the safe stop (after a reaction: its safe stop), with the counters dumped
+// after every cycle, and one JSON line per cycle saying what it was (state, FK iterations, missing
+// TPDOs, faults), so that each cycle's count can be told where it comes from.
+//
 // Outside valgrind the client requests are a few no-op instructions: the program runs as is.
 #include <valgrind/callgrind.h>
 
@@ -37,6 +44,9 @@ struct Options {
   double warmup_s = 1.0;  ///< trajectory time before the measured cycles [s] (the circle's ramp)
   long cycles = 500;      ///< measured cycles
   int slow_tick = 0;      ///< extra multiply-adds per reference evaluation
+  bool each_cycle = false;
+  std::string scenario;   ///< a plant scenario (--each-cycle)
+  double duration_s = 4;  ///< the circle's trajectory time (--each-cycle) [s]
 };
 
 /// A trajectory with `n` dependent multiply-adds more per evaluation, its reference unchanged.
@@ -61,6 +71,10 @@ Options parse(int argc, char** argv) {
   Options o;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
+    if (a == "--each-cycle") {
+      o.each_cycle = true;
+      continue;
+    }
     if (i + 1 >= argc)
       fail("flag " + a + " needs a value (usage: --config FILE [--warmup-s S] [--cycles N])");
     const std::string v = argv[++i];
@@ -72,6 +86,10 @@ Options parse(int argc, char** argv) {
       o.cycles = std::stol(v);
     } else if (a == "--slow-tick") {
       o.slow_tick = std::stoi(v);
+    } else if (a == "--scenario") {
+      o.scenario = v;
+    } else if (a == "--duration") {
+      o.duration_s = std::stod(v);
     } else {
       fail("unknown flag " + a);
     }
@@ -81,10 +99,45 @@ Options parse(int argc, char** argv) {
   return o;
 }
 
+/// --each-cycle: the whole run, a dump and a JSON line per cycle.
+int eachCycle(const Options& o, const config::RigConfig& rig, const controller::Settings& settings,
+              const model::Model& nominal) {
+  std::string why;
+  const auto circle = controller::checkedTrajectory(
+      "circle", nominal, rig, settings, controller::TrajectoryOptions{}, o.duration_s, why);
+  if (!circle) fail("circle refused: " + why);
+  const config::Scenario scenario =
+      o.scenario.empty() ? config::Scenario{} : config::loadScenario(o.scenario);
+  sil::SilRig sim(rig, scenario, settings, nominal, *circle);
+  controller::Controller& ctl = sim.controller();
+  if (!sim.boot()) fail(std::string("boot failed: ") + ctl.error());
+  bool stop_sent = false;
+  long k = 0;
+  CALLGRIND_ZERO_STATS;
+  while (!ctl.finished()) {
+    const controller::CycleRecord& r = sim.cycle();
+    CALLGRIND_DUMP_STATS;
+    std::printf(
+        "{\"k\": %ld, \"cycle\": %lld, \"t_s\": %.6f, \"state\": \"%s\", \"fk_iterations\": "
+        "%d, \"tpdo_missing\": %u, \"faults\": %u, \"saturated\": %d}\n",
+        k++, static_cast<long long>(r.cycle), r.t_s, controller::toString(r.state), r.fk_iterations,
+        r.tpdo_missing, r.faults, r.saturated ? 1 : 0);
+    // As stewart-sil: the safe stop at the end of the trajectory, or once a reaction began.
+    const bool reacting = r.state == controller::RunState::kReacting;
+    if (!stop_sent &&
+        (reacting || (r.state == controller::RunState::kRunning && r.t_s >= o.duration_s))) {
+      ctl.requestStop();
+      stop_sent = true;
+    }
+  }
+  return 0;
+}
+
 int run(const Options& o) {
   const config::RigConfig rig = config::loadRigConfig(o.config);
   const controller::Settings settings = controller::settingsFor(rig);
   const model::Model nominal(rig.nominal);
+  if (o.each_cycle) return eachCycle(o, rig, settings, nominal);
   const double period_s = 1.0 / rig.control.rate_hz;
   const double duration_s = o.warmup_s + static_cast<double>(o.cycles + 10) * period_s;
   std::string why;
