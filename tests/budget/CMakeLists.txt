@@ -11,24 +11,19 @@ if(NOT STEWART_SANITIZE)
   if(NOT STEWART_VALGRIND)
     set(STEWART_VALGRIND valgrind)  # check_budget.py says it is missing (skipped; CI fails)
   endif()
-  add_test(NAME compute_budget
-           COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/check_budget.py
-                   --workload $<TARGET_FILE:compute_workload>
-                   --config ${STEWART_CONFIG_DIR}/rig.toml
-                   --budget ${CMAKE_CURRENT_SOURCE_DIR}/compute_budget.json
-                   --build "${CMAKE_CXX_COMPILER_ID}-${CMAKE_CXX_COMPILER_VERSION} ${CMAKE_BUILD_TYPE}"
-                   --valgrind ${STEWART_VALGRIND})
+  set(_check_budget
+      Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/check_budget.py
+      --workload $<TARGET_FILE:compute_workload> --config ${STEWART_CONFIG_DIR}/rig.toml
+      --budget ${CMAKE_CURRENT_SOURCE_DIR}/compute_budget.json
+      --build "${CMAKE_CXX_COMPILER_ID}-${CMAKE_CXX_COMPILER_VERSION} ${CMAKE_BUILD_TYPE}"
+      --valgrind ${STEWART_VALGRIND})
+  add_test(NAME compute_budget COMMAND ${_check_budget})
   set_tests_properties(compute_budget PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
   # The negative control: 50 multiply-adds more per reference evaluation (the tick evaluates it
   # twice: 10 instructions per multiply-add and 36 for the wrapper, +536 per tick, 3.3 % of the
   # default build's 16038, over the 1 % margin) must fail the tick and leave the others within.
   add_test(NAME compute_budget_catches_a_slower_tick
-           COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/check_budget.py
-                   --workload $<TARGET_FILE:compute_workload>
-                   --config ${STEWART_CONFIG_DIR}/rig.toml
-                   --budget ${CMAKE_CURRENT_SOURCE_DIR}/compute_budget.json
-                   --build "${CMAKE_CXX_COMPILER_ID}-${CMAKE_CXX_COMPILER_VERSION} ${CMAKE_BUILD_TYPE}"
-                   --valgrind ${STEWART_VALGRIND} --slow-tick 50 --repeat 1)
+           COMMAND ${_check_budget} --slow-tick 50 --repeat 1)
   set_tests_properties(compute_budget_catches_a_slower_tick PROPERTIES
                        SKIP_RETURN_CODE 77 TIMEOUT 900
                        PASS_REGULAR_EXPRESSION "tick +[0-9.]+ +[0-9.]+ +[0-9.]+  OVER BUDGET"
