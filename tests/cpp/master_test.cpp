@@ -2,9 +2,9 @@
 // link both; firmware itself never links plant_sim): boot, SDO configuration verified by
 // read-back, NMT start, the enable sequence over RPDO1, the SYNC counter, a missing drive, a
 // read-back mismatch refused with node, object and both values, a lost drive heartbeat, and the
-// anomalies the master counts. The
-// drives power on with the predefined connection set (PDO1-4 valid, event-driven), so the PDO
-// configuration must follow the CiA 301 procedure or they refuse it.
+// anomalies the master counts. The drives power on with the predefined connection set (PDO1-4
+// valid, event-driven), so the PDO configuration must follow the CiA 301 procedure or they
+// refuse it.
 #include "stewart/master/master.hpp"
 
 #include <gtest/gtest.h>
