@@ -70,6 +70,11 @@ def count(valgrind: str, workload: list[str], pattern: str, out: Path) -> tuple[
         *workload,
     ]
     r = run_bounded(cmd, env)
+    if "Possibly corrupted debuginfo" in r.stderr:
+        # valgrind 3.19 reads DWARF up to version 4; clang 14 writes 5 by default.
+        print(f"check_budget: valgrind cannot read the debug info of {workload[0]}: build it with")
+        print("-gdwarf-4 (clang's default DWARF 5 is newer than this valgrind); nothing measured")
+        sys.exit(SKIP)
     if r.returncode != 0:
         sys.exit(f"check_budget: error: {' '.join(cmd)} exited {r.returncode}:\n{r.stderr[-3000:]}")
     try:

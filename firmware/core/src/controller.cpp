@@ -142,7 +142,6 @@ Controller::Controller(const model::Model& nominal, const Settings& settings,
                        const control::Trajectory& trajectory, can::Transport& tx)
     : model_(nominal),
       s_(settings),
-      trajectory_(trajectory),
       hold_(settings.home),
       active_(&trajectory),
       master_(settings.master, tx),

@@ -13,7 +13,6 @@
 namespace stewart::master {
 namespace {
 
-constexpr std::int64_t kMs = 1'000'000;
 constexpr std::uint32_t kInvalid = 0x80000000u;  ///< COB-ID bit 31: the PDO is not valid
 
 }  // namespace

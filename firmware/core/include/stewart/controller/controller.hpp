@@ -174,7 +174,6 @@ class Controller {
 
   const model::Model& model_;
   Settings s_;
-  const control::Trajectory& trajectory_;
   control::HoldTrajectory hold_;
   control::StepTrajectory return_{Vec6::Zero(), Vec6::Zero(), 0.0, 1.0};  ///< the way back
   control::SlowdownTrajectory slowdown_;
