@@ -28,10 +28,6 @@ void onSignal(int) {
   g_stop = 1;
 }
 
-}  // namespace
-
-namespace {
-
 int mainBody(int argc, char** argv) {
   int cpu = -1, priority = 0;
   long every = 0;
