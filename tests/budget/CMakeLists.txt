@@ -28,4 +28,8 @@ if(NOT STEWART_SANITIZE)
                        SKIP_RETURN_CODE 77 TIMEOUT 900
                        PASS_REGULAR_EXPRESSION "tick +[0-9.]+ +[0-9.]+ +[0-9.]+  OVER BUDGET"
                        FAIL_REGULAR_EXPRESSION "(intake|plant) .*OVER BUDGET")
+  # The worst case: every cycle of the circle, its fault paths and stalls, each within the
+  # budget file's worst_case limit of its run's median (docs/compute-budget.md "The worst case").
+  add_test(NAME compute_worst_case COMMAND ${_check_budget} --worst-case)
+  set_tests_properties(compute_worst_case PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 endif()

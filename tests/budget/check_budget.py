@@ -5,7 +5,9 @@ the instructions of the tick (CtcController::step), the controller's intake of a
 fixed workload of compute_workload, and fails where one is above its budget in
 compute_budget.json. The count is repeatable for the same binary whatever else the machine does;
 the budget is the recorded count of this build (compiler, version, build type) plus the margin
-the file derives. On a failure it prints the function's per-callee breakdown.
+the file derives. On a failure it prints the function's per-callee breakdown. With --worst-case
+(ctest `compute_worst_case`) it counts every cycle of the circle, its fault paths and stalls, and
+fails where a cycle's count is above the file's worst-case limit times the run's median.
 
   check_budget.py --workload build/bin/compute_workload --config config/rig.toml \\
       --budget tests/budget/compute_budget.json --build "GNU-12.2.0 RelWithDebInfo"
@@ -19,6 +21,7 @@ where every test must run, fails on it. Python's standard library only."""
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
 import os
 import re
@@ -117,30 +120,44 @@ def breakdown(annotate: str | None, dump: Path, cycles: int, rows: int = 25) -> 
     return "\n".join(out)
 
 
-# The worst-case runs (--worst-case): the circle, and the fault paths on it. Each event at 1.7 s,
-# the circle at full speed (docs/plant.md "Scenarios"); node 3.
+# The worst-case runs (--worst-case): the circle, the fault paths on it, and stalls of the whole
+# rig (the controller's coast over the lost periods: a cost that must not grow with the stall).
+# Each event at 1.7 s, the circle at full speed (docs/plant.md "Scenarios"); node 3; a stall's
+# TPDO1s of nodes 3-6 late in the cycle after it (docs/stalls.md). Per run: the scenario's
+# event, and compute_workload's --stall.
 WORST_CASE_RUNS = {
-    "circle": "",
-    "missing TPDO (2 cycles)": 'kind = "drop_tpdo"\nnode = 3\nduration_s = 0.004\n',
+    "circle": ("", ""),
+    "missing TPDO (2 cycles)": ('kind = "drop_tpdo"\nnode = 3\nduration_s = 0.004\n', ""),
     "position jump (FK restart, reaction)": (
-        'kind = "encoder_jump"\nnode = 3\njump_m = 0.0065536\nduration_s = 0.003\n'
+        'kind = "encoder_jump"\nnode = 3\njump_m = 0.0065536\nduration_s = 0.003\n',
+        "",
     ),
-    "frozen encoder (reaction)": 'kind = "freeze_encoder"\nnode = 3\nduration_s = 1.0\n',
-    "drive fault (reaction)": 'kind = "drive_fault"\nnode = 3\ncode = 0x2310\n',
+    "frozen encoder (reaction)": ('kind = "freeze_encoder"\nnode = 3\nduration_s = 1.0\n', ""),
+    "drive fault (reaction)": ('kind = "drive_fault"\nnode = 3\ncode = 0x2310\n', ""),
+    "stall of 1 period (coast)": ("", "1.7:1:3456"),
+    "stall of 50 periods (coast)": ("", "1.7:50:3456"),
 }
+# The tick, and the controller's whole cycle: the SYNC and the coast over skipped periods
+# (beginCycle), each frame's intake (onFrame), the law and the RPDOs (endCycle).
 WORST_CASE_FUNCTIONS = {
-    "tick": FUNCTIONS["tick"],
-    "cycle": "stewart::controller::Controller::endCycle(*",
+    "tick": [FUNCTIONS["tick"]],
+    "cycle": [
+        "stewart::controller::Controller::beginCycle(*",
+        FUNCTIONS["intake"],
+        "stewart::controller::Controller::endCycle(*",
+    ],
 }
 
 
 def per_cycle_counts(
-    valgrind: str, workload: list[str], pattern: str, out: Path
+    valgrind: str, workload: list[str], patterns: list[str], out: Path
 ) -> tuple[list[int], list[dict]]:
-    """One count per cycle of an --each-cycle run (its dumps, combined in one file)."""
+    """One count per cycle of an --each-cycle run (its dumps, combined in one file), collected
+    inside any of `patterns`."""
     env = dict(os.environ, GLIBC_TUNABLES=GLIBC_TUNABLES)
     cmd = [valgrind, "--tool=callgrind", "--collect-atstart=no", "--combine-dumps=yes"]
-    cmd += ["--dump-line=no", f"--toggle-collect={pattern}", f"--callgrind-out-file={out}"]
+    cmd += ["--dump-line=no", *(f"--toggle-collect={p}" for p in patterns)]
+    cmd += [f"--callgrind-out-file={out}"]
     r = run_bounded([*cmd, *workload], env)
     if r.returncode != 0:
         sys.exit(f"check_budget: error: {' '.join(cmd)} exited {r.returncode}:\n{r.stderr[-3000:]}")
@@ -155,33 +172,63 @@ def per_cycle_counts(
     return counts, [json.loads(line) for line in r.stdout.splitlines()]
 
 
-def worst_case(a: argparse.Namespace, folder: Path) -> int:
-    """Median and max of each function's count per cycle over the runs, and where the max is (a
-    report: docs/compute-budget.md "The worst case")."""
+# The worst-case runs' trajectory time [s]: the events at 1.7 s and half a second after them (a
+# reaction's safe stop ends its run sooner).
+WORST_CASE_DURATION_S = 2.2
+
+
+def worst_case(a: argparse.Namespace, folder: Path, limits: dict) -> int:
+    """Median and max of each function's count per cycle over the runs, and where the max is
+    (docs/compute-budget.md "The worst case"). Fails (1) where a max is above `limits`' goal
+    times the run's median, unless the run's exception allows more (its ratio, recorded with
+    why, times 1 + margin). The runs go one per CPU at a time (each is single-threaded)."""
+    goal, margin = float(limits["goal"]), float(limits["margin"])
+    exceptions = limits.get("exceptions", {})
+    runs = {k: v for k, v in WORST_CASE_RUNS.items() if not a.runs or any(r in k for r in a.runs)}
+    jobs = {}
+    with concurrent.futures.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        for i, (run, (event, stall)) in enumerate(runs.items()):
+            workload = [a.workload, "--config", a.config, "--each-cycle"]
+            workload += ["--duration", str(WORST_CASE_DURATION_S)]
+            if event:
+                scenario = folder / f"scenario{i}.toml"
+                scenario.write_text(f"[[event]]\nat_s = 1.7\n{event}")
+                workload += ["--scenario", str(scenario)]
+            if stall:
+                workload += ["--stall", stall]
+            for name, patterns in WORST_CASE_FUNCTIONS.items():
+                out = folder / f"each.{i}.{name}.out"
+                jobs[run, name] = pool.submit(per_cycle_counts, a.valgrind, workload, patterns, out)
     print(f"build: {a.build}; instructions per cycle (cycles where the function ran)")
     head = f"{'run':<38} {'function':<6} {'cycles':>6} {'median':>8} {'max':>8} {'max/med':>7}"
-    print(head + "  the max's cycle")
-    for run, event in WORST_CASE_RUNS.items():
-        workload = [a.workload, "--config", a.config, "--each-cycle", "--duration", "3"]
-        if event:
-            scenario = folder / "scenario.toml"
-            scenario.write_text(f"[[event]]\nat_s = 1.7\n{event}")
-            workload += ["--scenario", str(scenario)]
-        for name, pattern in WORST_CASE_FUNCTIONS.items():
-            counts, cycles = per_cycle_counts(a.valgrind, workload, pattern, folder / "each.out")
-            if len(counts) != len(cycles):
-                sys.exit(f"check_budget: error: {len(counts)} dumps for {len(cycles)} cycles")
-            ran = [(n, c) for n, c in zip(counts, cycles, strict=True) if n > 0]
-            values = sorted(n for n, _ in ran)
-            median = values[len(values) // 2]
-            top, where = max(ran, key=lambda x: x[0])
-            what = (
-                f"k {where['k']}, t {where['t_s']:.3f} s, {where['state']}, FK "
-                f"{where['fk_iterations']}, TPDO missing 0x{where['tpdo_missing']:02X}, "
-                f"faults 0x{where['faults']:04X}"
-            )
-            ratio = f"{top / median:>7.2f}"
-            print(f"{run:<38} {name:<6} {len(ran):>6} {median:>8} {top:>8} {ratio}  {what}")
+    print(head + f" {'limit':>6}  the max's cycle")
+    over = []
+    for (run, name), job in jobs.items():
+        counts, cycles = job.result()
+        if len(counts) != len(cycles):
+            sys.exit(f"check_budget: error: {len(counts)} dumps for {len(cycles)} cycles")
+        ran = [(n, c) for n, c in zip(counts, cycles, strict=True) if n > 0]
+        values = sorted(n for n, _ in ran)
+        median = values[len(values) // 2]
+        top, where = max(ran, key=lambda x: x[0])
+        what = (
+            f"k {where['k']}, t {where['t_s']:.3f} s, {where['state']}, FK "
+            f"{where['fk_iterations']}, TPDO missing 0x{where['tpdo_missing']:02X}, "
+            f"faults 0x{where['faults']:04X}"
+        )
+        allowed = exceptions.get(run, {}).get(name)
+        limit = goal if allowed is None else max(goal, float(allowed["ratio"]) * (1.0 + margin))
+        ratio = top / median
+        verdict = "" if ratio <= limit else "  OVER"
+        if ratio > limit:
+            over.append(f"{run}: {name}")
+        print(
+            f"{run:<38} {name:<6} {len(ran):>6} {median:>8} {top:>8} {ratio:>7.2f} "
+            f"{limit:>6.2f}  {what}{verdict}"
+        )
+    if over:
+        print(f"\nover the worst-case limit ({goal:g} x the run's median): {'; '.join(over)}")
+        return 1
     return 0
 
 
@@ -203,11 +250,18 @@ def main() -> int:
         "--repeat", type=int, default=2, help="runs per function, their counts must be equal"
     )
     p.add_argument("--record", action="store_true", help="write this build's counts")
+    p.add_argument(
+        "--runs",
+        type=lambda t: [x.strip() for x in t.split(",") if x.strip()],
+        default=[],
+        help="--worst-case: only the runs whose names contain one of these, comma separated",
+    )
     p.add_argument("--keep", type=Path, help="keep the callgrind files in this folder")
     p.add_argument(
         "--worst-case",
         action="store_true",
-        help="each cycle's count over the circle and its fault paths: median, max, where",
+        help="each cycle's count over the circle, its fault paths and stalls: median, max, "
+        "where; fails where the max is above the budget file's worst_case limit",
     )
     a = p.parse_args()
     if not a.valgrind or not Path(a.valgrind).exists():
@@ -216,13 +270,13 @@ def main() -> int:
     annotate = shutil.which("callgrind_annotate") or shutil.which(
         "callgrind_annotate", path=str(Path(a.valgrind).parent)
     )
+    budget = json.loads(a.budget.read_text())
     if a.worst_case:
         folder = Path(tempfile.mkdtemp(prefix="compute_budget."))
         try:
-            return worst_case(a, folder)
+            return worst_case(a, folder, budget["worst_case"])
         finally:
             shutil.rmtree(folder, ignore_errors=True)
-    budget = json.loads(a.budget.read_text())
     margin = float(budget["margin"])
     recorded = budget["builds"].get(a.build)
     workload = [a.workload, "--config", a.config, "--cycles", str(a.cycles)]

@@ -12,11 +12,13 @@
 // tick costs a known amount more without a change to the shipped code.
 //
 //   compute_workload --config config/rig.toml --each-cycle [--scenario FILE] [--duration S]
+//                    [--stall AT_S:PERIODS[:NODES]]
 //
 // --each-cycle: the worst case (check_budget.py --worst-case). The whole run, from the first
 // cycle after the boot to the safe stop (after a reaction: its safe stop), with the counters dumped
 // after every cycle, and one JSON line per cycle saying what it was (state, FK iterations, missing
-// TPDOs, faults), so that each cycle's count can be told where it comes from.
+// TPDOs, faults), so that each cycle's count can be told where it comes from. --stall: one stall
+// of the whole rig, as stewart-sil's (docs/stalls.md).
 //
 // Outside valgrind the client requests are a few no-op instructions: the program runs as is.
 #include <valgrind/callgrind.h>
@@ -29,6 +31,7 @@
 #include "stewart/controller/controller.hpp"
 #include "stewart/controller/run_io.hpp"
 #include "stewart/sil/sil_rig.hpp"
+#include "stewart/sil/stall_spec.hpp"
 
 namespace {
 
@@ -47,6 +50,7 @@ struct Options {
   bool each_cycle = false;
   std::string scenario;   ///< a plant scenario (--each-cycle)
   double duration_s = 4;  ///< the circle's trajectory time (--each-cycle) [s]
+  sil::StallSpec stall;   ///< --each-cycle: a stall (none while at_s < 0)
 };
 
 /// A trajectory with `n` dependent multiply-adds more per evaluation, its reference unchanged.
@@ -90,6 +94,11 @@ Options parse(int argc, char** argv) {
       o.scenario = v;
     } else if (a == "--duration") {
       o.duration_s = std::stod(v);
+    } else if (a == "--stall") {
+      std::string why;
+      const auto st = sil::parseStall(v, why);
+      if (!st) fail("--stall " + why);
+      o.stall = *st;
     } else {
       fail("unknown flag " + a);
     }
@@ -111,7 +120,7 @@ int eachCycle(const Options& o, const config::RigConfig& rig, const controller::
   sil::SilRig sim(rig, scenario, settings, nominal, *circle);
   controller::Controller& ctl = sim.controller();
   if (!sim.boot()) fail(std::string("boot failed: ") + ctl.error());
-  bool stop_sent = false;
+  bool stop_sent = false, stalled = o.stall.at_s < 0;
   long k = 0;
   CALLGRIND_ZERO_STATS;
   while (!ctl.finished()) {
@@ -123,6 +132,10 @@ int eachCycle(const Options& o, const config::RigConfig& rig, const controller::
         k++, static_cast<long long>(r.cycle), r.t_s, controller::toString(r.state), r.fk_iterations,
         r.tpdo_missing, r.faults, r.saturated ? 1 : 0);
     // As stewart-sil: the safe stop at the end of the trajectory, or once a reaction began.
+    if (!stalled && r.state == controller::RunState::kRunning && r.t_s >= o.stall.at_s) {
+      sim.stall(o.stall.periods, o.stall.late_nodes, o.stall.across_sync);
+      stalled = true;
+    }
     const bool reacting = r.state == controller::RunState::kReacting;
     if (!stop_sent &&
         (reacting || (r.state == controller::RunState::kRunning && r.t_s >= o.duration_s))) {

@@ -77,6 +77,27 @@ TEST(Riccati, SolutionIsStabilizingOnRandomSystems) {
   EXPECT_EQ(solved, 50);
 }
 
+TEST(Observer, PredictingOverManyPeriodsAtOnceIsThatManyPredictions) {
+  // The coast's closed form: predictOver(a, m) is m predict(a) calls (to rounding), and for one
+  // period the same arithmetic as predict(a), bit for bit.
+  const double T = 0.002;
+  LegObserver one(observerGains(200.0, T), T);
+  one.reset(Vec6::LinSpaced(0.4, 0.7));
+  one.correct(Vec6::LinSpaced(0.4001, 0.7002));  // a velocity to carry
+  const Vec6 a = Vec6::LinSpaced(-1.0, 2.0);
+  for (int m : {1, 2, 7, 1000}) {
+    LegObserver stepped = one, closed = one;
+    for (int k = 0; k < m; ++k) stepped.predict(a);
+    closed.predictOver(a, m);
+    if (m == 1) {
+      EXPECT_EQ(closed.length(), stepped.length());
+      EXPECT_EQ(closed.velocity(), stepped.velocity());
+    }
+    EXPECT_LT((closed.length() - stepped.length()).cwiseAbs().maxCoeff(), 1e-12 * m) << m;
+    EXPECT_LT((closed.velocity() - stepped.velocity()).cwiseAbs().maxCoeff(), 1e-12 * m) << m;
+  }
+}
+
 TEST(Observer, ErrorPolesAreWhereTheGainsPutThem) {
   const double T = 0.002, w = 200.0;
   const auto g = observerGains(w, T);

@@ -1,6 +1,6 @@
 # stewart-sil: the whole rig in one process (firmware's controller application and plant_sim's
 # plant on the in-memory bus, lockstep, simulated time). A tool: it may link both sides.
-add_library(stewart_sil_rig src/sil_rig.cpp)
+add_library(stewart_sil_rig src/sil_rig.cpp src/stall_spec.cpp)
 add_library(stewart::sil_rig ALIAS stewart_sil_rig)
 target_include_directories(stewart_sil_rig PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(stewart_sil_rig PUBLIC stewart::controller_core stewart::plant

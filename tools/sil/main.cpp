@@ -16,6 +16,7 @@
 #include "stewart/controller/controller.hpp"
 #include "stewart/controller/run_io.hpp"
 #include "stewart/sil/sil_rig.hpp"
+#include "stewart/sil/stall_spec.hpp"
 
 namespace {
 
@@ -74,53 +75,13 @@ Options parse(int argc, char** argv) {
   return o;
 }
 
-struct Stall {
-  double at_s = -1.0;  ///< run time of the cycle after which the stall begins [s]; < 0: none
-  int periods = 0;
-  std::uint8_t late_nodes = 0;  ///< bit n-1: node n's TPDO1 late in the cycle after the stall
-  bool across_sync = false;     ///< WHEN = after-sync (SilRig::stall)
-};
-
-Stall parseStall(const std::string& text) {
-  Stall st;
-  if (text.empty()) return st;
-  const auto bad = [&](const std::string& why) {
-    usage("--stall '" + text + "': " + why +
-          " (expected AT_S:PERIODS[:NODES[:after-sync]], e.g. 1.7:3:3456)");
-  };
-  const std::size_t a = text.find(':');
-  if (a == std::string::npos) bad("no PERIODS");
-  const std::size_t b = text.find(':', a + 1);
-  char* end = nullptr;
-  const std::string at = text.substr(0, a);
-  st.at_s = std::strtod(at.c_str(), &end);
-  if (at.empty() || *end != '\0' || !(st.at_s >= 0.0)) bad("AT_S must be a time >= 0 s");
-  const std::string n = text.substr(a + 1, b == std::string::npos ? std::string::npos : b - a - 1);
-  const long periods = std::strtol(n.c_str(), &end, 10);
-  if (n.empty() || *end != '\0' || periods < 0 || periods > 1000)
-    bad("PERIODS must be an integer 0..1000");
-  st.periods = static_cast<int>(periods);
-  if (b != std::string::npos) {
-    const std::size_t w = text.find(':', b + 1);  // before WHEN
-    const std::string nodes =
-        text.substr(b + 1, w == std::string::npos ? std::string::npos : w - b - 1);
-    if (w != std::string::npos) {
-      if (text.substr(w + 1) != "after-sync") bad("WHEN must be after-sync");
-      st.across_sync = true;
-    }
-    if (nodes.empty()) bad("NODES is empty");
-    for (char c : nodes) {
-      if (c < '1' || c > '6') bad(std::string("node '") + c + "' is not 1..6");
-      st.late_nodes |= static_cast<std::uint8_t>(1u << (c - '1'));
-    }
-  }
-  return st;
-}
-
 int run(const Options& o) {
-  std::vector<Stall> stalls;
+  std::vector<sil::StallSpec> stalls;
   for (const std::string& text : o.stalls) {
-    stalls.push_back(parseStall(text));
+    std::string why;
+    const auto st = sil::parseStall(text, why);
+    if (!st) usage("--stall " + why);
+    stalls.push_back(*st);
     if (stalls.size() > 1 && stalls.back().at_s < stalls[stalls.size() - 2].at_s)
       usage("--stall '" + text + "': AT_S is before the --stall given before it");
   }

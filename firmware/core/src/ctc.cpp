@@ -57,12 +57,13 @@ Vec6 CtcController::coast(int periods) {
   // carries the model's bias without the disturbance observer, it gave the next commands the
   // smaller jumps: after 3 missed periods at 50 Hz no force-limited cycle against one
   // (`stewart-sil --stall 1.7:3:3456`, docs/control.md "Stalls").
-  const double T = cfg_.period_s;
-  for (int k = 0; k < periods; ++k) {
-    observer_.predict(Lddot_predicted_);
-    pose_mid_.head<3>() += T * d_.twist.head<3>();
-    pose_mid_.tail<3>() += T * model::angleRates(d_.kin.E, d_.twist.tail<3>());
-  }
+  // Closed form, not a loop over the periods: the accelerations, the twist and E are held over
+  // the gap, so its cost is one period's whatever the stall's length (the tick's instruction
+  // count has a fixed worst case, docs/compute-budget.md).
+  const double gap_s = static_cast<double>(periods) * cfg_.period_s;
+  observer_.predictOver(Lddot_predicted_, periods);
+  pose_mid_.head<3>() += gap_s * d_.twist.head<3>();
+  pose_mid_.tail<3>() += gap_s * model::angleRates(d_.kin.E, d_.twist.tail<3>());
   return observer_.length();
 }
 

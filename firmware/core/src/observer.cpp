@@ -47,4 +47,11 @@ void LegObserver::predict(const Vec6& Lddot_m_s2) {
   Ld_ += T_ * a;
 }
 
+void LegObserver::predictOver(const Vec6& Lddot_m_s2, int periods) {
+  const Vec6 a = Lddot_m_s2 + D_;
+  const double tau = static_cast<double>(periods) * T_;  // [s]
+  L_ += tau * Ld_ + 0.5 * tau * tau * a;
+  Ld_ += tau * a;
+}
+
 }  // namespace stewart::control

@@ -35,6 +35,10 @@ class LegObserver {
   /// Propagates one period with the leg accelerations [m/s^2] the model predicts over it (plus
   /// the estimated disturbance).
   void predict(const Vec6& Lddot_m_s2);
+  /// The same over `periods` periods at once, with the same accelerations held: the closed form
+  /// of `periods` predict() calls (equal to them to rounding; one call's arithmetic for 1), so
+  /// that its cost does not grow with a stall's length.
+  void predictOver(const Vec6& Lddot_m_s2, int periods);
   const Vec6& length() const { return L_; }     ///< [m]
   const Vec6& velocity() const { return Ld_; }  ///< [m/s]
   /// The estimated unmodelled leg acceleration [m/s^2] (zero without the disturbance state).
