@@ -3,6 +3,7 @@
 add_subdirectory(cpp)
 add_subdirectory(fuzz)
 add_subdirectory(budget)
+add_subdirectory(timing)
 if(STEWART_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)

@@ -15,10 +15,13 @@ from stewart_hil.experiments import timing, timing_run
 
 pytestmark = [pytest.mark.hil, pytest.mark.timing]
 
-# The rate the TCG guest's budget allows for realtime (docs/timing.md: at 100 Hz the guest's
-# plant misses the half-period TPDO deadline in a large share of cycles; 50 Hz keeps up).
-RATE_HZ = 50.0
-# 20 s: 1000 cycles and 1000 cyclictest samples, so a p99 is the 10th-largest of each.
+# Where it runs decides what it measures (timing.current_profile, docs/timing.md "Where the checks
+# run"): in the TCG guest and on a native kernel without PREEMPT_RT one point at 50 Hz (the rate
+# whose false alarms were measured in the guest: at 100 Hz its plant misses the half-period TPDO
+# deadline in a large share of cycles); on a PREEMPT_RT kernel 500 Hz and 1 kHz (CAN FD).
+PROFILE = timing.current_profile()
+RATE_HZ, FD = PROFILE.points[0]
+# 20 s: 1000 cycles and 1000 cyclictest samples at 50 Hz, so a p99 is the 10th-largest of each.
 DURATION_S = 20.0
 # The negative control stalls every 5 periods (plus 0.37 T): 20 % of the cycles, far above
 # cyclictest's late fraction plus the margin, and with latencies up to a period on them.
@@ -32,12 +35,17 @@ def _report(pt: timing.Point, verdicts: list[timing.Verdict]) -> str:
     return "\n".join(lines)
 
 
-def test_timing_is_within_the_same_run_baseline(tmp_path):
+@pytest.mark.parametrize(
+    ("rate_hz", "fd"),
+    PROFILE.points,
+    ids=[f"{r:g}Hz{'-fd' if fd else ''}" for r, fd in PROFILE.points],
+)
+def test_timing_is_within_the_same_run_baseline(tmp_path, rate_hz, fd):
     require_hil_env()
-    pt = timing_run.run_point(RATE_HZ, False, False, DURATION_S, tmp_path, plot=False)
+    pt = timing_run.run_point(rate_hz, False, fd, DURATION_S, tmp_path, plot=False)
     verdicts = timing.evaluate(pt)
     print(_report(pt, verdicts))
-    assert pt.cycles >= 0.9 * DURATION_S * RATE_HZ, pt.cycles
+    assert pt.cycles >= 0.9 * DURATION_S * rate_hz, pt.cycles
     assert all(v.ok for v in verdicts), _report(pt, verdicts)
     assert pt.frames_missing_from_log == 0
 
@@ -45,13 +53,15 @@ def test_timing_is_within_the_same_run_baseline(tmp_path):
 def test_the_negative_control_makes_the_timing_checks_fail(tmp_path):
     require_hil_env()
     pt = timing_run.run_point(
-        RATE_HZ, False, False, DURATION_S, tmp_path, stall_every=STALL_EVERY, plot=False
+        RATE_HZ, False, FD, DURATION_S, tmp_path, stall_every=STALL_EVERY, plot=False
     )
     verdicts = {v.check: v for v in timing.evaluate(pt)}
     print(_report(pt, list(verdicts.values())))
-    latency = next(v for k, v in verdicts.items() if k.startswith("p99 wake-up latency"))
+    # The late wake-up check must fail. The p99 check is reported: on a busy host cyclictest's
+    # own p99 rises toward the stalled controller's (ratio 1.6 with a build beside it, where
+    # the late wake-ups still failed at z > 3: docs/timing.md "The negative control").
     missed = next(v for k, v in verdicts.items() if k.startswith("late wake-up fraction"))
-    assert not latency.ok and not missed.ok, _report(pt, list(verdicts.values()))
+    assert not missed.ok, _report(pt, list(verdicts.values()))
     # Each stall costs the controller one cycle (woken more than T/2 late, or a skipped period):
     # at least one in STALL_EVERY + 1 periods (the step is STALL_EVERY + 0.37 periods).
     assert pt.missed_fraction >= 1.0 / (STALL_EVERY + 1), pt.missed_fraction

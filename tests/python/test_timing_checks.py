@@ -11,7 +11,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from stewart_hil.experiments import timing, timing_run
+from stewart_hil.experiments import procview, timing, timing_run
 from stewart_hil.logs import canlog
 
 
@@ -28,7 +28,18 @@ def good_point() -> timing.Point:
         ctl_wake_late_fraction=0.01,
         missed_fraction=0.01,
         grid_periods=1000,
+        ctl_sched=[f"FIFO {timing.PRIORITY}", f"FIFO {timing.PRIORITY}"],
+        cpu_percent={
+            "before": {"controller": 25.0},
+            "run": {"controller": 25.0},
+            "after": {"controller": 25.0},
+        },
     )
+
+
+def failing(pt: timing.Point, **kw) -> list[str]:
+    """The checks `pt` fails."""
+    return [v.check for v in timing.evaluate(pt, **kw) if not v.ok]
 
 
 def test_the_late_margin_is_one_quantum_plus_three_pooled_sigma():
@@ -69,30 +80,119 @@ def test_the_miss_factor_is_that_of_a_two_state_markov_chain():
 
 
 def test_each_check_passes_within_and_fails_outside_its_bound():
-    assert all(v.ok for v in timing.evaluate(good_point()))
+    assert failing(good_point()) == []
     pt = good_point()
     pt.ctl_p99_us = timing.K_P99 * pt.cyc_p99_us + 1  # 1 us over k x the baseline
-    assert [v.ok for v in timing.evaluate(pt)] == [False, True, True, True]
+    assert failing(pt) == ["p99 wake-up latency <= k x cyclictest p99"]
     pt = good_point()
     # The margin depends on the controller's own fraction (pooled): find the smallest failing.
     f = 0.01
     while f <= 0.01 + timing.late_margin(f, 0.01, 1000):
         f += 1e-4
     pt.ctl_wake_late_fraction = f - 1e-4
-    assert all(v.ok for v in timing.evaluate(pt)), "just inside"
+    assert failing(pt) == [], "just inside"
     pt.ctl_wake_late_fraction = f
-    assert [v.ok for v in timing.evaluate(pt)] == [True, False, True, True]
-    # Skipped periods (missed incl. skipped) are reported, not asserted: the cycle's own work
-    # pushed past the next deadline is not what a wake-up baseline measures.
+    assert failing(pt) == ["late wake-up fraction <= cyclictest's late fraction + margin"]
+    # Skipped periods (missed incl. skipped) are reported, not asserted in the guest: the
+    # cycle's own work pushed past the next deadline is not what a wake-up baseline measures.
     pt = good_point()
     pt.missed_fraction = 0.5
-    assert all(v.ok for v in timing.evaluate(pt))
+    assert failing(pt) == []
     pt = good_point()
     pt.sync_closer_than_half = 1
-    assert [v.ok for v in timing.evaluate(pt)] == [True, True, False, True]
+    assert failing(pt) == ["no two SYNCs closer than half a period"]
     pt = good_point()
     pt.bridge_own_drops = 1
-    assert [v.ok for v in timing.evaluate(pt)] == [True, True, True, False]
+    assert failing(pt) == ["zero kernel drops"]
+
+
+def test_the_periodic_and_the_cpu_checks_fail_just_outside_their_bounds():
+    pt = good_point()
+    pt.periodic_z = timing.K_PERIODIC
+    assert failing(pt) == []
+    pt.periodic_z += 0.01
+    assert failing(pt) == ["no phase of a period of cycles wakes up later than the rest"]
+    pt = good_point()
+    pt.cpu_percent["run"]["controller"] = 25.0 * timing.K_CPU
+    assert failing(pt) == []
+    pt.cpu_percent["run"]["controller"] *= 1.001
+    assert failing(pt) == ["CPU time <= k x the traffic source's"]
+    pt.cpu_percent = {}  # not measured: not passed
+    assert failing(pt) == ["CPU time <= k x the traffic source's"]
+    pt.baseline = "idle"  # no traffic source to compare with
+    assert failing(pt) == []
+
+
+def test_the_loop_must_run_at_the_controllers_fifo_priority_as_the_kernel_has_it():
+    for sched in (["OTHER", f"FIFO {timing.PRIORITY}"], [f"FIFO {timing.PRIORITY - 1}"], []):
+        pt = good_point()
+        pt.ctl_sched = sched
+        assert failing(pt) == [
+            f"the controller's loop runs SCHED_FIFO {timing.PRIORITY} as the kernel has it"
+        ], sched
+    # The kernel's view of this process: a test process runs SCHED_OTHER, one entry per thread.
+    import os
+    import threading
+
+    ev = threading.Event()
+    t = threading.Thread(target=ev.wait)
+    t.start()
+    try:
+        got = procview.thread_sched(os.getpid())
+    finally:
+        ev.set()
+        t.join()
+    assert len(got) >= 2 and set(got) == {"OTHER"}, got
+    assert procview.thread_sched(2**22 + 12345) == []  # gone: nothing, no error
+
+
+def test_a_periodic_excess_is_found_at_its_period_and_phase():
+    rng = np.random.default_rng(1)
+    # Heavy-tailed latencies like the guest's (log-normal, median 350 us): no phase stands out.
+    wake = rng.lognormal(np.log(350.0), 0.8, 1000)
+    z0, *_ = timing.periodic_excess(wake)
+    # 1 ms more in every 10th cycle (phase 9): the tests/timing shim's sleep.
+    slept = wake.copy()
+    slept[9::10] += 1000.0
+    z, period, phase, excess = timing.periodic_excess(slept)
+    # Found at 10 or at a divisor (every 5th from 4 holds the slept cycles as half of its own).
+    assert 10 % period == 0 and phase == 9 % period and excess > 400.0, (period, phase, excess)
+    assert z > 5 * z0, (z, z0)
+    # Too few cycles for the longest period: nothing is judged.
+    assert timing.periodic_excess(wake[:99])[0] == 0.0
+
+
+def test_the_rt_profile_holds_skips_to_the_baseline_and_its_p99_bound_is_the_sampling_ones():
+    # The p99's sampling error at the RT profile's sample counts (20 s at 500 Hz and 1 kHz):
+    # rel. error sqrt(0.99 / (0.01 n)) / ln(100); log ratio sqrt(2) x that; z(0.995) = 2.5758.
+    for n, want in ((10_000, 1.0819), (20_000, 1.0572)):
+        rel = math.sqrt(0.99 / (0.01 * n)) / math.log(100.0)
+        assert math.exp(2.5758 * math.sqrt(2) * rel) == pytest.approx(want, abs=1e-4)
+        assert timing.p99_ratio_bound_from_sampling(n) == pytest.approx(want, abs=1e-4)
+        assert timing.p99_ratio_bound_from_sampling(n) <= timing.K_P99_RT
+    pt = good_point()
+    pt.profile = timing.PREEMPT_RT.name
+    pt.ctl_p99_us = timing.K_P99_RT * pt.cyc_p99_us + 1
+    assert failing(pt) == ["p99 wake-up latency <= k x cyclictest p99"]
+    pt = good_point()
+    pt.missed_fraction = 0.5  # skipped periods count on a real-time kernel
+    assert failing(pt) == []
+    pt.profile = timing.PREEMPT_RT.name
+    assert failing(pt) == [
+        "missed fraction incl. skipped periods <= cyclictest's late fraction + margin"
+    ]
+    assert timing.PREEMPT_RT.points == ((500.0, False), (1000.0, True))
+    assert timing.PROFILES[timing.GUEST.name].k_p99 == timing.K_P99
+
+
+def test_the_profile_is_the_guests_in_the_guest_and_rt_only_on_a_preempt_rt_kernel(monkeypatch):
+    monkeypatch.setenv("STEWART_HIL_GUEST", "1")
+    assert timing.current_profile() is timing.GUEST
+    monkeypatch.delenv("STEWART_HIL_GUEST")
+    monkeypatch.setattr(timing, "preempt_rt", lambda: True)
+    assert timing.current_profile() is timing.PREEMPT_RT
+    monkeypatch.setattr(timing, "preempt_rt", lambda: False)
+    assert timing.current_profile() is timing.NATIVE
 
 
 def test_the_false_alarm_bounds_are_prediction_bounds_of_the_runs(tmp_path):
@@ -116,8 +216,8 @@ def test_the_false_alarm_bounds_are_prediction_bounds_of_the_runs(tmp_path):
 def test_a_baseline_phase_reads_cpu_time_of_a_live_process():
     import os
 
-    assert timing_run._cpu_s(os.getpid()) >= 0.0
-    assert math.isnan(timing_run._cpu_s(2**22 + 12345))  # no such process: not a number, no error
+    assert procview.cpu_s(os.getpid()) >= 0.0
+    assert math.isnan(procview.cpu_s(2**22 + 12345))  # no such process: not a number, no error
 
 
 def _sync_train(intervals_us: list[float]) -> canlog.Frames:

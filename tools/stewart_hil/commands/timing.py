@@ -33,6 +33,13 @@ def register(add: Adder) -> argparse.ArgumentParser:
         help="cyclictest's environment: the rig's traffic from a lower-priority controller "
         "(default), or no master on the bus (for comparison)",
     )
+    p.add_argument(
+        "--inject",
+        default="none",
+        help="test-only regressions preloaded into the measured controller, comma separated, "
+        "one point each per repetition: none (healthy), sched-other, sleep, compute, mutex "
+        "(tests/timing/regress_shim.cpp; docs/timing.md)",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -55,6 +62,17 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    from stewart_hil.experiments.timing import INJECTIONS
+
+    injects = [i.strip() for i in args.inject.split(",") if i.strip()]
+    unknown = [i for i in injects if i != "none" and i not in INJECTIONS]
+    if not injects or unknown:
+        print(
+            f"stewart-hil timing: error: --inject {args.inject!r}: give none or one of "
+            f"{', '.join(INJECTIONS)}, comma separated",
+            file=sys.stderr,
+        )
+        return 2
     return run_timing(
         rates,
         args.load,
@@ -64,4 +82,5 @@ def run(args: argparse.Namespace) -> int:
         args.repeat,
         args.stall_every,
         args.baseline,
+        ["" if i == "none" else i for i in injects],
     )

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +37,24 @@ STALL_PRIORITY = 90  # the negative control's, above the controller's
 # alarms"), and the late wake-up check separates it by far more. The goal of 1.1 is for a
 # real-time machine.
 K_P99 = 4.3
+# The p99 ratio bound on a native PREEMPT_RT machine (Profile PREEMPT_RT): what the p99's own
+# sampling error allows at the test's sample counts (p99_ratio_bound_from_sampling: 1.08 at
+# 500 Hz and 1.06 at 1 kHz over 20 s), rounded up; the goal docs/timing.md names. The guest's
+# K_P99 is 4.3 because its freezes make the ratio spread five times what sampling alone gives;
+# repeated runs on the RT machine (`stewart-hil timing-stats`) measure its own spread, as the
+# guest's did.
+K_P99_RT = 1.1
+# The periodic check's bound [robust standard errors] (periodic_excess). Over 10 healthy runs of
+# the CI's point in the guest the statistic was 2.6-8.9 (mean 4.92, sd 2.08; its largest at a
+# period of 5 cycles, the heartbeats' 100 ms); their one-sided 1-in-200 prediction bound,
+# mean + t(0.995, 9) sd sqrt(1 + 1/10) (prediction_bound), is 12.0. The shim's 1 ms sleep every
+# 10th tick gave 24-62 in 10 of 10 runs (docs/timing.md "What the checks catch").
+K_PERIODIC = 12.0
+# The CPU check's bound: the measured controller's CPU time over the traffic source's
+# (cpu_ratio). 10 healthy runs: 0.955-1.139 (log mean 0.038, sd 0.062); the 1-in-200 prediction
+# bound of a log-normal fit is 1.283, so 1.29. The shim's +50 % cycle compute gave 1.08-1.66
+# (caught in 7 of 10).
+K_CPU = 1.29
 # Other frames (SDO, NMT, EMCY) at the worst case of an 8-byte classic frame [bit times]:
 # 8 n + 47 + floor((33 + 8 n) / 4) for n = 8 (can_protocol/spec.md, bus-load section).
 OTHER_FRAME_BITS = 135
@@ -90,6 +109,19 @@ class Point:
     reaction: str = ""
     out: str = ""
     baseline: str = "traffic"  # cyclictest's environment: "traffic" or "idle" (run_point)
+    # The largest excess of one phase of a period of cycles over the run's median wake-up
+    # latency (periodic_excess): in robust standard errors, its period and phase, and in us.
+    periodic_z: float = 0.0
+    periodic_period: int = 0
+    periodic_phase: int = 0
+    periodic_excess_us: float = 0.0
+    # The profile whose bounds evaluate() applies (PROFILES; "" for the guest's).
+    profile: str = ""
+    # The test-only regression preloaded into the measured controller (tests/timing), or "".
+    inject: str = ""
+    # The measured controller's threads as the kernel schedules them while it holds the
+    # platform (/proc/PID/task/TID/stat: policy and rt_priority), e.g. ["FIFO 80", "FIFO 80"].
+    ctl_sched: list[str] = field(default_factory=list)
     # Per phase (before, run, after): frames on the bus per second and each process's CPU
     # time over the phase's window [% of one CPU] (docs/timing.md, "The baseline").
     frames_per_s: dict[str, float] = field(default_factory=dict)
@@ -106,8 +138,62 @@ class Point:
         return (
             f"{self.rate_hz:g}Hz{'-load' if self.load else ''}{'-fd' if self.fd else ''}"
             f"{'-stalled' if self.stalled else ''}{'-idle' if self.baseline == 'idle' else ''}"
-            f"{f'-r{self.repeat}' if self.repeat else ''}"
+            f"{f'-{self.inject}' if self.inject else ''}{f'-r{self.repeat}' if self.repeat else ''}"
         )
+
+
+@dataclass(frozen=True)
+class Profile:
+    """What the timing tests measure and assert where they run (docs/timing.md "Where the
+    checks run"): the points of the CI's timing test, the p99 ratio bound, and whether skipped
+    periods are held to the baseline too."""
+
+    name: str
+    points: tuple[tuple[float, bool], ...]  # (rate [Hz], CAN FD) of the timing test
+    k_p99: float
+    assert_skips: bool  # the missed fraction including skipped periods, against cyclictest's
+
+
+# The TCG guest (this project's CI): 50 Hz, the rate whose false alarms were measured there.
+GUEST = Profile("TCG guest", ((50.0, False),), K_P99, assert_skips=False)
+# A native kernel without PREEMPT_RT (a hosted GitHub runner: vcan in a network namespace): the
+# guest's point and bounds, which were measured only in the guest.
+NATIVE = Profile("native", ((50.0, False),), K_P99, assert_skips=False)
+# A native PREEMPT_RT kernel: 500 Hz on the classic bus and 1 kHz on CAN FD (the classic bus's
+# worst case at 1 kHz is 133 % of it); no guest freezes and a tick of microseconds, so a skipped
+# period is the controller's own miss and is held to cyclictest's late fraction as well.
+PREEMPT_RT = Profile("native PREEMPT_RT", ((500.0, False), (1000.0, True)), K_P99_RT, True)
+PROFILES = {p.name: p for p in (GUEST, NATIVE, PREEMPT_RT)}
+
+
+def p99_ratio_bound_from_sampling(n: int, runs: int = 200) -> float:
+    """The ratio of two p99s, each of n independent samples of the same exponential-tailed
+    latency, that one healthy run in `runs` exceeds: a quantile's asymptotic variance
+    p (1 - p) / (n f(q)^2) makes a p99's relative standard error sqrt(p / ((1 - p) n)) /
+    ln(1 / (1 - p)); the log ratio of two has sqrt(2) times that; its one-sided normal bound."""
+    from statistics import NormalDist
+
+    p = 0.99
+    rel = math.sqrt(p / ((1.0 - p) * n)) / math.log(1.0 / (1.0 - p))
+    return math.exp(NormalDist().inv_cdf(1.0 - 1.0 / runs) * math.sqrt(2.0) * rel)
+
+
+def preempt_rt() -> bool:
+    """True on a PREEMPT_RT kernel (/sys/kernel/realtime is 1; older ones say it in uname -v)."""
+    try:
+        return Path("/sys/kernel/realtime").read_text().strip() == "1"
+    except OSError:
+        return "PREEMPT_RT" in os.uname().version
+
+
+def current_profile() -> Profile:
+    """The profile of where this runs: the test guest, a native PREEMPT_RT kernel, or another
+    native kernel."""
+    from stewart_hil.rig.guest import in_guest
+
+    if in_guest():
+        return GUEST
+    return PREEMPT_RT if preempt_rt() else NATIVE
 
 
 @dataclass
@@ -152,7 +238,50 @@ def miss_factor(missed: np.ndarray) -> float:
     return (1.0 + lag) / (1.0 - lag)
 
 
-def evaluate(pt: Point, k: float = K_P99) -> list[Verdict]:
+# The periods the periodic check looks at [cycles]: up to 25, so that each phase has at least 40
+# of the CI point's 1000 cycles (a median of 40 is within 0.2 robust sigma of normal).
+PERIODIC_MAX_PERIOD = 25
+
+
+def periodic_excess(wake_us: np.ndarray, max_period: int = PERIODIC_MAX_PERIOD) -> tuple:
+    """The phase of a period of cycles whose wake-ups are latest against the rest: for each
+    period P in 2..max_period and phase j, the median latency of cycles j, j + P, j + 2P, ...
+    minus the run's median, in standard errors of a median of that many draws (1.2533 sigma /
+    sqrt(m), sigma the run's MAD x 1.4826). A loop that does something extra every N ticks (a
+    sleep, a flush, a lock) shows as one phase of N far above the rest, where the guest's random
+    latencies spread over all phases alike. Returns (z, P, j, excess [us]) of the largest z."""
+    x = np.asarray(wake_us, dtype=float)
+    if x.size < 4 * max_period:
+        return 0.0, 0, 0, 0.0
+    med = float(np.median(x))
+    sigma = 1.4826 * float(np.median(np.abs(x - med)))
+    if sigma <= 0:
+        return 0.0, 0, 0, 0.0
+    best = (0.0, 0, 0, 0.0)
+    for period in range(2, max_period + 1):
+        for phase in range(period):
+            part = x[phase::period]
+            excess = float(np.median(part)) - med
+            z = excess / (1.2533 * sigma / math.sqrt(part.size))
+            if z > best[0]:
+                best = (z, period, phase, excess)
+    return best
+
+
+def cpu_ratio(pt: Point) -> float:
+    """The measured controller's CPU time per second of its run over the traffic source's in the
+    baseline's halves: the same binary and rig file holding the same platform, one priority
+    below (docs/timing.md "The baseline"); nan where a phase's figure is missing (an idle
+    baseline has no traffic source)."""
+    c = pt.cpu_percent
+    try:
+        base = (c["before"]["controller"] + c["after"]["controller"]) / 2.0
+        return c["run"]["controller"] / base
+    except (KeyError, TypeError, ZeroDivisionError):
+        return float("nan")
+
+
+def evaluate(pt: Point, k: float | None = None) -> list[Verdict]:
     """The timing tests' checks, each relative to the same run's baseline or to the period.
     The wake-up check compares like with like: the controller's cycles woken more than T/2
     late against cyclictest's wake-ups later than T/2 (both a timer wake-up at the same
@@ -160,9 +289,17 @@ def evaluate(pt: Point, k: float = K_P99) -> list[Verdict]:
     asserted: they also count the cycle's own work (the TPDO wait, up to T/2 after SYNC, and
     the tick) pushed past the next deadline, which no wake-up baseline measures
     (docs/timing.md, "Why the skipped periods are not asserted")."""
+    prof = PROFILES.get(pt.profile, GUEST)
+    k = prof.k_p99 if k is None else k
     n = max(pt.cycles, 1)
     margin = late_margin(pt.ctl_wake_late_fraction, pt.cyc_late_fraction, n, pt.wake_miss_factor)
-    return [
+    sched = pt.ctl_sched[0] if pt.ctl_sched else "not recorded"
+    verdicts = [
+        Verdict(
+            f"the controller's loop runs SCHED_FIFO {PRIORITY} as the kernel has it",
+            sched == f"FIFO {PRIORITY}",
+            f"main thread {sched}",
+        ),
         Verdict(
             "p99 wake-up latency <= k x cyclictest p99",
             pt.ctl_p99_us <= k * pt.cyc_p99_us,
@@ -172,6 +309,17 @@ def evaluate(pt: Point, k: float = K_P99) -> list[Verdict]:
             "late wake-up fraction <= cyclictest's late fraction + margin",
             pt.ctl_wake_late_fraction <= pt.cyc_late_fraction + margin,
             f"{pt.ctl_wake_late_fraction:.4f} vs {pt.cyc_late_fraction:.4f} + {margin:.4f}",
+        ),
+        Verdict(
+            "no phase of a period of cycles wakes up later than the rest",
+            pt.periodic_z <= K_PERIODIC,
+            f"{pt.periodic_z:.1f} sigma (every {pt.periodic_period}th cycle from "
+            f"{pt.periodic_phase}: +{pt.periodic_excess_us:.0f} us) vs {K_PERIODIC:g}",
+        ),
+        Verdict(
+            "CPU time <= k x the traffic source's",
+            pt.baseline != "traffic" or cpu_ratio(pt) <= K_CPU,
+            f"{cpu_ratio(pt):.3f} vs {K_CPU:g}",
         ),
         Verdict(
             "no two SYNCs closer than half a period",
@@ -184,6 +332,21 @@ def evaluate(pt: Point, k: float = K_P99) -> list[Verdict]:
             f"kernel {pt.kernel_drops}, bridge {pt.bridge_own_drops}",
         ),
     ]
+    if prof.assert_skips:
+        g = max(pt.grid_periods, 1)
+        m = late_margin(pt.missed_fraction, pt.cyc_late_fraction, g, pt.miss_factor)
+        verdicts.append(
+            Verdict(
+                "missed fraction incl. skipped periods <= cyclictest's late fraction + margin",
+                pt.missed_fraction <= pt.cyc_late_fraction + m,
+                f"{pt.missed_fraction:.4f} vs {pt.cyc_late_fraction:.4f} + {m:.4f}",
+            )
+        )
+    return verdicts
+
+
+# The test-only regressions of tests/timing/regress_shim.cpp (`stewart-hil timing --inject`).
+INJECTIONS = ("sched-other", "sleep", "compute", "mutex")
 
 
 # One false alarm in this many healthy runs is what the CI's bounds are derived for

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stewart_hil.experiments import cyclictest
+from stewart_hil.experiments import cyclictest, procview
 from stewart_hil.experiments.busload import busload
 from stewart_hil.logs import canlog, report
 from stewart_hil.paths import (
@@ -42,6 +42,7 @@ from stewart_hil.rig.processes import (
 
 from .timing import (
     BASELINES,
+    INJECTIONS,
     OTHER_FRAME_BITS,
     PHASES,
     PRIORITY,
@@ -50,10 +51,12 @@ from .timing import (
     TRAFFIC_PRIORITY,
     Point,
     _pct,
+    current_profile,
     env_row,
     env_table,
     evaluate,
     miss_factor,
+    periodic_excess,
     table,
     table_row,
 )
@@ -128,15 +131,6 @@ def _observed_load(fr: canlog.Frames, c: canlog.Cycles, b: dict) -> float:
     return 100.0 * busy * 1e3 / (t1 - t0)
 
 
-def _cpu_s(pid: int) -> float:
-    """User + system CPU time of process `pid` so far, all threads [s] (/proc/PID/stat)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return float("nan")
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 class _Session:
     """One rig session of a timing point, in its own directory: lcm-logger, stewart-can2lcm and
     a fresh stewart-plant (realtime, on the plant's CPU); a controller is added by the caller.
@@ -161,17 +155,24 @@ class _Session:
         )
         _wait_for(plant_err, "6 drives on", self.procs["plant"], "stewart-plant", 30.0)
 
-    def start_controller(self, cfg: Path, cpu: int, duration_s: float) -> subprocess.Popen:
+    def start_controller(
+        self, cfg: Path, cpu: int, duration_s: float, inject: str = ""
+    ) -> subprocess.Popen:
         """stewart-controller holding the platform with the wall clock on `cpu`, telemetry on
-        LCM; `duration_s` 0 runs until SIGINT (then a safe stop)."""
+        LCM; `duration_s` 0 runs until SIGINT (then a safe stop). `inject`: one of INJECTIONS,
+        preloaded from tests/timing's shim (the shipped binary is unchanged)."""
         cmd = [str(binary("stewart-controller")), "--can", IFACE, "--config", str(cfg)]
         cmd += ["--clock", "realtime", "--trajectory", "hold", "--duration", repr(duration_s)]
         cmd += ["--cpu", str(cpu), "--lcm", LCM_URL, "--csv", str(self.d / "controller.csv")]
         cmd += ["--fault-record", str(self.d / "fault-record.csv")]
+        env = None
+        if inject:
+            env = dict(os.environ, LD_PRELOAD=str(procview.regress_shim()), STEWART_REGRESS=inject)
         p = subprocess.Popen(
             cmd,
             stdout=(self.d / "controller.json").open("w"),
             stderr=(self.d / "controller.log").open("w"),
+            env=env,
         )
         self.procs["controller"] = p
         return p
@@ -190,14 +191,14 @@ class _Session:
             raise RigError(f"the baseline's traffic source stopped during the baseline: {text}")
 
     def open_window(self) -> None:
-        self._cpu0 = {k: _cpu_s(p.pid) for k, p in self.procs.items() if k in PROCESSES}
+        self._cpu0 = {k: procview.cpu_s(p.pid) for k, p in self.procs.items() if k in PROCESSES}
         self.window_ns = (time.time_ns(), 0)
 
     def close_window(self) -> None:
         self.window_ns = (self.window_ns[0], time.time_ns())
         for k, p in self.procs.items():
             if k in self._cpu0:
-                self.cpu_s[k] = _cpu_s(p.pid) - self._cpu0[k]
+                self.cpu_s[k] = procview.cpu_s(p.pid) - self._cpu0[k]
 
     def stop(self) -> None:
         """The controller (safe stop), the plant, the bridge, then the logger once it is quiet."""
@@ -233,6 +234,7 @@ def run_point(
     repeat: int = 0,
     baseline: str = "traffic",
     plot: bool = True,
+    inject: str = "",
 ) -> Point:
     """Measures one point (see the module's docstring) in three sessions: the baseline's first
     half, the controller's run, the baseline's second half. With `baseline` "traffic" each
@@ -243,11 +245,17 @@ def run_point(
     `stall_every` > 0 adds the negative control to the run: stewart-stall spins 1.5 periods
     on the controller's CPU every that many periods plus 0.37 of one, so that the stall's phase
     sweeps the controller's period (a fixed phase could always end a stall just after a
-    deadline and hide it in a short latency). `plot`: also histograms.png."""
+    deadline and hide it in a short latency). `plot`: also histograms.png. `inject`: one of
+    INJECTIONS, the test-only regression preloaded into the measured controller (not into the
+    traffic source), to measure what the checks catch (docs/timing.md)."""
     if baseline not in BASELINES:
         raise RigError(f"baseline must be one of {', '.join(BASELINES)}, got {baseline!r}")
+    if inject and inject not in INJECTIONS:
+        raise RigError(f"inject must be one of {', '.join(INJECTIONS)}, got {inject!r}")
     env = "TCG guest" if in_guest() else "native"
     pt = Point(env, rate_hz, load, fd, stalled=stall_every > 0, repeat=repeat, baseline=baseline)
+    pt.inject = inject
+    pt.profile = current_profile().name
     d = out / pt.name
     d.mkdir(parents=True, exist_ok=True)
     pt.out = str(d)
@@ -287,7 +295,9 @@ def run_point(
             s = _Session(d / phase, cfg, plant_cpu)
             try:
                 if phase == "run":
-                    rc = _measured_run(s, pt, cfg, ctl_cpu, T_us, duration_s, stall_every, boot_s)
+                    rc = _measured_run(
+                        s, pt, cfg, ctl_cpu, T_us, duration_s, stall_every, boot_s, inject
+                    )
                 else:
                     if baseline == "traffic":
                         s.start_controller(traffic_cfg, ctl_cpu, 0.0)
@@ -335,6 +345,7 @@ def _measured_run(
     duration_s: float,
     stall_every: int,
     boot_s: float,
+    inject: str = "",
 ) -> int:
     """The controller's run in session `s`: SCHED_FIFO PRIORITY on `cpu` for `duration_s`,
     with the negative control's stall if asked; its window is from 'running' to 1 s before the
@@ -348,10 +359,11 @@ def _measured_run(
             stdout=(s.d / "stall.json").open("w"),
             stderr=(s.d / "stall.log").open("w"),
         )
-    ctl = s.start_controller(cfg, cpu, duration_s)
+    ctl = s.start_controller(cfg, cpu, duration_s, inject)
     timeout_s = boot_s + 4 * duration_s
     t_end = time.monotonic() + timeout_s
     s.wait_running(boot_s)
+    pt.ctl_sched = procview.thread_sched(ctl.pid)
     s.open_window()
     # The run lasts duration_s of plant time from release; close the window before its end.
     time.sleep(max(duration_s - 1.0, 0.0))
@@ -410,6 +422,8 @@ def _fill(
     pt.missed_fraction = float(sum(seq)) / grid if grid else 0.0
     pt.miss_factor = miss_factor(np.array(seq, dtype=int))
     pt.wake_miss_factor = miss_factor((wake > T_us / 2).astype(int))
+    periodic = periodic_excess(wake)
+    pt.periodic_z, pt.periodic_period, pt.periodic_phase, pt.periodic_excess_us = periodic
     pt.longest_late_run = js["longest_late_run"]
     pt.overruns = js["overruns"]
     pt.period_mean_ms = js["period_mean_s"] * 1e3
@@ -491,9 +505,13 @@ def run_timing(
     repeat: int = 1,
     stall_every: int = 0,
     baseline: str = "traffic",
+    injects: list[str] | None = None,
 ) -> int:
     """Every rate without load (and with stress-ng if `load`); here where vcan0 exists, else in
-    the test guest. Writes results/timing/<time>/timing.md, points.json and the histograms."""
+    the test guest. Writes results/timing/<time>/timing.md, points.json and the histograms.
+    `injects`: per repetition one point each of these ("" the healthy controller, else one of
+    INJECTIONS), interleaved so that a change of the host touches all of them alike."""
+    injects = injects or [""]
     out = (out or RESULTS_DIR / "timing" / time.strftime("%Y%m%d-%H%M%S")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if not Path(f"/sys/class/net/{IFACE}").exists():
@@ -506,13 +524,18 @@ def run_timing(
         cmd += (["--load"] if load else []) + (["--fd"] if fd else [])
         cmd += ["--repeat", str(repeat), "--stall-every", str(stall_every)]
         cmd += ["--baseline", baseline]
-        return run_in_vm(cmd, rwdirs=[out])
+        cmd += ["--inject", ",".join(i or "none" for i in injects)]
+        # A point takes about 100 s in the guest (three sessions, each booting a controller);
+        # 300 s each, and the guest's boot, before the run is taken for hung.
+        n_points = len(rates) * (2 if load else 1) * repeat * len(injects)
+        return run_in_vm(cmd, rwdirs=[out], timeout_s=600.0 + 300.0 * n_points)
     use_mpl_config_dir()
     points = []
     for rate in rates:
         for loaded in (False, True) if load else (False,):
-            for r in range(1, repeat + 1):
+            for r, inject in ((r, i) for r in range(1, repeat + 1) for i in injects):
                 what = f"{rate:g} Hz{' under stress-ng' if loaded else ''}"
+                what += f", {inject} injected" if inject else ""
                 print(f"stewart-hil timing: {what} ({r} of {repeat})", flush=True)
                 try:
                     pt = run_point(
@@ -524,6 +547,7 @@ def run_timing(
                         stall_every,
                         r if repeat > 1 else 0,
                         baseline,
+                        inject=inject,
                     )
                 except RigError as e:
                     # A point the environment cannot hold (e.g. the guest at 500 Hz under
@@ -531,9 +555,14 @@ def run_timing(
                     env = "TCG guest" if in_guest() else "native"
                     pt = Point(env, rate, loaded, fd, stall_every > 0, r if repeat > 1 else 0)
                     pt.baseline = baseline
+                    pt.inject = inject
                     pt.refused = f"failed: {_first_error(str(e))}"
                     print(f"stewart-hil timing: {e}", file=sys.stderr, flush=True)
                 points.append(pt)
+                # After every point: a run stopped part way keeps what it measured.
+                (out / "points.json").write_text(
+                    json.dumps([_public(p) for p in points], indent=2) + "\n"
+                )
                 print(table_row(pt), flush=True)
                 if not pt.refused:
                     print(env_row(pt), flush=True)
@@ -547,7 +576,8 @@ def run_timing(
         f"{' --load' if load else ''}{' --fd' if fd else ''} --duration {duration_s:g}"
         f"{f' --repeat {repeat}' if repeat > 1 else ''}"
         f"{f' --stall-every {stall_every}' if stall_every else ''}"
-        f"{f' --baseline {baseline}' if baseline != 'traffic' else ''}`, "
+        f"{f' --baseline {baseline}' if baseline != 'traffic' else ''}"
+        f"{' --inject ' + ','.join(i or 'none' for i in injects) if injects != [''] else ''}`, "
         f"{time.strftime('%Y-%m-%d')}, kernel {kernel}"
         f", {os.cpu_count()} CPUs; controller on CPU {_cpus()[0]}, plant on CPU {_cpus()[1]}.",
         "",
