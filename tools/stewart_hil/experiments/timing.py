@@ -387,9 +387,10 @@ def load_points(dirs: list[Path]) -> list[Point]:
     return out
 
 
-def false_alarm_report(points: list[Point], k: float = K_P99) -> str:
+def false_alarm_report(points: list[Point], k: float | None = None) -> str:
     """How often each check failed over repeated healthy runs, and the bounds that the runs'
-    spread gives for one false alarm in FALSE_ALARM_RUNS (docs/timing.md, "False alarms")."""
+    spread gives for one false alarm in FALSE_ALARM_RUNS (docs/timing.md, "False alarms").
+    `k`: the p99 ratio bound to evaluate; None, each point's profile's."""
     ran = [p for p in points if not p.refused]
     lines = [f"{len(points)} points, {len(points) - len(ran)} did not run:"]
     for p in points:
@@ -401,7 +402,8 @@ def false_alarm_report(points: list[Point], k: float = K_P99) -> str:
     for p in ran:
         for v in evaluate(p, k):
             fails[v.check] = fails.get(v.check, 0) + (not v.ok)
-    lines.append(f"checks failed, of {len(ran)} runs (K_P99 = {k:g}):")
+    k_text = "each point's profile's" if k is None else f"{k:g}"
+    lines.append(f"checks failed, of {len(ran)} runs (K_P99 = {k_text}):")
     lines += [f"  {n} x {check}" for check, n in fails.items()]
     ratio = np.array([p.ctl_p99_us / p.cyc_p99_us for p in ran])
     log_r = np.log(ratio)
@@ -420,6 +422,18 @@ def false_alarm_report(points: list[Point], k: float = K_P99) -> str:
         f"{z.max():.2f}; 1-in-{FALSE_ALARM_RUNS} bound (normal, prediction): "
         f"{prediction_bound(z):.2f} (the check's: 3)"
     )
+    pz = np.array([p.periodic_z for p in ran])
+    lines.append(
+        f"periodic excess: max {pz.max():.1f} sigma; 1-in-{FALSE_ALARM_RUNS} bound (normal, "
+        f"prediction): {prediction_bound(pz):.1f} (the check's: {K_PERIODIC:g})"
+    )
+    cr = np.array([cpu_ratio(p) for p in ran])
+    if np.all(np.isfinite(cr)) and np.all(cr > 0):
+        lines.append(
+            f"CPU time over the traffic source's: min {cr.min():.3f}, max {cr.max():.3f}; "
+            f"1-in-{FALSE_ALARM_RUNS} bound (log-normal, prediction): "
+            f"{math.exp(prediction_bound(np.log(cr))):.3f} (the check's: {K_CPU:g})"
+        )
     missed = np.array([p.missed_fraction for p in ran])
     lines.append(
         f"missed incl. skipped (reported): median {100 * np.median(missed):.2f} %, max "
