@@ -13,7 +13,7 @@
 //                thread's relative sleep: its 2 ms idle poll) holds that mutex for 2 ms at every
 //                10th of its sleeps, at a phase the tick does not choose.
 // An unknown name is refused on stderr and the process exits 2 (a regression that silently did
-// nothing would pass for a caught one missing).
+// nothing would read as one the checks missed).
 #include <dlfcn.h>
 #include <pthread.h>
 #include <sched.h>
