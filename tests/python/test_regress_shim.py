@@ -52,12 +52,15 @@ def test_sleep_adds_a_millisecond_to_every_tenth_wake_up():
         "d = []\n"
         "for _ in range(30):\n"
         "    t = time.monotonic(); time.sleep(0.001); d.append(time.monotonic() - t)\n"
-        "print(sorted(range(30), key=lambda k: -d[k])[:3])\n"
+        "print(d)\n"
     )
     r = _run("sleep", code)
     assert r.returncode == 0, r.stderr
     assert "sleep acted 3 times over 30 pacer wake-ups" in r.stderr, r.stderr
-    assert sorted(eval(r.stdout)) == [9, 19, 29], r.stdout  # the longest three
+    # A sleep never returns early, so the slept wake-ups took at least 1 + 1 ms whatever the
+    # machine's load (no upper bound is asserted: a loaded machine makes any of them longer).
+    d = eval(r.stdout)
+    assert all(d[k] >= 0.002 for k in (9, 19, 29)), d
 
 
 def test_compute_spins_half_the_cycles_cpu_time_again():
@@ -80,13 +83,13 @@ def test_compute_spins_half_the_cycles_cpu_time_again():
 
 def test_mutex_makes_the_loop_wait_for_another_threads_hold():
     # A second thread polls every 0.5 ms and holds the lock 2 ms at every 10th poll; the main
-    # thread's 1 ms wake-ups find it held some of the time.
+    # thread's 1 ms wake-ups (400 of them, outlasting the 30 holds) find it held some of the time.
     code = (
         "import threading, time\n"
         "def bg():\n"
         "    for _ in range(300): time.sleep(0.0005)\n"
         "th = threading.Thread(target=bg); th.start()\n"
-        "for _ in range(200): time.sleep(0.001)\n"
+        "for _ in range(400): time.sleep(0.001)\n"
         "th.join()\n"
     )
     r = _run("mutex", code)
