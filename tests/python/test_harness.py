@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from hil_fixtures import ProcessRunner
@@ -115,3 +116,21 @@ def test_missing_guest_kernel_names_the_setup_step(tmp_path, monkeypatch):
     monkeypatch.setattr(vm, "KERNEL_DIR", tmp_path / "absent")
     with pytest.raises(vm.VmError, match=r"\./hil setup"):
         vm.kernel_image()
+
+
+def test_the_guest_is_told_the_hosts_commit(monkeypatch):
+    # The guest records the host's commit (its git over 9p costs seconds a call); a process
+    # given one reports it without asking git. The command reaches the guest as a script (the
+    # kernel command line is too short for a long one), removed once the guest is done.
+    from stewart_hil import provenance
+
+    monkeypatch.delenv(provenance.COMMIT_ENV, raising=False)
+    host = provenance.commit()
+    assert host, "this test runs in the project's checkout"
+    monkeypatch.setattr(vm, "kernel_image", lambda: Path("vmlinuz-any"))  # none needed here
+    with vm._command(["true"], [], kvm=False, memory="1G", cpus=1) as argv:
+        script = Path(argv[-1].split()[-1])
+        assert f"{provenance.COMMIT_ENV}={host}" in script.read_text()
+    assert not script.exists()
+    monkeypatch.setenv(provenance.COMMIT_ENV, "0123456789ab")
+    assert provenance.commit() == "0123456789ab"

@@ -216,3 +216,33 @@ def test_rig_prints_the_parsed_schema(run_model):
     assert rig["drive"]["max_force_N"] == 1500.0
     assert rig["bus"]["kind"] == "classic"
     assert len(rig["legs"]["zero_length_m"]) == 6
+
+
+def test_a_repeated_question_is_answered_without_running_the_model_again(
+    tmp_path, paper_toml, monkeypatch
+):
+    import subprocess as sp
+
+    calls: list[list[str]] = []
+    real = sp.run
+
+    def counting(cmd, *a, **k):
+        calls.append(list(cmd))
+        return real(cmd, *a, **k)
+
+    monkeypatch.setattr(model.subprocess, "run", counting)
+    params_file = tmp_path / "p.toml"
+    params_file.write_text(paper_toml.read_text())
+    first = model.params(params_file)
+    again = model.params(params_file)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(first["a"], again["a"])
+    # Other contents under the same name are a new question.
+    params_file.write_text(paper_toml.read_text().replace("mass_kg = 40.0", "mass_kg = 41.0"))
+    assert model.params(params_file)["m_p"] == 41.0 and len(calls) == 2
+    # A refusal is never remembered: the next call asks (and is refused) again.
+    params_file.write_text(paper_toml.read_text().replace("mass_kg = 40.0", "mass_kg = -1.0"))
+    for n in (3, 4):
+        with pytest.raises(model.ModelCommandError, match="platform.mass_kg"):
+            model.params(params_file)
+        assert len(calls) == n

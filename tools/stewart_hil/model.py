@@ -6,6 +6,7 @@ Tools and tests use the very same model as the controller and the plant; nothing
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import subprocess
@@ -34,8 +35,31 @@ def _nums(values: Sequence[float]) -> list[str]:
 
 def run_model(args: Sequence[str], params_file: Path | None = None, timeout_s: float = 60.0) -> str:
     """Runs stewart-model with `args` and returns its stdout; raises ModelCommandError. The
-    model is the shipped rig file's nominal one, or `params_file`'s (stewart-model --params)."""
-    cmd = [str(binary("stewart-model"))]
+    model is the shipped rig file's nominal one, or `params_file`'s (stewart-model --params).
+    The same question asked again in this process (same arguments, same parameter file
+    contents, same binary) is answered from memory: the model is deterministic, and in the test
+    guest one call costs most of a second."""
+    exe = binary("stewart-model")
+    key = (str(exe), exe.stat().st_mtime_ns, tuple(args), params_file)
+    if params_file is None:
+        return _run_model(*key, None, timeout_s)
+    try:
+        params_text = Path(params_file).read_bytes()
+    except OSError:  # stewart-model itself names what is wrong with the file
+        return _run_model.__wrapped__(*key, None, timeout_s)
+    return _run_model(*key, params_text, timeout_s)
+
+
+@functools.lru_cache(maxsize=256)
+def _run_model(
+    exe: str,
+    exe_mtime_ns: int,
+    args: tuple[str, ...],
+    params_file: Path | None,
+    params_text: bytes | None,
+    timeout_s: float,
+) -> str:
+    cmd = [exe]
     if params_file is not None:
         cmd += ["--params", str(params_file)]
     cmd += list(args)

@@ -3,6 +3,7 @@ recorded in each run folder's summary.json (`provenance`)."""
 
 from __future__ import annotations
 
+import os
 import shlex
 import subprocess
 import sys
@@ -21,9 +22,16 @@ def version() -> str:
         return "unknown (not installed)"
 
 
+# The host's commit(), passed into the test guest (rig/vm.py): there the checkout is the host's,
+# read-only, and `git status` over its 9p file system took about 5 s a call.
+COMMIT_ENV = "STEWART_HIL_COMMIT"
+
+
 def commit() -> str | None:
     """The checkout's commit (12 hex digits, '-dirty' with uncommitted changes to tracked
     files), or None outside a git checkout (an installed package)."""
+    if os.environ.get(COMMIT_ENV):
+        return os.environ[COMMIT_ENV]
     try:
         head = subprocess.run(
             ["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"],

@@ -159,6 +159,25 @@ def _tier(preset: str, tally: Tally, python: str, pytest_args: list[str]) -> Non
     run_pytest(f"pytest [{preset}]", reports / "pytest.xml", tally, python, args, env)
 
 
+def _hil_files(python: str, pytest_args: list[str]) -> list[str]:
+    """The test files that hold `hil` tests, collected here on the host, so that the guest
+    imports only those: a test module's imports cost the TCG guest about 100x what they cost
+    natively, and collecting all of tests/python there took about a minute. Empty (the guest
+    collects as usual) when the caller passed pytest arguments of their own or collecting here
+    fails; the guest's own collection then reports what is wrong."""
+    if pytest_args:
+        return []
+    cmd = [python, "-m", "pytest", "--collect-only", "-q", "-m", "hil", "-p", "no:cacheprovider"]
+    try:
+        out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    except (OSError, subprocess.TimeoutExpired):
+        return []
+    if out.returncode != 0:
+        return []
+    files = {line.split("::", 1)[0] for line in out.stdout.splitlines() if "::" in line}
+    return [str(ROOT / f) for f in sorted(files)]
+
+
 def _hil_tier(preset: str, tally: Tally, python: str, pytest_args: list[str]) -> None:
     """The `hil` tests in one isolated environment: a namespace natively, else the guest."""
     reports = RESULTS_DIR / "test-reports" / preset
@@ -172,7 +191,7 @@ def _hil_tier(preset: str, tally: Tally, python: str, pytest_args: list[str]) ->
         "PYTHONDONTWRITEBYTECODE=1",
     ]
     pytest_cmd = [python, "-m", "pytest", "-m", "hil", "-p", "no:cacheprovider"]
-    pytest_cmd += [f"--junitxml={xml}", *pytest_args]
+    pytest_cmd += [f"--junitxml={xml}", *pytest_args, *_hil_files(python, pytest_args)]
     native = kernel_has_can()
     where = "network namespace (native vcan)" if native else "QEMU guest (no CAN in this kernel)"
     step = f"pytest hil [{preset}] in a {where}"

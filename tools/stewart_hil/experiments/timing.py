@@ -48,7 +48,7 @@ K_P99_RT = 1.1
 # the CI's point in the guest the statistic was 2.6-8.9 (mean 4.92, sd 2.08; its largest at a
 # period of 5 cycles, the heartbeats' 100 ms); their one-sided 1-in-200 prediction bound,
 # mean + t(0.995, 9) sd sqrt(1 + 1/10) (prediction_bound), is 12.0. The shim's 1 ms sleep every
-# 10th tick gave 24-62 in 10 of 10 runs (docs/timing.md "What the checks catch").
+# 10th tick gave 24-62 in 10 of 10 runs (docs/timing-power.md "What the checks catch").
 K_PERIODIC = 12.0
 # The CPU check's bound: the measured controller's CPU time over the traffic source's
 # (cpu_ratio). 10 healthy runs: 0.955-1.139 (log mean 0.038, sd 0.062); the 1-in-200 prediction
@@ -350,7 +350,7 @@ INJECTIONS = ("sched-other", "sleep", "compute", "mutex")
 
 
 # One false alarm in this many healthy runs is what the CI's bounds are derived for
-# (docs/timing.md, "False alarms").
+# (docs/timing-power.md, "False alarms").
 FALSE_ALARM_RUNS = 200
 
 
@@ -389,7 +389,7 @@ def load_points(dirs: list[Path]) -> list[Point]:
 
 def false_alarm_report(points: list[Point], k: float | None = None) -> str:
     """How often each check failed over repeated healthy runs, and the bounds that the runs'
-    spread gives for one false alarm in FALSE_ALARM_RUNS (docs/timing.md, "False alarms").
+    spread gives for one false alarm in FALSE_ALARM_RUNS (docs/timing-power.md, "False alarms").
     `k`: the p99 ratio bound to evaluate; None, each point's profile's."""
     ran = [p for p in points if not p.refused]
     lines = [f"{len(points)} points, {len(points) - len(ran)} did not run:"]

@@ -16,9 +16,12 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
+from stewart_hil import provenance
 from stewart_hil.errors import HilError
 from stewart_hil.paths import MPL_CONFIG_DIR, ROOT, warm_mpl_cache
 from stewart_hil.rig import progress
@@ -65,10 +68,28 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _command(cmd: list[str], rwdirs: list[Path], kvm: bool, memory: str, cpus: int) -> list[str]:
-    guest = shlex.join(
-        ["env", "STEWART_HIL_GUEST=1", f"MPLCONFIGDIR={MPL_CONFIG_DIR}", "bash", str(HIL_ENV), *cmd]
-    )
+# The guest's command goes in a script under the checkout, which the guest sees at the same
+# path: virtme-ng would otherwise carry it on the kernel command line (2048 bytes on x86, shared
+# with its own arguments), and a longer one is cut there and the guest hangs at boot.
+GUEST_SCRIPTS = ROOT / ".cache" / "hil" / "guest-commands"
+# A TCG boot to the HIL environment takes about 30 s; ten times that is a hung boot.
+BOOT_TIMEOUT_S = 300.0
+
+
+@contextlib.contextmanager
+def _command(
+    cmd: list[str], rwdirs: list[Path], kvm: bool, memory: str, cpus: int
+) -> Iterator[list[str]]:
+    """vng's argv for running `cmd` in the guest; its script is removed afterwards."""
+    env = ["env", "STEWART_HIL_GUEST=1", f"MPLCONFIGDIR={MPL_CONFIG_DIR}"]
+    checkout = provenance.commit()
+    if checkout:
+        env.append(f"{provenance.COMMIT_ENV}={checkout}")
+    GUEST_SCRIPTS.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix="cmd-", suffix=".sh", dir=GUEST_SCRIPTS)
+    script = Path(name)
+    with os.fdopen(fd, "w") as f:
+        f.write("exec " + shlex.join([*env, "bash", str(HIL_ENV), *cmd]) + "\n")
     argv = [_vng(), "--run", str(kernel_image()), "--force-9p", "--memory", memory]
     argv += ["--cpus", str(cpus), "--cwd", str(Path.cwd())]
     if not kvm:
@@ -76,7 +97,10 @@ def _command(cmd: list[str], rwdirs: list[Path], kvm: bool, memory: str, cpus: i
     for d in rwdirs:
         d.mkdir(parents=True, exist_ok=True)
         argv += ["--rwdir", str(d)]
-    return [*argv, "--exec", guest]
+    try:
+        yield [*argv, "--exec", shlex.join(["bash", str(script)])]
+    finally:
+        script.unlink(missing_ok=True)
 
 
 def _boot_id() -> str:
@@ -148,27 +172,27 @@ def kvm_works() -> bool:
         f"verdict cached in {KVM_PROBE_CACHE})",
         flush=True,
     )
-    argv = _command(["true"], [], kvm=True, memory="512M", cpus=1)
-    # Its own process group: on a timeout the hung QEMU under vng must go too (killing vng
-    # alone left a guest spinning a host CPU for the rest of the run, slowing the HIL tier).
-    proc = subprocess.Popen(
-        argv,
-        env=_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        out, _ = proc.communicate(timeout=KVM_PROBE_TIMEOUT_S)
-        ok = proc.returncode == 0 and MARK_READY in out
-    except subprocess.TimeoutExpired:
-        ok = False
-    finally:
-        if proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    with _command(["true"], [], kvm=True, memory="512M", cpus=1) as argv:
+        # Its own process group: on a timeout the hung QEMU under vng must go too (killing vng
+        # alone left a guest spinning a host CPU for the rest of the run, slowing the HIL tier).
+        proc = subprocess.Popen(
+            argv,
+            env=_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+        )
+        try:
+            out, _ = proc.communicate(timeout=KVM_PROBE_TIMEOUT_S)
+            ok = proc.returncode == 0 and MARK_READY in out
+        except subprocess.TimeoutExpired:
+            ok = False
+        finally:
+            if proc.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
     try:
         KVM_PROBE_CACHE.parent.mkdir(parents=True, exist_ok=True)
         KVM_PROBE_CACHE.write_text(f"{boot} {'kvm-ok' if ok else 'kvm-hangs'}\n")
@@ -189,53 +213,61 @@ def run_in_vm(
     """Runs `cmd` in the guest and returns its exit code; raises VmError on a boot failure."""
     use_kvm = kvm == "on" or (kvm == "auto" and kvm_works())
     warm_mpl_cache()  # the guest's processes share it (paths.MPL_CONFIG_DIR)
-    argv = _command(cmd, [*(rwdirs or []), MPL_CONFIG_DIR], use_kvm, memory, cpus)
-    if not quiet:
-        print(
-            f"stewart-hil vm: booting {kernel_image().name} ({'KVM' if use_kvm else 'TCG'})",
-            flush=True,
+    with _command(cmd, [*(rwdirs or []), MPL_CONFIG_DIR], use_kvm, memory, cpus) as argv:
+        if not quiet:
+            print(
+                f"stewart-hil vm: booting {kernel_image().name} ({'KVM' if use_kvm else 'TCG'})",
+                flush=True,
+            )
+        start = time.monotonic()
+        proc = subprocess.Popen(
+            argv, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1
         )
-    start = time.monotonic()
-    proc = subprocess.Popen(
-        argv, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1
-    )
-    assert proc.stdout is not None
-    seen_up = seen_ready = False
-    tail: list[str] = []
-    sel = selectors.DefaultSelector()
-    sel.register(proc.stdout, selectors.EVENT_READ)
-    try:
-        while True:
-            if time.monotonic() - start > timeout_s:
-                proc.kill()
-                raise VmError(f"the guest did not finish within {timeout_s:.0f} s: killed")
-            if not sel.select(timeout=1.0):
-                if proc.poll() is not None:
+        assert proc.stdout is not None
+        seen_up = seen_ready = False
+        tail: list[str] = []
+        sel = selectors.DefaultSelector()
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        try:
+            while True:
+                if time.monotonic() - start > timeout_s:
+                    proc.kill()
+                    raise VmError(f"the guest did not finish within {timeout_s:.0f} s: killed")
+                if not seen_up and time.monotonic() - start > BOOT_TIMEOUT_S:
+                    proc.kill()
+                    raise VmError(
+                        f"the guest did not come up within {BOOT_TIMEOUT_S:.0f} s (it takes "
+                        "about 30 s under TCG): killed; last output:\n" + "\n".join(tail)
+                    )
+                if not sel.select(timeout=1.0):
+                    if proc.poll() is not None:
+                        break
+                    continue
+                line = proc.stdout.readline()
+                if not line:
                     break
-                continue
-            line = proc.stdout.readline()
-            if not line:
-                break
-            seen_up = seen_up or "stewart-hil-env:" in line
-            tail = (tail + [line.rstrip()])[-20:]
-            if line.startswith(progress.PREFIX):
-                progress.show(line[len(progress.PREFIX) :].rstrip())
-                continue
-            progress.end()
-            sys.stdout.write(line)
-            if MARK_READY in line and not seen_ready and not quiet:
-                sys.stdout.write(
-                    f"stewart-hil vm: guest ready after {time.monotonic() - start:.0f} s\n"
-                )
-            seen_ready = seen_ready or MARK_READY in line
-            sys.stdout.flush()
-    finally:
-        rc = proc.wait()
-    if not seen_up:
-        raise VmError(f"the guest did not boot (vng exit {rc}); last output:\n" + "\n".join(tail))
-    if not seen_ready:
-        print("stewart-hil vm: the guest booted but its HIL environment failed", flush=True)
-    return rc
+                seen_up = seen_up or "stewart-hil-env:" in line
+                tail = (tail + [line.rstrip()])[-20:]
+                if line.startswith(progress.PREFIX):
+                    progress.show(line[len(progress.PREFIX) :].rstrip())
+                    continue
+                progress.end()
+                sys.stdout.write(line)
+                if MARK_READY in line and not seen_ready and not quiet:
+                    sys.stdout.write(
+                        f"stewart-hil vm: guest ready after {time.monotonic() - start:.0f} s\n"
+                    )
+                seen_ready = seen_ready or MARK_READY in line
+                sys.stdout.flush()
+        finally:
+            rc = proc.wait()
+        if not seen_up:
+            raise VmError(
+                f"the guest did not boot (vng exit {rc}); last output:\n" + "\n".join(tail)
+            )
+        if not seen_ready:
+            print("stewart-hil vm: the guest booted but its HIL environment failed", flush=True)
+        return rc
 
 
 if __name__ == "__main__":
