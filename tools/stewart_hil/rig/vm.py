@@ -85,11 +85,6 @@ def _command(
     checkout = provenance.commit()
     if checkout:
         env.append(f"{provenance.COMMIT_ENV}={checkout}")
-    GUEST_SCRIPTS.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix="cmd-", suffix=".sh", dir=GUEST_SCRIPTS)
-    script = Path(name)
-    with os.fdopen(fd, "w") as f:
-        f.write("exec " + shlex.join([*env, "bash", str(HIL_ENV), *cmd]) + "\n")
     argv = [_vng(), "--run", str(kernel_image()), "--force-9p", "--memory", memory]
     argv += ["--cpus", str(cpus), "--cwd", str(Path.cwd())]
     if not kvm:
@@ -97,7 +92,12 @@ def _command(
     for d in rwdirs:
         d.mkdir(parents=True, exist_ok=True)
         argv += ["--rwdir", str(d)]
+    GUEST_SCRIPTS.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix="cmd-", suffix=".sh", dir=GUEST_SCRIPTS)
+    script = Path(name)
     try:
+        with os.fdopen(fd, "w") as f:
+            f.write("exec " + shlex.join([*env, "bash", str(HIL_ENV), *cmd]) + "\n")
         yield [*argv, "--exec", shlex.join(["bash", str(script)])]
     finally:
         script.unlink(missing_ok=True)
