@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 from pathlib import Path
 
 import pytest
-from stewart_hil.paths import CONFIG_DIR, MissingBinaryError, binary, restore_stop_signals
+from stewart_hil.paths import CONFIG_DIR, ROOT, MissingBinaryError, binary, restore_stop_signals
 
 pytest_plugins = ("hil_fixtures",)
 # pytest started from a background job: the processes the tests start must stop on SIGINT.
@@ -33,6 +34,14 @@ def project_binary(name: str) -> Path:
         return binary(name)
     except MissingBinaryError as e:
         pytest.fail(str(e))
+
+
+def project_version() -> str:
+    """The project's version as CMake's project(VERSION) gives it to every C++ tool."""
+    text = (ROOT / "CMakeLists.txt").read_text()
+    match = re.search(r"^project\(stewart_hil VERSION (\S+)", text, re.MULTILINE)
+    assert match, "CMakeLists.txt: no project(stewart_hil VERSION ...)"
+    return match.group(1)
 
 
 @pytest.fixture()

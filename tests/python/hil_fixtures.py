@@ -12,6 +12,7 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -110,6 +111,30 @@ def processes(tmp_path: Path) -> Iterator[ProcessRunner]:
         yield runner
     finally:
         runner.stop_all()
+
+
+@pytest.fixture()
+def stewart_hil_cli(capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch):
+    """`stewart-hil ARGS` run in this process: the console script's main() with the sys.argv
+    it would have, returning its exit code and what it wrote to file descriptors 1 and 2 (its
+    own prints and its children's) as a subprocess.CompletedProcess. The same code as the
+    console script but the interpreter's start and imports, which cost the TCG guest 10-20 s a
+    process (docs/guest.md) and this process has already paid. The console script as a process
+    is what test_hil_run and test_hil_native run."""
+    from stewart_hil import cli
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        capfd.readouterr()  # what the test printed before is not the command's
+        with monkeypatch.context() as m:
+            m.setattr(sys, "argv", ["stewart-hil", *args])
+            try:
+                rc = cli.main(list(args))
+            except SystemExit as e:  # argparse's usage errors and --help
+                rc = e.code if isinstance(e.code, int) else int(e.code is not None)
+        out, err = capfd.readouterr()
+        return subprocess.CompletedProcess(["stewart-hil", *args], rc, out, err)
+
+    return run
 
 
 @pytest.fixture()

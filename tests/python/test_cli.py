@@ -1,17 +1,16 @@
 """Every C++ tool's command line (CLI11 through stewart::cli, can_protocol/cli): --help prints the
-usage and exits 0, --version prints "NAME VERSION" (the project's version from pyproject.toml,
-which CMake's project() carries too), and an unknown flag gets one line naming it, in the form
-"NAME: error: ... (see NAME --help)", and exit code 2."""
+usage and exits 0, --version prints "NAME VERSION" (the project's version, CMake's project(),
+which the Python package's __version__ and its installed metadata carry too), and an unknown
+flag gets one line naming it, in the form "NAME: error: ... (see NAME --help)", and exit code 2."""
 
 from __future__ import annotations
 
 import argparse
 import re
 import subprocess
-import tomllib
 
 import pytest
-from conftest import project_binary
+from conftest import project_binary, project_version
 from stewart_hil.paths import ROOT, rig_settings, write_rig_variant
 
 TOOLS = [
@@ -29,7 +28,7 @@ TOOLS = [
     "stewart-care",
     "stewart-can-pacer",
 ]
-VERSION = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+VERSION = project_version()
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
@@ -88,6 +87,10 @@ def test_stewart_hil_version_and_every_subcommand_help():
     py = [sys.executable, "-m", "stewart_hil.cli"]
     r = subprocess.run([*py, "--version"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == f"stewart-hil {VERSION}", r.stdout
+    # pyproject.toml's dynamic version: what pip installed is the same version.
+    from importlib.metadata import version
+
+    assert version("stewart-hil") == VERSION
     from stewart_hil.cli import _parser
 
     (sub,) = [a for a in _parser()._actions if isinstance(a, argparse._SubParsersAction)]

@@ -13,9 +13,7 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -30,13 +28,6 @@ pytestmark = pytest.mark.hil
 
 NODES = range(1, 7)
 EDS = ROOT / "can_protocol" / "drive.eds"
-
-
-def stewart_hil(*args: str, timeout_s: float = 300) -> subprocess.CompletedProcess[str]:
-    cmd = [sys.executable, "-m", "stewart_hil.cli", *args]
-    return subprocess.run(
-        cmd, capture_output=True, text=True, timeout=timeout_s, env=dict(os.environ)
-    )
 
 
 def start_drives(processes, config: Path, mode: str = "realtime"):
@@ -69,10 +60,12 @@ def guest_config(tmp_path: Path) -> Path:
     return rig_file(tmp_path / "cfg", **guest.GUEST_LOCKSTEP)
 
 
-def test_probe_reads_identity_and_scaling_as_the_eds_gives_them(processes, monitor, tmp_path):
+def test_probe_reads_identity_and_scaling_as_the_eds_gives_them(
+    processes, monitor, tmp_path, stewart_hil_cli
+):
     start_drives(processes, rig_file(tmp_path / "cfg"))
     read_all(monitor, quiet_s=0.05, max_s=0.3)  # boot-ups and heartbeats so far
-    r = stewart_hil(
+    r = stewart_hil_cli(
         "drives",
         "probe",
         "--can",
@@ -141,28 +134,32 @@ def test_probe_reads_identity_and_scaling_as_the_eds_gives_them(processes, monit
     assert not [m for m in frames if m.arbitration_id == 0x000 or 0x200 < m.arbitration_id < 0x580]
 
 
-def test_probe_names_a_node_that_does_not_answer(processes, tmp_path):
+def test_probe_names_a_node_that_does_not_answer(processes, tmp_path, stewart_hil_cli):
     start_drives(processes, rig_file(tmp_path / "cfg"))
-    r = stewart_hil("drives", "probe", "--can", IFACE, "--nodes", "5-7", "--timeout", "0.5")
+    r = stewart_hil_cli("drives", "probe", "--can", IFACE, "--nodes", "5-7", "--timeout", "0.5")
     assert r.returncode == 1, r.stdout + r.stderr
     assert "node 7: no SDO answer to 0x1000:0 within 0.5 s" in r.stdout, r.stdout
     assert "Traceback" not in r.stderr
 
 
-def configure_only(tmp_path: Path, *args: str) -> tuple[subprocess.CompletedProcess, list]:
+def configure_only(
+    stewart_hil_cli, tmp_path: Path, *args: str
+) -> tuple[subprocess.CompletedProcess, list]:
     """`stewart-hil run --drives external --configure-only` on vcan0: the run, its JSON lines."""
     cmd = ["run", "--can", IFACE, "--drives", "external", "--configure-only", *args]
-    r = stewart_hil(*cmd, "--out", str(tmp_path / "run"))
+    r = stewart_hil_cli(*cmd, "--out", str(tmp_path / "run"))
     return r, [json.loads(ln) for ln in r.stdout.splitlines() if ln.startswith("{")]
 
 
-def test_configure_only_leaves_the_drives_operational_and_not_enabled(processes, monitor, tmp_path):
+def test_configure_only_leaves_the_drives_operational_and_not_enabled(
+    processes, monitor, tmp_path, stewart_hil_cli
+):
     # The default consumer time (200 ms): the drives would react to a master heartbeat that
     # stopped, so staying operational after the run shows that none was ever sent.
     config = rig_file(tmp_path / "cfg", sdo_timeout_s="2.0")
     start_drives(processes, config)
     read_all(monitor, quiet_s=0.05, max_s=0.3)
-    r, nodes = configure_only(tmp_path, "--config", str(config))
+    r, nodes = configure_only(stewart_hil_cli, tmp_path, "--config", str(config))
     assert r.returncode == 0, r.stdout + r.stderr
     assert [n["node"] for n in nodes] == list(NODES)
     for n in nodes:
@@ -194,8 +191,8 @@ def test_configure_only_leaves_the_drives_operational_and_not_enabled(processes,
         net.disconnect()
 
 
-def test_configure_only_without_drives_names_the_missing_boot_ups(tmp_path):
-    r, nodes = configure_only(tmp_path)
+def test_configure_only_without_drives_names_the_missing_boot_ups(tmp_path, stewart_hil_cli):
+    r, nodes = configure_only(stewart_hil_cli, tmp_path)
     assert r.returncode == 1, r.stdout + r.stderr
     assert "no boot-up from node(s) 1 2 3 4 5 6" in r.stderr, r.stderr
     assert [n["result"] for n in nodes] == ["no boot-up"] * 6
@@ -219,7 +216,7 @@ FIGURES = (
 
 @pytest.mark.parametrize("trajectory,duration", [("circle", "1.0"), ("hold", "0.5")])
 def test_external_drives_give_the_figures_of_the_plant_run(
-    processes, guest_config, tmp_path, lcm_url, trajectory, duration
+    processes, guest_config, tmp_path, lcm_url, stewart_hil_cli, trajectory, duration
 ):
     common = [
         "--clock",
@@ -232,12 +229,12 @@ def test_external_drives_give_the_figures_of_the_plant_run(
         str(guest_config),
         "--no-plots",
     ]
-    a = stewart_hil(
+    a = stewart_hil_cli(
         "run", "--can", IFACE, "--drives", "plant", *common, "--out", str(tmp_path / "a")
     )
     assert a.returncode == 0, a.stdout + a.stderr
     plant = start_drives(processes, guest_config, mode="lockstep")
-    b = stewart_hil(
+    b = stewart_hil_cli(
         "run", "--can", IFACE, "--drives", "external", *common, "--out", str(tmp_path / "b")
     )
     processes.stop_all()
@@ -256,12 +253,12 @@ def test_external_drives_give_the_figures_of_the_plant_run(
         assert (tmp_path / "b" / name).stat().st_size > 0, name
 
 
-def test_a_down_interface_is_refused(tmp_path):
+def test_a_down_interface_is_refused(tmp_path, stewart_hil_cli):
     subprocess.run(["ip", "link", "add", "dev", "vcan9", "type", "vcan"], check=True)
     try:
-        r = stewart_hil("run", "--can", "vcan9", "--drives", "external")
+        r = stewart_hil_cli("run", "--can", "vcan9", "--drives", "external")
         assert r.returncode == 2 and "vcan9 is down: `ip link set vcan9 up`" in r.stderr, r.stderr
-        r = stewart_hil("drives", "probe", "--can", "vcan9")
+        r = stewart_hil_cli("drives", "probe", "--can", "vcan9")
         assert r.returncode == 2 and "vcan9 is down" in r.stderr, r.stderr
     finally:
         subprocess.run(["ip", "link", "del", "dev", "vcan9"], check=False)

@@ -1,6 +1,7 @@
 """`stewart-hil run` end to end on vcan: plant, controller, bridge and logger start and stop; the
 run leaves its log, CSV, summary and plots, and the printed summary is what `stewart-hil report`
-computes from that log."""
+computes from that log. The first test runs the console script as a process, as a user does; the
+second calls its main() in this process (hil_fixtures.stewart_hil_cli)."""
 
 from __future__ import annotations
 
@@ -86,7 +87,9 @@ def test_run_prints_what_report_computes_from_its_log(tmp_path, lcm_url):
         assert ctl_config_value(out / "guest-lockstep" / "rig.toml", "sdo_timeout_s") == 2.0
 
 
-def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(tmp_path, lcm_url):
+def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(
+    tmp_path, lcm_url, stewart_hil_cli
+):
     # stewart-hil run --faults: the plant on vcan1, stewart-faultbridge between it and the
     # controller on vcan0. A rule that delays node 1's TPDO1 by 200 us from SYNC 100 on: in
     # lockstep the controller waits for the cycle's TPDOs, so the run is unchanged, and every
@@ -99,9 +102,8 @@ def test_run_with_faults_puts_the_bridge_between_and_logs_each_injection(tmp_pat
         'from_sync = 100\naction = "delay"\ndelay_us = 200\n'
     )
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "stewart_hil.cli", "run", "--clock", "lockstep"]
-    cmd += ["--duration", "0.5", "--faults", str(rules), "--out", str(out), "--no-plots"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    cmd = ["run", "--clock", "lockstep", "--duration", "0.5", "--faults", str(rules)]
+    r = stewart_hil_cli(*cmd, "--out", str(out), "--no-plots")
     assert r.returncode == 0, r.stdout + r.stderr
     fb = json.loads((out / "logs" / "faultbridge.json").read_text())
     applied = fb["rules"][0]["applied"]

@@ -8,12 +8,12 @@ import csv
 import json
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import lcm
 import numpy as np
 import pytest
+from conftest import project_version
 from stewart_hil.logs import report
 from stewart_hil.paths import ROOT, import_lcm_types
 
@@ -517,6 +517,4 @@ def test_provenance_is_this_checkouts_commit_and_the_command(tmp_path):
     p = provenance.provenance(["run", "--duration", "1", "--out", "a b"])
     assert p["commit"].removesuffix("-dirty") == head
     assert p["command"] == "stewart-hil run --duration 1 --out 'a b'"
-    assert (
-        p["version"] == tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
-    )
+    assert p["version"] == project_version()

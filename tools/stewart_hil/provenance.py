@@ -8,18 +8,13 @@ import shlex
 import subprocess
 import sys
 
+from stewart_hil import __version__
 from stewart_hil.paths import ROOT
 
 
 def version() -> str:
-    """The installed package's version (pyproject.toml's), or 'unknown (not installed)'."""
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as installed
-
-    try:
-        return installed("stewart-hil")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
+    """The package's version (stewart_hil.__version__, which pyproject.toml reads)."""
+    return __version__
 
 
 # The host's commit(), passed into the test guest (rig/vm.py): there the checkout is the host's,
