@@ -71,6 +71,12 @@ target_link_libraries(controller_test PRIVATE stewart::sil_rig GTest::gtest_main
 target_compile_definitions(controller_test PRIVATE STEWART_CONFIG_DIR="${STEWART_CONFIG_DIR}")
 gtest_discover_tests(controller_test DISCOVERY_TIMEOUT 60)
 
+# The fault bridge's rules between the SIL's controller and plant.
+add_executable(sil_faults_test sil_faults_test.cpp)
+target_link_libraries(sil_faults_test PRIVATE stewart::sil_rig GTest::gtest_main stewart::warnings)
+target_compile_definitions(sil_faults_test PRIVATE STEWART_CONFIG_DIR="${STEWART_CONFIG_DIR}")
+gtest_discover_tests(sil_faults_test DISCOVERY_TIMEOUT 60)
+
 add_executable(can2lcm_test can2lcm_test.cpp)
 target_link_libraries(can2lcm_test PRIVATE stewart::can2lcm GTest::gtest_main stewart::warnings)
 gtest_discover_tests(can2lcm_test DISCOVERY_TIMEOUT 60)

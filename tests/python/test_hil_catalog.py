@@ -43,3 +43,13 @@ def test_catalog_case(number: str, tmp_path) -> None:
         # brake's closing time, and a leg the law drove on frozen data (case 15) is still moving
         # when its brake closes (178 slips in one run).
         assert r.safe_cycles is not None, "the drives never reached a held state"
+    if faults.sil_takes(c):
+        # The same case in the SIL (`stewart-sil --faults`: the bridge's rule engine between
+        # in-memory buses, in simulated time), held against this run within the case's spread.
+        sil = faults.run_case_sil(c, tmp_path / f"case-{number}-sil")
+        problems = faults.sil_problems(r, sil)
+        assert not problems, (
+            f"case {number} ({c.name}) in the SIL: {'; '.join(problems)}; "
+            f"SIL first affected cycle {sil.first_cycle}, latched {sil.latched_cycle}, "
+            f"faults {sil.summary.get('faults')}"
+        )

@@ -1,8 +1,8 @@
 # stewart-faultbridge: joins two CAN interfaces and applies a fault rules file (docs/fault-bridge.md).
-add_library(stewart_faultbridge src/bridge.cpp)
+add_library(stewart_faultbridge src/bridge.cpp src/summary.cpp)
 add_library(stewart::faultbridge ALIAS stewart_faultbridge)
 target_include_directories(stewart_faultbridge PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(stewart_faultbridge PUBLIC stewart::can_codec stewart::config
+target_link_libraries(stewart_faultbridge PUBLIC stewart::can_codec stewart::config nlohmann_json::nlohmann_json
                                           PRIVATE stewart::warnings)
 
 add_executable(stewart_faultbridge_main main.cpp)

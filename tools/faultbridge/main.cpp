@@ -25,6 +25,7 @@
 #include "stewart/cli/process.hpp"
 #include "stewart/config/config.hpp"
 #include "stewart/faultbridge/bridge.hpp"
+#include "stewart/faultbridge/summary.hpp"
 #include "stewart_lcm/fault_injection_t.hpp"
 
 namespace {
@@ -201,41 +202,22 @@ int mainBody(int argc, char** argv) {
     }
     bridge.poll(cli::clockNs(CLOCK_MONOTONIC));
   }
-  const faultbridge::BridgeStats& st = bridge.stats();
   const auto cs = ctrl->stats(), ps = plant->stats();
-  nlohmann::ordered_json applied = nlohmann::ordered_json::array();
-  for (std::size_t k = 0; k < rules.rules.size(); ++k) {
-    const config::FaultRule& r = rules.rules[k];
-    applied.push_back({{"name", r.name},
-                       {"action", config::toString(r.action)},
-                       {"line", r.line},
-                       {"applied", st.applied[k]}});
-  }
-  nlohmann::ordered_json j = {
-      {"controller", o.ctrl},
-      {"plant", o.plant},
-      {"syncs", st.syncs},
-      {"to_plant", {{"received", st.received[0]}, {"forwarded", st.forwarded[0]}}},
-      {"to_controller", {{"received", st.received[1]}, {"forwarded", st.forwarded[1]}}},
-      {"network_down", cs.network_down + ps.network_down},
-      {"send_failures", st.send_failures},
-      {"delay_overflow", st.delay_overflow},
-      {"kernel_drops", cs.kernel_drops + ps.kernel_drops},
-      {"latency_us",
-       {{"n", lat.n},
-        {"p50", lat.quantile(0.5)},
-        {"p99", lat.quantile(0.99)},
-        {"max", lat.max_us}}},
-      {"rules", applied},
-  };
-  if (rules.bus_bitrate_bps > 0) {
-    const double elapsed_s = static_cast<double>(cli::clockNs(CLOCK_MONOTONIC) - t_start) / 1e9;
-    j["bus"] = {{"bitrate_bps", rules.bus_bitrate_bps},
-                {"frames", st.bus_frames},
-                {"overflow", st.bus_overflow},
-                {"load", static_cast<double>(st.bus_busy_ns) / 1e9 / elapsed_s},
-                {"wait_max_us", static_cast<double>(st.bus_wait_max_ns) / 1e3},
-                {"queue_max", st.bus_queue_max}};
+  const double elapsed_s = static_cast<double>(cli::clockNs(CLOCK_MONOTONIC) - t_start) / 1e9;
+  const nlohmann::ordered_json what = faultbridge::summary(rules, bridge.stats(), elapsed_s);
+  // The interfaces and the forwarding latency first, then what the bridge did (the same keys
+  // as stewart-sil --faults), between them what only sockets have.
+  nlohmann::ordered_json j = {{"controller", o.ctrl}, {"plant", o.plant}};
+  for (const auto& [key, value] : what.items()) {
+    j[key] = value;
+    if (key == "delay_overflow") {
+      j["network_down"] = cs.network_down + ps.network_down;
+      j["kernel_drops"] = cs.kernel_drops + ps.kernel_drops;
+      j["latency_us"] = {{"n", lat.n},
+                         {"p50", lat.quantile(0.5)},
+                         {"p99", lat.quantile(0.99)},
+                         {"max", lat.max_us}};
+    }
   }
   std::cout << j.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << '\n';
   return 0;

@@ -15,6 +15,7 @@
 #include "stewart/config/config.hpp"
 #include "stewart/controller/controller.hpp"
 #include "stewart/controller/run_io.hpp"
+#include "stewart/faultbridge/summary.hpp"
 #include "stewart/sil/sil_rig.hpp"
 #include "stewart/sil/stall_spec.hpp"
 
@@ -28,7 +29,7 @@ using namespace stewart;
 
 struct Options {
   std::string config = config::shippedConfigFile("rig.toml").string(), scenario,
-              trajectory = "hold", outer_loop, csv;
+              trajectory = "hold", outer_loop, csv, faults;
   std::vector<std::string> stalls;  ///< --stall, in the order given
   std::vector<double> resets_s;     ///< --fault-reset, run times [s], not decreasing
   std::vector<std::string> set;     ///< --set section.key=value
@@ -51,6 +52,10 @@ Options parse(int argc, char** argv) {
                             {o.config, o.trajectory, o.outer_loop, o.csv, o.duration_s, o.rate_hz,
                              o.traj.circle_radius_m, o.traj.circle_period_s, o.set});
   app.add_option("--scenario", o.scenario, "plant scenario (docs/plant.md)");
+  app.add_option("--faults", o.faults,
+                 "fault rules (TOML, docs/fault-bridge.md), applied by stewart-faultbridge's rule "
+                 "engine between the controller's and the plant's in-memory buses in simulated "
+                 "time; the JSON's `faults` counts each rule's applications");
   app.add_option("--stall", o.stalls,
                  "AT_S:PERIODS[:NODES[:after-sync]]: after the cycle at AT_S s of the run the "
                  "controller misses PERIODS grid points while the platform moves on, and in the "
@@ -102,7 +107,17 @@ int run(const Options& o) {
     return 2;
   }
 
-  sil::SilRig sim(rig, scenario, settings, nominal, *traj);
+  const config::FaultRules faults =
+      o.faults.empty() ? config::FaultRules{} : config::loadFaultRules(o.faults);
+  // Each rule's first and last application: the SYNC the bridge had seen (the catalog's first
+  // affected cycle) [SYNCs].
+  std::vector<std::int64_t> first_sync(faults.rules.size(), -1), last_sync(faults.rules.size(), -1);
+  sil::SilRig sim(rig, scenario, settings, nominal, *traj, faults,
+                  [&](const faultbridge::Injection& in) {
+                    const auto k = static_cast<std::size_t>(in.rule);
+                    if (first_sync[k] < 0) first_sync[k] = in.sync;
+                    last_sync[k] = in.sync;
+                  });
   controller::Controller& ctl = sim.controller();
   std::FILE* csv = nullptr;
   if (!o.csv.empty()) {
@@ -209,6 +224,15 @@ int run(const Options& o) {
   if (!o.resets_s.empty()) {
     j["reactions"] = reactions;  // each, where a reset may have cleared the one above
     j["resets"] = resets;
+  }
+  if (!o.faults.empty()) {
+    nlohmann::ordered_json f =
+        faultbridge::summary(faults, sim.bridge().stats(), static_cast<double>(sim.now()) * 1e-9);
+    for (std::size_t k = 0; k < faults.rules.size(); ++k) {
+      f["rules"][k]["first_sync"] = first_sync[k];
+      f["rules"][k]["last_sync"] = last_sync[k];
+    }
+    j["faults"] = f;
   }
   if (!stalls.empty()) {
     j["stalled_periods"] = stalled_periods;

@@ -28,6 +28,7 @@
 #include "stewart/controller/controller.hpp"
 #include "stewart/controller/run_io.hpp"
 #include "stewart/linux/alloc_counter.hpp"
+#include "stewart/linux/bus_frames.hpp"
 #include "stewart/linux/clocks.hpp"
 #include "stewart/linux/realtime.hpp"
 #include "stewart/linux/spsc_ring.hpp"
@@ -386,11 +387,8 @@ int run(const Options& o) {
       budget.message.c_str());
 
   can::Frame f;
-  // A frame from the bus: an error frame reports the CAN controller's state (bus-off is a
-  // bus-down fault until the restart), any other goes to the master.
   const auto take = [&ctl](const can::Frame& fr, std::int64_t t_ns) {
-    if (!fr.error) return ctl.onFrame(fr, t_ns);
-    if (const auto st = can::busStateOf(can::decodeErrorFrame(fr))) ctl.onBusState(*st);
+    linux_rt::deliverFrame(ctl, fr, t_ns);
   };
   // Everything already queued, without waiting; a receive that met ENETDOWN ends it.
   const auto drain = [&] {
@@ -437,10 +435,6 @@ int run(const Options& o) {
   std::int64_t grid = 0, last_sync = 0, last_sync_sent = 0;
   std::uint64_t overruns = 0;
   bool stop_requested = false;
-  // Lockstep: a TPDO later than 2 s after its SYNC is missing. Twice the longest freeze of the
-  // TCG test guest seen (996 ms), which stops the plant and the controller alike; a dead plant
-  // is still found in missing_tpdo_cycles cycles, 2 s of wall time each.
-  constexpr std::int64_t kLockstepWaitNs = 2'000'000'000;
   while (!ctl.finished()) {
     const control::CycleTiming ct = clock->next();
     linux_rt::TickAllocationScope tick;
@@ -471,7 +465,8 @@ int run(const Options& o) {
     }
     ctl.beginCycle(sync_ns, grid);
     last_sync_sent = monotonicNs();
-    const std::int64_t deadline = lockstep ? sync_ns + kLockstepWaitNs : ctl.tpdoDeadlineNs();
+    const std::int64_t deadline =
+        lockstep ? sync_ns + controller::kLockstepWaitNs : ctl.tpdoDeadlineNs();
     while (!ctl.inputsComplete()) {
       now = monotonicNs();
       if (now >= deadline) break;

@@ -13,7 +13,7 @@ shows the measurement next to it and the HIL test (tests/python/test_hil_catalog
 """
 
 # The package's modules are its rooms (settings, case, bounds, the cases, catalog, checks,
-# plot, measure, run, table); these are the names its users take from it.
+# plot, measure, run, sil, table); these are the names its users take from it.
 from .bounds import (
     BRAKE_CLOSE_S,
     CIRCLE_SPEED_M_S,
@@ -39,6 +39,7 @@ from .measure import (
 )
 from .run import ATTEMPTS, run_case_retrying
 from .settings import AT_SYNC, DRIFT_NODE, DRIFT_STEP_M, DRIFT_SYNCS, HOME, IFACE, LCM_URL
+from .sil import SilRun, run_case_sil, sil_problems, sil_takes
 from .table import main
 
 __all__ = [
@@ -56,6 +57,7 @@ __all__ = [
     "LCM_URL",
     "QUICK_STOP_DECEL",
     "Result",
+    "SilRun",
     "TARGET_UM",
     "Truth",
     "_check",
@@ -70,6 +72,9 @@ __all__ = [
     "reaction_start",
     "rest_motion",
     "run_case_retrying",
+    "run_case_sil",
+    "sil_problems",
+    "sil_takes",
     "stop_bound_um",
     "truth_cycles",
 ]

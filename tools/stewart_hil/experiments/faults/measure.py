@@ -252,6 +252,24 @@ def drift_model_shift(reference_lengths: np.ndarray, node: int, drift_m: float) 
     return np.asarray(a["pose"]) - np.asarray(b["pose"])
 
 
+def reaction(rows: list[dict]) -> tuple[int | None, str]:
+    """The first reacting row of a controller CSV: its cycle and its cause's name (the CSV's,
+    as a fault reset clears the summary's latch); (None, "") without a reaction."""
+    latched = [x for x in rows if x["state"] == "reacting"]
+    if not latched:
+        return None, ""
+    bits = int(latched[0]["cause"])
+    name = next((FAULTS[k] for k in range(len(FAULTS)) if bits == 1 << k), f"0x{bits:x}")
+    return int(latched[0]["cycle"]), name
+
+
+def first_fault_cycle(rows: list[dict], cause: str) -> int | None:
+    """The first cycle that shows fault `cause` (a plant scenario's first affected cycle)."""
+    bit = 1 << FAULTS.index(cause)
+    faulty = [int(x["cycle"]) for x in rows if int(x["faults"]) & bit]
+    return faulty[0] if faulty else None
+
+
 def _measure(
     r: Result, out: Path, sig_ns: int | None, plot: bool, acted_ns: int | None = None
 ) -> None:
@@ -290,17 +308,10 @@ def _measure(
         r.last_cycle = int(undone[0]) if len(undone) else None
     elif c.scenario and c.expect.cause in FAULTS:
         # The first cycle that shows the expected fault (a late TPDO earlier is not it).
-        bit = 1 << FAULTS.index(c.expect.cause)
-        faulty = [int(x["cycle"]) for x in rows if int(x["faults"]) & bit]
-        r.first_cycle = faulty[0] if faulty else None
+        r.first_cycle = first_fault_cycle(rows, c.expect.cause)
     r.applied = sum(int(x.get("applied", 0)) for x in r.bridge.get("rules", []))
     js = r.controller
-    # The reaction from the CSV: a successful fault reset clears the summary's latch.
-    latched = [x for x in rows if x["state"] == "reacting"]
-    if latched:
-        r.latched_cycle = int(latched[0]["cycle"])
-        bits = int(latched[0]["cause"])
-        r.cause = next((FAULTS[k] for k in range(len(FAULTS)) if bits == 1 << k), f"0x{bits:x}")
+    r.latched_cycle, r.cause = reaction(rows)
     if r.latched_cycle is not None and r.first_cycle is not None:
         r.latency = r.latched_cycle - r.first_cycle
     r.kernel_drops = sum(int(x.get("kernel_drops", 0)) for x in (js, r.plant, r.bridge))

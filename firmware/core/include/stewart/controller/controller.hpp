@@ -48,6 +48,12 @@ struct Settings {
   double return_speed_m_per_s = 0.02;
 };
 
+/// Lockstep (stewart-controller --clock lockstep, stewart-sil): a cycle's TPDO later than this
+/// after its SYNC is missing [ns]. Twice the longest freeze of the TCG test guest seen (996 ms),
+/// which stops the plant and the controller alike; a dead plant is still found in
+/// missing_tpdo_cycles cycles, this long each.
+inline constexpr std::int64_t kLockstepWaitNs = 2'000'000'000;
+
 /// Settings from a loaded rig file: gains from the design values, master objects from the legs
 /// and drives, the TPDO deadline from the bus budget. Throws config::ConfigError (no LQR solution).
 Settings settingsFor(const config::RigConfig& rig);
