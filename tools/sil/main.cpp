@@ -1,7 +1,8 @@
 // stewart-sil: the whole rig in one process. The controller application of firmware/core (CANopen
 // master, enable sequence, CTC, supervisor) and plant_sim's plant (six emulated CiA 402 drives
-// around the true dynamics, lockstep) on the in-memory bus, with simulated time: the same frames
-// in the same order as a lockstep HIL run on vcan, which therefore gives the same numbers.
+// around the true dynamics, lockstep) on in-memory buses joined by the fault bridge's rule engine
+// (--faults), with simulated time: the same frames in the same order as a lockstep HIL run on
+// vcan, which therefore gives the same numbers.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
