@@ -118,9 +118,9 @@ def stewart_hil_cli(capfd: pytest.CaptureFixture[str], monkeypatch: pytest.Monke
     """`stewart-hil ARGS` run in this process: the console script's main() with the sys.argv
     it would have, returning its exit code and what it wrote to file descriptors 1 and 2 (its
     own prints and its children's) as a subprocess.CompletedProcess. The same code as the
-    console script but the interpreter's start and imports, which cost the TCG guest 10-20 s a
+    console script but the interpreter's start and imports, which cost the TCG guest 10-15 s a
     process (docs/guest.md) and this process has already paid. The console script as a process
-    is what test_hil_run and test_hil_native run."""
+    is what test_hil_run's first test, test_hil_lcm and test_hil_native run."""
     from stewart_hil import cli
 
     def run(*args: str) -> subprocess.CompletedProcess[str]:
