@@ -44,7 +44,9 @@ class SilRun:
     first_cycle: int | None = None  # the first affected cycle, as Result.first_cycle
     latency: int | None = None  # latched - first
     applied: int = 0  # the bridge's rule applications
-    excursion_um: float | None = None  # the platform origin after the reaction [um]
+    # the platform origin after the reaction [um]; None without one, or where a fault reset
+    # lets the run go on after it
+    excursion_um: float | None = None
 
 
 def run_case_sil(c: Case, out: Path) -> SilRun:
@@ -83,7 +85,9 @@ def run_case_sil(c: Case, out: Path) -> SilRun:
         run.first_cycle = first_fault_cycle(rows, c.expect.cause)
     if run.latched_cycle is not None and run.first_cycle is not None:
         run.latency = run.latched_cycle - run.first_cycle
-    if run.latched_cycle is not None:
+    if run.latched_cycle is not None and not c.expect.recover:
+        # stewart-sil's stop_move_m runs from the stop it asked for: at the reaction, but with
+        # --fault-reset only at --duration, which is not the reaction's excursion.
         run.excursion_um = float(s["stop_move_m"]) * 1e6
     return run
 
