@@ -356,6 +356,31 @@ TEST(Controller, FaultResetRefusedWhereHoldingNeedsMoreThanTheForceLimit) {
   EXPECT_EQ(rg.ctl().state(), RunState::kReacting);
 }
 
+TEST(Controller, FaultResetRefusedWhileAJumpIsStillInTheCountAcceptedOnceItIsGone) {
+  // Node 5's 0x6064 reads 6.6 mm off for 0.3 s (150 SYNCs at 500 Hz): implausible after 2
+  // cycles, the drives stop. At rest the supervisor has no prediction to judge the count by, so
+  // the reset itself holds each length against its reference when the law last ran: 6.6 mm is
+  // more than a stop from rest moves a leg (1 mm, the one-cycle bound, at rest). Once the count
+  // is true again the same reset is accepted.
+  Rig rg(rig(),
+         "[[event]]\nat_s = 0.1\nkind = \"encoder_jump\"\nnode = 5\njump_m = 0.0066\n"
+         "duration_s = 0.3\n",
+         "jump_reset");
+  ASSERT_GT(firstFaultCycle(rg, fault::kImplausiblePosition, 1000), 0);
+  for (int k = 0; k < 50; ++k) rg.cycle();  // stopped, the jump still on (0.1 s of 0.3)
+  ASSERT_EQ(rg.ctl().state(), RunState::kReacting);
+  EXPECT_FALSE(rg.ctl().resetFaults());
+  const std::string why = rg.ctl().resetRefusal();
+  EXPECT_NE(why.find("leg 5 measures"), std::string::npos) << why;
+  EXPECT_NE(why.find("from its reference when the law last ran"), std::string::npos) << why;
+  EXPECT_EQ(rg.ctl().state(), RunState::kReacting);
+  for (int k = 0; k < 150; ++k) rg.cycle();  // the jump is over
+  EXPECT_TRUE(rg.ctl().resetFaults()) << rg.ctl().resetRefusal();
+  int k = 0;
+  while (rg.cycle().state != RunState::kRunning && k < 100) ++k;
+  EXPECT_EQ(rg.ctl().state(), RunState::kRunning);
+}
+
 TEST(Controller, SafeStopSlowsDownUnderTheLawThenQuickStopsDrivesAtRestOntoTheirBrakes) {
   const config::RigConfig r = rig();
   Rig rg(r);

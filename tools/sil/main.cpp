@@ -142,15 +142,30 @@ int run(const Options& o) {
   nlohmann::ordered_json resets = nlohmann::ordered_json::array();
   nlohmann::ordered_json reactions = nlohmann::ordered_json::array();
   bool was_reacting = false;
+  // Each reaction's excursion: the platform from the cycle it began until a fault reset took
+  // (or the end), as stop_move_m (plant truth) [m, rad].
+  bool in_reaction = false;
+  model::Vec6 pose_at_reaction = model::Vec6::Zero();
+  std::vector<double> reaction_move_m, reaction_turn_rad;
   while (!ctl.finished()) {
     const controller::CycleRecord& r = sim.cycle();
     ++cycles;
     if (csv) controller::writeCsvRow(csv, r);
+    if (in_reaction) {
+      const model::Vec6 dp = sim.plant().state().pose - pose_at_reaction;
+      reaction_move_m.back() = std::max(reaction_move_m.back(), dp.head<3>().norm());
+      reaction_turn_rad.back() =
+          std::max(reaction_turn_rad.back(), dp.tail<3>().cwiseAbs().maxCoeff());
+    }
     const bool reacting = r.state == controller::RunState::kReacting;
     if (reacting && !was_reacting) {
       const auto& v = ctl.supervisor().verdict();
       reactions.push_back(
           {{"cycle", v.latched_cycle}, {"cause", v.cause ? control::faultName(v.cause) : ""}});
+      in_reaction = true;
+      pose_at_reaction = sim.plant().state().pose;
+      reaction_move_m.push_back(0.0);
+      reaction_turn_rad.push_back(0.0);
     }
     was_reacting = reacting;
     if (r.state == controller::RunState::kRunning && !reset_taken) {
@@ -179,6 +194,7 @@ int run(const Options& o) {
     while (next_reset < o.resets_s.size() && r.t_s >= o.resets_s[next_reset]) {
       const bool ok = ctl.resetFaults();
       reset_taken = reset_taken || ok;
+      in_reaction = in_reaction && !ok;
       resets.push_back({{"at_s", r.t_s},
                         {"cycle", r.cycle},
                         {"accepted", ok},
@@ -222,6 +238,10 @@ int run(const Options& o) {
       {"brake_closings", ps.brake_closings},
       {"brake_slips", ps.brake_slips},
   };
+  for (std::size_t k = 0; k < reactions.size(); ++k) {
+    reactions[k]["move_m"] = reaction_move_m[k];
+    reactions[k]["turn_rad"] = reaction_turn_rad[k];
+  }
   if (!o.resets_s.empty()) {
     j["reactions"] = reactions;  // each, where a reset may have cleared the one above
     j["resets"] = resets;
@@ -239,6 +259,24 @@ int run(const Options& o) {
     j["stalled_periods"] = stalled_periods;
     j["stalls"] = next_stall;
   }
+  // Every frame's way: what each endpoint sent, received and lost to a full queue, and what
+  // the bridge still held at the end (a delay, a reorder, the modelled bus).
+  const sil::SilRig::Links links = sim.links();
+  const auto link = [](const can::TransportStats& t) {
+    return nlohmann::ordered_json{
+        {"sent", t.sent}, {"received", t.received}, {"queue_drops", t.queue_drops}};
+  };
+  const auto pending = sim.bridge().pending();
+  j["links"] = {{"controller", link(links.controller)},
+                {"bridge_controller_side", link(links.bridge_controller)},
+                {"plant", link(links.plant)},
+                {"bridge_plant_side", link(links.bridge_plant)},
+                {"bridge_received", {{"to_plant", sim.bridge().stats().received[0]},
+                                     {"to_controller", sim.bridge().stats().received[1]}}},
+                {"bridge_forwarded", {{"to_plant", sim.bridge().stats().forwarded[0]},
+                                      {"to_controller", sim.bridge().stats().forwarded[1]}}},
+                {"bridge_send_failures", sim.bridge().stats().send_failures},
+                {"bridge_pending", {{"to_plant", pending[0]}, {"to_controller", pending[1]}}}};
   for (const auto& [name, n] :
        controller::anomalyCounts(ctl.master().counters(), ctl.tpdoIntake().counters()))
     j[name] = n;

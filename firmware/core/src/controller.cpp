@@ -74,6 +74,7 @@ Settings settingsFor(const config::RigConfig& rig) {
   const double res = rig.drive.encoder_resolution_m;
   m.quick_stop_deceleration =
       static_cast<std::uint32_t>(std::llround(rig.drive.quick_stop_deceleration_m_per_s2 / res));
+  s.quick_stop_deceleration_m_per_s2 = rig.drive.quick_stop_deceleration_m_per_s2;
   for (std::size_t i = 0; i < master::kDrives; ++i) {
     const int k = static_cast<int>(i);
     // The drives' limits, wider than the supervisor's by the margin: a stop that overshoots a
@@ -409,6 +410,11 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   r.faults = v.faults;
   r.cause = v.cause;
   if (ok) {
+    L_ref_last_ = L_ref_sync_;
+    Ldot_ref_last_ = (out.L_ref_m - L_ref_sync_) / s_.ctc.period_s;
+    ref_last_valid_ = true;
+  }
+  if (ok) {
     L_pred_ = out.L_pred_m;
     prediction_valid_ = true;
     L_ref_sync_ = out.L_ref_m;
@@ -601,13 +607,54 @@ bool Controller::resetFaults() {
     return false;
   }
   const bool beyond = supervisor_.verdict().faults == control::fault::kStrokeLimit;
-  if (beyond) {
-    if (!beginReturn(fk.pose)) return false;
-  } else if (!supervisor_.reset()) {
+  if (!beyond && supervisor_.verdict().faults != 0) {
     std::snprintf(refusal_, sizeof refusal_, "fault reset refused: a fault is still present (0x%X)",
                   supervisor_.verdict().faults);
     return false;
+  }
+  // A length the supervisor cannot judge while the rig stands (no prediction): each leg must be
+  // where a stop from the last SYNC the law ran at can have taken it, as the stop's bound X is
+  // derived (docs/fault-catalog.md): its reference there, plus its reference speed v for the
+  // two periods until the quick stop acts, its ramp v^2 / 2 0x6085, and the one-cycle check's
+  // own bound for the law's tracking error. A jump still in the count (a corrupted 0x6064) is
+  // further off: re-enabled on it, the law held a pose the platform did not have, and when the
+  // count came back the stop from that fight moved the platform by 27 mm
+  // (docs/reliability.md "Fault campaigns").
+  if (ref_last_valid_) {
+    const double T = s_.ctc.period_s;
+    for (int i = 0; i < 6; ++i) {
+      const double v = std::abs(Ldot_ref_last_(i));
+      const double reach = v * 2.0 * T + v * v / (2.0 * s_.quick_stop_deceleration_m_per_s2) +
+                           s_.supervisor.max_prediction_error_m;
+      const double off = record_.L_m(i) - L_ref_last_(i);
+      if (std::abs(off) > reach) {
+        std::snprintf(refusal_, sizeof refusal_,
+                      "fault reset refused: leg %d measures %.4f m, %.2f mm from its reference "
+                      "when the law last ran, beyond a stop's %.2f mm",
+                      i + 1, record_.L_m(i), off * 1e3, reach * 1e3);
+        return false;
+      }
+    }
+  }
+  // Every drive must have taken the quick stop the reaction sent at its first SYNC: one that
+  // still reports operation enabled did not, or what it reports is not what it is (a TPDO1
+  // held stale on the bus: its lengths are then stale too). Re-enabled with it, the enable
+  // sequence skipped that drive, and when its true state came through the rig reacted again
+  // (a campaign run, docs/reliability.md "Fault campaigns").
+  for (int n = 1; n <= 6; ++n) {
+    const std::uint16_t sw = record_.statusword[static_cast<std::size_t>(n - 1)];
+    if (can::cia402::stateOf(sw) == can::cia402::State::kOperationEnabled) {
+      std::snprintf(refusal_, sizeof refusal_,
+                    "fault reset refused: drive %d still reports operation enabled (0x%04X), "
+                    "not the quick stop sent to it",
+                    n, sw);
+      return false;
+    }
+  }
+  if (beyond) {
+    if (!beginReturn(fk.pose)) return false;
   } else {
+    (void)supervisor_.reset();  // accepts: no fault is present (refused above otherwise)
     hold_ = control::HoldTrajectory(fk.pose);
     active_ = &hold_;
   }

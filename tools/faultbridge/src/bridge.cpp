@@ -312,4 +312,15 @@ std::int64_t Bridge::nextDeadline() const {
   return t;
 }
 
+std::array<std::uint64_t, 2> Bridge::pending() const {
+  std::array<std::uint64_t, 2> n{0, 0};
+  for (const Pending& p : delayed_) ++n[p.to_plant ? 0 : 1];
+  for (int d = 0; d < 2; ++d)
+    if (holding_[d]) ++n[d != 0 ? 0 : 1];  // holding_ is indexed by to_plant
+  for (const Queued& q : bus_queue_)
+    if (q.rule < 0) ++n[q.to_plant ? 0 : 1];
+  if (on_bus_ && on_bus_frame_.rule < 0) ++n[on_bus_frame_.to_plant ? 0 : 1];
+  return n;
+}
+
 }  // namespace stewart::faultbridge

@@ -46,6 +46,8 @@ struct Settings {
   /// The way back after a stop that left legs outside their stroke limits (resetFaults): a
   /// quintic move home whose legs' peak speed is about this [m/s].
   double return_speed_m_per_s = 0.02;
+  /// The drives' quick stop ramp, 0x6085 [m/s^2]: a fault reset's bound on a leg's stop travel.
+  double quick_stop_deceleration_m_per_s2 = 20.0;
 };
 
 /// Lockstep (stewart-controller --clock lockstep, stewart-sil): a cycle's TPDO later than this
@@ -204,6 +206,11 @@ class Controller {
   /// Nodes that missed the last cycle whose frame in this one could not be judged
   /// (TpdoIntake::expectLateAnswers): the law runs every leg on the estimate in this cycle.
   std::uint8_t unjudged_ = 0;
+  /// The reference at the last SYNC the law ran at and its legs' speed there [m, m/s]; valid
+  /// from the first such cycle: a fault reset needs each measured length to be where a stop
+  /// from there can have taken its leg.
+  Vec6 L_ref_last_ = Vec6::Zero(), Ldot_ref_last_ = Vec6::Zero();
+  bool ref_last_valid_ = false;
   std::array<std::uint32_t, 6> emcys_seen_{};
   std::uint64_t foreign_syncs_seen_ = 0;
   std::uint64_t tx_refused_seen_ = 0, tx_net_down_seen_ = 0;

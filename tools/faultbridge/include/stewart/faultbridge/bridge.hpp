@@ -6,6 +6,7 @@
 // the rules.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <random>
@@ -55,6 +56,9 @@ class Bridge {
   /// The earliest time poll() has something to do [ns] (INT64_MAX: nothing).
   std::int64_t nextDeadline() const;
   const BridgeStats& stats() const { return stats_; }
+  /// Frames received and not yet forwarded, by the side they go to (0: the plant, 1: the
+  /// controller): delayed, held for a reorder, or waiting for the modelled bus.
+  std::array<std::uint64_t, 2> pending() const;
 
  private:
   bool active(const config::FaultRule& r) const;

@@ -47,6 +47,15 @@ class SilRig {
   controller::Controller& controller() { return ctl_; }
   plant::Plant& plant() { return plant_; }
   const faultbridge::Bridge& bridge() const { return bridge_; }
+  /// The counters of the four endpoints: the controller's and the bridge's on the controller's
+  /// bus, the plant's and the bridge's on the plant's (what each sent, received, and lost to a
+  /// full queue).
+  struct Links {
+    can::TransportStats controller, bridge_controller, plant, bridge_plant;
+  };
+  Links links() const {
+    return {ctrl_ep_.stats(), bridge_ctrl_ep_.stats(), plant_ep_.stats(), bridge_plant_ep_.stats()};
+  }
   std::int64_t now() const { return now_; }
 
  private:
