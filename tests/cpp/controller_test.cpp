@@ -360,8 +360,8 @@ TEST(Controller, FaultResetRefusedWhileAJumpIsStillInTheCountAcceptedOnceItIsGon
   // Node 5's 0x6064 reads 6.6 mm off for 0.3 s (150 SYNCs at 500 Hz): implausible after 2
   // cycles, the drives stop. At rest the supervisor has no prediction to judge the count by, so
   // the reset itself holds each length against its reference when the law last ran: 6.6 mm is
-  // more than a stop from rest moves a leg (1 mm, the one-cycle bound, at rest). Once the count
-  // is true again the same reset is accepted.
+  // more than a stop from rest moves a leg (the law's tracking error and the 1 mm one-cycle
+  // bound, at rest). Once the count is true again the same reset is accepted.
   Rig rg(rig(),
          "[[event]]\nat_s = 0.1\nkind = \"encoder_jump\"\nnode = 5\njump_m = 0.0066\n"
          "duration_s = 0.3\n",

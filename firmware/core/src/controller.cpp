@@ -411,7 +411,9 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
   r.cause = v.cause;
   if (ok) {
     L_ref_last_ = L_ref_sync_;
-    Ldot_ref_last_ = (out.L_ref_m - L_ref_sync_) / s_.ctc.period_s;
+    track_last_ = (L_ref_sync_ - L_law).cwiseAbs();
+    v_last_ = out.Ldot_est_m_s.cwiseAbs().cwiseMax(
+        ((out.L_ref_m - L_ref_sync_) / s_.ctc.period_s).cwiseAbs());
     ref_last_valid_ = true;
   }
   if (ok) {
@@ -536,6 +538,7 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
   return r;
 }
 
+
 void Controller::requestStop() {
   if (finished() || state_ == RunState::kStopping) return;
   if (state_ == RunState::kBooting) {
@@ -614,18 +617,24 @@ bool Controller::resetFaults() {
   }
   // A length the supervisor cannot judge while the rig stands (no prediction): each leg must be
   // where a stop from the last SYNC the law ran at can have taken it, as the stop's bound X is
-  // derived (docs/fault-catalog.md): its reference there, plus its reference speed v for the
-  // two periods until the quick stop acts, its ramp v^2 / 2 0x6085, and the one-cycle check's
-  // own bound for the law's tracking error. A jump still in the count (a corrupted 0x6064) is
-  // further off: re-enabled on it, the law held a pose the platform did not have, and when the
-  // count came back the stop from that fight moved the platform by 27 mm
-  // (docs/reliability.md "Fault campaigns").
-  if (ref_last_valid_) {
+  // derived (docs/fault-catalog.md): its reference there, off by the law's tracking error then
+  // (the length the law took, within max_prediction_error_m of its prediction) and by the
+  // one-cycle check's bound, plus the leg's speed v for the two periods until the quick stop
+  // acts and its ramp v^2 / 2 0x6085. A jump still in the count (a corrupted 0x6064) is further
+  // off: re-enabled on it, the law held a pose the platform did not have, and when the count
+  // came back the stop from that fight moved the platform by 27 mm (docs/reliability.md "Fault
+  // campaigns"). The bound is a stop's with every drive powered and the law on its reference:
+  // not checked after a reaction to a drive that lost its power stage (its leg falls for the
+  // brake's closing time), to a leg beyond its stroke limit (the way back's own checks), or to
+  // the force limit (the law was not on its reference).
+  namespace fb = control::fault;
+  const std::uint16_t unbounded = fb::kDriveDisabled | fb::kStrokeLimit | fb::kForceLimit;
+  if (ref_last_valid_ && (supervisor_.verdict().cause & unbounded) == 0) {
     const double T = s_.ctc.period_s;
     for (int i = 0; i < 6; ++i) {
-      const double v = std::abs(Ldot_ref_last_(i));
-      const double reach = v * 2.0 * T + v * v / (2.0 * s_.quick_stop_deceleration_m_per_s2) +
-                           s_.supervisor.max_prediction_error_m;
+      const double v = v_last_(i);
+      const double reach = track_last_(i) + s_.supervisor.max_prediction_error_m + v * 2.0 * T +
+                           v * v / (2.0 * s_.quick_stop_deceleration_m_per_s2);
       const double off = record_.L_m(i) - L_ref_last_(i);
       if (std::abs(off) > reach) {
         std::snprintf(refusal_, sizeof refusal_,

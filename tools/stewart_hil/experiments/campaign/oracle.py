@@ -62,9 +62,24 @@ class Effects:
 
     tpdo: dict[tuple[int, int], str] = field(default_factory=dict)  # (cycle, node): family
     rpdo_lost: set[tuple[int, int]] = field(default_factory=set)  # (cycle, node)
+    # (cycle, node): a forged TPDO1 of that node arrives in that cycle (ten at 500 Hz), which
+    # the controller takes for the node's own: the node is not missing there
+    forged: set[tuple[int, int]] = field(default_factory=set)
 
-    def missing(self, c: int) -> bool:
-        return any(self.tpdo.get((c, n)) in MISSING for n in range(1, 7))
+    def missing(self, c: int, maybe: bool = False) -> bool:
+        """Whether a TPDO1 is missing in cycle c; `maybe`: or may be. A held frame right after
+        a missing one of its node may be: the intake takes a node's first TPDO1 after a miss for
+        the late answer to the last SYNC where its position is closer to that SYNC's (a stale
+        one is), and the cycle waits for another (TpdoIntake::expectAfterMiss)."""
+        return any(self._missing(c, n, maybe) for n in range(1, 7))
+
+    def _missing(self, c: int, n: int, maybe: bool) -> bool:
+        if (c, n) in self.forged:
+            return False
+        f = self.tpdo.get((c, n))
+        if f in MISSING:
+            return True
+        return maybe and f == "tpdo_hold" and self._missing(c - 1, n, maybe)
 
     def runs(self, node: int, families: tuple[str, ...]) -> list[tuple[int, int]]:
         """Maximal runs [a, b) of cycles where `node`'s TPDO1 meets one of `families`."""
@@ -90,6 +105,8 @@ def effects(faults: list[Fault]) -> Effects:
                 e.tpdo.setdefault((c, f.node), f.family)  # the first rule acts
             elif f.family == "rpdo_drop":
                 e.rpdo_lost.add((c, f.node))
+            elif f.family == "forged_tpdo":
+                e.forged.add((c, f.node))
     return e
 
 
@@ -120,11 +137,13 @@ def windows_and_deadlines(
     wins: list[Window] = []
     dls: list[Deadline] = []
     # Missing: the supervisor counts cycles with any TPDO1 missing in a row.
-    missing = _runs(sorted({c for (c, _), f in e.tpdo.items() if f in MISSING}))
-    for a, b in missing:
+    for a, b in _runs(sorted({c for (c, _) in e.tpdo if e.missing(c, maybe=True)})):
+        if b - a >= N_MISSING:
+            why = f"TPDO1s missing (or held after a miss) in cycles [{a}, {b})"
+            wins.append(Window(("missing TPDO",), a + N_MISSING - 1, b - 1, why))
+    for a, b in _runs(sorted({c for (c, _) in e.tpdo if e.missing(c)})):
         if b - a >= N_MISSING:
             why = f"TPDO1s missing in cycles [{a}, {b}): missing_tpdo_cycles = {N_MISSING}"
-            wins.append(Window(("missing TPDO",), a + N_MISSING - 1, b - 1, why))
             dls.append(Deadline(a, a + N_MISSING - 1, why))
     for n in range(1, 7):
         for a, b in e.runs(n, ("tpdo_corrupt",)):

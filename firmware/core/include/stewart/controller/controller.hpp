@@ -206,10 +206,11 @@ class Controller {
   /// Nodes that missed the last cycle whose frame in this one could not be judged
   /// (TpdoIntake::expectLateAnswers): the law runs every leg on the estimate in this cycle.
   std::uint8_t unjudged_ = 0;
-  /// The reference at the last SYNC the law ran at and its legs' speed there [m, m/s]; valid
-  /// from the first such cycle: a fault reset needs each measured length to be where a stop
-  /// from there can have taken its leg.
-  Vec6 L_ref_last_ = Vec6::Zero(), Ldot_ref_last_ = Vec6::Zero();
+  /// At the last SYNC the law ran at: the reference, how far the lengths the law took were
+  /// from it, and each leg's speed (the larger of the estimate's and the reference's) [m, m/s];
+  /// valid from the first such cycle. A fault reset needs each measured length to be where a
+  /// stop from there can have taken its leg.
+  Vec6 L_ref_last_ = Vec6::Zero(), track_last_ = Vec6::Zero(), v_last_ = Vec6::Zero();
   bool ref_last_valid_ = false;
   std::array<std::uint32_t, 6> emcys_seen_{};
   std::uint64_t foreign_syncs_seen_ = 0;
