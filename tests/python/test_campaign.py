@@ -11,6 +11,7 @@ import copy
 import csv
 import json
 import os
+from pathlib import Path
 
 import pytest
 from stewart_hil.experiments import campaign
@@ -243,3 +244,16 @@ def test_an_unreachable_scheduler_and_bad_counts_are_refused(tmp_path):
         campaign.run_campaign(1, 1, 1, None, "tcp://127.0.0.1:9", tmp_path)
     with pytest.raises(campaign.CampaignError, match="must be >= 1"):
         campaign.run_campaign(0, 1, 1, 1, None, tmp_path)
+
+
+OPEN = sorted((Path(__file__).parent.parent / "campaign" / "open").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", OPEN, ids=[p.stem for p in OPEN])
+def test_the_open_findings_still_break_their_invariants(path: Path) -> None:
+    # Shrunk runs of docs/reliability.md "Fault campaigns", "Open": each still breaks an invariant
+    # it broke when it was found. When one stops, it is fixed: move it to a regression test.
+    meta, o = replay.replay(path)
+    recorded = {v.split(":", 1)[0] for v in meta["violations"]}
+    now = {v.split(":", 1)[0] for v in o.violations}
+    assert now & recorded, (path.name, o.violations)

@@ -271,10 +271,12 @@ int run(const Options& o) {
                 {"bridge_controller_side", link(links.bridge_controller)},
                 {"plant", link(links.plant)},
                 {"bridge_plant_side", link(links.bridge_plant)},
-                {"bridge_received", {{"to_plant", sim.bridge().stats().received[0]},
-                                     {"to_controller", sim.bridge().stats().received[1]}}},
-                {"bridge_forwarded", {{"to_plant", sim.bridge().stats().forwarded[0]},
-                                      {"to_controller", sim.bridge().stats().forwarded[1]}}},
+                {"bridge_received",
+                 {{"to_plant", sim.bridge().stats().received[0]},
+                  {"to_controller", sim.bridge().stats().received[1]}}},
+                {"bridge_forwarded",
+                 {{"to_plant", sim.bridge().stats().forwarded[0]},
+                  {"to_controller", sim.bridge().stats().forwarded[1]}}},
                 {"bridge_send_failures", sim.bridge().stats().send_failures},
                 {"bridge_pending", {{"to_plant", pending[0]}, {"to_controller", pending[1]}}}};
   for (const auto& [name, n] :

@@ -538,7 +538,6 @@ const CycleRecord& Controller::endCycle(std::int64_t now_ns) {
   return r;
 }
 
-
 void Controller::requestStop() {
   if (finished() || state_ == RunState::kStopping) return;
   if (state_ == RunState::kBooting) {

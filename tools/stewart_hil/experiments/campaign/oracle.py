@@ -70,11 +70,13 @@ class Effects:
         """Whether a TPDO1 is missing in cycle c; `maybe`: or may be. A held frame right after
         a missing one of its node may be: the intake takes a node's first TPDO1 after a miss for
         the late answer to the last SYNC where its position is closer to that SYNC's (a stale
-        one is), and the cycle waits for another (TpdoIntake::expectAfterMiss)."""
+        one is), and the cycle waits for another (TpdoIntake::expectAfterMiss). A forged TPDO1
+        of the node stands in for its own, but after a miss it may be taken for that late
+        answer: not missing, but it may be."""
         return any(self._missing(c, n, maybe) for n in range(1, 7))
 
     def _missing(self, c: int, n: int, maybe: bool) -> bool:
-        if (c, n) in self.forged:
+        if (c, n) in self.forged and not maybe:
             return False
         f = self.tpdo.get((c, n))
         if f in MISSING:
