@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from stewart_hil.commands.common import Adder
+from stewart_hil.commands.common import Adder, add_workers
 
 
 def register(add: Adder) -> argparse.ArgumentParser:
@@ -19,13 +19,7 @@ def register(add: Adder) -> argparse.ArgumentParser:
     p.add_argument(
         "--faults-per-run", type=int, default=3, metavar="K", help="faults a run (default 3)"
     )
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--jobs", type=int, help="local processes (default: all cores)")
-    where.add_argument(
-        "--cluster",
-        metavar="ADDRESS",
-        help="submit to the Dask distributed scheduler at ADDRESS (tcp://host:port)",
-    )
+    add_workers(p)
     p.add_argument(
         "--replay",
         metavar="FILE",

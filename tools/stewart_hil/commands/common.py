@@ -37,3 +37,14 @@ def adder(sub: argparse._SubParsersAction) -> Adder:
         )
 
     return add
+
+
+def add_workers(p: argparse.ArgumentParser) -> None:
+    """--jobs N or --cluster ADDRESS, one of them: where many SIL runs go (sweep, campaign)."""
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--jobs", type=int, help="local processes (default: all cores)")
+    where.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="submit to the Dask distributed scheduler at ADDRESS (tcp://host:port)",
+    )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from stewart_hil.commands.common import Adder
+from stewart_hil.commands.common import Adder, add_workers
 
 
 def register(add: Adder) -> argparse.ArgumentParser:
@@ -28,12 +28,7 @@ def register(add: Adder) -> argparse.ArgumentParser:
     )
     p.add_argument("--samples", type=int, default=0, help="random runs over the --range's")
     p.add_argument("--seed", type=int, default=1, help="seed of the random sample")
-    p.add_argument("--jobs", type=int, help="local processes (default: all cores)")
-    p.add_argument(
-        "--cluster",
-        metavar="ADDRESS",
-        help="submit to the Dask distributed scheduler at ADDRESS (tcp://host:port)",
-    )
+    add_workers(p)
     p.add_argument("--out", help="output directory (default: results/sweep/<time>)")
     p.set_defaults(run=run)
     return p
