@@ -415,8 +415,6 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
     v_last_ = out.Ldot_est_m_s.cwiseAbs().cwiseMax(
         ((out.L_ref_m - L_ref_sync_) / s_.ctc.period_s).cwiseAbs());
     ref_last_valid_ = true;
-  }
-  if (ok) {
     L_pred_ = out.L_pred_m;
     prediction_valid_ = true;
     L_ref_sync_ = out.L_ref_m;

@@ -52,8 +52,8 @@ class Plan:
 
 def plan(faults: list[Fault]) -> Plan:
     """The first reset in the middle of the widest window of a fault the master sees while it
-    lasts (a TPDO1 missing, a bus-off), else of the first fault; the second CLEAR_CYCLES after
-    the last window has ended."""
+    lasts (a TPDO1 missing, a bus-off), else of the widest window; the second CLEAR_CYCLES
+    after the last window has ended."""
     seen = [f for f in faults if f.family in (*MISSING, "bus_off")] or faults
     if seen:
         w = max(seen, key=lambda f: (f.width, -f.from_sync))
