@@ -239,6 +239,13 @@ def test_a_thousand_runs_on_a_dask_cluster_give_the_local_runs_bytes(tmp_path):
     assert json.loads((tmp_path / "dask" / "summary.json").read_text())["workers"] == 2
 
 
+def test_a_run_stewart_sil_refuses_is_an_error_naming_it(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('seed = 1\n[[rule]]\ndirection = "sideways"\naction = "drop"\ncob_id = 1\n')
+    with pytest.raises(campaign.sil_run.CampaignRunError, match="stewart-sil exit 2 on .*bad.toml"):
+        run_schedule([], rules_file=bad)
+
+
 def test_an_unreachable_scheduler_and_bad_counts_are_refused(tmp_path):
     with pytest.raises(campaign.CampaignError, match="no Dask scheduler there"):
         campaign.run_campaign(1, 1, 1, None, "tcp://127.0.0.1:9", tmp_path)

@@ -15,6 +15,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stewart_hil.errors import HilError
 from stewart_hil.experiments.faults.bounds import CIRCLE_PERIOD_S, CIRCLE_RADIUS_M
 from stewart_hil.experiments.faults.settings import RT, T_S
 from stewart_hil.paths import CONFIG_DIR, binary, rig_key, rig_settings
@@ -29,6 +30,10 @@ CAMPAIGN_RIG = {**RT, "rpdo_timeout_periods": str(RPDO_TIMEOUT)}
 # cycles in every run); a cycle's t_s is (cycle - RUN_START_CYCLE) periods.
 RUN_START_CYCLE = 4
 AFTER_RESET_S = 1.5  # the run goes on after the last reset: the enable sequence and a second
+
+
+class CampaignRunError(HilError):
+    """A run stewart-sil could not do (it refused its input or failed): which, and its message."""
 
 
 @dataclass(frozen=True)
@@ -123,8 +128,10 @@ def run_schedule(
         cmd += [*p.args(), "--csv", str(d / "sil.csv")]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if r.returncode not in (0, 1) or not r.stdout.strip():
-            raise RuntimeError(
-                f"stewart-sil exit {r.returncode} on {rules_file}: {r.stderr.strip()[-400:]}"
+            raise CampaignRunError(
+                f"stewart-sil exit {r.returncode} on {rules_file} "
+                f"({', '.join(f.describe() for f in faults) or 'no faults'}): "
+                f"{r.stderr.strip()[-400:] or 'no message'}"
             )
         summary = json.loads(r.stdout.strip().splitlines()[-1])
         raw = (d / "sil.csv").read_bytes()
