@@ -51,10 +51,14 @@ K_P99_RT = 1.1
 # 10th tick gave 24-62 in 10 of 10 runs (docs/timing-power.md "What the checks catch").
 K_PERIODIC = 12.0
 # The CPU check's bound: the measured controller's CPU time over the traffic source's
-# (cpu_ratio). 10 healthy runs: 0.955-1.139 (log mean 0.038, sd 0.062); the 1-in-200 prediction
-# bound of a log-normal fit is 1.283, so 1.29. The shim's +50 % cycle compute gave 1.08-1.66
-# (caught in 7 of 10).
-K_CPU = 1.29
+# (cpu_ratio). From 55 runs of the CI's point that add no CPU: the 10 healthy ones, the 30 of the
+# regressions that only wait (SCHED_OTHER, the sleep, the mutex), 10 under host load (5 healthy,
+# 5 with the sleep), 4 later healthy ones and a fresh-clone CI's 1.324, which failed the first
+# bound (1.29, from the 10 healthy alone: 0.955-1.139, log sd 0.062): 0.840-1.324, log mean
+# 0.038, sd 0.101; the 1-in-200 prediction bound of a log-normal fit is 1.363, so 1.37. The
+# shim's +50 % cycle compute gave 1.08-1.66 on a quiet host (caught in 5 of 10; 7 at 1.29) and
+# 1.39-1.67 under load (5 of 5).
+K_CPU = 1.37
 # Other frames (SDO, NMT, EMCY) at the worst case of an 8-byte classic frame [bit times]:
 # 8 n + 47 + floor((33 + 8 n) / 4) for n = 8 (can_protocol/spec.md, bus-load section).
 OTHER_FRAME_BITS = 135
