@@ -74,7 +74,6 @@ Settings settingsFor(const config::RigConfig& rig) {
   const double res = rig.drive.encoder_resolution_m;
   m.quick_stop_deceleration =
       static_cast<std::uint32_t>(std::llround(rig.drive.quick_stop_deceleration_m_per_s2 / res));
-  s.quick_stop_deceleration_m_per_s2 = rig.drive.quick_stop_deceleration_m_per_s2;
   for (std::size_t i = 0; i < master::kDrives; ++i) {
     const int k = static_cast<int>(i);
     // The drives' limits, wider than the supervisor's by the margin: a stop that overshoots a
@@ -628,10 +627,13 @@ bool Controller::resetFaults() {
   const std::uint16_t unbounded = fb::kDriveDisabled | fb::kStrokeLimit | fb::kForceLimit;
   if (ref_last_valid_ && (supervisor_.verdict().cause & unbounded) == 0) {
     const double T = s_.ctc.period_s;
+    // 0x6085 as the master configures it [counts/s^2 -> m/s^2]
+    const double decel_m_s2 =
+        static_cast<double>(s_.master.quick_stop_deceleration) * s_.encoder_resolution_m;
     for (int i = 0; i < 6; ++i) {
       const double v = v_last_(i);
       const double reach = track_last_(i) + s_.supervisor.max_prediction_error_m + v * 2.0 * T +
-                           v * v / (2.0 * s_.quick_stop_deceleration_m_per_s2);
+                           v * v / (2.0 * decel_m_s2);
       const double off = record_.L_m(i) - L_ref_last_(i);
       if (std::abs(off) > reach) {
         std::snprintf(refusal_, sizeof refusal_,

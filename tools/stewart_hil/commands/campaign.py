@@ -32,7 +32,11 @@ def register(add: Adder) -> argparse.ArgumentParser:
         metavar="N",
         help="shrink the first N violated runs (default 20)",
     )
-    p.add_argument("--out", help="output directory (default: results/campaign/<time>)")
+    p.add_argument(
+        "--out",
+        help="output directory (default: results/campaign/<time>; with --replay: keep the run's "
+        "CSV and JSON there, else nothing is kept)",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -42,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from stewart_hil.experiments.campaign import run_campaign, run_replay
 
     if args.replay:
-        return run_replay(Path(args.replay))
+        return run_replay(Path(args.replay), Path(args.out) if args.out else None)
     return run_campaign(
         args.runs,
         args.seed,

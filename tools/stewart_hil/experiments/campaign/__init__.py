@@ -34,7 +34,7 @@ class CampaignError(HilError):
 def _local(jobs: int, seed: int, runs: int, k: int, tick: Callable[[int], None]) -> list[dict]:
     out: list[dict] = []
     # Chunks keep the pool's overhead per run small (a run is some 40 ms of stewart-sil).
-    chunk = max(1, min(32, runs // (8 * jobs) or 1))
+    chunk = max(1, min(32, runs // (8 * jobs)))
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         for r in pool.map(task, [seed] * runs, range(runs), [k] * runs, chunksize=chunk):
             out.append(r)
@@ -177,9 +177,10 @@ def run_campaign(
     return 1 if bad else 0
 
 
-def run_replay(path: Path) -> int:
-    """`--replay FILE`: the run again; 0 where it reproduced the recorded digest, else 1."""
-    meta, o = replay_file.replay(path)
+def run_replay(path: Path, out: Path | None = None) -> int:
+    """`--replay FILE [--out DIR]`: the run again (its CSV and JSON kept in `out`); 0 where it
+    reproduced the recorded digest, else 1."""
+    meta, o = replay_file.replay(path, out)
     same = o.digest == meta.get("digest")
     print(
         f"replay of run {meta.get('run')} (campaign seed {meta.get('seed')}), "
@@ -195,4 +196,6 @@ def run_replay(path: Path) -> int:
     print("violations: " + ("none" if not o.violations else ""))
     for v in o.violations:
         print(f"  {v}")
+    if out is not None:
+        print(f"written: {out / 'sil.csv'}, {out / 'sil.json'}")
     return 0 if same else 1

@@ -92,10 +92,11 @@ def read(path: Path) -> tuple[dict, list[Fault]]:
     return meta, faults
 
 
-def replay(path: Path) -> tuple[dict, Outcome]:
-    """Runs a replay file again; the recorded header and the new outcome."""
+def replay(path: Path, out: Path | None = None) -> tuple[dict, Outcome]:
+    """Runs a replay file again; the recorded header and the new outcome. `out`: keep the
+    run's CSV and JSON there."""
     meta, faults = read(path)
-    return meta, run_schedule(faults, rules_file=path)
+    return meta, run_schedule(faults, rules_file=path, out=out)
 
 
 def _kinds(violations: list[str]) -> set[str]:

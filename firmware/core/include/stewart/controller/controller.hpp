@@ -46,8 +46,6 @@ struct Settings {
   /// The way back after a stop that left legs outside their stroke limits (resetFaults): a
   /// quintic move home whose legs' peak speed is about this [m/s].
   double return_speed_m_per_s = 0.02;
-  /// The drives' quick stop ramp, 0x6085 [m/s^2]: a fault reset's bound on a leg's stop travel.
-  double quick_stop_deceleration_m_per_s2 = 20.0;
 };
 
 /// Lockstep (stewart-controller --clock lockstep, stewart-sil): a cycle's TPDO later than this
