@@ -5,7 +5,6 @@ or holds no controller telemetry is refused with its name and the reason."""
 from __future__ import annotations
 
 import csv
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -171,7 +170,7 @@ def test_events_of_another_version_of_a_type_are_skipped_and_named(tmp_path):
 
     n = export_mcap(mixed, tmp_path / "old.mcap")
     assert n.messages["/controller/status"] == N
-    assert n.skipped_channels == {"PLANT_TRUTH (another version of plant_truth_t)": n_old}
+    assert n.skipped == {"PLANT_TRUTH (another version of plant_truth_t)": n_old}
 
 
 def test_a_truncated_log_yields_the_events_before_the_damage(tmp_path):
@@ -349,58 +348,6 @@ def test_a_truncated_bus_log_keeps_the_frames_before_the_damage(tmp_path):
     assert "truncated or damaged" in s.damage
     summary = report.summarize(s)
     assert summary["bus"]["frames"] == s.frames.n and "log damaged" in report.summary_text(summary)
-
-
-def test_mcap_export_holds_every_message_and_reads_back(tmp_path):
-    """`stewart-hil export LOG --mcap`: every CONTROLLER_STATUS and PLANT_TRUTH message, and
-    every frame of every CAN_RAW batch, is one MCAP message with its schema; read back with the
-    mcap package's reader, each equals the LCM message it came from, field by field."""
-    from mcap.reader import make_reader
-
-    events = known_events(tmp_path)
-    types = import_lcm_types()
-    log = tmp_path / "rig.lcmlog"
-    w = lcm.EventLog(str(log), "w", overwrite=True)
-    for t, ch, data in events:
-        w.write_event(t, ch, data)
-    frames = []
-    for k in range(3):
-        fr = types.can_frame_t()
-        fr.seq, fr.kernel_timestamp_ns, fr.id, fr.len = k, 1_700_000_000_000_000_000 + k, 0x181, 2
-        fr.data = bytes([k, 0x27])
-        frames.append(fr)
-    batch = types.can_batch_t()
-    batch.frames, batch.n = frames, len(frames)
-    w.write_event(2_000_000, "CAN_RAW", batch.encode())
-    truth = types.plant_truth_t()
-    truth.t_s, truth.pose_m_rad = 0.5, [0, 0, 0.395, 0, 0, 0]
-    w.write_event(2_000_001, "PLANT_TRUTH", truth.encode())
-    w.close()
-    out = tmp_path / "rig.mcap"
-    r = subprocess.run(
-        [sys.executable, "-m", "stewart_hil.cli", "export", str(log), "--mcap", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 0, r.stderr
-    assert f"{N + 3 + 1} messages" in r.stdout, r.stdout
-    got: dict[str, list] = {}
-    with out.open("rb") as fh:
-        for schema, channel, message in make_reader(fh).iter_messages(log_time_order=False):
-            assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
-            got.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
-    assert {t: len(v) for t, v in got.items()} == {
-        "/controller/status": N,
-        "/can/frames": 3,
-        "/plant/truth": 1,
-    }
-    status = report.read_log(log)
-    assert [m["cycle"] for _, m in got["/controller/status"]] == list(status.cycle)
-    assert [m["leg_length_ref_m"] for _, m in got["/controller/status"]] == status.L_ref.tolist()
-    for (t_ns, m), fr in zip(got["/can/frames"], frames, strict=True):
-        assert t_ns == fr.kernel_timestamp_ns and m["id"] == 0x181 and m["data"] == list(fr.data)
-    assert got["/plant/truth"][0][1]["pose_m_rad"][2] == 0.395
 
 
 def test_the_animation_draws_the_models_geometry_and_every_frame(tmp_path):

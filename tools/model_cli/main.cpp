@@ -147,7 +147,7 @@ int run(int argc, char** argv) {
 
   CLI::App* c_params = app.add_subcommand("params", "the parameter set as JSON");
   std::vector<double> pose, twist, lengths, guess, forces;
-  CLI::App* c_ik = app.add_subcommand("ik", "leg lengths L and Jacobian H");
+  CLI::App* c_ik = app.add_subcommand("ik", "leg lengths L, Jacobian H and the legs' end points");
   six(c_ik, "--pose", pose, "pose")->required();
   CLI::App* c_fk = app.add_subcommand("fk", "pose by Newton-Raphson from --guess (the home pose)");
   six(c_fk, "--lengths", lengths, "leg lengths [m]")->required();
@@ -255,7 +255,17 @@ int run(int argc, char** argv) {
   if (c_ik->parsed()) {
     KinematicsData kin;
     inverseKinematics(model, vec6(pose), kin);
-    const Json o = {{"L", eig(kin.L)}, {"H", eig(kin.H)}, {"cond_H", conditionNumber(kin.H)}};
+    // The legs' end points in the base frame [m]: B_i, and A_i = p + R a_i (what a viewer draws).
+    Eigen::Matrix<double, 6, 3> base_anchor, platform_anchor;
+    for (int i = 0; i < kLegs; ++i) {
+      base_anchor.row(i) = model.params().b[i].transpose();
+      platform_anchor.row(i) = (vec6(pose).head<3>() + kin.Ra[i]).transpose();
+    }
+    const Json o = {{"L", eig(kin.L)},
+                    {"H", eig(kin.H)},
+                    {"cond_H", conditionNumber(kin.H)},
+                    {"base_anchor_m", eig(base_anchor)},
+                    {"platform_anchor_m", eig(platform_anchor)}};
     std::cout << o.dump(-1, ' ', false, Json::error_handler_t::replace) << '\n';
     return 0;
   }

@@ -28,6 +28,18 @@ if [[ "${STEWART_HIL_GUEST:-}" == 1 && -e /proc/sys/net/core/rmem_max ]]; then
   # inherits the STEWART_HIL_GUEST variable but not the file).
   sysctl -q -w net.core.rmem_max=16777216 || fail "cannot raise net.core.rmem_max"
 fi
+if [[ "${STEWART_HIL_GUEST_NET:-}" == 1 ]]; then
+  # The guest's one NIC, for the host's forwarded ports only (stewart-hil run --live): QEMU's
+  # user network with restrict=on (no route out of the guest), the guest at slirp's 10.0.2.15.
+  modprobe virtio_net 2>/dev/null || true
+  nic=""
+  for d in /sys/class/net/*; do
+    [[ "$(readlink -f "$d/device/driver" 2>/dev/null)" == */virtio_net ]] && nic=${d##*/} && break
+  done
+  [[ -n "$nic" ]] || fail "no virtio NIC in the guest for the forwarded port"
+  ip addr add 10.0.2.15/24 dev "$nic" && ip link set "$nic" up \
+    || fail "cannot bring up $nic for the forwarded port"
+fi
 export STEWART_HIL_ENV=ready
 export LCM_DEFAULT_URL="udpm://239.255.76.67:7667?ttl=0"
 echo "stewart-hil-env: ready (vcan0, vcan1 mtu 72, lo multicast 224.0.0.0/4)"

@@ -402,6 +402,7 @@ void Controller::running(std::array<std::uint16_t, 6>& cwd, Vec6& f) {
     r.L_pred_m = out.L_pred_m;
     r.Ldot_est_m_s = out.Ldot_est_m_s;
     r.pose = out.pose;
+    r.pose_ref = out.pose_ref;
   }
   in.fk_ok = ok;
   in.force_saturated = ok && out.saturated;

@@ -160,7 +160,8 @@ CtcOutput CtcController::step(const Vec6& L_measured_m, double t_k_s, const Traj
   f_law_last_ = f;
   w_valid_ = true;
   // The reference at the next SYNC, for the record (the tracking error the report shows).
-  out.L_ref_m = model::legLengths(model_, reference.at(t_k_s + T).pose);
+  out.pose_ref = reference.at(t_k_s + T).pose;
+  out.L_ref_m = model::legLengths(model_, out.pose_ref);
   // 7. Through the actuator's lag: the drive's force follows its target as a first-order lag
   //    (CtcConfig::actuator_time_constant_s), starting the period at a_1 (what it reached under
   //    the command in flight); the command whose mean over the period is f:

@@ -51,6 +51,7 @@ void TelemetryWriter::write(const Telemetry& t) {
     m.leg_velocity_m_s[i] = r.Ldot_est_m_s(i);
     m.force_cmd_n[i] = r.force_N(i);
     m.leg_length_pred_m[i] = r.L_pred_m(i);
+    m.pose_ref_m_rad[i] = r.pose_ref(i);
     m.force_per_mille[i] = r.force_per_mille[k];
     m.statusword[i] = r.statusword[k];
   }

@@ -27,6 +27,11 @@ def register(add: Adder) -> argparse.ArgumentParser:
     p.add_argument(
         "--mcap", type=Path, metavar="FILE", help="write every message as MCAP (Foxglove)"
     )
+    p.add_argument(
+        "--config",
+        type=Path,
+        help="--mcap: the rig file whose geometry the scene draws (default: config/rig.toml)",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -47,9 +52,9 @@ def run(args: argparse.Namespace) -> int:
     if args.mcap:
         from stewart_hil.logs.mcap_export import export_mcap
 
-        n = export_mcap(args.log, args.mcap)
+        n = export_mcap(args.log, args.mcap, args.config)
         per = ", ".join(f"{t} {k}" for t, k in n.messages.items())
         print(f"{args.mcap}: {sum(n.messages.values())} messages ({per})")
-        for ch, k in n.skipped_channels.items():
+        for ch, k in n.skipped.items():
             print(f"{args.mcap}: skipped {k} events of {ch}")
     return 0

@@ -55,6 +55,12 @@ def register(add: Adder) -> argparse.ArgumentParser:
         help="stewart-controller --configure-only on the interface: boot, SDO plan with "
         "read-back, NMT start, no enable; one JSON line per node",
     )
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="serve the run to Foxglove while it runs (stewart-hil live): ws://127.0.0.1:PORT",
+    )
+    p.add_argument("--live-port", type=int, default=8765, metavar="PORT", help="--live's port")
     p.set_defaults(run=run)
     return p
 
@@ -78,5 +84,6 @@ def run(args: argparse.Namespace) -> int:
             can=args.can,
             drives=args.drives,
             configure_only=args.configure_only,
+            live_port=args.live_port if args.live else None,
         )
     )

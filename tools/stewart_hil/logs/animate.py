@@ -19,22 +19,9 @@ import numpy as np
 from stewart_hil import model
 from stewart_hil.logs.report import RUN_STATES, LogError, Series, read_log
 from stewart_hil.paths import require
+from stewart_hil.viz.scene import platform_points as _corners
 
 FPS = 20  # frames per second of plant time, shown at real speed
-
-
-def _rotation(th: np.ndarray) -> np.ndarray:
-    """R = Rx(alpha) Ry(beta) Rz(gamma) (docs/model.md)."""
-    a, b, g = th
-    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
-    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
-    rz = np.array([[np.cos(g), -np.sin(g), 0], [np.sin(g), np.cos(g), 0], [0, 0, 1]])
-    return rx @ ry @ rz
-
-
-def _corners(pose: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """The platform's joint points A_i = p + R a_i [m], shape (6, 3)."""
-    return pose[:3] + (_rotation(pose[3:]) @ a.T).T
 
 
 def _lengths(pose: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -195,3 +196,20 @@ def _start_plant(
     plant = subprocess.Popen(cmd, stdout=(out / "plant.json").open("w"), stderr=plant_err.open("w"))
     _wait_for(plant_err, "6 drives on", plant, "stewart-plant", 20.0)
     return plant
+
+
+def start_live(
+    out: Path, url: str, port: int, host: str, rig_file: Path | None = None
+) -> subprocess.Popen:
+    """Starts `stewart-hil live` on `url` serving ws://`host`:`port` (its own niced process,
+    off the rig's path); returns once it serves. Its output goes to `out`/live.log, its counts
+    to `out`/live.json at the end."""
+    err = out / "live.log"
+    cmd = [sys.executable, "-m", "stewart_hil.cli", "live", "--lcm", url, "--port", str(port)]
+    cmd += ["--host", host, "--summary", str(out / "live.json")]
+    cmd += ["--config", str(rig_file)] if rig_file else []
+    with err.open("w") as fh:
+        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
+    # The interpreter's start and the SDK's import: 1 s here, 10-15 s in the TCG guest.
+    _wait_for(err, "stewart-live: serving", p, "stewart-hil live", timeout_s=120.0)
+    return p

@@ -41,6 +41,7 @@ from .processes import (
     _stop,
     start_bridge,
     start_faultbridge,
+    start_live,
     start_logger,
 )
 
@@ -76,6 +77,8 @@ class RunOptions:
     # (real ones, or any other process on `can`).
     drives: str = "plant"
     configure_only: bool = False  # stewart-controller --configure-only, nothing else
+    # Serve the run to Foxglove on ws://127.0.0.1:PORT while it runs (stewart-hil live); None: no.
+    live_port: int | None = None
 
 
 def run_logs(out: Path) -> Path:
@@ -125,6 +128,8 @@ def _args(o: RunOptions) -> list[str]:
         a += ["--out", str(Path(o.out).resolve())]
     if not o.plots:
         a += ["--no-plots"]
+    if o.live_port:
+        a += ["--live", "--live-port", str(o.live_port)]
     return a
 
 
@@ -142,6 +147,12 @@ def run_rig(o: RunOptions) -> int:
     from stewart_hil.rig.vcan import kernel_has_can
 
     if kernel_has_can():
+        if o.live_port:
+            raise RigError(
+                f"--live serves from the rig's own network; the namespace this run would make "
+                f"is not reachable from here: create {IFACE} here (`sudo ./hil vcan up`) and "
+                "run again"
+            )
         return _run_in_netns(o)
     from stewart_hil.rig.vm import run_in_vm
 
@@ -154,7 +165,12 @@ def run_rig(o: RunOptions) -> int:
         o.clock = "lockstep"
     out = Path(o.out)
     out.mkdir(parents=True, exist_ok=True)
-    rc = run_in_vm([*cmd, *_args(o)], rwdirs=[RESULTS_DIR.resolve(), out.resolve()])
+    ports = (o.live_port,) if o.live_port else ()
+    if ports:
+        print(f"stewart-hil run: Foxglove: ws://127.0.0.1:{o.live_port} (forwarded to the guest)")
+    rc = run_in_vm(
+        [*cmd, *_args(o)], rwdirs=[RESULTS_DIR.resolve(), out.resolve()], forward_ports=ports
+    )
     # The report reads only the run's files: here it takes seconds, in the TCG guest minutes.
     return finish(out.resolve(), bool(o.faults), o.animate_s, o.plots) if rc == 0 else rc
 
@@ -277,6 +293,13 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
     procs: list[subprocess.Popen] = []
     try:
         procs.append(start_logger(log, url, logs=logs))
+        if o.live_port:
+            # In the guest on its NIC, which only the host's forwarded 127.0.0.1 port reaches.
+            host = "0.0.0.0" if in_guest() else "127.0.0.1"
+            live = start_live(logs, url, o.live_port, host, Path(o.config) if o.config else None)
+            procs.append(live)
+            if not in_guest():
+                print(f"stewart-hil run: Foxglove: ws://127.0.0.1:{o.live_port}", flush=True)
         bridge = start_bridge(logs, url, iface)
         procs.append(bridge)
         faults = (

@@ -78,10 +78,19 @@ BOOT_TIMEOUT_S = 300.0
 
 @contextlib.contextmanager
 def _command(
-    cmd: list[str], rwdirs: list[Path], kvm: bool, memory: str, cpus: int
+    cmd: list[str],
+    rwdirs: list[Path],
+    kvm: bool,
+    memory: str,
+    cpus: int,
+    forward_ports: tuple[int, ...] = (),
 ) -> Iterator[list[str]]:
-    """vng's argv for running `cmd` in the guest; its script is removed afterwards."""
+    """vng's argv for running `cmd` in the guest; its script is removed afterwards.
+    `forward_ports`: TCP ports of the host's 127.0.0.1 forwarded to the same ports in the guest
+    (QEMU's user network, restrict=on: the guest reaches nothing through it)."""
     env = ["env", "STEWART_HIL_GUEST=1", f"MPLCONFIGDIR={MPL_CONFIG_DIR}"]
+    if forward_ports:
+        env.append("STEWART_HIL_GUEST_NET=1")
     checkout = provenance.commit()
     if checkout:
         env.append(f"{provenance.COMMIT_ENV}={checkout}")
@@ -92,6 +101,12 @@ def _command(
     for d in rwdirs:
         d.mkdir(parents=True, exist_ok=True)
         argv += ["--rwdir", str(d)]
+    if forward_ports:
+        fwd = ",".join(f"hostfwd=tcp:127.0.0.1:{p}-:{p}" for p in forward_ports)
+        argv += [
+            "--qemu-opts",
+            f"-netdev user,id=fwd,restrict=on,{fwd} -device virtio-net-pci,netdev=fwd",
+        ]
     GUEST_SCRIPTS.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(prefix="cmd-", suffix=".sh", dir=GUEST_SCRIPTS)
     script = Path(name)
@@ -209,11 +224,14 @@ def run_in_vm(
     cpus: int = 2,
     timeout_s: float = 3600.0,
     quiet: bool = False,
+    forward_ports: tuple[int, ...] = (),
 ) -> int:
-    """Runs `cmd` in the guest and returns its exit code; raises VmError on a boot failure."""
+    """Runs `cmd` in the guest and returns its exit code; raises VmError on a boot failure.
+    `forward_ports`: host 127.0.0.1 TCP ports forwarded into the guest (_command)."""
     use_kvm = kvm == "on" or (kvm == "auto" and kvm_works())
     warm_mpl_cache()  # the guest's processes share it (paths.MPL_CONFIG_DIR)
-    with _command(cmd, [*(rwdirs or []), MPL_CONFIG_DIR], use_kvm, memory, cpus) as argv:
+    dirs = [*(rwdirs or []), MPL_CONFIG_DIR]
+    with _command(cmd, dirs, use_kvm, memory, cpus, forward_ports) as argv:
         if not quiet:
             print(
                 f"stewart-hil vm: booting {kernel_image().name} ({'KVM' if use_kvm else 'TCG'})",

@@ -40,7 +40,8 @@ const char* toString(CtcStatus s);
 struct CtcOutput {
   CtcStatus status = CtcStatus::kOk;
   Vec6 force_N = Vec6::Zero();           ///< command for the next SYNC (valid only if kOk)
-  Vec6 L_ref_m = Vec6::Zero();           ///< reference at the middle of the next period
+  Vec6 L_ref_m = Vec6::Zero();           ///< reference lengths at the next SYNC [m]
+  Vec6 pose_ref = Vec6::Zero();          ///< reference pose at the next SYNC [m, rad]
   Vec6 L_pred_m = Vec6::Zero();          ///< predicted lengths at the next SYNC
   Vec6 Ldot_est_m_s = Vec6::Zero();      ///< estimated leg velocities now
   Vec6 disturbance_m_s2 = Vec6::Zero();  ///< estimated unmodelled leg accelerations now

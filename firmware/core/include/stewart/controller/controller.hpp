@@ -101,6 +101,7 @@ struct CycleRecord {
   Vec6 L_pred_m = Vec6::Zero();      ///< predicted lengths at the next SYNC [m]
   Vec6 Ldot_est_m_s = Vec6::Zero();  ///< estimated leg velocities [m/s]
   Vec6 pose = Vec6::Zero();          ///< FK pose [m, rad]
+  Vec6 pose_ref = Vec6::Zero();      ///< reference pose at the next SYNC [m, rad]
   Vec6 force_N = Vec6::Zero();       ///< commanded forces as sent (quantised) [N]
   std::array<std::uint16_t, 6> statusword{};
   std::array<std::uint16_t, 6> controlword{};

@@ -1,0 +1,106 @@
+"""`stewart-hil live`: a Foxglove WebSocket server fed by a running rig's LCM channels.
+
+A process of its own beside the rig, niced, subscribing to CONTROLLER_STATUS, PLANT_TRUTH,
+FAULT_INJECTION and CAN_RAW: the rig's processes publish to LCM whether anyone watches or not,
+so this one only reads. What it serves is stewart_hil.viz.view's topics (docs/foxglove.md).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from stewart_hil.errors import HilError
+
+DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
+NICE = 10  # below the rig's processes, which run at 0 (or SCHED_FIFO)
+
+
+class LiveError(HilError):
+    """The live server cannot start (port taken, bad LCM URL, SDK missing)."""
+
+
+@dataclass
+class LiveOptions:
+    lcm_url: str
+    port: int = DEFAULT_PORT
+    host: str = "127.0.0.1"
+    rig_file: Path | None = None
+    wall_limit_s: float | None = None  # stop after this long [s]; None: until SIGINT/SIGTERM
+    summary: Path | None = None  # write the counts here as JSON at the end
+
+
+def serve(o: LiveOptions) -> int:
+    """Serves until SIGINT/SIGTERM (or `wall_limit_s`); prints where, and the counts at the end."""
+    import lcm
+
+    from stewart_hil.paths import require
+
+    foxglove = require("foxglove", "foxglove")
+    from stewart_hil.viz import scene
+    from stewart_hil.viz.view import LCM_CHANNELS, View
+
+    if not o.lcm_url.endswith("ttl=0"):
+        raise LiveError(f"LCM URL {o.lcm_url} must end with ttl=0 (nothing may leave this machine)")
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
+    ctx = foxglove.Context()
+    view = View(scene.geometry(o.rig_file), ctx)
+    try:
+        server = foxglove.start_server(name="stewart-hil", host=o.host, port=o.port, context=ctx)
+    except Exception as e:  # noqa: BLE001 - the SDK's own error kinds
+        raise LiveError(f"cannot serve on {o.host}:{o.port}: {e}") from e
+    try:
+        lc = lcm.LCM(o.lcm_url)
+    except (OSError, RuntimeError) as e:
+        server.stop()
+        raise LiveError(f"LCM {o.lcm_url}: {e}") from e
+    events = 0
+
+    def on_event(channel: str, data: bytes) -> None:
+        nonlocal events
+        events += 1
+        view.event(channel, data, time.time_ns())
+
+    for ch in LCM_CHANNELS:
+        lc.subscribe(ch, on_event)
+    stop = False
+
+    def on_signal(signum: int, frame: object) -> None:
+        nonlocal stop
+        stop = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    print(
+        f"stewart-live: serving ws://{o.host}:{server.port} (Foxglove: Open connection -> "
+        f"Foxglove WebSocket) from LCM {o.lcm_url}",
+        flush=True,
+    )
+    t0 = time.monotonic()
+    try:
+        while not stop:
+            if o.wall_limit_s is not None and time.monotonic() - t0 > o.wall_limit_s:
+                break
+            lc.handle_timeout(100)
+    finally:
+        view.flush()
+        server.stop()
+    counts = {
+        "lcm_events": events,
+        "messages": view.counts.messages,
+        "skipped": view.counts.skipped,
+        "port": server.port,
+    }
+    if o.summary:
+        o.summary.write_text(json.dumps(counts, indent=1) + "\n")
+    per = ", ".join(f"{t} {k}" for t, k in sorted(view.counts.messages.items()))
+    print(f"stewart-live: {events} LCM events served as {per or 'nothing'}", file=sys.stderr)
+    return 0
