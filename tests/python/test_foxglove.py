@@ -1,7 +1,7 @@
 """The rig in Foxglove (stewart_hil.viz, docs/foxglove.md): the scene's geometry is the model's;
 `stewart-hil export --mcap` writes every LCM message in Foxglove's schemas, read back with the
 mcap reader and the protobuf schemas message for message against the log; a Foxglove WebSocket
-client of this repository's own (foxglove_client.py, not the SDK's) receives the same topics
+client of this repository's own (stewart_hil/viz/client.py, not the SDK's) receives the same topics
 live."""
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ import time
 import lcm
 import numpy as np
 import pytest
-from foxglove_client import FoxgloveClient, protobuf_class
 from stewart_hil import model
 from stewart_hil.logs import can_codec
 from stewart_hil.paths import import_lcm_types
 from stewart_hil.viz import scene
+from stewart_hil.viz.client import FoxgloveClient, protobuf_class
 
 foxglove = pytest.importorskip("foxglove", reason="the [foxglove] extra")
 from stewart_hil.viz.view import TOPICS, View  # noqa: E402  (needs the SDK)
@@ -355,3 +355,31 @@ def test_a_websocket_client_receives_the_topics_live(tmp_path):
             assert poses == [list(tr.pose_m_rad[:3]) for tr in want]
     finally:
         server.stop()
+
+
+def test_the_shipped_layout_is_the_generators_and_names_only_served_fields():
+    """tools/stewart_hil/viz/stewart-hil.layout.json is `python -m stewart_hil.viz.layout`'s
+    output, and every message path in it is a topic the view serves, with a field its schema
+    has: the one layout opens a live run and a recorded one."""
+    import re
+
+    from stewart_hil.viz import layout
+
+    assert layout.LAYOUT_FILE.read_text() == layout.text()
+    text = layout.LAYOUT_FILE.read_text()
+    paths = set(re.findall(r'"(/[a-z/_]+(?:\.[a-z_]+)?)(?:\[\d+\])?"', text))
+    assert paths, text
+    ctx = foxglove.Context()
+    view = View(scene.geometry(), ctx)
+    schemas = {
+        "/controller/status": view.status_ch.schema(),
+        "/plant/truth": view.truth_ch.schema(),
+        "/bus/stats": view.bus_ch.schema(),
+    }
+    for path in paths:
+        topic, _, fld = path.partition(".")
+        assert topic in TOPICS, path
+        if fld:
+            props = json.loads(schemas[topic].data)["properties"]
+            assert fld in props, path
+    assert '"followTf": "base"' in text

@@ -61,6 +61,12 @@ def register(add: Adder) -> argparse.ArgumentParser:
         help="serve the run to Foxglove while it runs (stewart-hil live): ws://127.0.0.1:PORT",
     )
     p.add_argument("--live-port", type=int, default=8765, metavar="PORT", help="--live's port")
+    p.add_argument(
+        "--live-wait",
+        action="store_true",
+        help="with --live: start the rig only once a Foxglove client has subscribed to /tf, "
+        "so it sees the run from its first cycle",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -84,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
             can=args.can,
             drives=args.drives,
             configure_only=args.configure_only,
-            live_port=args.live_port if args.live else None,
+            live_port=args.live_port if args.live or args.live_wait else None,
+            live_wait=args.live_wait,
         )
     )

@@ -198,12 +198,22 @@ def _start_plant(
     return plant
 
 
+# --live-wait: how long a run waits for a Foxglove client before it gives up [s].
+LIVE_WAIT_S = 600.0
+
+
 def start_live(
-    out: Path, url: str, port: int, host: str, rig_file: Path | None = None
+    out: Path,
+    url: str,
+    port: int,
+    host: str,
+    rig_file: Path | None = None,
+    wait_for_client: bool = False,
 ) -> subprocess.Popen:
     """Starts `stewart-hil live` on `url` serving ws://`host`:`port` (its own niced process,
-    off the rig's path); returns once it serves. Its output goes to `out`/live.log, its counts
-    to `out`/live.json at the end."""
+    off the rig's path); returns once it serves, or with `wait_for_client` once a client has
+    subscribed to /tf. Its output goes to `out`/live.log, its counts to `out`/live.json at the
+    end."""
     err = out / "live.log"
     cmd = [sys.executable, "-m", "stewart_hil.cli", "live", "--lcm", url, "--port", str(port)]
     cmd += ["--host", host, "--summary", str(out / "live.json")]
@@ -212,4 +222,28 @@ def start_live(
         p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
     # The interpreter's start and the SDK's import: 1 s here, 10-15 s in the TCG guest.
     _wait_for(err, "stewart-live: serving", p, "stewart-hil live", timeout_s=120.0)
+    if wait_for_client:
+        print(
+            f"stewart-hil run: waiting up to {LIVE_WAIT_S:.0f} s for a Foxglove client on port "
+            f"{port} (--live-wait) ...",
+            flush=True,
+        )
+        _wait_for_subscription(err, "/tf", p, LIVE_WAIT_S)
     return p
+
+
+def _wait_for_subscription(log: Path, topic: str, proc: subprocess.Popen, timeout_s: float) -> None:
+    """Waits until `stewart-hil live`'s log says a client subscribed to `topic`."""
+    from stewart_hil.viz.live import SUBSCRIBED
+
+    head, tail = SUBSCRIBED.format(client="\0", topic=topic).split("\0")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        lines = log.read_text(errors="replace").splitlines()
+        if any(ln.startswith(head) and ln.endswith(tail) for ln in lines):
+            return
+        if proc.poll() is not None:
+            raise RigError(f"stewart-hil live exited ({proc.returncode}): {log.read_text()}")
+        time.sleep(0.1)
+    _stop(proc)
+    raise RigError(f"no Foxglove client subscribed to {topic} within {timeout_s:.0f} s")

@@ -79,6 +79,7 @@ class RunOptions:
     configure_only: bool = False  # stewart-controller --configure-only, nothing else
     # Serve the run to Foxglove on ws://127.0.0.1:PORT while it runs (stewart-hil live); None: no.
     live_port: int | None = None
+    live_wait: bool = False  # start the rig only once a client has subscribed to /tf
 
 
 def run_logs(out: Path) -> Path:
@@ -130,6 +131,7 @@ def _args(o: RunOptions) -> list[str]:
         a += ["--no-plots"]
     if o.live_port:
         a += ["--live", "--live-port", str(o.live_port)]
+        a += ["--live-wait"] if o.live_wait else []
     return a
 
 
@@ -296,10 +298,10 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
         if o.live_port:
             # In the guest on its NIC, which only the host's forwarded 127.0.0.1 port reaches.
             host = "0.0.0.0" if in_guest() else "127.0.0.1"
-            live = start_live(logs, url, o.live_port, host, Path(o.config) if o.config else None)
-            procs.append(live)
             if not in_guest():
                 print(f"stewart-hil run: Foxglove: ws://127.0.0.1:{o.live_port}", flush=True)
+            rig_file = Path(o.config) if o.config else None
+            procs.append(start_live(logs, url, o.live_port, host, rig_file, o.live_wait))
         bridge = start_bridge(logs, url, iface)
         procs.append(bridge)
         faults = (

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import sys
 import time
@@ -19,6 +20,22 @@ from stewart_hil.errors import HilError
 
 DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
 NICE = 10  # below the rig's processes, which run at 0 (or SCHED_FIFO)
+
+
+# The line each subscription prints (`stewart-hil run --live-wait` waits for it on /tf).
+SUBSCRIBED = "stewart-live: client {client} subscribed to {topic}"
+
+
+class _Subscriptions:
+    """The server's listener: each client's subscriptions and their ends, one line each."""
+
+    def on_subscribe(self, client: object, channel: object) -> None:
+        topic = getattr(channel, "topic", "?")
+        print(SUBSCRIBED.format(client=getattr(client, "id", "?"), topic=topic), flush=True)
+
+    def on_unsubscribe(self, client: object, channel: object) -> None:
+        topic = getattr(channel, "topic", "?")
+        print(f"stewart-live: client {getattr(client, 'id', '?')} left {topic}", flush=True)
 
 
 class LiveError(HilError):
@@ -54,11 +71,22 @@ def serve(o: LiveOptions) -> int:
     ctx = foxglove.Context()
     view = View(scene.geometry(o.rig_file), ctx)
     try:
-        server = foxglove.start_server(name="stewart-hil", host=o.host, port=o.port, context=ctx)
+        server = foxglove.start_server(
+            name="stewart-hil",
+            host=o.host,
+            port=o.port,
+            context=ctx,
+            server_listener=_Subscriptions(),
+        )
     except Exception as e:  # noqa: BLE001 - the SDK's own error kinds
         raise LiveError(f"cannot serve on {o.host}:{o.port}: {e}") from e
+    # The logger's large receive buffer: this process falls behind a burst (the TCG guest's
+    # lockstep rig) and must not lose what the kernel would drop from a default-sized one.
+    from stewart_hil.rig.processes import LOGGER_RCVBUF
+
+    sep = "&" if "?" in o.lcm_url else "?"
     try:
-        lc = lcm.LCM(o.lcm_url)
+        lc = lcm.LCM(f"{o.lcm_url}{sep}recv_buf_size={LOGGER_RCVBUF}")
     except (OSError, RuntimeError) as e:
         server.stop()
         raise LiveError(f"LCM {o.lcm_url}: {e}") from e
@@ -89,7 +117,11 @@ def serve(o: LiveOptions) -> int:
         while not stop:
             if o.wall_limit_s is not None and time.monotonic() - t0 > o.wall_limit_s:
                 break
-            lc.handle_timeout(100)
+            # select() resumes after a signal's handler has run (PEP 475), so SIGINT ends the
+            # loop here; lcm's own wait would return -1 on the EINTR instead.
+            readable, _, _ = select.select([lc.fileno()], [], [], 0.1)
+            if readable:
+                lc.handle()
     finally:
         view.flush()
         server.stop()

@@ -10,11 +10,11 @@ kernel receive time.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import foxglove
+import numpy as np
 from foxglove import channels as fch
 from foxglove import messages as fm
 
@@ -39,6 +39,7 @@ FRAMES = ("world", "base", "platform", "platform_fk", "reference")
 BUS_WINDOW_NS = 1_000_000_000  # /bus/stats: one message per second of frame time
 LEG_WIDTH_M = 0.015  # the legs' line thickness in the scene [m]
 STOP_SIZE_M = 0.02  # an end stop's marker [m]
+OUTLINES_PERIOD_NS = 1_000_000_000  # the base's and platform's outlines again after this long
 SUPERVISOR_STATES = ("running", "safe hold", "quick stop", "fault")
 
 _SCALAR = {
@@ -132,6 +133,14 @@ def _colour(rgba: tuple[float, float, float, float]) -> fm.Color:
     return fm.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
 
 
+_BASE = _colour((0.55, 0.55, 0.6, 1.0))
+_PLATFORM = _colour((0.2, 0.6, 0.9, 1.0))
+_STOP = _colour((0.25, 0.25, 0.25, 0.8))
+_STOP_PAST = _colour((0.9, 0.1, 0.1, 1.0))
+_WHITE = _colour((1.0, 1.0, 1.0, 1.0))
+_STOP_SIZE = fm.Vector3(x=STOP_SIZE_M, y=STOP_SIZE_M, z=STOP_SIZE_M)
+
+
 def _transform(t_ns: int, parent: str, child: str, pose: Any) -> fm.FrameTransform:
     q = scene.quaternion(pose)
     return fm.FrameTransform(
@@ -153,9 +162,15 @@ class ViewCounts:
 
 class View:
     """LCM events in, Foxglove messages out on the channels of `context` (None: the SDK's
-    global context). `geometry`: the rig's (scene.geometry())."""
+    global context). `geometry`: the rig's (scene.geometry()). `scene_period_ns`: at most one
+    /scene per that much time (0: one per plant truth), the rest of the topics in full."""
 
-    def __init__(self, geometry: scene.Geometry, context: foxglove.Context | None = None) -> None:
+    def __init__(
+        self,
+        geometry: scene.Geometry,
+        context: foxglove.Context | None = None,
+        scene_period_ns: int = 0,
+    ) -> None:
         self.g = geometry
         self.types = import_lcm_types()
         t = self.types
@@ -215,7 +230,10 @@ class View:
         self._status_last: Any = None
         self._bus = _BusWindow()
         self._can_cache: dict[tuple[int, int], tuple[str, int, Any]] = {}
-        self._static_sent = False
+        self.scene_period_ns = scene_period_ns
+        self._scene_ns = self._outlines_ns = -(1 << 62)
+        self._base_outline = scene.outline(geometry.b_base_m).tolist()
+        self._platform_outline = scene.outline(geometry.a_platform_m).tolist()
 
     # -- input ---------------------------------------------------------------------------------
 
@@ -323,87 +341,81 @@ class View:
         ]
         self.tf.log(fm.FrameTransforms(transforms=tfs), log_time=t_ns)
         self._count("/tf")
-        self.scene.log(self.scene_update(pose, list(m.force_applied_n), t_ns), log_time=t_ns)
+        if self.scene_period_ns and 0 <= t_ns - self._scene_ns < self.scene_period_ns:
+            return
+        # The outlines again once a second: a viewer that connects later gets them too.
+        outlines = not 0 <= t_ns - self._outlines_ns < OUTLINES_PERIOD_NS
+        if outlines:
+            self._outlines_ns = t_ns
+        self._scene_ns = t_ns
+        update = self.scene_update(pose, list(m.force_applied_n), t_ns, outlines)
+        self.scene.log(update, log_time=t_ns)
         self._count("/scene")
 
-    def scene_update(self, pose: list[float], force_n: list[float], t_ns: int) -> fm.SceneUpdate:
-        """The scene at `pose`: the base's outline (frame base), the platform's (frame
-        platform), and per leg a line B_i -> A_i coloured by its applied force, with its two
-        mechanical end stops on its axis (red once the leg is past its soft limit there)."""
+    def scene_update(
+        self, pose: list[float], force_n: list[float], t_ns: int, outlines: bool = True
+    ) -> fm.SceneUpdate:
+        """The scene at `pose`: per leg a line B_i -> A_i coloured by its applied force [N],
+        labelled with it, and its two mechanical end stops on its axis (red once the leg is past
+        its soft limit on that side), in frame base; with `outlines`, also the base's outline
+        (frame base) and the platform's (frame platform), which never change shape."""
         g = self.g
         b, a = scene.leg_points(g, pose)
-        grey = _colour((0.55, 0.55, 0.6, 1.0))
-        base = fm.SceneEntity(
-            timestamp=_ts(t_ns),
-            frame_id="base",
-            id="base",
-            lines=[
-                fm.LinePrimitive(
-                    type=fm.LinePrimitiveLineType.LineStrip,
-                    thickness=0.01,
-                    points=[_point(p) for p in scene.outline(g.b_base_m)],
-                    color=grey,
-                )
-            ],
-        )
-        platform = fm.SceneEntity(
-            timestamp=_ts(t_ns),
-            frame_id="platform",
-            id="platform",
-            lines=[
-                fm.LinePrimitive(
-                    type=fm.LinePrimitiveLineType.LineStrip,
-                    thickness=0.01,
-                    points=[_point(p) for p in scene.outline(g.a_platform_m)],
-                    color=_colour((0.2, 0.6, 0.9, 1.0)),
-                )
-            ],
-        )
-        lines, spheres, texts = [], [], []
+        d = a - b
+        length = np.sqrt((d * d).sum(axis=1))
+        u = d / length[:, None]
         lo, hi = g.end_stops_m
+        stops = np.stack([b + u * lo[:, None], b + u * hi[:, None]], axis=1).tolist()
+        past = np.stack([length < g.min_length_m, length > g.max_length_m], axis=1).tolist()
+        bl, al, mid = b.tolist(), a.tolist(), (0.5 * (a + b)).tolist()
+        ts = _ts(t_ns)
+        lines, spheres, texts = [], [], []
         for i in range(6):
-            d = a[i] - b[i]
-            length = float(math.sqrt(float(d @ d)))
-            u = d / length if length > 0 else d
             lines.append(
                 fm.LinePrimitive(
                     type=fm.LinePrimitiveLineType.LineList,
                     thickness=LEG_WIDTH_M,
-                    points=[_point(b[i]), _point(a[i])],
+                    points=[_point(bl[i]), _point(al[i])],
                     color=_colour(scene.force_colour(force_n[i], g.max_force_n)),
                 )
             )
-            for stop, beyond in (
-                (lo[i], length < g.min_length_m[i]),
-                (hi[i], length > g.max_length_m[i]),
-            ):
-                c = (0.9, 0.1, 0.1, 1.0) if beyond else (0.25, 0.25, 0.25, 0.8)
+            for j in range(2):
                 spheres.append(
                     fm.SpherePrimitive(
-                        pose=fm.Pose(position=_vector(b[i] + u * stop)),
-                        size=fm.Vector3(x=STOP_SIZE_M, y=STOP_SIZE_M, z=STOP_SIZE_M),
-                        color=_colour(c),
+                        pose=fm.Pose(position=_vector(stops[i][j])),
+                        size=_STOP_SIZE,
+                        color=_STOP_PAST if past[i][j] else _STOP,
                     )
                 )
             texts.append(
                 fm.TextPrimitive(
-                    pose=fm.Pose(position=_vector(0.5 * (a[i] + b[i]))),
+                    pose=fm.Pose(position=_vector(mid[i])),
                     billboard=True,
                     font_size=12.0,
                     scale_invariant=True,
                     text=f"{i + 1}: {force_n[i]:.0f} N",
-                    color=_colour((1.0, 1.0, 1.0, 1.0)),
+                    color=_WHITE,
                 )
             )
-        legs = fm.SceneEntity(
-            timestamp=_ts(t_ns),
-            frame_id="base",
-            id="legs",
-            lines=lines,
-            spheres=spheres,
-            texts=texts,
-        )
-        return fm.SceneUpdate(entities=[base, platform, legs])
+        entities = [
+            fm.SceneEntity(
+                timestamp=ts, frame_id="base", id="legs", lines=lines, spheres=spheres, texts=texts
+            )
+        ]
+        if outlines:
+            for frame, points, colour in (
+                ("base", self._base_outline, _BASE),
+                ("platform", self._platform_outline, _PLATFORM),
+            ):
+                line = fm.LinePrimitive(
+                    type=fm.LinePrimitiveLineType.LineStrip,
+                    thickness=0.01,
+                    points=[_point(p) for p in points],
+                    color=colour,
+                )
+                entity = fm.SceneEntity(timestamp=ts, frame_id=frame, id=frame, lines=[line])
+                entities.append(entity)
+        return fm.SceneUpdate(entities=entities)
 
     # -- faults and the bus ----------------------------------------------------------------------
 

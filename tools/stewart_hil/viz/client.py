@@ -1,7 +1,7 @@
 """A Foxglove WebSocket client written from the protocols, not from the SDK: RFC 6455 (the
 opening handshake, masked client frames, fragmented and control frames) and Foxglove's
-ws-protocol v1 (serverInfo, advertise, subscribe, binary messageData). The tests use it to check
-what `stewart-hil live` serves as a viewer receives it.
+ws-protocol v1 (serverInfo, advertise, subscribe, binary messageData). The tests check with it
+what `stewart-hil live` serves as a viewer receives it; `bench-live` watches a run with it.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from stewart_hil.errors import HilError
+
 # The SDK's servers speak "foxglove.sdk.v1", ws-protocol v1 under a new name (the same messages);
 # older servers "foxglove.websocket.v1". The client offers both and takes the server's choice.
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
@@ -24,7 +26,7 @@ OP_TEXT, OP_BINARY, OP_CLOSE, OP_PING, OP_PONG, OP_CONT = 0x1, 0x2, 0x8, 0x9, 0x
 MESSAGE_DATA = 0x01  # ws-protocol: server binary opcode
 
 
-class ProtocolError(AssertionError):
+class ProtocolError(HilError):
     """The server broke RFC 6455 or the Foxglove protocol."""
 
 
