@@ -315,7 +315,7 @@ def test_a_websocket_client_receives_the_topics_live(tmp_path):
     view = View(scene.geometry(), ctx)
     server = foxglove.start_server(name="stewart-hil", host="127.0.0.1", port=0, context=ctx)
     try:
-        with FoxgloveClient("127.0.0.1", server.port) as c:
+        with FoxgloveClient("127.0.0.1", server.port, read_timeout_s=20) as c:
             t = import_lcm_types()
             first = sent["truth"][0][1]
             view.event("PLANT_TRUTH", first.encode(), time.time_ns())  # channels advertise

@@ -10,7 +10,6 @@ import sys
 from stewart_hil.commands import (
     bench,
     bench_can2lcm,
-    bench_live,
     budget,
     busload,
     campaign,
@@ -59,7 +58,6 @@ COMMANDS = (
     timing,
     timing_stats,
     bench_can2lcm,
-    bench_live,
     model,
 )
 

@@ -1,7 +1,7 @@
 """A Foxglove WebSocket client written from the protocols, not from the SDK: RFC 6455 (the
 opening handshake, masked client frames, fragmented and control frames) and Foxglove's
 ws-protocol v1 (serverInfo, advertise, subscribe, binary messageData). The tests check with it
-what `stewart-hil live` serves as a viewer receives it; `bench-live` watches a run with it.
+what `stewart-hil live` serves as a viewer receives it.
 """
 
 from __future__ import annotations
@@ -42,10 +42,15 @@ class Message:
 class FoxgloveClient:
     """A blocking client on a TCP socket; `connect` does the opening handshake."""
 
-    def __init__(self, host: str, port: int, timeout_s: float = 10.0) -> None:
+    def __init__(
+        self, host: str, port: int, timeout_s: float = 10.0, read_timeout_s: float | None = None
+    ) -> None:
+        """Connects and does the handshake within `timeout_s`; then each read waits up to
+        `read_timeout_s` (None: until data or the server's close)."""
         self.sock = socket.create_connection((host, port), timeout=timeout_s)
         self.buf = b""
         self._handshake(host, port)
+        self.sock.settimeout(read_timeout_s)
         self.server_info: dict[str, Any] | None = None
         self.channels: dict[int, dict[str, Any]] = {}
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import signal
 import sys
 import time
@@ -19,7 +18,10 @@ from pathlib import Path
 from stewart_hil.errors import HilError
 
 DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
-NICE = 10  # below the rig's processes, which run at 0 (or SCHED_FIFO)
+# Below the rig's processes, which run at 0 (or SCHED_FIFO): a realtime rig's deadlines come
+# first. A lockstep rig takes every CPU cycle it gets and has no deadline; there the server runs
+# at 0 (`run --live` passes --nice 0), or it would be starved until the run ends.
+NICE = 10
 
 
 # The line each subscription prints (`stewart-hil run --live-wait` waits for it on /tf).
@@ -50,6 +52,7 @@ class LiveOptions:
     rig_file: Path | None = None
     wall_limit_s: float | None = None  # stop after this long [s]; None: until SIGINT/SIGTERM
     summary: Path | None = None  # write the counts here as JSON at the end
+    nice: int = NICE  # added to this process's nice value
 
 
 def serve(o: LiveOptions) -> int:
@@ -64,10 +67,11 @@ def serve(o: LiveOptions) -> int:
 
     if not o.lcm_url.endswith("ttl=0"):
         raise LiveError(f"LCM URL {o.lcm_url} must end with ttl=0 (nothing may leave this machine)")
-    try:
-        os.nice(NICE)
-    except OSError:
-        pass
+    if o.nice:
+        try:
+            os.nice(o.nice)
+        except OSError:
+            pass
     ctx = foxglove.Context()
     view = View(scene.geometry(o.rig_file), ctx)
     try:
@@ -117,11 +121,14 @@ def serve(o: LiveOptions) -> int:
         while not stop:
             if o.wall_limit_s is not None and time.monotonic() - t0 > o.wall_limit_s:
                 break
-            # select() resumes after a signal's handler has run (PEP 475), so SIGINT ends the
-            # loop here; lcm's own wait would return -1 on the EINTR instead.
-            readable, _, _ = select.select([lc.fileno()], [], [], 0.1)
-            if readable:
-                lc.handle()
+            try:
+                lc.handle_timeout(100)
+            except OSError:
+                # lcm's wait returns -1 when a signal interrupts it (EINTR); the call below lets
+                # the signal's handler run, and a stop is then no error.
+                time.sleep(0.01)
+                if not stop:
+                    raise
     finally:
         view.flush()
         server.stop()
