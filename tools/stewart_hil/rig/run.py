@@ -301,7 +301,7 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
             if not in_guest():
                 print(f"stewart-hil run: Foxglove: ws://127.0.0.1:{o.live_port}", flush=True)
             rig_file = Path(o.config) if o.config else None
-            nice = 0 if clock == "lockstep" else None  # viz.live.NICE: why
+            nice = 0 if clock == "lockstep" else None  # no deadline to protect (viz.live.NICE)
             procs.append(start_live(logs, url, o.live_port, host, rig_file, o.live_wait, nice))
         bridge = start_bridge(logs, url, iface)
         procs.append(bridge)

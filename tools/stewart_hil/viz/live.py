@@ -19,8 +19,7 @@ from stewart_hil.errors import HilError
 
 DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
 # Below the rig's processes, which run at 0 (or SCHED_FIFO): a realtime rig's deadlines come
-# first. A lockstep rig takes every CPU cycle it gets and has no deadline; there the server runs
-# at 0 (`run --live` passes --nice 0), or it would be starved until the run ends.
+# first. A lockstep rig has no deadline; beside it the server runs at 0 (`run --live --nice 0`).
 NICE = 10
 
 
