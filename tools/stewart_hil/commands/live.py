@@ -12,7 +12,7 @@ from stewart_hil.commands.common import Adder
 def register(add: Adder) -> argparse.ArgumentParser:
     """The subcommand's parser, its options and defaults."""
     from stewart_hil.rig.processes import LCM_URL
-    from stewart_hil.viz.live import DEFAULT_PORT, NICE
+    from stewart_hil.viz.live import DEFAULT_PORT
 
     p = add(
         "live",
@@ -42,12 +42,6 @@ def register(add: Adder) -> argparse.ArgumentParser:
         "SIGINT/SIGTERM)",
     )
     p.add_argument("--summary", type=Path, metavar="FILE", help="write the counts as JSON here")
-    p.add_argument(
-        "--nice",
-        type=int,
-        default=NICE,
-        help="added to the process's nice value (0 beside a lockstep rig, which has no deadline)",
-    )
     p.set_defaults(run=run)
     return p
 
@@ -64,6 +58,5 @@ def run(args: argparse.Namespace) -> int:
             rig_file=args.config,
             wall_limit_s=args.wall_limit,
             summary=args.summary,
-            nice=args.nice,
         )
     )

@@ -209,17 +209,15 @@ def start_live(
     host: str,
     rig_file: Path | None = None,
     wait_for_client: bool = False,
-    nice: int | None = None,
 ) -> subprocess.Popen:
     """Starts `stewart-hil live` on `url` serving ws://`host`:`port` (its own niced process,
     off the rig's path); returns once it serves, or with `wait_for_client` once a client has
     subscribed to /tf. Its output goes to `out`/live.log, its counts to `out`/live.json at the
-    end. `nice`: live's --nice (None: its default)."""
+    end."""
     err = out / "live.log"
     cmd = [sys.executable, "-m", "stewart_hil.cli", "live", "--lcm", url, "--port", str(port)]
     cmd += ["--host", host, "--summary", str(out / "live.json")]
     cmd += ["--config", str(rig_file)] if rig_file else []
-    cmd += ["--nice", str(nice)] if nice is not None else []
     with err.open("w") as fh:
         p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
     # The interpreter's start and the SDK's import: 1 s here, 10-15 s in the TCG guest.

@@ -29,6 +29,7 @@ from stewart_hil.paths import (
     write_rig_variant,
 )
 from stewart_hil.rig import progress
+from stewart_hil.viz.live import DRAIN_S
 
 from .guest import GUEST_LOCKSTEP, in_guest, lockstep_pace_args
 from .processes import (
@@ -293,6 +294,7 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
     log = out / "rig.lcmlog"
     logs = run_logs(out)
     procs: list[subprocess.Popen] = []
+    live = None
     try:
         procs.append(start_logger(log, url, logs=logs))
         if o.live_port:
@@ -301,8 +303,8 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
             if not in_guest():
                 print(f"stewart-hil run: Foxglove: ws://127.0.0.1:{o.live_port}", flush=True)
             rig_file = Path(o.config) if o.config else None
-            nice = 0 if clock == "lockstep" else None  # no deadline to protect (viz.live.NICE)
-            procs.append(start_live(logs, url, o.live_port, host, rig_file, o.live_wait, nice))
+            live = start_live(logs, url, o.live_port, host, rig_file, o.live_wait)
+            procs.append(live)
         bridge = start_bridge(logs, url, iface)
         procs.append(bridge)
         faults = (
@@ -344,7 +346,8 @@ def _run_here(o: RunOptions, iface: str = IFACE) -> int:
         _settle(log, quiet_s=1.5)
     finally:
         for p in reversed(procs):
-            _stop(p)
+            # The live server shows what it still holds before it ends (viz.live.DRAIN_S).
+            _stop(p, timeout_s=DRAIN_S + 10.0 if p is live else 10.0)
         _drop_empty(logs)
     ctl_text = (logs / "controller.json").read_text().strip()
     if rc != 0 or not ctl_text:

@@ -103,10 +103,10 @@ def _command(
         argv += ["--rwdir", str(d)]
     if forward_ports:
         fwd = ",".join(f"hostfwd=tcp:127.0.0.1:{p}-:{p}" for p in forward_ports)
-        argv += [
-            "--qemu-opts",
-            f"-netdev user,id=fwd,restrict=on,{fwd} -device virtio-net-pci,netdev=fwd",
-        ]
+        # One argument with `=`: vng's parser would take a value starting with `-` as a flag.
+        argv.append(
+            f"--qemu-opts=-netdev user,id=fwd,restrict=on,{fwd} -device virtio-net-pci,netdev=fwd"
+        )
     GUEST_SCRIPTS.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(prefix="cmd-", suffix=".sh", dir=GUEST_SCRIPTS)
     script = Path(name)

@@ -18,8 +18,9 @@ from pathlib import Path
 from stewart_hil.errors import HilError
 
 DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
-# Below the rig's processes, which run at 0 (or SCHED_FIFO): a realtime rig's deadlines come
-# first. A lockstep rig has no deadline; beside it the server runs at 0 (`run --live --nice 0`).
+# Below the rig's processes, which run at 0 (or SCHED_FIFO): the rig and its logger come first
+# (beside a lockstep rig in the TCG guest at 0 it took the CPU lcm-logger needed, and the log
+# lost messages); the server queues what it is behind on and catches up.
 NICE = 10
 
 
@@ -39,6 +40,14 @@ class _Subscriptions:
         print(f"stewart-live: client {getattr(client, 'id', '?')} left {topic}", flush=True)
 
 
+# At a stop: keep showing queued events until none came for DRAIN_QUIET_MS, at most DRAIN_S.
+DRAIN_QUIET_MS = 200
+DRAIN_S = 60.0
+# Messages queued per channel while the server is behind: a minute of the 500 Hz rig's CAN_RAW
+# batches (one to two per cycle), about 60 MB at their 1 kB at most.
+QUEUE_CAPACITY = 60_000
+
+
 class LiveError(HilError):
     """The live server cannot start (port taken, bad LCM URL, SDK missing)."""
 
@@ -51,7 +60,6 @@ class LiveOptions:
     rig_file: Path | None = None
     wall_limit_s: float | None = None  # stop after this long [s]; None: until SIGINT/SIGTERM
     summary: Path | None = None  # write the counts here as JSON at the end
-    nice: int = NICE  # added to this process's nice value
 
 
 def serve(o: LiveOptions) -> int:
@@ -66,11 +74,10 @@ def serve(o: LiveOptions) -> int:
 
     if not o.lcm_url.endswith("ttl=0"):
         raise LiveError(f"LCM URL {o.lcm_url} must end with ttl=0 (nothing may leave this machine)")
-    if o.nice:
-        try:
-            os.nice(o.nice)
-        except OSError:
-            pass
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
     ctx = foxglove.Context()
     view = View(scene.geometry(o.rig_file), ctx)
     try:
@@ -101,7 +108,9 @@ def serve(o: LiveOptions) -> int:
         view.event(channel, data, time.time_ns())
 
     for ch in LCM_CHANNELS:
-        lc.subscribe(ch, on_event)
+        # LCM keeps 30 messages per subscription for a handler that is behind and drops the
+        # rest: this one queues a burst instead and catches up (QUEUE_CAPACITY).
+        lc.subscribe(ch, on_event).set_queue_capacity(QUEUE_CAPACITY)
     stop = False
 
     def on_signal(signum: int, frame: object) -> None:
@@ -128,6 +137,15 @@ def serve(o: LiveOptions) -> int:
                 time.sleep(0.01)
                 if not stop:
                     raise
+        # What the rig published before the stop and this process has not shown yet is still
+        # in its socket's buffer: shown before the end (a burst outruns the server in the TCG
+        # guest), within DRAIN_S.
+        drained_by = time.monotonic() + DRAIN_S
+        try:
+            while time.monotonic() < drained_by and lc.handle_timeout(DRAIN_QUIET_MS) > 0:
+                pass
+        except OSError:
+            pass  # a second signal: end now
     finally:
         view.flush()
         server.stop()
@@ -135,7 +153,7 @@ def serve(o: LiveOptions) -> int:
         "lcm_events": events,
         "messages": view.counts.messages,
         "skipped": view.counts.skipped,
-        "port": server.port,
+        "port": o.port,
     }
     if o.summary:
         o.summary.write_text(json.dumps(counts, indent=1) + "\n")

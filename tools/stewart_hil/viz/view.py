@@ -230,6 +230,9 @@ class View:
         self._status_last: Any = None
         self._bus = _BusWindow()
         self._can_cache: dict[tuple[int, int], tuple[str, int, Any]] = {}
+        # The DBC now, not at the first frame: its parse takes 0.2 s here and 15 s in the TCG
+        # guest, during which a live server would fall that far behind the rig.
+        can_codec.database()
         self.scene_period_ns = scene_period_ns
         self._scene_ns = self._outlines_ns = -(1 << 62)
         self._base_outline = scene.outline(geometry.b_base_m).tolist()
