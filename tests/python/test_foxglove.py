@@ -11,6 +11,7 @@ import math
 import threading
 import time
 
+import foxglove
 import lcm
 import numpy as np
 import pytest
@@ -19,9 +20,7 @@ from stewart_hil.logs import can_codec
 from stewart_hil.paths import import_lcm_types
 from stewart_hil.viz import scene
 from stewart_hil.viz.client import FoxgloveClient, protobuf_class
-
-foxglove = pytest.importorskip("foxglove", reason="the [foxglove] extra")
-from stewart_hil.viz.view import TOPICS, View  # noqa: E402  (needs the SDK)
+from stewart_hil.viz.view import TOPICS, View
 
 RNG = np.random.default_rng(7)
 HOME = np.array([0.0, 0.0, 0.395, 0.0, 0.0, 0.0])
@@ -308,7 +307,8 @@ def test_export_refuses_what_it_cannot_read(tmp_path):
 def test_a_websocket_client_receives_the_topics_live(tmp_path):
     """The SDK's server on 127.0.0.1 with the View fed LCM events as `stewart-hil live` feeds
     it: this repository's own client gets serverInfo, every topic advertised with its schema,
-    and, subscribed to /tf and /plant/truth, the platform pose of each truth sent after."""
+    and, subscribed to /tf and /plant/truth, the platform pose of each truth sent after; the
+    topics nobody subscribed to are not built."""
     log = tmp_path / "rig.lcmlog"
     sent = write_rig_log(log)
     ctx = foxglove.Context()
@@ -353,6 +353,10 @@ def test_a_websocket_client_receives_the_topics_live(tmp_path):
                 else:
                     truths.append(json.loads(m.payload))
             assert poses == [list(tr.pose_m_rad[:3]) for tr in want]
+            # What no client subscribed to was never built: the scene, the frames, the log.
+            built = view.counts.messages
+            assert built["/tf"] == built["/plant/truth"] == len(want), built
+            assert not {"/scene", "/can/frames", "/log", "/controller/status"} & set(built)
     finally:
         server.stop()
 
@@ -361,14 +365,12 @@ def test_the_shipped_layout_is_the_generators_and_names_only_served_fields():
     """tools/stewart_hil/viz/stewart-hil.layout.json is `python -m stewart_hil.viz.layout`'s
     output, and every message path in it is a topic the view serves, with a field its schema
     has: the one layout opens a live run and a recorded one."""
-    import re
-
     from stewart_hil.viz import layout
 
     assert layout.LAYOUT_FILE.read_text() == layout.text()
     text = layout.LAYOUT_FILE.read_text()
-    paths = set(re.findall(r'"(/[a-z/_]+(?:\.[a-z_]+)?)(?:\[\d+\])?"', text))
-    assert paths, text
+    paths = layout.message_paths(text)
+    assert "/controller/status.tracking_error_m" in paths and "/log" in paths, paths
     ctx = foxglove.Context()
     view = View(scene.geometry(), ctx)
     schemas = {

@@ -17,10 +17,9 @@ import pytest
 from stewart_hil.paths import import_lcm_types
 from stewart_hil.viz import scene
 from stewart_hil.viz.client import FoxgloveClient, protobuf_class
+from stewart_hil.viz.view import TOPICS
 
 pytestmark = pytest.mark.hil
-pytest.importorskip("foxglove", reason="the [foxglove] extra")
-from stewart_hil.viz.view import TOPICS  # noqa: E402  (needs the SDK)
 
 
 def free_port() -> int:

@@ -10,6 +10,7 @@ import sys
 from stewart_hil.commands import (
     bench,
     bench_can2lcm,
+    bench_live,
     budget,
     busload,
     campaign,
@@ -58,6 +59,7 @@ COMMANDS = (
     timing,
     timing_stats,
     bench_can2lcm,
+    bench_live,
     model,
 )
 

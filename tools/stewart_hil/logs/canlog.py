@@ -74,15 +74,19 @@ def frames_from_batches(batches: list) -> Frames:
 def decode(fr: Frames, i: int) -> tuple[str, dict]:
     """Frame i decoded by the DBC-based codec: (kind, fields); ("?", {"error": ...}) if not
     one of the rig's frames."""
-    fl = int(fr.flags[i])
+    return decode_frame(int(fr.cob_id[i]), int(fr.flags[i]), fr.data[i])
+
+
+def decode_frame(cob_id: int, flags: int, data: bytes) -> tuple[str, dict]:
+    """One frame (its can_frame_t flags) decoded as `decode` does."""
     try:
         return can_codec.decode(
-            int(fr.cob_id[i]),
-            fr.data[i],
-            fd=bool(fl & FLAG_FD),
-            rtr=bool(fl & FLAG_RTR),
-            ext=bool(fl & FLAG_EXT),
-            err=bool(fl & FLAG_ERR),
+            cob_id,
+            data,
+            fd=bool(flags & FLAG_FD),
+            rtr=bool(flags & FLAG_RTR),
+            ext=bool(flags & FLAG_EXT),
+            err=bool(flags & FLAG_ERR),
         )
     except can_codec.CodecError as e:
         return "?", {"error": e.error}

@@ -10,9 +10,12 @@ Log) in protobuf, the rig's own as JSON with a JSON Schema.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from stewart_hil.logs.report import LogError
-from stewart_hil.viz.view import LCM_CHANNELS, ViewCounts
+
+if TYPE_CHECKING:  # the view needs the [foxglove] extra, which export_mcap checks for first
+    from stewart_hil.viz.view import ViewCounts
 
 
 class McapExportError(LogError):
@@ -28,7 +31,7 @@ def export_mcap(log: Path, out: Path, rig_file: Path | None = None) -> ViewCount
 
     foxglove = require("foxglove", "foxglove")
     from stewart_hil.viz import scene
-    from stewart_hil.viz.view import View
+    from stewart_hil.viz.view import LCM_CHANNELS, View
 
     if not log.is_file():
         raise McapExportError(f"{log}: no such log file")

@@ -220,30 +220,19 @@ def start_live(
     cmd += ["--config", str(rig_file)] if rig_file else []
     with err.open("w") as fh:
         p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
-    # The interpreter's start and the SDK's import: 1 s here, 10-15 s in the TCG guest.
-    _wait_for(err, "stewart-live: serving", p, "stewart-hil live", timeout_s=120.0)
-    if wait_for_client:
-        print(
-            f"stewart-hil run: waiting up to {LIVE_WAIT_S:.0f} s for a Foxglove client on port "
-            f"{port} (--live-wait) ...",
-            flush=True,
-        )
-        _wait_for_subscription(err, "/tf", p, LIVE_WAIT_S)
+    try:
+        # The interpreter's start and the SDK's import: 1 s here, 10-15 s in the TCG guest.
+        _wait_for(err, "stewart-live: serving", p, "stewart-hil live", timeout_s=120.0)
+        if wait_for_client:
+            print(
+                f"stewart-hil run: waiting up to {LIVE_WAIT_S:.0f} s for a Foxglove client on "
+                f"port {port} (--live-wait) ...",
+                flush=True,
+            )
+            # Each subscription is a line of its own (viz.live.SUBSCRIBED): its end names it.
+            name = "stewart-hil live (no Foxglove client subscribed to /tf)"
+            _wait_for(err, " subscribed to /tf\n", p, name, LIVE_WAIT_S)
+    except RigError:
+        _stop(p)
+        raise
     return p
-
-
-def _wait_for_subscription(log: Path, topic: str, proc: subprocess.Popen, timeout_s: float) -> None:
-    """Waits until `stewart-hil live`'s log says a client subscribed to `topic`."""
-    from stewart_hil.viz.live import SUBSCRIBED
-
-    head, tail = SUBSCRIBED.format(client="\0", topic=topic).split("\0")
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        lines = log.read_text(errors="replace").splitlines()
-        if any(ln.startswith(head) and ln.endswith(tail) for ln in lines):
-            return
-        if proc.poll() is not None:
-            raise RigError(f"stewart-hil live exited ({proc.returncode}): {log.read_text()}")
-        time.sleep(0.1)
-    _stop(proc)
-    raise RigError(f"no Foxglove client subscribed to {topic} within {timeout_s:.0f} s")

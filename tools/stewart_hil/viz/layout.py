@@ -9,6 +9,7 @@ One layout for a live run (`stewart-hil live`, `run --live`) and a recorded one 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -93,6 +94,18 @@ def layout() -> dict:
         )
     )
     return json.loads(root.to_json())
+
+
+def message_paths(text: str) -> set[str]:
+    """The message paths a layout's text names ("/controller/status.leg_length_m", "/log"),
+    indices dropped."""
+    return set(re.findall(r'"(/[a-z/_]+(?:\.[a-z_]+)?)(?:\[\d+\])?"', text))
+
+
+def topics() -> set[str]:
+    """The topics a Foxglove window with this layout subscribes to: those its panels' paths
+    name, and /tf and /scene, which its 3D panel draws."""
+    return {p.partition(".")[0] for p in message_paths(text())} | {"/tf", "/scene"}
 
 
 def text() -> str:

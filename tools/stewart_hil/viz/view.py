@@ -113,6 +113,10 @@ def _bits(mask: int, names: tuple[str, ...]) -> list[str]:
     return [n for i, n in enumerate(names) if mask >> i & 1]
 
 
+def _name(names: tuple[str, ...], i: int) -> str:
+    return names[i] if 0 <= i < len(names) else "?"
+
+
 def _nodes(mask: int) -> list[int]:
     return [n + 1 for n in range(6) if mask >> n & 1]
 
@@ -162,14 +166,13 @@ class ViewCounts:
 
 class View:
     """LCM events in, Foxglove messages out on the channels of `context` (None: the SDK's
-    global context). `geometry`: the rig's (scene.geometry()). `scene_period_ns`: at most one
-    /scene per that much time (0: one per plant truth), the rest of the topics in full."""
+    global context). `geometry`: the rig's (scene.geometry()).
+    A topic no sink subscribes to (a live server's client, an MCAP writer) is not built."""
 
     def __init__(
         self,
         geometry: scene.Geometry,
         context: foxglove.Context | None = None,
-        scene_period_ns: int = 0,
     ) -> None:
         self.g = geometry
         self.types = import_lcm_types()
@@ -226,6 +229,13 @@ class View:
         )
         self.can_ch = foxglove.Channel("/can/frames", schema=CAN_FRAME_SCHEMA, **kw)
         self.counts = ViewCounts()
+        # LCM channel -> (its type, the handler)
+        self._decoders = {
+            "CONTROLLER_STATUS": (t.controller_status_t, self.status),
+            "PLANT_TRUTH": (t.plant_truth_t, self.truth),
+            "FAULT_INJECTION": (t.fault_injection_t, self.fault),
+            canlog.CAN_CHANNEL: (t.can_batch_t, self.can_batch),
+        }
         self._ref_last: list[float] | None = None
         self._status_last: Any = None
         self._bus = _BusWindow()
@@ -233,8 +243,7 @@ class View:
         # The DBC now, not at the first frame: its parse takes 0.2 s here and 15 s in the TCG
         # guest, during which a live server would fall that far behind the rig.
         can_codec.database()
-        self.scene_period_ns = scene_period_ns
-        self._scene_ns = self._outlines_ns = -(1 << 62)
+        self._outlines_ns = -(1 << 62)
         self._base_outline = scene.outline(geometry.b_base_m).tolist()
         self._platform_outline = scene.outline(geometry.a_platform_m).tolist()
 
@@ -242,17 +251,10 @@ class View:
 
     def event(self, channel: str, data: bytes, t_ns: int) -> None:
         """One LCM event: decoded and shown, or counted as skipped."""
-        t = self.types
-        decoders = {
-            "CONTROLLER_STATUS": (t.controller_status_t, self.status),
-            "PLANT_TRUTH": (t.plant_truth_t, self.truth),
-            "FAULT_INJECTION": (t.fault_injection_t, self.fault),
-            canlog.CAN_CHANNEL: (t.can_batch_t, self.can_batch),
-        }
-        if channel not in decoders:
+        if channel not in self._decoders:
             self._skip(channel)
             return
-        cls, handler = decoders[channel]
+        cls, handler = self._decoders[channel]
         if other_version(cls, data):
             self._skip(f"{channel} (another version of {cls.__name__})")
             return
@@ -270,6 +272,8 @@ class View:
         self.counts.messages[topic] = self.counts.messages.get(topic, 0) + 1
 
     def _text(self, t_ns: int, level: fm.LogLevel, name: str, text: str) -> None:
+        if not self.log.has_sinks():
+            return
         self.log.log(
             fm.Log(timestamp=_ts(t_ns), level=level, message=text, name=name), log_time=t_ns
         )
@@ -279,44 +283,49 @@ class View:
 
     def status(self, m: Any, t_ns: int) -> None:
         """controller_status_t: the FK and reference frames, the plottable status, reactions."""
-        body = plain(m)
         ref = self._ref_last
-        body["tracking_error_m"] = (
-            [r - L for r, L in zip(ref, m.leg_length_m, strict=True)] if ref else [0.0] * 6
-        )
         self._ref_last = list(m.leg_length_ref_m)
-        sv = int(m.supervisor_state)
-        rs = int(m.run_state)
-        body["supervisor"] = SUPERVISOR_STATES[sv] if 0 <= sv < len(SUPERVISOR_STATES) else "?"
-        body["run"] = RUN_STATES[rs] if 0 <= rs < len(RUN_STATES) else "?"
-        body["fault_names"] = _bits(int(m.faults), FAULTS)
-        body["cause_name"] = ", ".join(_bits(int(m.cause), FAULTS))
-        self.status_ch.log(body, log_time=t_ns)
-        self._count("/controller/status")
+        names = {
+            "supervisor": _name(SUPERVISOR_STATES, int(m.supervisor_state)),
+            "run": _name(RUN_STATES, int(m.run_state)),
+            "fault_names": _bits(int(m.faults), FAULTS),
+            "cause_name": ", ".join(_bits(int(m.cause), FAULTS)),
+        }
+        if self.status_ch.has_sinks():
+            body = plain(m)
+            body["tracking_error_m"] = (
+                [r - L for r, L in zip(ref, m.leg_length_m, strict=True)] if ref else [0.0] * 6
+            )
+            body.update(names)
+            self.status_ch.log(body, log_time=t_ns)
+            self._count("/controller/status")
         # Before the law first runs the record's poses are zeros (no FK yet, no reference): a
         # pose of all zeros is no pose of the platform (its legs would be longer than its
         # stroke), so such a frame is left out rather than drawn at the base's origin.
-        tfs = [
-            _transform(t_ns, "base", child, pose)
-            for child, pose in (("platform_fk", m.pose_m_rad), ("reference", m.pose_ref_m_rad))
-            if any(pose)
-        ]
+        tfs = (
+            []
+            if not self.tf.has_sinks()
+            else [
+                _transform(t_ns, "base", child, pose)
+                for child, pose in (("platform_fk", m.pose_m_rad), ("reference", m.pose_ref_m_rad))
+                if any(pose)
+            ]
+        )
         if tfs:
             self.tf.log(fm.FrameTransforms(transforms=tfs), log_time=t_ns)
             self._count("/tf")
-        self._reactions(m, body, t_ns)
+        self._reactions(m, names, t_ns)
         self._status_last = m
 
-    def _reactions(self, m: Any, body: dict[str, Any], t_ns: int) -> None:
+    def _reactions(self, m: Any, names: dict[str, Any], t_ns: int) -> None:
         last = self._status_last
         cyc = int(m.cycle)
-        if last is None or last.run_state != m.run_state:
-            was = body["run"] if last is None else RUN_STATES[int(last.run_state)]
+        if last is None:
+            self._text(t_ns, fm.LogLevel.Info, "controller", f"cycle {cyc}: {names['run']}")
+        elif last.run_state != m.run_state:
+            was = _name(RUN_STATES, int(last.run_state))
             self._text(
-                t_ns,
-                fm.LogLevel.Info,
-                "controller",
-                f"cycle {cyc}: {was} -> {body['run']}" if last else f"cycle {cyc}: {body['run']}",
+                t_ns, fm.LogLevel.Info, "controller", f"cycle {cyc}: {was} -> {names['run']}"
             )
         if m.cause and (last is None or last.cause != m.cause):
             missing = _nodes(int(m.tpdo_missing))
@@ -327,30 +336,31 @@ class View:
                 if m.run_state != RUN_STATES.index("failed")
                 else fm.LogLevel.Error,
                 "supervisor",
-                f"cycle {cyc}: reaction: {body['cause_name']} -> {body['supervisor']} "
-                f"(faults: {', '.join(body['fault_names']) or 'none'}){detail}",
+                f"cycle {cyc}: reaction: {names['cause_name']} -> {names['supervisor']} "
+                f"(faults: {', '.join(names['fault_names']) or 'none'}){detail}",
             )
 
     # -- the plant -------------------------------------------------------------------------------
 
     def truth(self, m: Any, t_ns: int) -> None:
         """plant_truth_t: world -> base -> platform, the scene, the plottable truth."""
-        self.truth_ch.log(plain(m), log_time=t_ns)
-        self._count("/plant/truth")
+        if self.truth_ch.has_sinks():
+            self.truth_ch.log(plain(m), log_time=t_ns)
+            self._count("/plant/truth")
         pose = list(m.pose_m_rad)
-        tfs = [
-            _transform(t_ns, "world", "base", [0.0] * 6),
-            _transform(t_ns, "base", "platform", pose),
-        ]
-        self.tf.log(fm.FrameTransforms(transforms=tfs), log_time=t_ns)
-        self._count("/tf")
-        if self.scene_period_ns and 0 <= t_ns - self._scene_ns < self.scene_period_ns:
+        if self.tf.has_sinks():
+            tfs = [
+                _transform(t_ns, "world", "base", [0.0] * 6),
+                _transform(t_ns, "base", "platform", pose),
+            ]
+            self.tf.log(fm.FrameTransforms(transforms=tfs), log_time=t_ns)
+            self._count("/tf")
+        if not self.scene.has_sinks():
             return
         # The outlines again once a second: a viewer that connects later gets them too.
         outlines = not 0 <= t_ns - self._outlines_ns < OUTLINES_PERIOD_NS
         if outlines:
             self._outlines_ns = t_ns
-        self._scene_ns = t_ns
         update = self.scene_update(pose, list(m.force_applied_n), t_ns, outlines)
         self.scene.log(update, log_time=t_ns)
         self._count("/scene")
@@ -424,8 +434,9 @@ class View:
 
     def fault(self, m: Any, t_ns: int) -> None:
         """fault_injection_t: the plottable record and a Log line."""
-        self.fault_ch.log(plain(m), log_time=t_ns)
-        self._count("/faults/injection")
+        if self.fault_ch.has_sinks():
+            self.fault_ch.log(plain(m), log_time=t_ns)
+            self._count("/faults/injection")
         to = "controller -> plant" if m.to_plant else "plant -> controller"
         name = f" {m.name!r}" if m.name else ""
         self._text(
@@ -437,15 +448,21 @@ class View:
 
     def can_batch(self, batch: Any, t_ns: int) -> None:
         """can_batch_t: each frame on /can/frames at its kernel time; /bus/stats each second."""
+        frames, stats = self.can_ch.has_sinks(), self.bus_ch.has_sinks()
+        if not frames and not stats:
+            return
         for fr in batch.frames:
             ts = int(fr.kernel_timestamp_ns) or t_ns
-            for stats_t, stats in self._bus.advance(ts):
-                self.bus_ch.log(stats, log_time=stats_t)
+            for stats_t, window in self._bus.advance(ts):
+                self.bus_ch.log(window, log_time=stats_t)
                 self._count("/bus/stats")
-            body = self.frame(fr, ts)
-            self._bus.add(body, batch)
-            self.can_ch.log(body, log_time=ts)
-            self._count("/can/frames")
+            fl, data = int(fr.flags), bytes(fr.data)
+            name, node, msg = self._dbc(int(fr.id), fl, len(data))
+            kind = name or canlog.decode_frame(int(fr.id), fl, data)[0]
+            self._bus.add(ts, int(fr.seq), len(data), bool(fl & canlog.FLAG_ERR), kind, batch)
+            if frames:
+                self.can_ch.log(self.frame(fr, ts), log_time=ts)
+                self._count("/can/frames")
 
     def flush(self) -> None:
         """Logs the last, partial /bus/stats window (at the end of a log or a live run)."""
@@ -478,37 +495,33 @@ class View:
             "signals": signals,
         }
 
+    def _dbc(self, cob: int, fl: int, n: int) -> tuple[str, int, Any]:
+        """The DBC's message for a frame of `n` bytes: (name, node, message), ("", 0, None) where
+        the DBC has none of that identifier and length (or the frame is RTR, extended, error)."""
+        if fl & (canlog.FLAG_ERR | canlog.FLAG_EXT | canlog.FLAG_RTR):
+            return "", 0, None
+        key = (cob, n)
+        if key not in self._can_cache:
+            try:
+                m = can_codec.database().get_message_by_frame_id(cob)
+            except KeyError:
+                m = None
+            if m is None or m.length != n:
+                self._can_cache[key] = ("", 0, None)
+            else:
+                node = int(m.name.rsplit("_", 1)[1]) if "_" in m.name else 0
+                self._can_cache[key] = (m.name, node, m)
+        return self._can_cache[key]
+
     def _decode(self, cob: int, fl: int, data: bytes) -> tuple[str, int, dict[str, Any]]:
-        special = fl & (canlog.FLAG_ERR | canlog.FLAG_EXT | canlog.FLAG_RTR)
-        msg = None
-        if not special:
-            key = (cob, len(data))
-            if key not in self._can_cache:
-                try:
-                    m = can_codec.database().get_message_by_frame_id(cob)
-                    ok = m.length == len(data)
-                except KeyError:
-                    m, ok = None, False
-                node = int(m.name.rsplit("_", 1)[1]) if m and "_" in m.name else 0
-                self._can_cache[key] = (m.name if ok else "", node, m if ok else None)
-            name, node, msg = self._can_cache[key]
-            if msg is not None:
-                try:
-                    sig = msg.decode(data, decode_choices=False)
-                    return name, node, {k: float(v) for k, v in sig.items()}
-                except Exception as e:  # noqa: BLE001 - cantools raises several kinds
-                    return name, node, {"error": str(e)}
-        try:
-            kind, fields = can_codec.decode(
-                cob,
-                data,
-                fd=bool(fl & canlog.FLAG_FD),
-                rtr=bool(fl & canlog.FLAG_RTR),
-                ext=bool(fl & canlog.FLAG_EXT),
-                err=bool(fl & canlog.FLAG_ERR),
-            )
-        except can_codec.CodecError as e:
-            return "?", 0, {"error": e.error}
+        name, node, msg = self._dbc(cob, fl, len(data))
+        if msg is not None:
+            try:
+                sig = msg.decode(data, decode_choices=False)
+                return name, node, {k: float(v) for k, v in sig.items()}
+            except Exception as e:  # noqa: BLE001 - cantools raises several kinds
+                return name, node, {"error": str(e)}
+        kind, fields = canlog.decode_frame(cob, fl, data)
         fields = {k: v for k, v in fields.items() if isinstance(v, (int, float, str))}
         return kind, int(fields.get("node", 0) or 0), fields
 
@@ -540,18 +553,20 @@ class _BusWindow:
             self._reset(end)
         return out
 
-    def add(self, body: dict[str, Any], batch: Any) -> None:
-        self.last_ns = max(self.last_ns, int(body["timestamp_ns"]))
+    def add(self, ts: int, seq: int, nbytes: int, error: bool, message: str, batch: Any) -> None:
+        """One frame: its time, the bridge's number, payload length, error flag, message name
+        (as /can/frames has it: TPDO1_3, sdo, ?), and the batch it came in."""
+        self.last_ns = max(self.last_ns, ts)
         self.frames += 1
-        self.nbytes += int(body["len"])
-        self.errors += int(body["error"])
-        kind = body["message"].split("_")[0] if body["message"] else "?"
+        self.nbytes += nbytes
+        self.errors += int(error)
+        kind = message.split("_")[0] if message else "?"
         self.by_message[kind] = self.by_message.get(kind, 0) + 1
         self.kernel_drops = int(batch.kernel_drops)
         self.own_drops = int(batch.own_drops)
-        if self.last_seq >= 0 and body["seq"] > self.last_seq + 1:
-            self.lost += body["seq"] - self.last_seq - 1
-        self.last_seq = max(self.last_seq, int(body["seq"]))
+        if self.last_seq >= 0 and seq > self.last_seq + 1:
+            self.lost += seq - self.last_seq - 1
+        self.last_seq = max(self.last_seq, seq)
 
     def close(self) -> tuple[int, dict[str, Any]] | None:
         """The last window, up to its last frame, if it has any."""
